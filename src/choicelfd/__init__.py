@@ -1,0 +1,5 @@
+"""choicelfd: interactive learning from demonstration with equivalent action choices."""
+
+from __future__ import annotations
+
+__version__ = "0.1.0"
