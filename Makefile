@@ -20,7 +20,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 reproduce: $(STAMP)
-	$(BIN)/choicelfd reproduce
+	$(BIN)/choicelfd demo
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

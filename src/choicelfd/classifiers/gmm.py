@@ -1,0 +1,410 @@
+"""The policy classifier of Confidence-Based Autonomy: one Gaussian mixture per label.
+
+Paper, section IV-A: the policy is a classifier ``C : s -> (a, c, db)`` returning the action, the
+confidence of the choice and the decision boundary (here: a Gaussian component) that carried it.
+ALGORITHM.md, section 1, settles the details this module implements.
+"""
+
+from __future__ import annotations
+
+import warnings
+from dataclasses import dataclass
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.special import logsumexp
+from sklearn.base import BaseEstimator, ClassifierMixin
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+from sklearn.utils import check_random_state
+from sklearn.utils._param_validation import Interval, StrOptions
+from sklearn.utils.multiclass import check_classification_targets
+from sklearn.utils.validation import check_is_fitted, validate_data
+
+__all__ = ["GMMClassifier", "LabelMixture", "fit_label_mixture"]
+
+_LOG_2PI = np.log(2.0 * np.pi)
+# Rows per block in batch classification: keeps the (rows x components) work arrays near 8 MiB
+# whatever the batch size, so classifying 10^6 states for a policy map does not need gigabytes.
+_BLOCK_ROWS = 1 << 15
+
+
+@dataclass(frozen=True, eq=False)
+class LabelMixture:
+    """The Gaussian mixture fitted to the points of one label.
+
+    Attributes
+    ----------
+    weights : ndarray of shape (k,)
+        Mixing weights of the components, summing to one.
+    means : ndarray of shape (k, n_features)
+    covariances : ndarray of shape (k, n_features, n_features)
+    bic : float
+        Bayesian information criterion of the chosen mixture on the label's points.
+    n_iter : int
+        EM iterations of the chosen mixture (1 for the closed-form single Gaussian).
+    """
+
+    weights: NDArray[np.float64]
+    means: NDArray[np.float64]
+    covariances: NDArray[np.float64]
+    bic: float
+    n_iter: int = 1
+
+    @property
+    def n_components(self) -> int:
+        return int(self.weights.shape[0])
+
+
+def _shrunk_gaussian(
+    X: NDArray[np.float64], prior_cov: NDArray[np.float64], prior_strength: float
+) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """Mean and shrunk covariance of ``X``: ``(n S + kappa Sigma0) / (n + kappa)``.
+
+    This is the posterior-mean covariance under a conjugate prior centred on ``Sigma0`` with
+    ``kappa`` pseudo-points. One point gives ``kappa / (1 + kappa) Sigma0``; many points give the
+    sample covariance. CBA starts from a single demonstration, which a plain maximum-likelihood
+    Gaussian (or scikit-learn's ``GaussianMixture``) cannot fit.
+    """
+    n = X.shape[0]
+    mean = X.mean(axis=0)
+    diff = X - mean
+    scatter = diff.T @ diff
+    cov = (scatter + prior_strength * prior_cov) / (n + prior_strength)
+    return mean, cov
+
+
+def _gaussian_loglik(
+    X: NDArray[np.float64], mean: NDArray[np.float64], cov: NDArray[np.float64]
+) -> float:
+    chol = np.linalg.cholesky(cov)
+    z = np.linalg.solve(chol, (X - mean).T)
+    log_det = 2.0 * np.log(np.diag(chol)).sum()
+    d = X.shape[1]
+    return float(-0.5 * (np.sum(z * z) + X.shape[0] * (d * _LOG_2PI + log_det)))
+
+
+def fit_label_mixture(
+    X: NDArray[np.float64],
+    *,
+    max_components: int,
+    prior_cov: NDArray[np.float64],
+    prior_strength: float,
+    min_points_per_component: int,
+    reg_covar: float,
+    n_init: int,
+    max_iter: int,
+    tol: float,
+    seed: int,
+) -> LabelMixture:
+    """Fit the mixture of one label, choosing its number of components by BIC.
+
+    Candidates are 1 .. ``min(max_components, n // min_points_per_component)`` components. The
+    one-component candidate is the shrunk Gaussian of :func:`_shrunk_gaussian` (so a label with
+    one point works); larger candidates are scikit-learn ``GaussianMixture`` fits. The result is a
+    pure function of its arguments, so a caller may cache it by the label's points.
+    """
+    n, d = X.shape
+    mean, cov = _shrunk_gaussian(X, prior_cov, prior_strength)
+    n_params_1 = d + d * (d + 1) / 2
+    best = LabelMixture(
+        weights=np.ones(1),
+        means=mean[None, :],
+        covariances=cov[None, :, :],
+        bic=-2.0 * _gaussian_loglik(X, mean, cov) + n_params_1 * np.log(n),
+    )
+    k_max = min(max_components, n // max(min_points_per_component, 1))
+    for k in range(2, k_max + 1):
+        gm = GaussianMixture(
+            n_components=k,
+            covariance_type="full",
+            reg_covar=reg_covar,
+            n_init=n_init,
+            max_iter=max_iter,
+            tol=tol,
+            random_state=seed,
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            try:
+                gm.fit(X)
+            except ValueError:  # e.g. fewer distinct points than components
+                break
+        bic = float(gm.bic(X))
+        if bic < best.bic:
+            best = LabelMixture(
+                weights=gm.weights_.copy(),
+                means=gm.means_.copy(),
+                covariances=gm.covariances_.copy(),
+                bic=bic,
+                n_iter=int(gm.n_iter_),
+            )
+    return best
+
+
+def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: float) -> NDArray:
+    """The covariance a label with one point gets: ``prior_scale`` times the data's variance.
+
+    Per feature, the variance of all training points; a feature with no spread takes the mean
+    variance of the others (or 1 when no feature has spread, as with a single demonstration).
+    """
+    var = X.var(axis=0) if X.shape[0] > 1 else np.zeros(X.shape[1])
+    spread = var > 0
+    if not spread.any():
+        var = np.ones_like(var)
+    else:
+        var = np.where(spread, var, var[spread].mean())
+    return np.diag(prior_scale * var + reg_covar)
+
+
+class GMMClassifier(ClassifierMixin, BaseEstimator):
+    """Gaussian-mixture policy classifier with per-component decision boundaries.
+
+    One Gaussian mixture per label, its number of components chosen by BIC over
+    ``1 .. max_components`` (never more than its points allow), the label prior proportional
+    to its point count. Besides scikit-learn's ``predict`` and ``predict_proba`` it offers
+    :meth:`classify`, the ``C : s -> (a, c, db)`` of the paper (section IV-A): the label, its
+    confidence, and the index of the Gaussian component (the *decision boundary*) that carried it.
+
+    Parameters
+    ----------
+    max_components : int, default=4
+        Largest number of Gaussian components per label.
+    confidence : {"posterior", "component"}, default="posterior"
+        ``"posterior"``: the posterior probability of the predicted label. ``"component"``: the
+        largest single component's share of the total weighted density.
+    prior_scale : float, default=0.01
+        A label's prior covariance is ``prior_scale`` times the variance of all training points
+        (per feature): a label with one point is a Gaussian with a tenth of the data's spread.
+    prior_strength : float or None, default=None
+        Pseudo-point count ``kappa`` of the prior in the one-component fit,
+        ``(n S + kappa Sigma0) / (n + kappa)``. ``None`` means ``n_features + 1``, the smallest
+        count for which the prior alone is a proper covariance.
+    min_points_per_component : int or None, default=None
+        A label with ``n`` points tries at most ``n // min_points_per_component`` components.
+        ``None`` means ``n_features + 1``, the points a full covariance needs.
+    reg_covar : float, default=1e-6
+        Added to the diagonal of every covariance, as in ``GaussianMixture``.
+    n_init, max_iter, tol
+        Passed to ``GaussianMixture`` for the candidates with two or more components.
+    random_state : int, RandomState instance or None, default=None
+        Seeds the mixture initialisations.
+
+    Attributes
+    ----------
+    classes_ : ndarray of shape (n_classes,)
+    n_features_in_ : int
+    mixtures_ : list of LabelMixture
+        The mixture of each class, in the order of ``classes_``.
+    means_ : ndarray of shape (n_boundaries, n_features)
+        Means of all components, class by class.
+    component_class_ : ndarray of shape (n_boundaries,)
+        Index into ``classes_`` of each component's class.
+    n_boundaries_ : int
+        Number of components over all classes; ``classify`` returns indices below it.
+    class_prior_ : ndarray of shape (n_classes,)
+    n_iter_ : int
+        Most EM iterations any label's chosen mixture took.
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from choicelfd import GMMClassifier
+    >>> X = np.array([[0.0, 0.0], [0.1, 0.2], [5.0, 5.0], [5.2, 4.9]])
+    >>> clf = GMMClassifier(random_state=0).fit(X, ["F", "F", "L", "L"])
+    >>> labels, confidence, boundary = clf.classify([[0.05, 0.1], [5.1, 5.0]])
+    >>> labels.tolist()
+    ['F', 'L']
+    >>> bool(confidence.min() > 0.99)
+    True
+    """
+
+    _parameter_constraints: dict[str, list[Any]] = {
+        "max_components": [Interval(Integral, 1, None, closed="left")],
+        "confidence": [StrOptions({"posterior", "component"})],
+        "prior_scale": [Interval(Real, 0, None, closed="neither")],
+        "prior_strength": [Interval(Real, 0, None, closed="neither"), None],
+        "min_points_per_component": [Interval(Integral, 1, None, closed="left"), None],
+        "reg_covar": [Interval(Real, 0, None, closed="left")],
+        "n_init": [Interval(Integral, 1, None, closed="left")],
+        "max_iter": [Interval(Integral, 1, None, closed="left")],
+        "tol": [Interval(Real, 0, None, closed="left")],
+        "random_state": ["random_state"],
+    }
+
+    def __init__(
+        self,
+        max_components: int = 4,
+        *,
+        confidence: str = "posterior",
+        prior_scale: float = 0.01,
+        prior_strength: float | None = None,
+        min_points_per_component: int | None = None,
+        reg_covar: float = 1e-6,
+        n_init: int = 1,
+        max_iter: int = 100,
+        tol: float = 1e-3,
+        random_state: int | np.random.RandomState | None = None,
+    ) -> None:
+        self.max_components = max_components
+        self.confidence = confidence
+        self.prior_scale = prior_scale
+        self.prior_strength = prior_strength
+        self.min_points_per_component = min_points_per_component
+        self.reg_covar = reg_covar
+        self.n_init = n_init
+        self.max_iter = max_iter
+        self.tol = tol
+        self.random_state = random_state
+
+    def __sklearn_tags__(self):  # type: ignore[no-untyped-def]
+        tags = super().__sklearn_tags__()
+        tags.classifier_tags.poor_score = False
+        return tags
+
+    # -- fitting -------------------------------------------------------------------------------
+
+    def fit(self, X: ArrayLike, y: ArrayLike) -> GMMClassifier:
+        """Fit one Gaussian mixture per label.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            States.
+        y : array-like of shape (n_samples,)
+            Labels; a label may have a single point.
+
+        Returns
+        -------
+        self : GMMClassifier
+        """
+        self._validate_params()
+        X, y = validate_data(self, X, y, dtype=np.float64)
+        check_classification_targets(y)
+        self.classes_, y_codes = np.unique(y, return_inverse=True)
+        rng = check_random_state(self.random_state)
+        seed = int(rng.randint(np.iinfo(np.int32).max))
+        settings = self._label_settings(X)
+        mixtures = [
+            fit_label_mixture(X[y_codes == c], seed=seed, **settings)
+            for c in range(len(self.classes_))
+        ]
+        counts = np.bincount(y_codes, minlength=len(self.classes_))
+        self._set_mixtures(mixtures, counts / counts.sum())
+        return self
+
+    def _label_settings(self, X: NDArray[np.float64]) -> dict[str, Any]:
+        """Arguments of :func:`fit_label_mixture` shared by every label of this fit."""
+        d = X.shape[1]
+        return {
+            "max_components": self.max_components,
+            "prior_cov": prior_covariance(X, self.prior_scale, self.reg_covar),
+            "prior_strength": float(d + 1 if self.prior_strength is None else self.prior_strength),
+            "min_points_per_component": (
+                d + 1 if self.min_points_per_component is None else self.min_points_per_component
+            ),
+            "reg_covar": self.reg_covar,
+            "n_init": self.n_init,
+            "max_iter": self.max_iter,
+            "tol": self.tol,
+        }
+
+    def _set_mixtures(self, mixtures: list[LabelMixture], class_prior: NDArray) -> None:
+        """Flatten the per-label mixtures into the component arrays ``classify`` uses."""
+        self.mixtures_ = mixtures
+        self.n_iter_ = max(m.n_iter for m in mixtures)
+        self.class_prior_ = np.asarray(class_prior, dtype=np.float64)
+        self.component_class_ = np.concatenate(
+            [np.full(m.n_components, c, dtype=np.intp) for c, m in enumerate(mixtures)]
+        )
+        self.means_ = np.concatenate([m.means for m in mixtures])
+        self.covariances_ = np.concatenate([m.covariances for m in mixtures])
+        weights = np.concatenate([self.class_prior_[c] * m.weights for c, m in enumerate(mixtures)])
+        chol = np.linalg.cholesky(self.covariances_)
+        # Precision Cholesky factors U with U U^T = Sigma^-1, so that z = (x - mu) U is whitened.
+        eye = np.eye(self.means_.shape[1])
+        self.precisions_cholesky_ = np.linalg.solve(chol, eye).transpose(0, 2, 1)
+        log_det_prec = np.log(np.diagonal(self.precisions_cholesky_, axis1=1, axis2=2)).sum(axis=1)
+        d = self.means_.shape[1]
+        # log(prior * weight) + log normaliser of each component, added to -|z|^2 / 2.
+        with np.errstate(divide="ignore"):
+            self.log_component_offset_ = np.log(weights) + log_det_prec - 0.5 * d * _LOG_2PI
+        self.n_boundaries_ = int(self.means_.shape[0])
+
+    # -- classification ------------------------------------------------------------------------
+
+    def _check_X(self, X: ArrayLike) -> NDArray[np.float64]:
+        check_is_fitted(self)
+        return validate_data(self, X, reset=False, dtype=np.float64)
+
+    def _log_component_density(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """log(prior_c w_ck N_ck(x)) for every row of ``X`` and every component: (n, K)."""
+        # (n, K, d) whitened residuals; X @ U - mu @ U keeps it to one matmul per component.
+        z = np.einsum("nd,kde->nke", X, self.precisions_cholesky_)
+        z -= np.einsum("kd,kde->ke", self.means_, self.precisions_cholesky_)[None, :, :]
+        return self.log_component_offset_ - 0.5 * np.einsum("nke,nke->nk", z, z)
+
+    def _classify_block(
+        self, X: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        """Posterior (n, C), predicted class, confidence and boundary for one block of rows."""
+        log_dens = self._log_component_density(X)
+        n_classes = len(self.classes_)
+        log_class = np.full((X.shape[0], n_classes), -np.inf)
+        for c in range(n_classes):
+            cols = self.component_class_ == c
+            log_class[:, c] = logsumexp(log_dens[:, cols], axis=1)
+        log_total = logsumexp(log_class, axis=1, keepdims=True)
+        posterior = np.exp(log_class - log_total)
+        pred = np.argmax(log_class, axis=1)
+        own = self.component_class_[None, :] == pred[:, None]
+        masked = np.where(own, log_dens, -np.inf)
+        boundary = np.argmax(masked, axis=1)
+        if self.confidence == "posterior":
+            confidence = posterior[np.arange(X.shape[0]), pred]
+        else:
+            best = masked[np.arange(X.shape[0]), boundary]
+            confidence = np.exp(best - log_total[:, 0])
+        return posterior, pred, confidence, boundary
+
+    def _classify_codes(
+        self, X: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        if X.shape[0] <= _BLOCK_ROWS:
+            return self._classify_block(X)
+        parts = [
+            self._classify_block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)
+        ]
+        return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore[return-value]
+
+    def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
+        """Classify states into (label, confidence, decision boundary).
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        labels : ndarray of shape (n_samples,)
+            The most probable label of each state, from ``classes_``.
+        confidence : ndarray of shape (n_samples,)
+            Confidence of that label, in [0, 1] (see the ``confidence`` parameter).
+        boundary : ndarray of shape (n_samples,)
+            Index of the predicted label's component with the largest weighted density.
+        """
+        X = self._check_X(X)
+        _, pred, confidence, boundary = self._classify_codes(X)
+        return self.classes_[pred], confidence, boundary
+
+    def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Posterior probability of each class, shape (n_samples, n_classes)."""
+        X = self._check_X(X)
+        return self._classify_codes(X)[0]
+
+    def predict(self, X: ArrayLike) -> NDArray:
+        """The most probable class of each state."""
+        X = self._check_X(X)
+        return self.classes_[self._classify_codes(X)[1]]

@@ -1,0 +1,56 @@
+"""A small demonstration: a policy learns an option class from conflicting synthetic data.
+
+Three regions in the unit square, as in the obstacle domain seen from above: far from the post
+the teacher always walks forward (F); close to it, the teacher passes left (L) or right (R) at
+random, so the demonstrations conflict. The plain Confident Execution policy (CE) cannot separate
+L from R and stays unsure there; with option classes (CE-Opt) it learns the choice ``O-LR``.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+
+from choicelfd.policy import ConfidencePolicy
+
+__all__ = ["conflicting_band", "run_demo"]
+
+
+def conflicting_band(n_per_region: int = 60, seed: int = 0) -> tuple[np.ndarray, list[str]]:
+    """Synthetic demonstrations: F on the left third, L or R at random on the right two thirds."""
+    rng = np.random.default_rng(seed)
+    X_f = np.column_stack(
+        [rng.uniform(0.0, 1.0, n_per_region), rng.uniform(0.0, 1.0, n_per_region)]
+    )
+    n_band = 2 * n_per_region
+    X_b = np.column_stack([rng.uniform(1.2, 3.0, n_band), rng.uniform(0.0, 1.0, n_band)])
+    y = ["F"] * n_per_region + [str(a) for a in rng.choice(["L", "R"], size=n_band)]
+    return np.vstack([X_f, X_b]), y
+
+
+def run_demo(seed: int = 0, n_per_region: int = 60) -> str:
+    """Fit CE and CE-Opt policies on :func:`conflicting_band` data; return a report."""
+    X, y = conflicting_band(n_per_region, seed)
+    lines = [
+        f"{len(y)} demonstrations: F in x < 1, L or R at random in 1.2 < x < 3 (seed {seed})",
+        "",
+        f"{'policy':<8} {'labels':<22} {'misclassified':>13} {'complete':>9}",
+    ]
+    for name, options in (("CE", False), ("CE-Opt", True)):
+        p = ConfidencePolicy(options=options, random_state=seed).fit(X, y)
+        lines.append(
+            f"{name:<8} {', '.join(p.label_names_):<22} {int(p.misclassified_.sum()):>13} "
+            f"{'yes' if p.is_complete_ else 'no':>9}"
+        )
+        for opt in p.option_classes_:
+            w = ", ".join(f"{a} {v:.0%}" for a, v in opt.weights.items())
+            lines.append(f"{'':<8} option class {opt.name}: {len(opt.indices)} points ({w})")
+    band = np.array([2.1, 0.5])
+    p = ConfidencePolicy(random_state=seed).fit(X, y)
+    d = p.decide(band)
+    lines += [
+        "",
+        f"CE-Opt at {band.tolist()}: label {d.label}, choices {sorted(d.choices)}, "
+        f"action {d.action}, confidence {d.confidence:.2f} (threshold {d.threshold:.2f}), "
+        f"{'acts alone' if d.autonomous else 'asks the teacher'}",
+    ]
+    return "\n".join(lines)

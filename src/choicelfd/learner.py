@@ -1,0 +1,291 @@
+"""The learning loop: Confident Execution and Corrective Demonstration (paper, section IV).
+
+At every step the policy classifies the current state. When it is unsure (or the state is far
+from every demonstration) the robot asks and the teacher demonstrates (CE); otherwise the robot
+acts alone and the teacher may correct it (CD). Every demonstration is stored with the
+decision-time state and the policy is retrained at once, so the next step already uses it.
+
+The learner holds no I/O and no UI: a simulated teacher, a replayed library or a person at a
+browser all come in through the :class:`~choicelfd.Teacher` protocol, or through
+:meth:`CBALearner.decide` and :meth:`CBALearner.demonstrate` directly.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Hashable, Iterable
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from sklearn.base import clone
+
+from choicelfd.data.records import Source, StepRecord
+from choicelfd.policy import ConfidencePolicy, Decision
+from choicelfd.teachers.base import Teacher
+
+__all__ = ["CBALearner"]
+
+logger = logging.getLogger(__name__)
+
+_NO_DATA = Decision(
+    action=None,
+    confidence=0.0,
+    boundary=-1,
+    threshold=0.0,
+    autonomous=False,
+    choices=frozenset(),
+    reason="no_data",
+    label="",
+    distance=float("inf"),
+)
+
+
+class CBALearner:
+    """Confidence-Based Autonomy: learn a policy by asking for and accepting demonstrations.
+
+    Parameters
+    ----------
+    policy : ConfidencePolicy, optional
+        The policy to train (cloned, so the argument is left untouched). Defaults to
+        ``ConfidencePolicy()``.
+    teacher : Teacher, optional
+        Answers requests and corrects mistakes in :meth:`step`. Not needed when demonstrations
+        arrive through :meth:`demonstrate` (for instance from a person at a console).
+    actions : iterable, optional
+        The actions a teacher may demonstrate. When given, any other action is refused with a
+        ``ValueError`` and nothing is stored; when ``None``, new actions are accepted.
+    random_state : int or None, optional
+        Seeds the choice among an option's actions during :meth:`step`.
+
+    Attributes
+    ----------
+    policy_ : ConfidencePolicy or None
+        The current policy; ``None`` before the first demonstration.
+    records_ : list of StepRecord
+        One record per step.
+    policy_version_ : int
+        Number of retrains so far.
+    n_ce_, n_cd_, n_autonomous_ : int
+        Counters of the steps by source.
+
+    Examples
+    --------
+    >>> from choicelfd import CBALearner, ConfidencePolicy
+    >>> class Teacher:
+    ...     def demonstrate(self, state):
+    ...         return "F" if state[0] > 0 else "L"
+    ...     def correct(self, state, action):
+    ...         right = self.demonstrate(state)
+    ...         return None if action == right else right
+    >>> learner = CBALearner(ConfidencePolicy(random_state=0), Teacher(), random_state=0)
+    >>> rec = learner.step([1.0, 0.0])
+    >>> rec.source.value, rec.action
+    ('ce', 'F')
+    """
+
+    def __init__(
+        self,
+        policy: ConfidencePolicy | None = None,
+        teacher: Teacher | None = None,
+        *,
+        actions: Iterable[Hashable] | None = None,
+        random_state: int | None = None,
+    ) -> None:
+        if policy is not None and not isinstance(policy, ConfidencePolicy):
+            raise TypeError(f"policy must be a ConfidencePolicy; got {type(policy).__name__}")
+        if teacher is not None and not isinstance(teacher, Teacher):
+            raise TypeError(
+                "teacher must have demonstrate(state) and correct(state, action); got "
+                f"{type(teacher).__name__}"
+            )
+        self.policy = ConfidencePolicy() if policy is None else policy
+        self.teacher = teacher
+        self.actions = None if actions is None else frozenset(actions)
+        self.random_state = random_state
+        self._rng = np.random.default_rng(random_state)
+        self._states: list[NDArray[np.float64]] = []
+        self._actions: list[Hashable] = []
+        self._sources: list[Source] = []
+        self.policy_: ConfidencePolicy | None = None
+        self.records_: list[StepRecord] = []
+        self.policy_version_ = 0
+        self.n_ce_ = 0
+        self.n_cd_ = 0
+        self.n_autonomous_ = 0
+        self.trial_ = 0
+        self._previous_action: Hashable | None = None
+        self._n_features: int | None = None
+
+    # -- data ----------------------------------------------------------------------------------
+
+    @property
+    def X_(self) -> NDArray[np.float64]:
+        """The demonstrated states, shape (n_demonstrations, n_features)."""
+        if not self._states:
+            return np.empty((0, self._n_features or 0))
+        return np.vstack(self._states)
+
+    @property
+    def y_(self) -> list[Hashable]:
+        """The demonstrated actions, in order."""
+        return list(self._actions)
+
+    @property
+    def sources_(self) -> list[Source]:
+        """How each demonstration was given (CE or CD), in order."""
+        return list(self._sources)
+
+    @property
+    def n_demonstrations(self) -> int:
+        return len(self._actions)
+
+    def _check_state(self, state: ArrayLike) -> NDArray[np.float64]:
+        try:
+            arr = np.array(state, dtype=np.float64).reshape(-1)
+        except (TypeError, ValueError) as exc:
+            raise TypeError(f"state must be a vector of numbers; got {state!r}") from exc
+        if arr.size == 0:
+            raise ValueError("state is empty: it needs at least one coordinate")
+        if self._n_features is not None and arr.size != self._n_features:
+            raise ValueError(
+                f"state has {arr.size} coordinates, but earlier states had {self._n_features}"
+            )
+        if not np.isfinite(arr).all():
+            raise ValueError(f"state contains NaN or infinity: {arr}")
+        arr.setflags(write=False)
+        return arr
+
+    def _check_action(self, action: Hashable, name: str) -> None:
+        if action is None or not isinstance(action, Hashable):
+            raise TypeError(f"{name} must be a hashable action, not {action!r}")
+        if self.actions is not None and action not in self.actions:
+            raise ValueError(
+                f"{name} {action!r} is not one of the allowed actions {sorted(map(str, self.actions))}"
+            )
+
+    # -- the loop ------------------------------------------------------------------------------
+
+    def reset(self) -> None:
+        """Start a new trial: forget the previous action and reset the teacher if it can."""
+        if self.records_ and self.records_[-1].trial == self.trial_:
+            self.trial_ += 1
+        self._previous_action = None
+        reset = getattr(self.teacher, "reset", None)
+        if callable(reset):
+            reset()
+
+    def decide(self, state: ArrayLike) -> Decision:
+        """The policy's decision for ``state``, committing to this trial's previous action."""
+        x = self._check_state(state)
+        if self.policy_ is None:
+            return _NO_DATA
+        return self.policy_.decide(x, previous_action=self._previous_action, rng=self._rng)
+
+    def demonstrate(
+        self, state: ArrayLike, action: Hashable, source: Source | str = Source.CE
+    ) -> None:
+        """Store a demonstration ``(state, action)`` and retrain the policy.
+
+        The state is the one captured when the robot decided. If retraining fails, the
+        demonstration is taken back, so the stored data stay as they were.
+        """
+        x = self._check_state(state)
+        self._check_action(action, "action")
+        source = Source(source)
+        if source is Source.AUTONOMOUS:
+            raise ValueError("source of a demonstration must be 'ce' or 'cd', not 'autonomous'")
+        self._states.append(x)
+        self._actions.append(action)
+        self._sources.append(source)
+        try:
+            self._retrain()
+        except Exception:
+            self._states.pop()
+            self._actions.pop()
+            self._sources.pop()
+            raise
+        self._n_features = x.size
+
+    def add_demonstrations(self, X: ArrayLike, y: Iterable[Hashable]) -> None:
+        """Store many demonstrations at once (CE) and retrain once, e.g. to resume a session."""
+        X = np.asarray(X, dtype=np.float64)
+        y = list(y)
+        if X.ndim != 2 or X.shape[0] != len(y):
+            raise ValueError(
+                f"X must have shape (n, n_features) with n = len(y) = {len(y)}; got {X.shape}"
+            )
+        states = [self._check_state(row) for row in X]
+        for i, a in enumerate(y):
+            self._check_action(a, f"y[{i}]")
+        n0 = len(self._states)
+        self._states.extend(states)
+        self._actions.extend(y)
+        self._sources.extend([Source.CE] * len(y))
+        try:
+            self._retrain()
+        except Exception:
+            del self._states[n0:], self._actions[n0:], self._sources[n0:]
+            raise
+        if states:
+            self._n_features = states[0].size
+
+    def _retrain(self) -> None:
+        policy = clone(self.policy).fit(np.vstack(self._states), self._actions)
+        self.policy_ = policy
+        self.policy_version_ += 1
+
+    def step(self, state: ArrayLike) -> StepRecord:
+        """One step of Confident Execution with Corrective Demonstration.
+
+        Asks the teacher when the policy is not confident (CE); otherwise takes the policy's
+        action and lets the teacher correct it (CD). Returns the record of the step, whose
+        ``action`` is the one the robot executes.
+        """
+        if self.teacher is None:
+            raise ValueError("step() needs a teacher; pass teacher= or use decide()/demonstrate()")
+        x = self._check_state(state)
+        decision = self.decide(x)
+        version = self.policy_version_
+        if not decision.autonomous:
+            action = self.teacher.demonstrate(x)
+            self._check_action(action, "the teacher's demonstration")
+            self.demonstrate(x, action, Source.CE)
+            source = Source.CE
+            self.n_ce_ += 1
+        else:
+            correction = self.teacher.correct(x, decision.action)
+            if correction is not None and correction != decision.action:
+                self._check_action(correction, "the teacher's correction")
+                self.demonstrate(x, correction, Source.CD)
+                action, source = correction, Source.CD
+                self.n_cd_ += 1
+            else:
+                action, source = decision.action, Source.AUTONOMOUS
+                self.n_autonomous_ += 1
+        record = StepRecord(
+            index=len(self.records_),
+            trial=self.trial_,
+            state=x,
+            action=action,
+            source=source,
+            policy_action=decision.action,
+            confidence=decision.confidence,
+            threshold=decision.threshold,
+            choices=decision.choices,
+            label=decision.label,
+            reason=decision.reason,
+            policy_version=version,
+        )
+        self.records_.append(record)
+        self._previous_action = action
+        return record
+
+    def counts(self) -> dict[str, Any]:
+        """Counters of the steps so far: ``{"ce", "cd", "autonomous", "total"}``."""
+        return {
+            "ce": self.n_ce_,
+            "cd": self.n_cd_,
+            "autonomous": self.n_autonomous_,
+            "total": self.n_ce_ + self.n_cd_,
+        }

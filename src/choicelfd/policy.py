@@ -1,0 +1,605 @@
+"""The robot's policy: a confidence-based classifier that may learn option classes.
+
+:class:`ConfidencePolicy` is what the robot consults at every step. It is fitted on the
+demonstrations so far (``fit``) and answers ``decide(state)`` with the action, how confident it
+is, whether that is confident enough to act alone, and which actions it may choose among.
+
+Paper, sections IV-A (classifier, thresholds) and V (option classes); ALGORITHM.md, sections 1-4.
+"""
+
+from __future__ import annotations
+
+import logging
+from collections.abc import Hashable, Iterable, Sequence
+from dataclasses import dataclass
+from numbers import Integral, Real
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from sklearn.base import BaseEstimator, clone
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.validation import check_is_fitted
+
+from choicelfd.classifiers.adapter import ProbabilisticClassifier
+from choicelfd.classifiers.gmm import GMMClassifier
+from choicelfd.confidence import (
+    NoveltyTest,
+    boundary_thresholds,
+    compatibility_matrix,
+)
+from choicelfd.options import (
+    MEMBER_RULES,
+    OptionClass,
+    conflict_mask,
+    find_option_groups,
+    grow_groups,
+    option_name,
+)
+
+__all__ = ["Classification", "ConfidencePolicy", "Decision"]
+
+logger = logging.getLogger(__name__)
+
+
+@dataclass(frozen=True)
+class Decision:
+    """What the policy says about one state.
+
+    Attributes
+    ----------
+    action : hashable
+        The action to take (for an option class, the one chosen among ``choices``).
+    confidence : float
+        Confidence of the predicted label, in [0, 1].
+    boundary : int
+        The decision boundary (Gaussian component, or class) that carried the prediction.
+    threshold : float
+        That boundary's confidence threshold.
+    autonomous : bool
+        Whether the robot may act without asking: confident (``confidence > threshold``) and,
+        when the distance test is on, not novel.
+    choices : frozenset
+        The actions the robot may take here: one action, or an option class's actions.
+    reason : str
+        ``"confident"``, ``"low_confidence"`` or ``"novel"`` (far from every demonstration).
+    label : str
+        Name of the predicted label: an action, or an option class such as ``"O-LR"``.
+    distance : float
+        Distance to the nearest demonstrated state (``inf`` when the distance test is off).
+    """
+
+    action: Hashable
+    confidence: float
+    boundary: int
+    threshold: float
+    autonomous: bool
+    choices: frozenset[Hashable]
+    reason: str
+    label: str
+    distance: float
+
+
+@dataclass(frozen=True, eq=False)
+class Classification:
+    """The policy's view of many states at once (for maps, sweeps and replays).
+
+    Every attribute is an array with one entry per state. ``label`` indexes
+    :attr:`ConfidencePolicy.labels_`.
+    """
+
+    label: NDArray[np.intp]
+    confidence: NDArray[np.float64]
+    boundary: NDArray[np.intp]
+    threshold: NDArray[np.float64]
+    confident: NDArray[np.bool_]
+    distance: NDArray[np.float64]
+    novel: NDArray[np.bool_]
+
+    @property
+    def autonomous(self) -> NDArray[np.bool_]:
+        """Confident and not novel: the states where the robot would act on its own."""
+        return self.confident & ~self.novel
+
+
+def _check_float_matrix(X: ArrayLike, name: str, n_features: int | None = None) -> NDArray:
+    try:
+        arr = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be an array of numbers; got {type(X).__name__}") from exc
+    if arr.ndim != 2:
+        raise ValueError(
+            f"{name} must be 2-D, of shape (n_samples, n_features); got shape {arr.shape}"
+        )
+    if arr.shape[0] == 0:
+        raise ValueError(f"{name} is empty: at least one demonstration is needed")
+    if n_features is not None and arr.shape[1] != n_features:
+        raise ValueError(
+            f"{name} has {arr.shape[1]} features per state, but the policy was fitted "
+            f"with {n_features}"
+        )
+    if arr.shape[1] == 0:
+        raise ValueError(f"{name} has no features: states need at least one coordinate")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise ValueError(f"{name} contains NaN or infinity (first at row {row}: {arr[row]})")
+    return arr
+
+
+def _order_actions(y: Sequence[Hashable]) -> list[Hashable]:
+    """Distinct actions, sorted when they are comparable, else in order of first appearance."""
+    distinct = list(dict.fromkeys(y))
+    try:
+        return sorted(distinct)  # type: ignore[type-var]
+    except TypeError:
+        return distinct
+
+
+class ConfidencePolicy(BaseEstimator):
+    """Confidence-based policy that learns equivalent action choices as option classes.
+
+    Parameters
+    ----------
+    options : bool, default=True
+        Learn option classes (CE-Opt). ``False`` gives the plain Confident Execution policy (CE).
+    distance_multiplier : float or None, default=3.0
+        A state farther than ``distance_multiplier`` times the mean nearest-neighbour distance
+        from every demonstration is *novel* and asks for help (ALGORITHM.md, section 3).
+        ``None`` switches the distance test off (confidence alone, as in the paper's summary).
+    option_scale : float, default=1.5
+        Linking radius of Algorithm 1's connected components, in units of the mean
+        nearest-neighbour distance (paper, section V: "scaling ... by 1.5 provides a good
+        balance").
+    max_components : int, default=4
+        Largest number of Gaussian components per label of the default classifier.
+    classifier : estimator or None, default=None
+        The policy classifier. ``None`` uses :class:`~choicelfd.GMMClassifier`. Any
+        scikit-learn classifier with ``predict_proba`` may stand in (its decision boundary is
+        the predicted class); it is cloned at every fit.
+    confidence : {"posterior", "component"}, default="posterior"
+        Confidence measure of the default classifier (ignored with ``classifier``).
+    option_members : {"low_confidence", "conflict", "both"}, default="low_confidence"
+        Which points may form option classes: Algorithm 1's low-confidence set (the literal
+        reading), points with a differently labelled neighbour within the linking radius, or
+        either.
+    option_passes : int, default=1
+        Passes of Algorithm 1 per fit. Each further pass re-runs it on the relabelled policy,
+        keeping earlier option points as candidates, and stops early at a fixed point.
+    option_growth : bool, default=False
+        Grow each option class through neighbouring points demonstrated with one of its actions.
+    option_min_size : int, default=3
+        A component becomes an option class when it has *more than* this many points.
+    commit : bool, default=True
+        In an option class, keep the previous action while it is one of the choices, so the
+        robot does not oscillate (paper, section III).
+    commit_actions : iterable or None, default=None
+        The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
+        sidesteps should bind: committing to Forward in front of the post walks into it.
+    random_state : int, Generator or None, default=None
+        Seeds the classifier's initialisations and the choice among an option's actions.
+
+    Attributes
+    ----------
+    classes_ : ndarray of object, shape (n_actions,)
+        The demonstrated actions.
+    labels_ : list of frozenset
+        The labels of the acting classifier: actions (sets of one) and option classes.
+    label_names_ : list of str
+    option_classes_ : list of OptionClass
+    classifier_ : estimator
+        The classifier that acts, fitted on the labels with option classes.
+    base_classifier_ : estimator
+        The classifier fitted on the demonstrated labels alone.
+    thresholds_ : ndarray of shape (n_boundaries,)
+        Confidence threshold of each decision boundary of ``classifier_``.
+    boundary_label_ : ndarray of shape (n_boundaries,)
+        Index into ``labels_`` of each boundary.
+    train_labels_ : ndarray of shape (n_samples,)
+        Index into ``labels_`` of each training point in the acting fit.
+    misclassified_ : ndarray of bool, shape (n_samples,)
+        Training points the acting classifier misclassifies (compatibility rule).
+    is_complete_ : bool
+        Every threshold is 0: no training point is misclassified (paper, section IV-C).
+    novelty_ : NoveltyTest or None
+    option_radius_ : float
+        The linking radius used: ``option_scale`` times the mean nearest-neighbour distance.
+    n_features_in_ : int
+
+    Examples
+    --------
+    >>> import numpy as np
+    >>> from choicelfd import ConfidencePolicy
+    >>> rng = np.random.default_rng(0)
+    >>> X = rng.uniform(0, 10, size=(400, 2))
+    >>> y = np.where(X[:, 0] < 4, "F", rng.choice(["L", "R"], size=400))  # L or R at random
+    >>> policy = ConfidencePolicy(random_state=0).fit(X, y)
+    >>> [o.name for o in policy.option_classes_]
+    ['O-LR']
+    >>> policy.decide([1.0, 5.0]).action
+    'F'
+    """
+
+    def __init__(
+        self,
+        options: bool = True,
+        distance_multiplier: float | None = 3.0,
+        option_scale: float = 1.5,
+        max_components: int = 4,
+        classifier: Any = None,
+        *,
+        confidence: str = "posterior",
+        option_members: str = "low_confidence",
+        option_passes: int = 1,
+        option_growth: bool = False,
+        option_min_size: int = 3,
+        commit: bool = True,
+        commit_actions: Iterable[Hashable] | None = None,
+        random_state: int | np.random.Generator | None = None,
+    ) -> None:
+        self.options = options
+        self.distance_multiplier = distance_multiplier
+        self.option_scale = option_scale
+        self.max_components = max_components
+        self.classifier = classifier
+        self.confidence = confidence
+        self.option_members = option_members
+        self.option_passes = option_passes
+        self.option_growth = option_growth
+        self.option_min_size = option_min_size
+        self.commit = commit
+        self.commit_actions = commit_actions
+        self.random_state = random_state
+
+    # -- validation ----------------------------------------------------------------------------
+
+    def _check_params(self) -> None:
+        def positive(name: str, value: Any, allow_none: bool = False) -> None:
+            if value is None and allow_none:
+                return
+            if not isinstance(value, Real) or isinstance(value, bool) or not value > 0:
+                raise ValueError(f"{name} must be a positive number; got {value!r}")
+
+        positive("distance_multiplier", self.distance_multiplier, allow_none=True)
+        positive("option_scale", self.option_scale)
+        for name in ("max_components", "option_passes"):
+            value = getattr(self, name)
+            if not isinstance(value, Integral) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
+        if not isinstance(self.option_min_size, Integral) or self.option_min_size < 0:
+            raise ValueError(
+                f"option_min_size must be an integer >= 0; got {self.option_min_size!r}"
+            )
+        if self.option_members not in MEMBER_RULES:
+            raise ValueError(
+                f"option_members must be one of {MEMBER_RULES}; got {self.option_members!r}"
+            )
+        if self.confidence not in ("posterior", "component"):
+            raise ValueError(
+                f"confidence must be 'posterior' or 'component'; got {self.confidence!r}"
+            )
+        if self.classifier is not None and not (
+            hasattr(self.classifier, "classify") or hasattr(self.classifier, "predict_proba")
+        ):
+            raise TypeError(
+                "classifier must be a scikit-learn classifier with predict_proba (or a policy "
+                f"classifier with classify); got {type(self.classifier).__name__}"
+            )
+
+    def _check_state(self, state: ArrayLike) -> NDArray[np.float64]:
+        arr = np.asarray(state, dtype=np.float64) if not isinstance(state, np.ndarray) else state
+        if arr.ndim == 2 and arr.shape[0] == 1:
+            arr = arr[0]
+        if arr.ndim != 1 or arr.shape[0] != self.n_features_in_:
+            raise ValueError(
+                f"state must be one state of {self.n_features_in_} coordinates; got shape "
+                f"{np.shape(state)}"
+            )
+        if not np.isfinite(arr).all():
+            raise ValueError(f"state contains NaN or infinity: {arr}")
+        return arr.astype(np.float64, copy=False)
+
+    # -- fitting -------------------------------------------------------------------------------
+
+    def _seed(self) -> int | None:
+        rs = self.random_state
+        if rs is None:
+            return None
+        if isinstance(rs, np.random.Generator):
+            return int(rs.integers(np.iinfo(np.int32).max))
+        return int(rs)
+
+    def _new_classifier(self, seed: int | None) -> Any:
+        if self.classifier is None:
+            return GMMClassifier(self.max_components, confidence=self.confidence, random_state=seed)
+        if hasattr(self.classifier, "classify") and hasattr(self.classifier, "fit"):
+            return clone(self.classifier)
+        return ProbabilisticClassifier(self.classifier)
+
+    def _fit_labels(
+        self,
+        X: NDArray[np.float64],
+        train: NDArray[np.intp],
+        labels: list[frozenset[Hashable]],
+        seed: int | None,
+    ) -> dict[str, Any]:
+        """Fit the classifier on label indices ``train`` and score it on its training points."""
+        clf = self._new_classifier(seed).fit(X, train)
+        pred, conf, bnd = self._classify_with(clf, X)
+        compat = compatibility_matrix(labels)
+        wrong = ~compat[train, pred]
+        n_b = int(clf.n_boundaries_)
+        thresholds = boundary_thresholds(conf, bnd, wrong, n_b)
+        return {
+            "classifier": clf,
+            "pred": pred,
+            "confidence": conf,
+            "boundary": bnd,
+            "misclassified": wrong,
+            "thresholds": thresholds,
+        }
+
+    @staticmethod
+    def _classify_with(
+        clf: Any, X: NDArray[np.float64]
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        """(label index, confidence, boundary), trusting ``X`` to be validated already."""
+        if isinstance(clf, GMMClassifier):
+            _, pred, conf, bnd = clf._classify_codes(X)
+            return clf.classes_[pred], conf, bnd
+        lab, conf, bnd = clf.classify(X)
+        return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
+
+    def fit(self, X: ArrayLike, y: ArrayLike | Sequence[Hashable]) -> ConfidencePolicy:
+        """Learn the policy from demonstrations.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+            The states at which the teacher demonstrated.
+        y : sequence of hashable, length n_samples
+            The demonstrated actions (any hashable: strings, enum members, integers).
+
+        Returns
+        -------
+        self : ConfidencePolicy
+        """
+        self._check_params()
+        X = _check_float_matrix(X, "X")
+        y_list = list(y) if not isinstance(y, np.ndarray) else y.tolist()
+        if len(y_list) != X.shape[0]:
+            raise ValueError(
+                f"y has {len(y_list)} actions but X has {X.shape[0]} states; they must match"
+            )
+        for i, a in enumerate(y_list):
+            if a is None or not isinstance(a, Hashable):
+                raise TypeError(f"y[{i}] = {a!r} is not a valid action (a hashable, not None)")
+        actions = _order_actions(y_list)
+        code_of = {a: i for i, a in enumerate(actions)}
+        y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
+        seed = self._seed()
+
+        self.n_features_in_ = X.shape[1]
+        self.classes_ = np.empty(len(actions), dtype=object)
+        self.classes_[:] = actions
+        self.novelty_ = (
+            None if self.distance_multiplier is None else NoveltyTest(X, self.distance_multiplier)
+        )
+        mean_nn = (
+            self.novelty_.mean_distance
+            if self.novelty_ is not None
+            else NoveltyTest(X, 1.0).mean_distance
+        )
+        self.option_radius_ = self.option_scale * mean_nn
+
+        labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
+        base = self._fit_labels(X, y_codes, labels, seed)
+        self.base_classifier_ = base["classifier"]
+        self.base_thresholds_ = base["thresholds"]
+        fit, train = base, y_codes
+        if self.options and len(actions) > 1:
+            fit, train, labels = self._option_passes(X, y_codes, labels, base, seed)
+
+        self.labels_ = labels
+        self.label_names_ = [
+            str(getattr(next(iter(s)), "name", next(iter(s))))
+            if len(s) == 1
+            else option_name(s, actions)
+            for s in labels
+        ]
+        self.classifier_ = fit["classifier"]
+        self.thresholds_ = fit["thresholds"]
+        self.train_labels_ = train
+        self.misclassified_ = fit["misclassified"]
+        self.training_confidence_ = fit["confidence"]
+        self.training_boundary_ = fit["boundary"]
+        clf = self.classifier_
+        if isinstance(clf, GMMClassifier):
+            self.boundary_label_ = clf.classes_[clf.component_class_].astype(np.intp)
+        else:
+            self.boundary_label_ = np.asarray(clf.classes_, dtype=np.intp)
+        self.is_complete_ = bool(np.all(self.thresholds_ == 0))
+        self.option_classes_ = [
+            OptionClass.from_points(np.flatnonzero(train == k), y_list, actions)
+            for k, s in enumerate(labels)
+            if len(s) > 1
+        ]
+        self._option_of_label = {
+            k: opt
+            for k, opt in zip(
+                [k for k, s in enumerate(labels) if len(s) > 1], self.option_classes_, strict=True
+            )
+        }
+        # The action predict() gives for each label: an option class's most demonstrated action.
+        self._label_action = [self._representative(k) for k in range(len(labels))]
+        self.n_samples_ = X.shape[0]
+        self.choice_rng_ = np.random.default_rng(seed)
+        logger.debug(
+            "fitted %d points: labels %s, complete=%s",
+            X.shape[0],
+            self.label_names_,
+            self.is_complete_,
+        )
+        return self
+
+    def _representative(self, k: int) -> Hashable:
+        if k in self._option_of_label:
+            w = self._option_of_label[k].weights
+            return max(w, key=w.__getitem__)
+        return next(iter(self.labels_[k]))
+
+    def _option_passes(
+        self,
+        X: NDArray[np.float64],
+        y_codes: NDArray[np.intp],
+        action_labels: list[frozenset[Hashable]],
+        base: dict[str, Any],
+        seed: int | None,
+    ) -> tuple[dict[str, Any], NDArray[np.intp], list[frozenset[Hashable]]]:
+        """Algorithm 1, repeated up to ``option_passes`` times or until nothing changes."""
+        n_actions = len(action_labels)
+        actions = [next(iter(s)) for s in action_labels]
+        radius = self.option_radius_
+        conflict = (
+            conflict_mask(X, y_codes, radius) if self.option_members != "low_confidence" else None
+        )
+        fit, train, labels = base, y_codes, action_labels
+        previous: list[tuple[tuple[int, ...], frozenset[int]]] | None = None
+        for _ in range(self.option_passes):
+            low = fit["confidence"] <= fit["thresholds"][fit["boundary"]]
+            if self.option_members == "low_confidence":
+                members = low
+            elif self.option_members == "conflict":
+                members = conflict
+            else:
+                members = low | conflict
+            members = members | (train >= n_actions)
+            groups = find_option_groups(X, y_codes, members, radius, self.option_min_size)
+            if self.option_growth:
+                groups = grow_groups(X, y_codes, groups, radius)
+            key = sorted((tuple(g.tolist()), a) for g, a in groups)
+            if key == previous or (not groups and previous is None):
+                break
+            previous = key
+            train, labels = self._relabel(y_codes, groups, actions, n_actions)
+            fit = self._fit_labels(X, train, labels, seed)
+        return fit, train, labels
+
+    @staticmethod
+    def _relabel(
+        y_codes: NDArray[np.intp],
+        groups: list[tuple[NDArray[np.intp], frozenset[int]]],
+        actions: list[Hashable],
+        n_actions: int,
+    ) -> tuple[NDArray[np.intp], list[frozenset[Hashable]]]:
+        """Label indices with option classes (Algorithm 1, line 8), unused labels dropped."""
+        train = y_codes.copy()
+        option_sets: list[frozenset[int]] = []
+        for idx, acts in groups:
+            if acts not in option_sets:
+                option_sets.append(acts)
+            train[idx] = n_actions + option_sets.index(acts)
+        all_labels = [frozenset([a]) for a in actions] + [
+            frozenset(actions[c] for c in sorted(s)) for s in option_sets
+        ]
+        used = np.unique(train)
+        remap = np.full(len(all_labels), -1, dtype=np.intp)
+        remap[used] = np.arange(used.size)
+        return remap[train], [all_labels[i] for i in used]
+
+    # -- acting --------------------------------------------------------------------------------
+
+    def classify(self, X: ArrayLike) -> Classification:
+        """Classify many states: label, confidence, boundary, threshold, novelty.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        Classification
+        """
+        check_is_fitted(self)
+        X = _check_float_matrix(X, "X", self.n_features_in_)
+        pred, conf, bnd = self._classify_with(self.classifier_, X)
+        thr = self.thresholds_[bnd]
+        if self.novelty_ is None:
+            dist = np.full(X.shape[0], np.inf)
+            novel = np.zeros(X.shape[0], dtype=bool)
+        else:
+            dist = self.novelty_.distance(X)
+            novel = self.novelty_.is_novel(dist)
+        return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
+
+    def predict(self, X: ArrayLike) -> NDArray:
+        """The most likely action of each state (an option class's most demonstrated action)."""
+        res = self.classify(X)
+        out = np.empty(len(res.label), dtype=object)
+        acts = self._label_action
+        out[:] = [acts[k] for k in res.label]
+        return out
+
+    def decide(
+        self,
+        state: ArrayLike,
+        *,
+        previous_action: Hashable | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> Decision:
+        """Decide what to do in one state.
+
+        Parameters
+        ----------
+        state : array-like of shape (n_features,)
+        previous_action : hashable, optional
+            The action taken at the previous step of this trial. In an option class that
+            offers it (and with ``commit``), the robot keeps it rather than drawing anew.
+        rng : numpy.random.Generator, optional
+            Source of the random choice among an option's actions; defaults to the policy's
+            own generator, seeded by ``random_state`` at every fit.
+
+        Returns
+        -------
+        Decision
+        """
+        if not hasattr(self, "classifier_"):
+            raise NotFittedError(
+                "This ConfidencePolicy is not fitted yet: call fit(X, y) with at least one "
+                "demonstration before decide()"
+            )
+        x = self._check_state(state)[None, :]
+        pred, conf, bnd = self._classify_with(self.classifier_, x)
+        k, c, b = int(pred[0]), float(conf[0]), int(bnd[0])
+        threshold = float(self.thresholds_[b])
+        if self.novelty_ is None:
+            distance, novel = float("inf"), False
+        else:
+            distance = float(self.novelty_.distance(x)[0])
+            novel = distance > self.novelty_.threshold
+        choices = self.labels_[k]
+        option = self._option_of_label.get(k)
+        if option is None:
+            action = next(iter(choices))
+        elif (
+            self.commit
+            and previous_action is not None
+            and previous_action in choices
+            and (self.commit_actions is None or previous_action in set(self.commit_actions))
+        ):
+            action = previous_action
+        else:
+            action = option.choose(self.choice_rng_ if rng is None else rng)
+        confident = c > threshold
+        reason = "novel" if novel else ("confident" if confident else "low_confidence")
+        return Decision(
+            action=action,
+            confidence=c,
+            boundary=b,
+            threshold=threshold,
+            autonomous=confident and not novel,
+            choices=choices,
+            reason=reason,
+            label=self.label_names_[k],
+            distance=distance,
+        )
