@@ -44,7 +44,8 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, _Runner]]:
     """Return the argument parser and the runner of each subcommand."""
     parser = argparse.ArgumentParser(
         prog="choicelfd",
-        description="Learning equivalent action choices from demonstration (Chernova & Veloso 2008).",
+        description="Learning equivalent action choices from demonstration "
+        "(Chernova & Veloso 2008).",
     )
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")

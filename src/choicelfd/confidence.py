@@ -92,7 +92,7 @@ def boundary_thresholds(
 def is_confident(
     confidence: ArrayLike, boundary: ArrayLike, thresholds: ArrayLike
 ) -> NDArray[np.bool_]:
-    """Autonomy test ``c > tau[db]``: strict, since confidences at the threshold are likely errors."""
+    """Autonomy test ``c > tau[db]``: strict, as confidences at the threshold are likely errors."""
     thresholds = np.asarray(thresholds, dtype=np.float64)
     return (
         np.asarray(confidence, dtype=np.float64) > thresholds[np.asarray(boundary, dtype=np.intp)]

@@ -161,7 +161,8 @@ class CBALearner:
             raise TypeError(f"{name} must be a hashable action, not {action!r}")
         if self.actions is not None and action not in self.actions:
             raise ValueError(
-                f"{name} {action!r} is not one of the allowed actions {sorted(map(str, self.actions))}"
+                f"{name} {action!r} is not one of the allowed actions "
+                f"{sorted(map(str, self.actions))}"
             )
 
     # -- the loop ------------------------------------------------------------------------------

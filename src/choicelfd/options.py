@@ -134,7 +134,7 @@ def radius_components(
     graph = coo_matrix(
         (np.ones(len(pairs), dtype=np.int8), (pairs[:, 0], pairs[:, 1])), shape=(n, n)
     )
-    n_comp, comp = connected_components(graph, directed=False)
+    _, comp = connected_components(graph, directed=False)
     order = np.argsort(comp, kind="stable")
     splits = np.flatnonzero(np.diff(comp[order])) + 1
     groups = [sel[g] for g in np.split(order, splits)]

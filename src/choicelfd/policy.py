@@ -257,7 +257,7 @@ class ConfidencePolicy(BaseEstimator):
         def positive(name: str, value: Any, allow_none: bool = False) -> None:
             if value is None and allow_none:
                 return
-            if not isinstance(value, Real) or isinstance(value, bool) or not value > 0:
+            if not isinstance(value, Real) or isinstance(value, bool) or not float(value) > 0:
                 raise ValueError(f"{name} must be a positive number; got {value!r}")
 
         positive("distance_multiplier", self.distance_multiplier, allow_none=True)
@@ -266,7 +266,7 @@ class ConfidencePolicy(BaseEstimator):
             value = getattr(self, name)
             if not isinstance(value, Integral) or isinstance(value, bool) or value < 1:
                 raise ValueError(f"{name} must be an integer >= 1; got {value!r}")
-        if not isinstance(self.option_min_size, Integral) or self.option_min_size < 0:
+        if not isinstance(self.option_min_size, Integral) or int(self.option_min_size) < 0:
             raise ValueError(
                 f"option_min_size must be an integer >= 0; got {self.option_min_size!r}"
             )
@@ -366,7 +366,7 @@ class ConfidencePolicy(BaseEstimator):
         """
         self._check_params()
         X = _check_float_matrix(X, "X")
-        y_list = list(y) if not isinstance(y, np.ndarray) else y.tolist()
+        y_list: list[Any] = y.tolist() if isinstance(y, np.ndarray) else list(y)  # type: ignore[arg-type]
         if len(y_list) != X.shape[0]:
             raise ValueError(
                 f"y has {len(y_list)} actions but X has {X.shape[0]} states; they must match"

@@ -60,11 +60,11 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Class probabilities in the order of ``classes_``."""
         check_is_fitted(self)
-        X = validate_data(self, X, reset=False, dtype=np.float64)
+        Xv: NDArray[np.float64] = validate_data(self, X, reset=False, dtype=np.float64)
         if self.estimator_ is None:
-            return np.ones((X.shape[0], 1))
-        proba = np.zeros((X.shape[0], len(self.classes_)))
-        proba[:, self.estimator_.classes_] = self.estimator_.predict_proba(X)
+            return np.ones((Xv.shape[0], 1))
+        proba = np.zeros((Xv.shape[0], len(self.classes_)))
+        proba[:, self.estimator_.classes_] = self.estimator_.predict_proba(Xv)
         return proba
 
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:

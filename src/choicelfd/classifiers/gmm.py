@@ -10,7 +10,7 @@ from __future__ import annotations
 import warnings
 from dataclasses import dataclass
 from numbers import Integral, Real
-from typing import Any
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -152,10 +152,7 @@ def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: floa
     """
     var = X.var(axis=0) if X.shape[0] > 1 else np.zeros(X.shape[1])
     spread = var > 0
-    if not spread.any():
-        var = np.ones_like(var)
-    else:
-        var = np.where(spread, var, var[spread].mean())
+    var = np.where(spread, var, var[spread].mean()) if spread.any() else np.ones_like(var)
     return np.diag(prior_scale * var + reg_covar)
 
 
@@ -221,7 +218,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     True
     """
 
-    _parameter_constraints: dict[str, list[Any]] = {
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
         "max_components": [Interval(Integral, 1, None, closed="left")],
         "confidence": [StrOptions({"posterior", "component"})],
         "prior_scale": [Interval(Real, 0, None, closed="neither")],
@@ -259,7 +256,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         self.tol = tol
         self.random_state = random_state
 
-    def __sklearn_tags__(self):  # type: ignore[no-untyped-def]
+    def __sklearn_tags__(self):
         tags = super().__sklearn_tags__()
         tags.classifier_tags.poor_score = False
         return tags
@@ -281,14 +278,15 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         self : GMMClassifier
         """
         self._validate_params()
-        X, y = validate_data(self, X, y, dtype=np.float64)
+        Xv: NDArray[np.float64]
+        Xv, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
         self.classes_, y_codes = np.unique(y, return_inverse=True)
         rng = check_random_state(self.random_state)
         seed = int(rng.randint(np.iinfo(np.int32).max))
-        settings = self._label_settings(X)
+        settings = self._label_settings(Xv)
         mixtures = [
-            fit_label_mixture(X[y_codes == c], seed=seed, **settings)
+            fit_label_mixture(Xv[y_codes == c], seed=seed, **settings)
             for c in range(len(self.classes_))
         ]
         counts = np.bincount(y_codes, minlength=len(self.classes_))
