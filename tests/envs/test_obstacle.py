@@ -74,7 +74,7 @@ def test_noise_grows_with_distance() -> None:
 
 def test_noise_free_when_asked() -> None:
     env = ObstacleAvoidanceEnv(sensor_noise=0.0, sensor_noise_floor=0.0, actuation_noise=0.0)
-    obs, info = env.reset(seed=0, options={"state": (1000.0, 0.0)})
+    obs, _info = env.reset(seed=0, options={"state": (1000.0, 0.0)})
     np.testing.assert_allclose(obs, [1000.0, 0.0])
     obs, *_ = env.step(Action.L)
     np.testing.assert_allclose(obs, [1000.0, 100.0])
@@ -84,7 +84,7 @@ def test_walking_straight_collides_with_negative_reward() -> None:
     env = ObstacleAvoidanceEnv(actuation_noise=0.0)
     env.reset(seed=0, options={"state": (1000.0, 0.0)})
     for _ in range(20):
-        _, reward, terminated, truncated, info = env.step(Action.F)
+        _, reward, terminated, _truncated, info = env.step(Action.F)
         if terminated:
             break
     assert terminated and info["collided"] and not info["passed"] and reward == -1.0

@@ -3,5 +3,7 @@
 from __future__ import annotations
 
 from choicelfd.teachers.base import Teacher
+from choicelfd.teachers.replay import ReplayTeacher
+from choicelfd.teachers.simulated import SimulatedTeacher
 
-__all__ = ["Teacher"]
+__all__ = ["ReplayTeacher", "SimulatedTeacher", "Teacher"]
