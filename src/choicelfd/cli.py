@@ -34,9 +34,67 @@ def _run_demo(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_record(sub: argparse._SubParsersAction) -> _Runner:
+    p = sub.add_parser(
+        "record",
+        help="record a library of simulated-teacher trials in the obstacle domain (JSON Lines)",
+    )
+    p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
+    p.add_argument("--seed", type=int, default=0, help="root random seed (default 0)")
+    p.add_argument("--out", required=True, help="file to write (choicelfd-trials JSON Lines)")
+    p.add_argument(
+        "--strictness",
+        choices=("lenient", "strict"),
+        default="lenient",
+        help="what the teacher corrects, stored for the replay (default lenient)",
+    )
+    p.add_argument(
+        "--inconsistency",
+        type=float,
+        default=1.0,
+        help="0 = a perfectly consistent teacher, 1 = the paper's (default 1)",
+    )
+    p.add_argument("--sensor-noise", type=float, default=None, help="robot vision noise per mm")
+    p.add_argument("--actuation-noise", type=float, default=None, help="step noise per step")
+    p.add_argument("--plot", default=None, help="also save a Fig. 5-like PNG to this file")
+    return _run_record
+
+
+def _run_record(args: argparse.Namespace) -> int:
+    from choicelfd.data import record_library
+
+    library = record_library(
+        n_trials=args.trials,
+        seed=args.seed,
+        sensor_noise=args.sensor_noise,
+        actuation_noise=args.actuation_noise,
+        strictness=args.strictness,
+        inconsistency=args.inconsistency,
+    )
+    path = library.save(args.out)
+    sides = [t.side.name if t.side is not None else "-" for t in library]
+    print(
+        f"recorded {len(library)} trials, {library.n_steps} steps "
+        f"({library.multi_valid_fraction:.0%} with several valid actions; "
+        f"left {sides.count('L')}, right {sides.count('R')}, "
+        f"collisions {sum(t.collided for t in library)}) to {path}"
+    )
+    if args.plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from choicelfd.plotting import plot_library
+
+        ax = plot_library(library)
+        ax.get_figure().savefig(args.plot, dpi=120)  # type: ignore[union-attr]
+        print(f"figure saved to {args.plot}")
+    return 0
+
+
 # Subcommands, in the order ``--help`` lists them.
 _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
     _add_demo,
+    _add_record,
 ]
 
 
