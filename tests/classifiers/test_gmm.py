@@ -1,0 +1,93 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.exceptions import NotFittedError
+from sklearn.utils.estimator_checks import parametrize_with_checks
+
+from choicelfd import GMMClassifier
+
+
+@parametrize_with_checks([GMMClassifier(random_state=0)])
+def test_sklearn_estimator_checks(estimator, check):
+    check(estimator)
+
+
+def test_one_point_per_label_is_a_valid_fit():
+    X = np.array([[0.0, 0.0], [10.0, 0.0]])
+    clf = GMMClassifier(random_state=0).fit(X, ["F", "L"])
+    labels, conf, bnd = clf.classify([[0.5, 0.0], [9.0, 1.0]])
+    assert labels.tolist() == ["F", "L"]
+    assert np.all(conf > 0.99)
+    assert bnd.tolist() == [0, 1]
+    # The single point's covariance is the shrunk prior: a tenth of the data's spread (times
+    # kappa / (1 + kappa)), not a degenerate zero matrix.
+    cov = clf.mixtures_[0].covariances[0]
+    expected = 0.01 * X.var(axis=0)[0] * 3 / 4
+    np.testing.assert_allclose(np.diag(cov), expected, rtol=1e-4)
+
+
+def test_single_demonstration_overall():
+    clf = GMMClassifier().fit([[1.0, 2.0]], ["F"])
+    labels, conf, _ = clf.classify([[100.0, -50.0]])
+    assert labels.tolist() == ["F"] and conf[0] == pytest.approx(1.0)
+
+
+def test_small_labels_shrink_towards_prior():
+    rng = np.random.default_rng(0)
+    X = np.vstack([rng.normal(0, 1, (200, 2)), [[5.0, 5.0], [5.0, 5.2]]])
+    y = ["F"] * 200 + ["L"] * 2
+    clf = GMMClassifier(random_state=0).fit(X, y)
+    small = clf.mixtures_[1].covariances[0]
+    # Two nearly equal points: the sample covariance is tiny along x; shrinkage keeps it proper.
+    assert np.linalg.eigvalsh(small).min() > 0.005 * X.var(axis=0).min()
+
+
+def test_components_chosen_by_bic():
+    rng = np.random.default_rng(1)
+    X = np.vstack([rng.normal(0, 0.3, (60, 2)), rng.normal(6, 0.3, (60, 2))])
+    clf = GMMClassifier(random_state=0).fit(X, ["F"] * 120)
+    assert clf.mixtures_[0].n_components == 2
+    one = GMMClassifier(max_components=1, random_state=0).fit(X, ["F"] * 120)
+    assert one.mixtures_[0].n_components == 1
+    # Never more components than the points allow (3 points per 2-D component).
+    few = GMMClassifier(random_state=0).fit(X[:5], ["F"] * 5)
+    assert few.mixtures_[0].n_components == 1
+
+
+def test_boundary_is_a_component_of_the_predicted_label(rng):
+    X = np.vstack([rng.normal(0, 1, (80, 2)), rng.normal(5, 1, (80, 2))])
+    y = np.array(["F"] * 80 + ["L"] * 80)
+    clf = GMMClassifier(random_state=0).fit(X, y)
+    labels, conf, bnd = clf.classify(X)
+    assert np.all(clf.classes_[clf.component_class_[bnd]] == labels)
+    assert np.all((conf >= 0.5) & (conf <= 1.0))
+    np.testing.assert_allclose(clf.predict_proba(X).sum(axis=1), 1.0)
+    comp = GMMClassifier(confidence="component", random_state=0).fit(X, y)
+    assert np.all(comp.classify(X)[1] <= conf + 1e-12)
+
+
+def test_batch_classification_in_blocks_matches_rows(rng):
+    X = rng.normal(0, 1, (50, 2))
+    y = np.where(X[:, 0] > 0, "L", "R")
+    clf = GMMClassifier(random_state=0).fit(X, y)
+    big = rng.normal(0, 2, (70_000, 2))
+    labels, conf, bnd = clf.classify(big)
+    l2, c2, b2 = clf.classify(big[-5:])
+    assert labels[-5:].tolist() == l2.tolist()
+    np.testing.assert_allclose(conf[-5:], c2)
+    assert bnd[-5:].tolist() == b2.tolist()
+
+
+def test_unfitted_raises_not_fitted():
+    with pytest.raises(NotFittedError):
+        GMMClassifier().classify([[0.0, 0.0]])
+
+
+@pytest.mark.parametrize(
+    "params",
+    [{"max_components": 0}, {"confidence": "max"}, {"prior_scale": -1.0}],
+)
+def test_bad_parameters_are_named(params):
+    with pytest.raises(ValueError, match=next(iter(params))):
+        GMMClassifier(**params).fit([[0.0, 0.0], [1.0, 1.0]], ["F", "L"])

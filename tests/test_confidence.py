@@ -1,0 +1,58 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from choicelfd.confidence import (
+    NoveltyTest,
+    boundary_thresholds,
+    compatibility_matrix,
+    compatible,
+    is_confident,
+    mean_nearest_neighbor_distance,
+)
+
+F, L, R = frozenset("F"), frozenset("L"), frozenset("R")
+FL, LR = frozenset("FL"), frozenset("LR")
+
+
+def test_compatibility_is_containment_either_way():
+    assert compatible(F, F)
+    assert compatible(F, FL) and compatible(FL, F)  # the paper's rule, both directions
+    assert not compatible(F, L)
+    assert not compatible(R, FL)
+    assert not compatible(FL, LR)  # overlapping but neither contains the other
+    m = compatibility_matrix([F, L, FL])
+    assert m.tolist() == [[True, False, True], [False, True, True], [True, True, True]]
+
+
+def test_threshold_is_mean_confidence_of_misclassified_points():
+    conf = np.array([0.9, 0.6, 0.7, 0.55, 0.8, 0.95])
+    bnd = np.array([0, 0, 0, 1, 1, 2])
+    wrong = np.array([False, True, True, True, False, False])
+    tau = boundary_thresholds(conf, bnd, wrong, n_boundaries=4)
+    np.testing.assert_allclose(tau, [0.65, 0.55, 0.0, 0.0])  # 0 where nothing misclassified
+
+
+def test_autonomy_is_strictly_above_threshold():
+    tau = np.array([0.65, 0.0])
+    ok = is_confident([0.65, 0.66, 0.01], [0, 0, 1], tau)
+    assert ok.tolist() == [False, True, True]
+
+
+def test_mean_nearest_neighbour_distance():
+    X = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    # nearest others: 1, 1, 2
+    assert mean_nearest_neighbor_distance(X) == pytest.approx(4 / 3)
+    assert mean_nearest_neighbor_distance(X[:1]) == 0.0
+
+
+def test_novelty_threshold_and_no_data():
+    X = np.array([[0.0, 0.0], [1.0, 0.0], [3.0, 0.0]])
+    test = NoveltyTest(X, multiplier=1.5)
+    assert test.threshold == pytest.approx(2.0)
+    d = test.distance([[3.0, 1.0], [10.0, 0.0]])
+    np.testing.assert_allclose(d, [1.0, 7.0])
+    assert test.is_novel(d).tolist() == [False, True]
+    empty = NoveltyTest(np.empty((0, 2)), multiplier=1.5)
+    assert np.isinf(empty.distance([[0.0, 0.0]])).all()

@@ -1,0 +1,126 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+
+from choicelfd import CBALearner, ConfidencePolicy
+from choicelfd.data.records import Source
+
+
+class BandTeacher:
+    """F for x < 4; beyond, L or R at random (a fresh coin per trial), committed within a trial."""
+
+    def __init__(self, seed: int = 0) -> None:
+        self.rng = np.random.default_rng(seed)
+        self.side = None
+        self.n_resets = 0
+
+    def reset(self) -> None:
+        self.side = None
+        self.n_resets += 1
+
+    def demonstrate(self, state):
+        if state[0] < 4:
+            return "F"
+        if self.side is None:
+            self.side = str(self.rng.choice(["L", "R"]))
+        return self.side
+
+    def correct(self, state, action):
+        if state[0] < 4:
+            return None if action == "F" else "F"
+        return None if action in ("L", "R") else self.demonstrate(state)
+
+
+def run(learner: CBALearner, n_trials: int = 12, seed: int = 0):
+    rng = np.random.default_rng(seed)
+    for _ in range(n_trials):
+        learner.reset()
+        for x in np.linspace(0, 10, 15):
+            learner.step([x + rng.normal(0, 0.2), rng.normal(0, 0.5)])
+    return learner
+
+
+def test_first_step_asks_and_counters_match_records():
+    learner = run(CBALearner(ConfidencePolicy(random_state=0), BandTeacher(), random_state=0))
+    first = learner.records_[0]
+    assert first.source is Source.CE and first.reason == "no_data" and first.policy_version == 0
+    by_source = {s: sum(r.source is s for r in learner.records_) for s in Source}
+    assert learner.n_ce_ == by_source[Source.CE] > 0
+    assert learner.n_cd_ == by_source[Source.CD]
+    assert learner.n_autonomous_ == by_source[Source.AUTONOMOUS] > 0
+    assert learner.counts()["total"] == learner.n_demonstrations == len(learner.y_)
+    assert learner.X_.shape == (learner.n_demonstrations, 2)
+    assert learner.policy_version_ == learner.n_demonstrations  # one retrain per demonstration
+    # Each demonstration is stored with its decision-time state and its source.
+    demos = [r for r in learner.records_ if r.demonstrated]
+    np.testing.assert_array_equal(np.vstack([r.state for r in demos]), learner.X_)
+    assert [r.action for r in demos] == learner.y_
+    assert [r.source for r in demos] == learner.sources_
+    assert learner.records_[-1].trial == 11 and learner.teacher.n_resets == 12
+
+
+def test_learner_gets_autonomous_with_practice():
+    learner = run(CBALearner(ConfidencePolicy(random_state=0), BandTeacher(), random_state=0), 20)
+    per_trial = np.bincount([r.trial for r in learner.records_ if r.demonstrated], minlength=20)
+    assert per_trial[:3].sum() > per_trial[-3:].sum()
+
+
+def test_correction_replaces_the_action_and_is_stored():
+    class Contrarian(BandTeacher):
+        def correct(self, state, action):
+            return "R" if action != "R" else None
+
+    learner = CBALearner(ConfidencePolicy(random_state=0), Contrarian(), random_state=0)
+    learner.demonstrate([0.0, 0.0], "F")
+    learner.demonstrate([0.1, 0.0], "F")
+    rec = learner.step([0.05, 0.0])
+    assert rec.source is Source.CD and rec.action == "R" and rec.policy_action == "F"
+    assert learner.y_[-1] == "R" and learner.sources_[-1] is Source.CD
+
+
+def test_same_seed_same_records():
+    a = run(CBALearner(ConfidencePolicy(random_state=3), BandTeacher(5), random_state=3), 6)
+    b = run(CBALearner(ConfidencePolicy(random_state=3), BandTeacher(5), random_state=3), 6)
+    assert [(r.action, r.source, r.label) for r in a.records_] == [
+        (r.action, r.source, r.label) for r in b.records_
+    ]
+
+
+def test_unknown_action_is_refused_and_nothing_is_lost():
+    learner = CBALearner(ConfidencePolicy(), actions=["F", "L", "R"])
+    learner.demonstrate([0.0, 0.0], "F")
+    before = (learner.X_.copy(), learner.y_, learner.policy_version_)
+    with pytest.raises(ValueError, match="'B' is not one of the allowed actions"):
+        learner.demonstrate([1.0, 0.0], "B", "cd")
+    with pytest.raises(ValueError, match="3 coordinates"):
+        learner.demonstrate([1.0, 0.0, 2.0], "F")
+    with pytest.raises(ValueError, match="NaN"):
+        learner.demonstrate([np.nan, 0.0], "F")
+    with pytest.raises(ValueError, match="autonomous"):
+        learner.demonstrate([1.0, 0.0], "F", "autonomous")
+    np.testing.assert_array_equal(learner.X_, before[0])
+    assert learner.y_ == before[1] and learner.policy_version_ == before[2]
+
+    class Wrong(BandTeacher):
+        def demonstrate(self, state):
+            return "Backwards"
+
+    bad = CBALearner(ConfidencePolicy(), Wrong(), actions=["F", "L", "R"])
+    with pytest.raises(ValueError, match="teacher's demonstration"):
+        bad.step([0.0, 0.0])
+    assert bad.n_demonstrations == 0 and bad.records_ == []
+
+
+def test_bad_arguments():
+    with pytest.raises(TypeError, match="teacher"):
+        CBALearner(teacher=object())
+    with pytest.raises(TypeError, match="ConfidencePolicy"):
+        CBALearner(policy="gmm")
+    with pytest.raises(ValueError, match="needs a teacher"):
+        CBALearner().step([0.0, 0.0])
+    learner = CBALearner()
+    with pytest.raises(ValueError, match="X must have shape"):
+        learner.add_demonstrations([[0.0, 0.0]], ["F", "L"])
+    learner.add_demonstrations([[0.0, 0.0], [1.0, 0.0]], ["F", "L"])
+    assert learner.policy_version_ == 1 and learner.n_demonstrations == 2

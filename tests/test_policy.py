@@ -1,0 +1,179 @@
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from sklearn.calibration import CalibratedClassifierCV
+from sklearn.exceptions import NotFittedError
+from sklearn.neighbors import KNeighborsClassifier
+from sklearn.svm import SVC
+
+from choicelfd import ConfidencePolicy, Decision
+from choicelfd.datasets import make_random_band, make_separable
+
+
+@pytest.fixture
+def band(rng):
+    return make_random_band(150, 300, random_state=rng)
+
+
+def test_option_classes_leave_fewer_misclassified_points_than_plain_ce(band):
+    X, y, _ = band
+    ce = ConfidencePolicy(options=False, random_state=0).fit(X, y)
+    opt = ConfidencePolicy(options=True, random_state=0).fit(X, y)
+    assert not ce.is_complete_ and ce.option_classes_ == []
+    assert opt.misclassified_.sum() < ce.misclassified_.sum()
+    # The stored labels are what the teacher demonstrated; option labels are temporary.
+    assert set(opt.classes_) == {"F", "L", "R"}
+
+
+def test_point_falling_into_its_own_option_class_is_correct(rng):
+    """An F point that the policy puts in O-FL is not misclassified (paper, section V)."""
+    X_clean = np.column_stack([rng.uniform(0, 4, 150), rng.uniform(0, 10, 150)])
+    X_band = np.column_stack([rng.uniform(5, 10, 400), rng.uniform(0, 10, 400)])
+    y = ["L"] * 150 + [str(a) for a in rng.choice(["F", "L"], 400)]
+    policy = ConfidencePolicy(random_state=0).fit(np.vstack([X_clean, X_band]), y)
+    assert "O-FL" in policy.label_names_
+    k = policy.label_names_.index("O-FL")
+    res = policy.classify(np.vstack([X_clean, X_band]))
+    y_arr = np.array(y, dtype=object)
+    f_into_fl = (y_arr == "F") & (res.label == k) & (policy.train_labels_ != k)
+    assert f_into_fl.any()
+    assert not policy.misclassified_[f_into_fl].any()
+    # A plain F point (not relabelled into O-FL) that falls into L is misclassified.
+    f = policy.label_names_.index("F")
+    f_into_l = (policy.train_labels_ == f) & (res.label == policy.label_names_.index("L"))
+    assert f_into_l.any()
+    assert policy.misclassified_[f_into_l].all()
+
+
+def test_one_demonstration_is_a_valid_start():
+    policy = ConfidencePolicy(random_state=0).fit([[100.0, 0.0]], ["F"])
+    same = policy.decide([100.0, 0.0])
+    assert same.action == "F" and same.confidence == pytest.approx(1.0)
+    assert same.autonomous and policy.is_complete_
+    # Any other state is novel: one point gives no scale yet, so the robot asks.
+    far = policy.decide([300.0, 20.0])
+    assert not far.autonomous and far.reason == "novel"
+    no_distance = ConfidencePolicy(distance_multiplier=None).fit([[100.0, 0.0]], ["F"])
+    assert no_distance.decide([300.0, 20.0]).autonomous
+
+
+def test_decide_agrees_with_batch_classification(band):
+    X, y, _ = band
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    grid = np.column_stack([np.linspace(0, 10, 40), np.linspace(10, 0, 40)])
+    res = policy.classify(grid)
+    for i, s in enumerate(grid):
+        d = policy.decide(s)
+        assert isinstance(d, Decision)
+        assert d.label == policy.label_names_[res.label[i]]
+        assert d.confidence == pytest.approx(res.confidence[i])
+        assert d.threshold == pytest.approx(res.threshold[i])
+        assert d.autonomous == bool(res.autonomous[i])
+        assert d.action in d.choices
+        assert d.choices == policy.labels_[res.label[i]]
+
+
+def test_same_seed_same_policy_and_decisions(band):
+    X, y, _ = band
+    a = ConfidencePolicy(random_state=7).fit(X, y)
+    b = ConfidencePolicy(random_state=7).fit(X, y)
+    np.testing.assert_array_equal(a.thresholds_, b.thresholds_)
+    assert a.label_names_ == b.label_names_
+    states = np.random.default_rng(1).uniform(0, 10, (200, 2))
+    assert [a.decide(s).action for s in states] == [b.decide(s).action for s in states]
+
+
+def test_commitment_keeps_the_previous_choice(band):
+    X, y, _ = band
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    opt = policy.option_classes_[0]
+    inside = policy.classify(X[opt.indices]).label == policy.labels_.index(opt.actions)
+    state = X[opt.indices][inside][0]
+    for prev in ("L", "R"):
+        assert all(policy.decide(state, previous_action=prev).action == prev for _ in range(20))
+    bound_to_l = ConfidencePolicy(commit_actions={"L"}, random_state=0).fit(X, y)
+    draws = {bound_to_l.decide(state, previous_action="R").action for _ in range(50)}
+    assert draws == {"L", "R"}  # R does not bind, so the robot draws again
+    free = ConfidencePolicy(commit=False, random_state=0).fit(X, y)
+    assert {free.decide(state, previous_action="L").action for _ in range(50)} == {"L", "R"}
+
+
+@pytest.mark.parametrize(
+    "classifier",
+    [CalibratedClassifierCV(SVC(), ensemble=False), KNeighborsClassifier(n_neighbors=15)],
+    ids=["svm", "knn"],
+)
+def test_classifier_independence(classifier, rng):
+    """Any scikit-learn classifier with predict_proba can stand in for the GMM (section V)."""
+    X, y, in_band = make_random_band(150, 300, random_state=rng)
+    ce = ConfidencePolicy(options=False, classifier=classifier, random_state=0).fit(X, y)
+    opt = ConfidencePolicy(classifier=classifier, random_state=0).fit(X, y)
+    assert [o.name for o in opt.option_classes_] == ["O-LR"]
+    assert in_band[opt.option_classes_[0].indices].all()
+    assert opt.misclassified_.sum() < ce.misclassified_.sum()
+    Xs, ys = make_separable(random_state=rng)
+    assert ConfidencePolicy(classifier=classifier).fit(Xs, ys).option_classes_ == []
+    # A single demonstrated action works too, although SVC alone refuses one class.
+    assert (
+        ConfidencePolicy(classifier=classifier).fit(Xs[:3], ["F"] * 3).decide(Xs[0]).action == "F"
+    )
+
+
+def test_variants_cover_more_of_the_band(band):
+    X, y, _ = band
+    literal = ConfidencePolicy(random_state=0).fit(X, y)
+    wide = ConfidencePolicy(option_members="both", option_passes=5, random_state=0).fit(X, y)
+    grown = ConfidencePolicy(option_growth=True, random_state=0).fit(X, y)
+
+    def covered(p):
+        return sum(len(o.indices) for o in p.option_classes_ if o.actions == frozenset("LR"))
+
+    assert covered(wide) > covered(literal)
+    assert covered(grown) > covered(literal)
+
+
+@pytest.mark.parametrize(
+    ("X", "y", "match"),
+    [
+        ([[0.0, np.nan], [1.0, 1.0]], ["F", "L"], "NaN or infinity"),
+        ([[0.0, np.inf], [1.0, 1.0]], ["F", "L"], "NaN or infinity"),
+        ([0.0, 1.0], ["F", "L"], "2-D"),
+        (np.empty((0, 2)), [], "empty"),
+        ([[0.0, 0.0], [1.0, 1.0]], ["F"], "y has 1 actions but X has 2"),
+    ],
+)
+def test_bad_training_data_is_refused_by_name(X, y, match):
+    with pytest.raises(ValueError, match=match):
+        ConfidencePolicy().fit(X, y)
+
+
+def test_bad_actions_and_params_are_refused():
+    X = [[0.0, 0.0], [1.0, 1.0]]
+    with pytest.raises(TypeError, match=r"y\[1\]"):
+        ConfidencePolicy().fit(X, ["F", None])
+    with pytest.raises(TypeError, match=r"y\[0\]"):
+        ConfidencePolicy().fit(X, [["F"], "L"])
+    for params, name in [
+        ({"option_scale": 0}, "option_scale"),
+        ({"distance_multiplier": -1.0}, "distance_multiplier"),
+        ({"max_components": 0}, "max_components"),
+        ({"option_members": "all"}, "option_members"),
+        ({"option_passes": 0}, "option_passes"),
+    ]:
+        with pytest.raises(ValueError, match=name):
+            ConfidencePolicy(**params).fit(X, ["F", "L"])
+    with pytest.raises(TypeError, match="predict_proba"):
+        ConfidencePolicy(classifier=object()).fit(X, ["F", "L"])
+
+
+def test_bad_states_are_refused_and_unfitted_policy_says_so():
+    with pytest.raises(NotFittedError, match="fit"):
+        ConfidencePolicy().decide([0.0, 0.0])
+    policy = ConfidencePolicy().fit([[0.0, 0.0], [1.0, 1.0]], ["F", "L"])
+    with pytest.raises(ValueError, match="2 coordinates"):
+        policy.decide([0.0, 0.0, 0.0])
+    with pytest.raises(ValueError, match="NaN"):
+        policy.decide([0.0, np.nan])
+    with pytest.raises(ValueError, match="fitted with 2"):
+        policy.classify([[0.0, 0.0, 1.0]])
