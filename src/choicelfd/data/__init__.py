@@ -10,11 +10,14 @@ from choicelfd.data.library import (
     TrialLibrary,
     record_library,
 )
+from choicelfd.data.records import Source, StepRecord
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "Source",
     "Step",
+    "StepRecord",
     "Trial",
     "TrialLibrary",
     "record_library",
