@@ -1,0 +1,608 @@
+"""The teaching console's state: the robot in its world, a learner, a durable session, in turns.
+
+:class:`TeachingConsole` is the single source of truth behind the web page. It holds an
+:class:`~choicelfd.envs.ObstacleAvoidanceEnv`, a :class:`~choicelfd.CBALearner` and a
+:class:`~choicelfd.web.session.SessionStore`, and advances one step per call, in the turns of
+Confident Execution and Corrective Demonstration (paper, section IV, Fig. 2):
+
+* :meth:`step`: the policy decides on what the robot sees. When it is confident it acts and the
+  step is stored; otherwise the robot stops and asks (phase ``"asking"``).
+* :meth:`demonstrate`: the teacher answers the open request. The demonstration is stored
+  (committed to disk), the policy retrained, then the robot executes it.
+* :meth:`correct`: the teacher overrules the robot's last autonomous step. The decision-time state
+  with the correct action is stored and learned; the robot is put back where it decided and
+  executes the correction instead (so a collision can be corrected too).
+
+A message out of turn raises :class:`OutOfTurn`, bad input :class:`BadInput`; neither changes
+anything. Every decision comes from the learner's policy; this module holds no algorithm.
+It is independent of the web framework, so it can be driven and tested directly.
+"""
+
+from __future__ import annotations
+
+import copy
+import logging
+import threading
+from collections.abc import Callable
+from dataclasses import dataclass
+from typing import Any, TypeVar
+
+import numpy as np
+from numpy.typing import NDArray
+
+from choicelfd.data.records import Source
+from choicelfd.envs import MAX_EPISODE_STEPS, ObstacleAvoidanceEnv, domain
+from choicelfd.envs.domain import Action
+from choicelfd.learner import CBALearner
+from choicelfd.policy import ConfidencePolicy, Decision
+from choicelfd.web.session import SessionStore
+
+__all__ = [
+    "MAP_X",
+    "MAP_Y",
+    "BadInput",
+    "ConsoleError",
+    "OutOfTurn",
+    "TeachingConsole",
+    "make_policy",
+]
+
+logger = logging.getLogger(__name__)
+
+#: mm, (first, last, step) of the policy map's rows: from beyond the post to behind the start.
+MAP_X = (-400.0, 1800.0, 25.0)
+#: mm, (first, last, step) of the policy map's columns: from the right (negative y) to the left.
+MAP_Y = (-700.0, 700.0, 25.0)
+
+_T = TypeVar("_T")
+
+# What the page needs to draw the world, in mm (choicelfd.envs.domain).
+_WORLD = {
+    "view_x": [MAP_X[0], MAP_X[1]],
+    "view_y": [MAP_Y[0], MAP_Y[1]],
+    "post_radius": domain.POST_RADIUS,
+    "robot_half_width": domain.ROBOT_HALF_WIDTH,
+    "robot_half_depth": domain.ROBOT_HALF_DEPTH,
+    "clearance": domain.CLEARANCE,
+    "contact_x": domain.CONTACT_X,
+    "safe_clearance": domain.SAFE_CLEARANCE,
+    "step": domain.STEP,
+}
+_PHASES = ("idle", "ready", "asking", "done")
+
+
+class ConsoleError(Exception):
+    """A request the console refuses; nothing was changed.
+
+    Attributes
+    ----------
+    status : int
+        The HTTP status to answer with.
+    code : str
+        A short machine-readable name of the problem.
+    field : str or None
+        The field of the message that was wrong, if one was.
+    """
+
+    status = 400
+
+    def __init__(
+        self, code: str, message: str, field: str | None = None, *, status: int | None = None
+    ) -> None:
+        super().__init__(message)
+        if status is not None:
+            self.status = status
+        self.code = code
+        self.message = message
+        self.field = field
+
+    def to_json(self) -> dict[str, Any]:
+        """The error as the body of an HTTP reply."""
+        err: dict[str, Any] = {"code": self.code, "message": self.message}
+        if self.field is not None:
+            err["field"] = self.field
+        return {"error": err}
+
+
+class BadInput(ConsoleError):
+    """A malformed message or an invalid value (HTTP 400 or 422)."""
+
+    status = 422
+
+
+class OutOfTurn(ConsoleError):
+    """A message that does not fit the current turn (HTTP 409)."""
+
+    status = 409
+
+
+def _act(value: Any) -> Action:
+    return Action(value)
+
+
+def make_policy(options: bool, seed: int) -> ConfidencePolicy:
+    """The console's policy: the library defaults, commitment bound to the sidesteps.
+
+    Only L and R bind a commitment inside an option class: committing to Forward in front of the
+    post walks the robot into it (ALGORITHM.md, section 4).
+    """
+    return ConfidencePolicy(options=options, commit_actions=(Action.L, Action.R), random_state=seed)
+
+
+def parse_action(value: Any, field: str = "action") -> Action:
+    """Read an action given as ``"F"``/``"L"``/``"R"`` (or their names, any case)."""
+    names = {"F": Action.F, "L": Action.L, "R": Action.R}
+    long_names = {"FORWARD": Action.F, "LEFT": Action.L, "RIGHT": Action.R}
+    if isinstance(value, str):
+        key = value.strip().upper()
+        if key in names:
+            return names[key]
+        if key in long_names:
+            return long_names[key]
+    raise BadInput(
+        "unknown_action",
+        f"{field} must be one of 'F', 'L', 'R' (forward, left, right); got {value!r}",
+        field,
+    )
+
+
+@dataclass(frozen=True)
+class _Request:
+    """The robot's open request for a demonstration."""
+
+    id: str
+    state: NDArray[np.float64]
+    decision: Decision | None
+
+
+@dataclass(frozen=True)
+class _LastStep:
+    """The last executed step, with what is needed to take it back for a correction."""
+
+    id: int
+    t: int
+    action: Action
+    source: str
+    state: NDArray[np.float64]
+    decision: Decision | None
+    env_before: ObstacleAvoidanceEnv
+    info_before: dict[str, Any]
+    obs_before: NDArray[np.float64]
+    previous_action: Action | None
+    sources_before: tuple[str, ...]
+
+
+class TeachingConsole:
+    """The robot, its learner and its session, advanced one turn at a time.
+
+    Parameters
+    ----------
+    store : SessionStore
+        The session. Its demonstrations are replayed into the learner, so the console resumes
+        the policy the session had; trials left running by an earlier server are marked
+        ``interrupted``.
+
+    Notes
+    -----
+    All public methods are thread-safe (one lock); they return :meth:`state` after the change.
+    """
+
+    def __init__(self, store: SessionStore) -> None:
+        if not isinstance(store, SessionStore):
+            raise TypeError(f"store must be a SessionStore; got {type(store).__name__}")
+        self.store = store
+        self._lock = threading.RLock()
+        self._env = ObstacleAvoidanceEnv(**store.env_kwargs)
+        self._phase = "idle"
+        self._trial: int | None = None
+        self._t = 0
+        self._obs = np.zeros(2)
+        self._info: dict[str, Any] = {}
+        self._outcome: str | None = None
+        self._previous_action: Action | None = None
+        self._request: _Request | None = None
+        self._last: _LastStep | None = None
+        self._sources: list[str] = []
+        self._rng = np.random.default_rng(store.seed)
+        self._map_cache: tuple[tuple[int, bool], dict[str, Any]] | None = None
+        n = store.interrupt_open_trials()
+        if n:
+            logger.info("marked %d trial(s) left running as interrupted", n)
+        self._learner = self._build_learner(store.options)
+
+    # -- the learner -----------------------------------------------------------------------------
+
+    def _build_learner(self, options: bool) -> CBALearner:
+        """A learner trained on every stored demonstration, in the order they were given."""
+        learner = CBALearner(
+            make_policy(options, self.store.seed),
+            actions=list(Action),
+            random_state=self.store.seed,
+        )
+        X, y = self.store.training_data()
+        if y:
+            learner.add_demonstrations(X, y)
+            logger.info("resumed the policy from %d stored demonstrations", len(y))
+        return learner
+
+    @property
+    def learner(self) -> CBALearner:
+        """The learner (its policy is the robot's)."""
+        return self._learner
+
+    def _decide(self, state: NDArray[np.float64]) -> Decision | None:
+        policy = self._learner.policy_
+        if policy is None:
+            return None
+        return policy.decide(state, previous_action=self._previous_action, rng=self._rng)
+
+    # -- turns -----------------------------------------------------------------------------------
+
+    def _locked(self, fn: Callable[[], _T]) -> _T:
+        with self._lock:
+            return fn()
+
+    def reset(self) -> dict[str, Any]:
+        """Start a new trial (an unfinished one is stored as ``abandoned``)."""
+        return self._locked(self._reset)
+
+    def _reset(self) -> dict[str, Any]:
+        if self._trial is not None and self._outcome is None:
+            self.store.end_trial(self._trial, "abandoned", self._obs, self._info.get("true_state"))
+        n = self.store.next_trial()
+        seed = int(np.random.SeedSequence(self.store.seed, spawn_key=(n,)).generate_state(1)[0])
+        trial = self.store.begin_trial(seed)
+        obs, info = self._env.reset(seed=seed)
+        self._trial, self._t, self._outcome = trial, 0, None
+        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
+        self._previous_action = None
+        self._request = None
+        self._last = None
+        self._sources = []
+        self._rng = np.random.default_rng(np.random.SeedSequence(self.store.seed, spawn_key=(n, 1)))
+        self._phase = "ready"
+        return self._state()
+
+    def step(self) -> dict[str, Any]:
+        """Advance one step: act when confident, otherwise stop and ask."""
+        return self._locked(self._step)
+
+    def _step(self) -> dict[str, Any]:
+        self._require("step", ("ready",))
+        state = self._obs.copy()
+        decision = self._decide(state)
+        if decision is None or not decision.autonomous:
+            self._request = _Request(f"{self._trial}-{self._t}", state, decision)
+            self._phase = "asking"
+            return self._state()
+        action = _act(decision.action)
+        before = (copy.deepcopy(self._env), self._info, self._obs, self._previous_action)
+        step_id = self.store.add_step(
+            **self._step_fields(state, decision),
+            action=action,
+            source="autonomous",
+        )
+        self._remember(step_id, action, "autonomous", state, decision, before)
+        self._execute(action, "autonomous")
+        return self._state()
+
+    def demonstrate(self, action: Any, request: Any) -> dict[str, Any]:
+        """Answer the open request ``request`` with ``action`` (Confident Execution)."""
+        return self._locked(lambda: self._demonstrate(action, request))
+
+    def _demonstrate(self, action: Any, request: Any) -> dict[str, Any]:
+        self._require("demonstrate", ("asking",))
+        assert self._request is not None
+        if request != self._request.id:
+            raise OutOfTurn(
+                "stale_request",
+                f"request {request!r} is not the robot's open request {self._request.id!r}",
+                "request",
+            )
+        act = parse_action(action)
+        req = self._request
+        before = (copy.deepcopy(self._env), self._info, self._obs, self._previous_action)
+        version = self._learner.n_demonstrations
+
+        def store_and_learn() -> int:
+            with self.store.transaction():
+                step_id = self.store.add_step(
+                    **self._step_fields(req.state, req.decision), action=act, source="ce"
+                )
+                self._learner.demonstrate(req.state, act, Source.CE)
+            return step_id
+
+        step_id = self._durably(store_and_learn)
+        logger.info("CE demonstration %s at %s (policy v%d)", act.name, req.state, version)
+        self._request = None
+        self._phase = "ready"
+        self._remember(step_id, act, "ce", req.state, req.decision, before)
+        self._execute(act, "ce")
+        return self._state()
+
+    def correct(self, action: Any, step: Any) -> dict[str, Any]:
+        """Correct the last autonomous step ``step`` with ``action`` (Corrective Demonstration)."""
+        return self._locked(lambda: self._correct(action, step))
+
+    def _correct(self, action: Any, step: Any) -> dict[str, Any]:
+        if self._phase == "asking":
+            assert self._request is not None
+            raise OutOfTurn(
+                "asking",
+                f"the robot is asking for a demonstration (request {self._request.id!r}); answer "
+                "it with POST /api/demonstrate instead of correcting",
+            )
+        self._require("correct", ("ready", "done"))
+        last = self._last
+        if last is None:
+            raise OutOfTurn("nothing_to_correct", "no step of this trial can be corrected yet")
+        if isinstance(step, bool) or not isinstance(step, int):
+            raise BadInput("bad_step", f"step must be an integer step id; got {step!r}", "step")
+        if step != last.id:
+            raise OutOfTurn(
+                "not_last_step",
+                f"only the last step ({last.id}) can be corrected; got step {step}",
+                "step",
+            )
+        if last.source != "autonomous":
+            raise OutOfTurn(
+                "not_autonomous",
+                f"step {last.id} was a {last.source} step (the teacher's own action); only "
+                "an autonomous step can be corrected",
+                "step",
+            )
+        act = parse_action(action)
+        if act == last.action:
+            raise BadInput(
+                "same_action",
+                f"the robot already took {act.name} at step {last.id}; a correction must be a "
+                "different action",
+                "action",
+            )
+        trial = self._trial
+        assert trial is not None
+        reopen = self._outcome is not None
+
+        def store_and_learn() -> None:
+            with self.store.transaction():
+                self.store.correct_step(last.id, act)
+                if reopen:
+                    self.store.reopen_trial(trial)
+                self._learner.demonstrate(last.state, act, Source.CD)
+
+        self._durably(store_and_learn)
+        logger.info("CD correction %s -> %s at %s", last.action.name, act.name, last.state)
+        # Put the robot back where it decided and execute the correction instead.
+        self._env = last.env_before
+        self._info, self._obs = last.info_before, last.obs_before
+        self._previous_action = last.previous_action
+        self._sources = list(last.sources_before)
+        self._t, self._outcome, self._phase = last.t, None, "ready"
+        before = (copy.deepcopy(self._env), self._info, self._obs, self._previous_action)
+        self._remember(last.id, act, "cd", last.state, last.decision, before)
+        self._execute(act, "cd")
+        return self._state()
+
+    def set_options(self, enabled: Any) -> dict[str, Any]:
+        """Switch option classes on or off; the policy is refitted on the same demonstrations."""
+        return self._locked(lambda: self._set_options(enabled))
+
+    def _set_options(self, enabled: Any) -> dict[str, Any]:
+        if not isinstance(enabled, bool):
+            raise BadInput(
+                "bad_enabled", f"enabled must be true or false; got {enabled!r}", "enabled"
+            )
+        if enabled != self.store.options:
+            learner = self._build_learner(enabled)
+            self.store.set_options(enabled)
+            self._learner = learner
+        return self._state()
+
+    # -- helpers ---------------------------------------------------------------------------------
+
+    def _durably(self, fn: Callable[[], _T]) -> _T:
+        """Run a store-and-learn transaction; on failure rebuild the learner from the store."""
+        try:
+            return fn()
+        except Exception:
+            logger.exception("storing a demonstration failed; reloading the policy from the store")
+            self._learner = self._build_learner(self.store.options)
+            raise
+
+    def _require(self, what: str, phases: tuple[str, ...]) -> None:
+        if self._phase in phases:
+            return
+        hint = {
+            "idle": "no trial is running; POST /api/reset to start one",
+            "asking": "the robot is waiting for a demonstration; POST /api/demonstrate",
+            "done": f"the trial is over ({self._outcome}); POST /api/reset for a new one",
+            "ready": "the robot is not asking; POST /api/step to advance it",
+        }[self._phase]
+        raise OutOfTurn("out_of_turn", f"cannot {what} now: {hint}")
+
+    def _step_fields(self, state: NDArray[np.float64], decision: Decision | None) -> dict[str, Any]:
+        assert self._trial is not None
+        d = decision
+        return {
+            "trial": self._trial,
+            "t": self._t,
+            "state": state,
+            "true_state": self._info["true_state"],
+            "valid_actions": self._info["valid_actions"],
+            "policy_action": None if d is None else _act(d.action),
+            "confidence": 0.0 if d is None else d.confidence,
+            "threshold": 0.0 if d is None else d.threshold,
+            "label": "" if d is None else d.label,
+            "reason": "no_data" if d is None else d.reason,
+            "policy_version": self._learner.n_demonstrations,
+        }
+
+    def _remember(
+        self,
+        step_id: int,
+        action: Action,
+        source: str,
+        state: NDArray[np.float64],
+        decision: Decision | None,
+        before: tuple[ObstacleAvoidanceEnv, dict[str, Any], NDArray[np.float64], Action | None],
+    ) -> None:
+        self._last = _LastStep(
+            step_id,
+            self._t,
+            action,
+            source,
+            state,
+            decision,
+            *before,
+            tuple(self._sources),
+        )
+
+    def _execute(self, action: Action, source: str) -> None:
+        assert self._trial is not None
+        obs, _, terminated, _, info = self._env.step(int(action))
+        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
+        self._previous_action = action
+        self._sources.append(source)
+        self._t += 1
+        outcome = None
+        if info["collided"]:
+            outcome = "collided"
+        elif terminated:
+            outcome = "passed"
+        elif self._t >= MAX_EPISODE_STEPS:
+            outcome = "truncated"
+        if outcome is not None:
+            self._outcome, self._phase = outcome, "done"
+            self.store.end_trial(self._trial, outcome, self._obs, info["true_state"])
+
+    # -- views -----------------------------------------------------------------------------------
+
+    def state(self) -> dict[str, Any]:
+        """Everything the page shows, as JSON-ready data."""
+        return self._locked(self._state)
+
+    def _state(self) -> dict[str, Any]:
+        counts = self.store.counts()
+        policy = self._learner.policy_
+        req = self._request
+        last = self._last
+        steps = counts["steps"]
+        out: dict[str, Any] = {
+            "phase": self._phase,
+            "session": str(self.store.path),
+            "actions": [a.name for a in Action],
+            "world": _WORLD,
+            "options": self.store.options,
+            "trial": self._trial,
+            "t": self._t,
+            "outcome": self._outcome,
+            "counts": {
+                "ce": counts["ce"],
+                "cd": counts["cd"],
+                "autonomous": counts["autonomous"],
+                "steps": steps,
+                "demonstrations": counts["demonstrations"],
+                "autonomy": counts["autonomous"] / steps if steps else 0.0,
+            },
+            "trial_counts": {s: self._sources.count(s) for s in ("ce", "cd", "autonomous")},
+            "trials": {o: counts[o] for o in ("passed", "collided", "truncated", "abandoned")},
+            "policy": {
+                "demonstrations": self._learner.n_demonstrations,
+                "labels": [] if policy is None else list(policy.label_names_),
+                "option_classes": []
+                if policy is None
+                else [o.name for o in policy.option_classes_],
+                "complete": False if policy is None else bool(policy.is_complete_),
+            },
+            "robot": None,
+            "trajectory": [],
+            "trail_sources": list(self._sources),
+            "request": None,
+            "last_step": None,
+        }
+        if self._trial is not None:
+            out["robot"] = {
+                "true": [float(v) for v in self._info["true_state"]],
+                "observed": [float(v) for v in self._obs],
+                "side": None
+                if self._info.get("committed_side") is None
+                else self._info["committed_side"].name,
+            }
+            out["trajectory"] = self._env.trajectory.tolist()
+        if req is not None:
+            d = req.decision
+            out["request"] = {
+                "id": req.id,
+                "state": req.state.tolist(),
+                "reason": "no_data" if d is None else d.reason,
+                "confidence": None if d is None else d.confidence,
+                "threshold": None if d is None else d.threshold,
+                "label": None if d is None else d.label,
+                "guess": None if d is None else _act(d.action).name,
+            }
+        if last is not None:
+            d = last.decision
+            out["last_step"] = {
+                "id": last.id,
+                "t": last.t,
+                "action": last.action.name,
+                "source": last.source,
+                "correctable": last.source == "autonomous" and self._phase != "asking",
+                "label": None if d is None else d.label,
+                "confidence": None if d is None else d.confidence,
+                "threshold": None if d is None else d.threshold,
+                "choices": [] if d is None else sorted(_act(a).name for a in d.choices),
+            }
+        return out
+
+    def policy_map(self) -> dict[str, Any]:
+        """The policy over the map's grid: label of each cell, where it would ask, demonstrations.
+
+        ``label`` and ``ask`` are flat, row-major lists over ``rows`` (x from ``MAP_X[0]``) by
+        ``cols`` (y from ``MAP_Y[0]``); ``label`` indexes ``labels``.
+        """
+        return self._locked(self._policy_map)
+
+    def _policy_map(self) -> dict[str, Any]:
+        key = (self._learner.n_demonstrations, self.store.options)
+        if self._map_cache is not None and self._map_cache[0] == key:
+            return self._map_cache[1]
+        xs = np.arange(MAP_X[0], MAP_X[1] + MAP_X[2] / 2, MAP_X[2])
+        ys = np.arange(MAP_Y[0], MAP_Y[1] + MAP_Y[2] / 2, MAP_Y[2])
+        out: dict[str, Any] = {
+            "x": list(MAP_X),
+            "y": list(MAP_Y),
+            "rows": int(xs.size),
+            "cols": int(ys.size),
+            "version": key[0],
+            "options": key[1],
+            "labels": [],
+            "choices": [],
+            "label": [],
+            "ask": [],
+            "demonstrations": [d.to_json() for d in self.store.demonstrations()],
+        }
+        policy = self._learner.policy_
+        if policy is not None:
+            gx, gy = np.meshgrid(xs, ys, indexing="ij")
+            res = policy.classify(np.column_stack([gx.ravel(), gy.ravel()]))
+            out["labels"] = list(policy.label_names_)
+            out["choices"] = [sorted(_act(a).name for a in s) for s in policy.labels_]
+            out["label"] = res.label.astype(int).tolist()
+            out["ask"] = (~res.autonomous).astype(int).tolist()
+        self._map_cache = (key, out)
+        return out
+
+    def records(self) -> dict[str, Any]:
+        """What the session file holds: demonstrations, steps and trials."""
+        with self._lock:
+            return {
+                "session": str(self.store.path),
+                "counts": self.store.counts(),
+                "demonstrations": [d.to_json() for d in self.store.demonstrations()],
+                "steps": [s.to_json() for s in self.store.steps()],
+                "trials": [
+                    {"trial": t.trial, "seed": t.seed, "outcome": t.outcome}
+                    for t in self.store.trials()
+                ],
+            }

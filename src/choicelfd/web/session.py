@@ -1,0 +1,687 @@
+"""Durable teaching sessions: every step and demonstration in one SQLite file.
+
+A session file is the whole memory of a teaching console: the trials the robot ran, every step it
+took and, above all, every demonstration the teacher gave. The console writes a demonstration
+(and the step it belongs to) in a committed transaction *before* it answers the browser, with the
+database in write-ahead-log mode and ``synchronous=FULL``, so that every commit is on disk when
+``COMMIT`` returns. Killing the server (``kill -9``, a power cut after the fsync) loses nothing
+the teacher was told was stored. Starting the console again on the same file replays the stored
+demonstrations, in the order the learner received them, into a fresh
+:class:`~choicelfd.CBALearner`, which then fits the same policy.
+
+This module is pure storage: no web framework, no learner. It is usable on its own, for instance
+to inspect a session or to export it::
+
+    from choicelfd.web.session import SessionStore
+    with SessionStore("teach-session.sqlite") as store:
+        print(store.counts())
+        store.to_library().save("teach-session.jsonl")
+
+File format ``choicelfd-session``, version 1
+--------------------------------------------
+An SQLite 3 database with four tables:
+
+* ``meta(key, value)``: ``format`` (``"choicelfd-session"``), ``version`` (``"1"``), ``seed`` (the
+  session's root seed), ``options`` (``"1"`` when option classes are on), ``env_kwargs`` (JSON),
+  ``created`` (Unix time) and ``choicelfd`` (the version that created the file).
+* ``trials(trial, seed, started, outcome, final_x, final_y, final_true_x, final_true_y)``: one row
+  per trial, from 0; ``outcome`` is null while the trial runs, then ``passed``, ``collided``,
+  ``truncated`` (the time limit), ``abandoned`` (the teacher started a new trial) or
+  ``interrupted`` (the server stopped during the trial).
+* ``steps(id, trial, t, x, y, true_x, true_y, action, source, policy_action, confidence,
+  threshold, label, reason, valid, policy_version, created)``: one row per step executed, ``id``
+  from 1 in the order of execution, ``t`` from 0 within its trial. ``x, y`` is what the robot saw
+  (its decision-time state, mm), ``true_x, true_y`` where it was. ``action`` is the action
+  executed, ``source`` where it came from (``ce``, ``cd``, ``autonomous``; a corrected step is
+  ``cd`` and its ``policy_action`` is what the robot had done), ``valid`` the oracle's valid
+  actions there as letters in the order F, L, R.
+* ``demonstrations(id, step, x, y, action, source, created)``: the learner's training data, in the
+  order it received them (``id`` from 1). ``source`` is ``ce`` (the robot asked) or ``cd`` (the
+  teacher corrected step ``step``).
+
+Actions are written by their letter (``F``, ``L``, ``R``).
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+import os
+import sqlite3
+import time
+from collections.abc import Iterator, Sequence
+from contextlib import contextmanager
+from dataclasses import dataclass
+from pathlib import Path
+from types import TracebackType
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+
+from choicelfd.data.library import Step, Trial, TrialLibrary
+from choicelfd.envs import ENV_ID
+from choicelfd.envs.domain import Action
+from choicelfd.envs.oracle import committed_side
+
+__all__ = [
+    "OUTCOMES",
+    "SESSION_FORMAT",
+    "SESSION_VERSION",
+    "SessionStore",
+    "StoredDemonstration",
+    "StoredStep",
+    "StoredTrial",
+]
+
+logger = logging.getLogger(__name__)
+
+#: The ``format`` value in a session file's ``meta`` table.
+SESSION_FORMAT = "choicelfd-session"
+#: The version of the session format this module writes and reads.
+SESSION_VERSION = 1
+#: How a trial may end.
+OUTCOMES = ("passed", "collided", "truncated", "abandoned", "interrupted")
+
+_SOURCES = ("ce", "cd", "autonomous")
+
+_SCHEMA = """
+CREATE TABLE meta (
+    key   TEXT PRIMARY KEY,
+    value TEXT NOT NULL
+);
+CREATE TABLE trials (
+    trial        INTEGER PRIMARY KEY,
+    seed         INTEGER NOT NULL,
+    started      REAL    NOT NULL,
+    outcome      TEXT CHECK (outcome IN ('passed', 'collided', 'truncated', 'abandoned',
+                                         'interrupted')),
+    final_x      REAL,
+    final_y      REAL,
+    final_true_x REAL,
+    final_true_y REAL
+);
+CREATE TABLE steps (
+    id             INTEGER PRIMARY KEY,
+    trial          INTEGER NOT NULL REFERENCES trials (trial),
+    t              INTEGER NOT NULL,
+    x              REAL    NOT NULL,
+    y              REAL    NOT NULL,
+    true_x         REAL    NOT NULL,
+    true_y         REAL    NOT NULL,
+    action         TEXT    NOT NULL CHECK (action IN ('F', 'L', 'R')),
+    source         TEXT    NOT NULL CHECK (source IN ('ce', 'cd', 'autonomous')),
+    policy_action  TEXT,
+    confidence     REAL    NOT NULL,
+    threshold      REAL    NOT NULL,
+    label          TEXT    NOT NULL,
+    reason         TEXT    NOT NULL,
+    valid          TEXT    NOT NULL,
+    policy_version INTEGER NOT NULL,
+    created        REAL    NOT NULL,
+    UNIQUE (trial, t)
+);
+CREATE TABLE demonstrations (
+    id      INTEGER PRIMARY KEY,
+    step    INTEGER NOT NULL UNIQUE REFERENCES steps (id),
+    x       REAL    NOT NULL,
+    y       REAL    NOT NULL,
+    action  TEXT    NOT NULL CHECK (action IN ('F', 'L', 'R')),
+    source  TEXT    NOT NULL CHECK (source IN ('ce', 'cd')),
+    created REAL    NOT NULL
+);
+"""
+
+
+def _letters(actions: Sequence[Action] | frozenset[Action]) -> str:
+    return "".join(a.name for a in sorted(Action(a) for a in actions))
+
+
+def _pair(value: ArrayLike, name: str) -> tuple[float, float]:
+    arr = np.asarray(value, dtype=np.float64).reshape(-1)
+    if arr.shape != (2,) or not np.isfinite(arr).all():
+        raise ValueError(f"{name} must be a finite (x, y) pair in mm; got {value!r}")
+    return float(arr[0]), float(arr[1])
+
+
+def _action(value: Any, name: str) -> Action:
+    if isinstance(value, Action):
+        return value
+    if isinstance(value, str) and value in Action.__members__:
+        return Action[value]
+    raise ValueError(f"{name} must be one of F, L, R; got {value!r}")
+
+
+@dataclass(frozen=True)
+class StoredTrial:
+    """One trial of a session (a row of ``trials``)."""
+
+    trial: int
+    seed: int
+    started: float
+    outcome: str | None
+    final_state: tuple[float, float] | None
+    final_true_state: tuple[float, float] | None
+
+
+@dataclass(frozen=True)
+class StoredStep:
+    """One executed step of a session (a row of ``steps``).
+
+    ``state`` is what the robot saw when it decided, ``true_state`` where it was; ``action`` the
+    action executed and ``source`` where it came from; ``policy_action`` what the policy proposed
+    (for a corrected step, the action the robot had taken; ``None`` before any data).
+    """
+
+    id: int
+    trial: int
+    t: int
+    state: tuple[float, float]
+    true_state: tuple[float, float]
+    action: Action
+    source: str
+    policy_action: Action | None
+    confidence: float
+    threshold: float
+    label: str
+    reason: str
+    valid_actions: frozenset[Action]
+    policy_version: int
+
+    def to_json(self) -> dict[str, Any]:
+        """The step as JSON-ready data, actions as letters."""
+        return {
+            "id": self.id,
+            "trial": self.trial,
+            "t": self.t,
+            "state": list(self.state),
+            "true_state": list(self.true_state),
+            "action": self.action.name,
+            "source": self.source,
+            "policy_action": None if self.policy_action is None else self.policy_action.name,
+            "confidence": self.confidence,
+            "threshold": self.threshold,
+            "label": self.label,
+            "reason": self.reason,
+            "valid": _letters(self.valid_actions),
+            "policy_version": self.policy_version,
+        }
+
+
+@dataclass(frozen=True)
+class StoredDemonstration:
+    """One demonstration, in the order the learner received it (a row of ``demonstrations``)."""
+
+    id: int
+    step: int
+    state: tuple[float, float]
+    action: Action
+    source: str
+
+    def to_json(self) -> dict[str, Any]:
+        """The demonstration as JSON-ready data, the action as a letter."""
+        return {
+            "id": self.id,
+            "step": self.step,
+            "state": list(self.state),
+            "action": self.action.name,
+            "source": self.source,
+        }
+
+
+class SessionStore:
+    """A teaching session stored in an SQLite file (WAL, ``synchronous=FULL``).
+
+    Opening a path that does not exist creates a new session; opening an existing session file
+    reads it back. Writes commit before the method returns, each in one transaction; group
+    several writes, or a write and the work that must succeed with it, in :meth:`transaction`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The session file.
+    seed : int, optional
+        Root seed of a *new* session (default 0). An existing session keeps its own seed; a
+        different value is logged and ignored.
+    options : bool, default True
+        Whether a new session starts with option classes on.
+    env_kwargs : dict, optional
+        Keyword arguments of the :class:`~choicelfd.envs.ObstacleAvoidanceEnv` of a new session.
+
+    Raises
+    ------
+    ValueError
+        If the file exists but is not a session file of a version this code reads.
+    """
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        seed: int | None = None,
+        options: bool = True,
+        env_kwargs: dict[str, float] | None = None,
+    ) -> None:
+        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
+            raise ValueError(f"seed must be an int >= 0; got {seed!r}")
+        self.path = Path(path)
+        exists = self.path.exists() and self.path.stat().st_size > 0
+        if self.path.is_dir():
+            raise ValueError(f"session path {self.path} is a directory, expected a file")
+        self._conn = sqlite3.connect(
+            self.path, isolation_level=None, check_same_thread=False, timeout=10.0
+        )
+        self._in_transaction = False
+        try:
+            self._configure()
+            if exists:
+                self._check_format()
+            else:
+                self._create(0 if seed is None else seed, options, env_kwargs or {})
+        except Exception:
+            self._conn.close()
+            raise
+        if seed is not None and exists and seed != self.seed:
+            logger.warning("session %s has seed %d; ignoring seed=%d", self.path, self.seed, seed)
+
+    # -- setting up ------------------------------------------------------------------------------
+
+    def _configure(self) -> None:
+        try:
+            mode = self._conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+        except sqlite3.DatabaseError as exc:
+            raise ValueError(f"{self.path} is not a choicelfd session file ({exc})") from None
+        if str(mode).lower() != "wal":
+            raise ValueError(f"{self.path}: could not switch the journal to WAL (got {mode!r})")
+        self._conn.execute("PRAGMA synchronous=FULL")
+        self._conn.execute("PRAGMA foreign_keys=ON")
+        if int(self._conn.execute("PRAGMA synchronous").fetchone()[0]) != 2:
+            raise ValueError(f"{self.path}: could not set synchronous=FULL")
+
+    def _create(self, seed: int, options: bool, env_kwargs: dict[str, float]) -> None:
+        from choicelfd import __version__
+
+        with self.transaction():
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    self._conn.execute(statement)
+            meta = {
+                "format": SESSION_FORMAT,
+                "version": str(SESSION_VERSION),
+                "seed": str(seed),
+                "options": "1" if options else "0",
+                "env_kwargs": json.dumps({k: float(v) for k, v in env_kwargs.items()}),
+                "created": repr(time.time()),
+                "choicelfd": __version__,
+            }
+            self._conn.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+        logger.info("created session %s (seed %d)", self.path, seed)
+
+    def _check_format(self) -> None:
+        try:
+            rows = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
+        except sqlite3.DatabaseError:
+            raise ValueError(
+                f"{self.path} is not a choicelfd session file (no meta table); pass a new "
+                "file name or an existing session"
+            ) from None
+        if rows.get("format") != SESSION_FORMAT:
+            raise ValueError(
+                f"{self.path}: format is {rows.get('format')!r}, expected {SESSION_FORMAT!r}"
+            )
+        if rows.get("version") != str(SESSION_VERSION):
+            raise ValueError(
+                f"{self.path}: session format version {rows.get('version')!r} is not supported; "
+                f"this choicelfd reads version {SESSION_VERSION}"
+            )
+
+    # -- transactions ----------------------------------------------------------------------------
+
+    @contextmanager
+    def transaction(self) -> Iterator[None]:
+        """Run the body in one transaction: committed (and on disk) at the end, or rolled back.
+
+        Nested uses join the outer transaction. Anything the body raises rolls back every write
+        of the transaction and propagates.
+        """
+        if self._in_transaction:
+            yield
+            return
+        self._conn.execute("BEGIN IMMEDIATE")
+        self._in_transaction = True
+        try:
+            yield
+        except BaseException:
+            self._conn.execute("ROLLBACK")
+            raise
+        else:
+            self._conn.execute("COMMIT")
+        finally:
+            self._in_transaction = False
+
+    def close(self) -> None:
+        """Close the file (a checkpoint folds the write-ahead log back into it)."""
+        self._conn.close()
+
+    def __enter__(self) -> SessionStore:
+        return self
+
+    def __exit__(
+        self,
+        exc_type: type[BaseException] | None,
+        exc: BaseException | None,
+        tb: TracebackType | None,
+    ) -> None:
+        self.close()
+
+    # -- meta ------------------------------------------------------------------------------------
+
+    def _meta(self, key: str) -> str:
+        row = self._conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        if row is None:
+            raise ValueError(f"{self.path}: the meta table has no {key!r}")
+        return str(row[0])
+
+    @property
+    def seed(self) -> int:
+        """The session's root seed."""
+        return int(self._meta("seed"))
+
+    @property
+    def options(self) -> bool:
+        """Whether option classes are on."""
+        return self._meta("options") == "1"
+
+    def set_options(self, enabled: bool) -> None:
+        """Switch option classes on or off (stored)."""
+        with self.transaction():
+            self._conn.execute(
+                "UPDATE meta SET value = ? WHERE key = 'options'", ("1" if enabled else "0",)
+            )
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the session's environment."""
+        return dict(json.loads(self._meta("env_kwargs")))
+
+    # -- trials ----------------------------------------------------------------------------------
+
+    def begin_trial(self, seed: int) -> int:
+        """Store a new trial reset with ``seed``; return its number."""
+        with self.transaction():
+            (n,) = self._conn.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
+            self._conn.execute(
+                "INSERT INTO trials (trial, seed, started) VALUES (?, ?, ?)",
+                (int(n), int(seed), time.time()),
+            )
+        return int(n)
+
+    def next_trial(self) -> int:
+        """The number the next trial will get."""
+        (n,) = self._conn.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
+        return int(n)
+
+    def end_trial(
+        self,
+        trial: int,
+        outcome: str,
+        final_state: ArrayLike | None = None,
+        final_true_state: ArrayLike | None = None,
+    ) -> None:
+        """Store how ``trial`` ended (one of :data:`OUTCOMES`) and where the robot was."""
+        if outcome not in OUTCOMES:
+            raise ValueError(f"outcome must be one of {OUTCOMES}; got {outcome!r}")
+        fs = (None, None) if final_state is None else _pair(final_state, "final_state")
+        ft = (
+            (None, None)
+            if final_true_state is None
+            else _pair(final_true_state, "final_true_state")
+        )
+        with self.transaction():
+            self._conn.execute(
+                "UPDATE trials SET outcome = ?, final_x = ?, final_y = ?, final_true_x = ?, "
+                "final_true_y = ? WHERE trial = ?",
+                (outcome, *fs, *ft, int(trial)),
+            )
+
+    def reopen_trial(self, trial: int) -> None:
+        """Mark ``trial`` as running again (its last step was corrected after it ended)."""
+        with self.transaction():
+            self._conn.execute(
+                "UPDATE trials SET outcome = NULL, final_x = NULL, final_y = NULL, "
+                "final_true_x = NULL, final_true_y = NULL WHERE trial = ?",
+                (int(trial),),
+            )
+
+    def interrupt_open_trials(self) -> int:
+        """Mark every trial still running as ``interrupted``; return how many there were."""
+        with self.transaction():
+            cur = self._conn.execute(
+                "UPDATE trials SET outcome = 'interrupted' WHERE outcome IS NULL"
+            )
+        return int(cur.rowcount)
+
+    def trials(self) -> list[StoredTrial]:
+        """Every trial, in order."""
+        rows = self._conn.execute(
+            "SELECT trial, seed, started, outcome, final_x, final_y, final_true_x, final_true_y "
+            "FROM trials ORDER BY trial"
+        ).fetchall()
+        return [
+            StoredTrial(
+                int(r[0]),
+                int(r[1]),
+                float(r[2]),
+                r[3],
+                None if r[4] is None else (float(r[4]), float(r[5])),
+                None if r[6] is None else (float(r[6]), float(r[7])),
+            )
+            for r in rows
+        ]
+
+    # -- steps and demonstrations ----------------------------------------------------------------
+
+    def add_step(
+        self,
+        *,
+        trial: int,
+        t: int,
+        state: ArrayLike,
+        true_state: ArrayLike,
+        action: Action | str,
+        source: str,
+        valid_actions: frozenset[Action],
+        policy_action: Action | str | None = None,
+        confidence: float = 0.0,
+        threshold: float = 0.0,
+        label: str = "",
+        reason: str = "",
+        policy_version: int = 0,
+    ) -> int:
+        """Store an executed step; a ``ce`` step stores its demonstration too. Return the id."""
+        if source not in _SOURCES:
+            raise ValueError(f"source must be one of {_SOURCES}; got {source!r}")
+        if source == "cd":
+            raise ValueError("a cd step is stored with correct_step(), not add_step()")
+        x, y = _pair(state, "state")
+        tx, ty = _pair(true_state, "true_state")
+        act = _action(action, "action")
+        pol = None if policy_action is None else _action(policy_action, "policy_action").name
+        now = time.time()
+        with self.transaction():
+            cur = self._conn.execute(
+                "INSERT INTO steps (trial, t, x, y, true_x, true_y, action, source, "
+                "policy_action, confidence, threshold, label, reason, valid, policy_version, "
+                "created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
+                (
+                    int(trial),
+                    int(t),
+                    x,
+                    y,
+                    tx,
+                    ty,
+                    act.name,
+                    source,
+                    pol,
+                    float(confidence),
+                    float(threshold),
+                    str(label),
+                    str(reason),
+                    _letters(valid_actions),
+                    int(policy_version),
+                    now,
+                ),
+            )
+            step_id = int(cur.lastrowid or 0)
+            if source == "ce":
+                self._conn.execute(
+                    "INSERT INTO demonstrations (step, x, y, action, source, created) "
+                    "VALUES (?, ?, ?, ?, 'ce', ?)",
+                    (step_id, x, y, act.name, now),
+                )
+        return step_id
+
+    def correct_step(self, step_id: int, action: Action | str) -> None:
+        """Turn autonomous step ``step_id`` into a corrective demonstration with ``action``.
+
+        The step keeps its decision-time state; its ``action`` becomes the correction, its
+        ``source`` ``cd``, and the demonstration is appended to the learner's data.
+        """
+        act = _action(action, "action")
+        with self.transaction():
+            row = self._conn.execute(
+                "SELECT x, y, source, action FROM steps WHERE id = ?", (int(step_id),)
+            ).fetchone()
+            if row is None:
+                raise ValueError(f"there is no step {step_id} in {self.path}")
+            if row[2] != "autonomous":
+                raise ValueError(
+                    f"step {step_id} was a {row[2]} step; only an autonomous step can be corrected"
+                )
+            self._conn.execute(
+                "UPDATE steps SET action = ?, source = 'cd', policy_action = ? WHERE id = ?",
+                (act.name, row[3], int(step_id)),
+            )
+            self._conn.execute(
+                "INSERT INTO demonstrations (step, x, y, action, source, created) "
+                "VALUES (?, ?, ?, ?, 'cd', ?)",
+                (int(step_id), float(row[0]), float(row[1]), act.name, time.time()),
+            )
+
+    def steps(self, trial: int | None = None) -> list[StoredStep]:
+        """Every executed step (of ``trial`` only, when given), in order of execution."""
+        sql = (
+            "SELECT id, trial, t, x, y, true_x, true_y, action, source, policy_action, "
+            "confidence, threshold, label, reason, valid, policy_version FROM steps"
+        )
+        args: tuple[int, ...] = ()
+        if trial is not None:
+            sql += " WHERE trial = ?"
+            args = (int(trial),)
+        rows = self._conn.execute(sql + " ORDER BY id", args).fetchall()
+        return [
+            StoredStep(
+                id=int(r[0]),
+                trial=int(r[1]),
+                t=int(r[2]),
+                state=(float(r[3]), float(r[4])),
+                true_state=(float(r[5]), float(r[6])),
+                action=Action[r[7]],
+                source=str(r[8]),
+                policy_action=None if r[9] is None else Action[r[9]],
+                confidence=float(r[10]),
+                threshold=float(r[11]),
+                label=str(r[12]),
+                reason=str(r[13]),
+                valid_actions=frozenset(Action[c] for c in r[14]),
+                policy_version=int(r[15]),
+            )
+            for r in rows
+        ]
+
+    def demonstrations(self) -> list[StoredDemonstration]:
+        """Every demonstration, in the order the learner received them."""
+        rows = self._conn.execute(
+            "SELECT id, step, x, y, action, source FROM demonstrations ORDER BY id"
+        ).fetchall()
+        return [
+            StoredDemonstration(
+                int(r[0]), int(r[1]), (float(r[2]), float(r[3])), Action[r[4]], str(r[5])
+            )
+            for r in rows
+        ]
+
+    def training_data(self) -> tuple[NDArray[np.float64], list[Action]]:
+        """The demonstrations as ``(X, y)`` for :meth:`CBALearner.add_demonstrations`."""
+        demos = self.demonstrations()
+        X = np.array([d.state for d in demos], dtype=np.float64).reshape(-1, 2)
+        return X, [d.action for d in demos]
+
+    def counts(self) -> dict[str, int]:
+        """Steps by source, demonstrations and trials by outcome."""
+        by_source = dict(
+            self._conn.execute("SELECT source, COUNT(*) FROM steps GROUP BY source").fetchall()
+        )
+        by_outcome = dict(
+            self._conn.execute(
+                "SELECT COALESCE(outcome, 'running'), COUNT(*) FROM trials GROUP BY outcome"
+            ).fetchall()
+        )
+        (n_demos,) = self._conn.execute("SELECT COUNT(*) FROM demonstrations").fetchone()
+        out = {s: int(by_source.get(s, 0)) for s in _SOURCES}
+        out["steps"] = sum(out[s] for s in _SOURCES)
+        out["demonstrations"] = int(n_demos)
+        out["trials"] = sum(int(v) for v in by_outcome.values())
+        for o in (*OUTCOMES, "running"):
+            out[o] = int(by_outcome.get(o, 0))
+        return out
+
+    # -- export ----------------------------------------------------------------------------------
+
+    def to_library(self) -> TrialLibrary:
+        """The session's trials in the library format of :mod:`choicelfd.data.library`.
+
+        Every trial with at least one step becomes a :class:`~choicelfd.data.Trial` whose steps
+        are the executed ones: the state the robot saw, where it truly was, the action taken (the
+        teacher's demonstration, the correction, or the robot's own action that the teacher let
+        stand) and the oracle's valid actions. A trial that did not end by passing or colliding
+        (abandoned, interrupted, still running, or cut by the time limit) is marked
+        ``truncated``. The library can be saved as JSON Lines and replayed like a recorded one.
+        """
+        by_trial: dict[int, list[StoredStep]] = {}
+        for s in self.steps():
+            by_trial.setdefault(s.trial, []).append(s)
+        trials: list[Trial] = []
+        for tr in self.trials():
+            steps = by_trial.get(tr.trial, [])
+            if not steps:
+                continue
+            trials.append(
+                Trial(
+                    steps=tuple(
+                        Step(s.state, s.true_state, s.action, s.valid_actions) for s in steps
+                    ),
+                    side=committed_side(s.action for s in steps),
+                    collided=tr.outcome == "collided",
+                    passed=tr.outcome == "passed",
+                    truncated=tr.outcome not in ("passed", "collided"),
+                    index=len(trials),
+                    seed=tr.seed,
+                    final_state=tr.final_state,
+                    final_true_state=tr.final_true_state,
+                )
+            )
+        config = {
+            "source": "choicelfd teach",
+            "session": self.path.name,
+            "env_id": ENV_ID,
+            "env_kwargs": self.env_kwargs,
+            "seed": self.seed,
+            "options": self.options,
+            "n_trials": len(trials),
+        }
+        return TrialLibrary(tuple(trials), config)
+
+    def export(self, path: str | os.PathLike[str]) -> Path:
+        """Write :meth:`to_library` to ``path`` as ``choicelfd-trials`` JSON Lines."""
+        return self.to_library().save(path)
