@@ -91,10 +91,85 @@ def _run_record(args: argparse.Namespace) -> int:
     return 0
 
 
+def _add_teach(sub: argparse._SubParsersAction) -> _Runner:
+    p = sub.add_parser(
+        "teach",
+        help="teach the robot yourself in a browser (needs the web extra)",
+        description="Serve the teaching console on 127.0.0.1: the robot walks towards the post, "
+        "asks when it is unsure, and you answer or correct it with the arrow keys. Every "
+        "demonstration is stored in the session file before it is acknowledged; running the "
+        "command again on the same file resumes the same policy.",
+    )
+    p.add_argument(
+        "--port", type=int, default=8000, help="port on 127.0.0.1 (default 8000; 0: any)"
+    )
+    p.add_argument(
+        "--session",
+        default="choicelfd-session.sqlite",
+        help="session file, created or resumed (default choicelfd-session.sqlite)",
+    )
+    p.add_argument("--no-browser", action="store_true", help="do not open a browser")
+    p.add_argument("--seed", type=int, default=None, help="root seed of a new session (default 0)")
+    p.add_argument(
+        "--export",
+        metavar="FILE",
+        default=None,
+        help="write the session as a choicelfd-trials JSON Lines library to FILE and exit",
+    )
+    return _run_teach
+
+
+def _run_teach(args: argparse.Namespace) -> int:
+    from pathlib import Path
+
+    if args.export is not None:
+        from choicelfd.web.session import SessionStore
+
+        if not Path(args.session).exists():
+            raise FileNotFoundError(f"no session file {args.session}")
+        with SessionStore(args.session) as store:
+            library = store.to_library()
+            library.save(args.export)
+        print(f"exported {len(library)} trials, {library.n_steps} steps to {args.export}")
+        return 0
+    try:
+        from choicelfd.web.app import serve
+    except ImportError as exc:
+        print(f"choicelfd teach: {exc}", file=sys.stderr)
+        return 2
+
+    def announce(url: str) -> None:
+        print(
+            f"choicelfd teach: serving {url} (session {args.session}); Ctrl-C to stop", flush=True
+        )
+
+    import contextlib
+
+    with contextlib.suppress(KeyboardInterrupt):
+        serve(
+            args.session,
+            port=args.port,
+            open_browser=not args.no_browser,
+            seed=args.seed,
+            announce=announce,
+        )
+    return 0
+
+
+def _add_experiments(sub: argparse._SubParsersAction) -> _Runner:
+    # ``reproduce`` and ``sweep`` live with the experiments they run.
+    from choicelfd.experiments.commands import add_reproduce, add_sweep
+
+    add_reproduce(sub)
+    return add_sweep(sub)
+
+
 # Subcommands, in the order ``--help`` lists them.
 _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
     _add_demo,
     _add_record,
+    _add_teach,
+    _add_experiments,
 ]
 
 
