@@ -20,7 +20,7 @@ test: $(STAMP)
 	$(BIN)/python -m pytest -q
 
 reproduce: $(STAMP)
-	$(BIN)/choicelfd demo
+	$(BIN)/choicelfd reproduce
 
 bench: $(STAMP)
 	$(BIN)/python benchmarks/run.py

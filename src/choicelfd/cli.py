@@ -156,11 +156,15 @@ def _run_teach(args: argparse.Namespace) -> int:
     return 0
 
 
-def _add_experiments(sub: argparse._SubParsersAction) -> _Runner:
-    # ``reproduce`` and ``sweep`` live with the experiments they run.
-    from choicelfd.experiments.commands import add_reproduce, add_sweep
+def _add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
+    from choicelfd.experiments.commands import add_reproduce  # lives with the experiments
 
-    add_reproduce(sub)
+    return add_reproduce(sub)
+
+
+def _add_sweep(sub: argparse._SubParsersAction) -> _Runner:
+    from choicelfd.experiments.commands import add_sweep
+
     return add_sweep(sub)
 
 
@@ -169,7 +173,8 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
     _add_demo,
     _add_record,
     _add_teach,
-    _add_experiments,
+    _add_reproduce,
+    _add_sweep,
 ]
 
 

@@ -1,0 +1,715 @@
+"""The paper's Table I: Confident Execution with and without option classes, on a replayed library.
+
+The protocol is ALGORITHM.md section 6 (paper, section VI). A library of demonstration trials is
+recorded once. Each *evaluation* presents all its trials to a fresh learner in a random order; the
+two arms, CE (``ConfidencePolicy(options=False)``) and CE-Opt (``options=True``), see the same
+orders (a paired design). Replaying a trial, the learner decides at each recorded state:
+
+* a request for help is answered with the recorded action (**CE**);
+* an autonomous action the teacher rejects is corrected with the recorded action (**CD**). The
+  lenient teacher rejects an action outside the step's valid set (the oracle's verdict, recorded
+  with the trial); the strict one rejects any action but the recorded one (ALGORITHM.md section 7);
+* **OR** counts the demonstrations given where more than one action is valid (the regions of
+  equivalent choice the paper circles in Fig. 5).
+
+At the end of the sequence the policy is *complete* (strict) when every confidence threshold is 0,
+the paper's definition. It is *behaviourally complete* when one more pass over all the trials,
+without learning, never asks for help (the paper: "repeatedly able to perform the correct behavior
+without requesting additional demonstrations"); that pass also gives the share of autonomous steps
+and the share of the autonomous actions the teacher would have rejected. Finally each policy walks
+the simulator alone (:mod:`choicelfd.experiments.closed_loop`).
+
+This module holds no algorithm: it wires :class:`~choicelfd.CBALearner`,
+:class:`~choicelfd.teachers.ReplayTeacher` and the recorded library together and does the
+statistics.
+"""
+
+from __future__ import annotations
+
+import logging
+import math
+import time
+from collections.abc import Hashable, Mapping, Sequence
+from dataclasses import asdict, dataclass, field
+from typing import Any
+
+import numpy as np
+
+from choicelfd.data.library import TrialLibrary, record_library
+from choicelfd.envs import Action
+from choicelfd.experiments.closed_loop import run_closed_loop
+from choicelfd.experiments.runner import run_tasks
+from choicelfd.learner import CBALearner
+from choicelfd.policy import ConfidencePolicy
+from choicelfd.teachers.replay import ReplayTeacher
+
+__all__ = [
+    "ARMS",
+    "COUNTS",
+    "PAPER",
+    "Evaluation",
+    "Table1Config",
+    "Table1Result",
+    "evaluate_order",
+    "paired_tests",
+    "run_table1",
+    "summarize",
+]
+
+logger = logging.getLogger(__name__)
+
+#: The two arms of the experiment, in the paper's order.
+ARMS: tuple[str, ...] = ("CE", "CE-Opt")
+
+#: The demonstration counts of Table I.
+COUNTS: tuple[str, ...] = ("total", "ce", "cd", "or")
+
+#: Table I of the paper (mean and standard deviation over 20 evaluations).
+PAPER: dict[str, dict[str, Any]] = {
+    "CE": {
+        "complete_rate": 0.20,
+        "total": {"mean": 100.0, "std": 41.0},
+        "ce": {"mean": 96.0, "std": 42.0},
+        "cd": {"mean": 4.0, "std": 3.0},
+        "or": {"mean": 43.0, "std": 19.0},
+    },
+    "CE-Opt": {
+        "complete_rate": 0.90,
+        "total": {"mean": 67.0, "std": 12.0},
+        "ce": {"mean": 56.0, "std": 10.6},
+        "cd": {"mean": 11.0, "std": 5.0},
+        "or": {"mean": 15.0, "std": 6.0},
+    },
+}
+
+# Entropy mixed into the root seed of the evaluations, so that they never share a stream with
+# the library's trials (which use ``SeedSequence(seed, spawn_key=(i,))``).
+_EVAL_ENTROPY = 0x7AB1E1
+
+_MEASURES = ("final_autonomy", "final_wrong", "closed_loop_success")
+
+_STRICTNESS = ("lenient", "strict")
+
+
+def _check_int(value: Any, name: str, minimum: int) -> int:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
+        raise ValueError(f"{name} must be an int >= {minimum}; got {value!r}")
+    return int(value)
+
+
+@dataclass(frozen=True)
+class Table1Config:
+    """Everything that defines a run of the Table I experiment.
+
+    Parameters
+    ----------
+    seed : int, default 0
+        Root seed: the library is ``record_library(trials, seed)`` and evaluation ``e`` draws
+        its order and its policies' seeds from ``SeedSequence([seed, ...], spawn_key=(e,))``.
+    evaluations : int, default 20
+        Random trial orders per arm (the paper: 20).
+    trials : int, default 50
+        Trials in the library (the paper: 50).
+    distance_multiplier : float or None, default 3.0
+        The policy's novelty test (ALGORITHM.md section 3); ``None`` switches it off.
+    option_scale : float, default 1.5
+        Algorithm 1's linking radius in mean nearest-neighbour distances.
+    strictness : {"lenient", "strict"}, default "lenient"
+        What the replaying teacher corrects (ALGORITHM.md section 7).
+    sensor_noise : float or None, default None
+        The environment's vision noise per unit distance; ``None`` keeps the domain's default.
+    inconsistency : float, default 1.0
+        How arbitrary the recording teacher's choices are (1: the paper's teacher).
+    closed_loop_episodes : int, default 20
+        Episodes each final policy walks alone; 0 skips the closed-loop check.
+    policy_params : tuple of (str, value) pairs, default ()
+        Further :class:`~choicelfd.ConfidencePolicy` parameters, the same for both arms (for
+        instance ``(("option_members", "conflict"),)``).
+    """
+
+    seed: int = 0
+    evaluations: int = 20
+    trials: int = 50
+    distance_multiplier: float | None = 3.0
+    option_scale: float = 1.5
+    strictness: str = "lenient"
+    sensor_noise: float | None = None
+    inconsistency: float = 1.0
+    closed_loop_episodes: int = 20
+    policy_params: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        _check_int(self.seed, "seed", 0)
+        _check_int(self.evaluations, "evaluations", 1)
+        _check_int(self.trials, "trials", 1)
+        _check_int(self.closed_loop_episodes, "closed_loop_episodes", 0)
+        if self.strictness not in _STRICTNESS:
+            raise ValueError(f"strictness must be one of {_STRICTNESS}; got {self.strictness!r}")
+        object.__setattr__(self, "policy_params", tuple(tuple(p) for p in self.policy_params))
+        for pair in self.policy_params:
+            if len(pair) != 2 or not isinstance(pair[0], str):
+                raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
+        # Fail now, not in a worker, on a policy parameter the policy refuses.
+        self.policy("CE-Opt", 0)._check_params()
+
+    def policy(self, arm: str, random_state: int) -> ConfidencePolicy:
+        """The unfitted policy of ``arm`` ("CE" or "CE-Opt")."""
+        if arm not in ARMS:
+            raise ValueError(f"arm must be one of {ARMS}; got {arm!r}")
+        params: dict[str, Any] = {
+            "distance_multiplier": self.distance_multiplier,
+            "option_scale": self.option_scale,
+            # Only the sidesteps bind a commitment in this domain (ALGORITHM.md section 4).
+            "commit_actions": (Action.L, Action.R),
+        }
+        params.update(dict(self.policy_params))
+        params.update(options=arm == "CE-Opt", random_state=random_state)
+        return ConfidencePolicy(**params)
+
+    def record(self) -> TrialLibrary:
+        """Record the library this configuration replays."""
+        return record_library(
+            self.trials,
+            self.seed,
+            sensor_noise=self.sensor_noise,
+            strictness=self.strictness,  # type: ignore[arg-type]
+            inconsistency=self.inconsistency,
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain JSON-ready data."""
+        out = asdict(self)
+        out["policy_params"] = {k: _jsonable(v) for k, v in self.policy_params}
+        return out
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return [_jsonable(v) for v in value]
+    return str(value)
+
+
+@dataclass(frozen=True)
+class Evaluation:
+    """One arm's run over one trial order.
+
+    Attributes
+    ----------
+    arm : str
+    evaluation : int
+        Index of the trial order, from 0.
+    order_seed : int
+        The seed of the order's permutation (``numpy.random.default_rng(order_seed)``).
+    order : tuple of int
+        The library indices of the trials, in the order presented.
+    complete : bool
+        Every threshold of the final policy is 0 (the paper's definition).
+    behavioural_complete : bool
+        The final pass asked for no demonstration.
+    total, ce, cd, or_ : int
+        Demonstrations: all, requested (CE), corrective (CD), inside regions of equivalent choice.
+    final_autonomy : float
+        Share of the final pass's steps taken autonomously.
+    final_wrong : float
+        Share of the final pass's autonomous actions the teacher would have rejected.
+    final_requests, final_corrections : int
+        The final pass's requests, and the corrections its wrong actions would have drawn.
+    closed_loop_success : float or None
+        Share of the closed-loop episodes that succeeded (``None`` when skipped).
+    closed_loop : dict
+        The closed-loop counts (episodes, collisions, oscillations, timeouts...).
+    demos_per_trial, autonomy_per_trial : tuple
+        For the learning curves: demonstrations in each presented trial, and its share of
+        autonomous steps.
+    option_classes : tuple of str
+        Names of the final policy's option classes.
+    misclassified : int
+        Training points the final policy misclassifies.
+    policy : ConfidencePolicy
+        The final policy (not part of the JSON rows).
+    states, actions : ndarray, tuple
+        The demonstrations the final policy was fitted on (not part of the JSON rows).
+    """
+
+    arm: str
+    evaluation: int
+    order_seed: int
+    order: tuple[int, ...]
+    complete: bool
+    behavioural_complete: bool
+    total: int
+    ce: int
+    cd: int
+    or_: int
+    final_autonomy: float
+    final_wrong: float
+    final_requests: int
+    final_corrections: int
+    closed_loop_success: float | None
+    closed_loop: Mapping[str, int]
+    demos_per_trial: tuple[int, ...]
+    autonomy_per_trial: tuple[float, ...]
+    option_classes: tuple[str, ...]
+    misclassified: int
+    policy: ConfidencePolicy = field(repr=False, compare=False)
+    states: np.ndarray = field(repr=False, compare=False, default_factory=lambda: np.empty((0, 2)))
+    actions: tuple[Action, ...] = field(repr=False, compare=False, default=())
+
+    def row(self) -> dict[str, Any]:
+        """The evaluation as a JSON-ready row (the ``evaluations`` list of ``table1.json``)."""
+        return {
+            "arm": self.arm,
+            "evaluation": self.evaluation,
+            "order_seed": self.order_seed,
+            "order": list(self.order),
+            "complete": self.complete,
+            "behavioural_complete": self.behavioural_complete,
+            "total": self.total,
+            "ce": self.ce,
+            "cd": self.cd,
+            "or": self.or_,
+            "final_autonomy": self.final_autonomy,
+            "final_wrong": self.final_wrong,
+            "final_requests": self.final_requests,
+            "final_corrections": self.final_corrections,
+            "closed_loop_success": self.closed_loop_success,
+            "closed_loop": dict(self.closed_loop),
+            "option_classes": list(self.option_classes),
+            "misclassified": self.misclassified,
+            "demos_per_trial": list(self.demos_per_trial),
+            "autonomy_per_trial": list(self.autonomy_per_trial),
+        }
+
+
+def _rejects(strictness: str, step: Any, action: Hashable) -> bool:
+    if strictness == "lenient":
+        return action not in step.valid_actions
+    return action != step.action
+
+
+def evaluate_order(
+    library: TrialLibrary,
+    order: Sequence[int],
+    arm: str,
+    config: Table1Config,
+    *,
+    evaluation: int = 0,
+    order_seed: int = 0,
+    policy_seed: int = 0,
+    closed_loop_seed: int = 0,
+) -> Evaluation:
+    """Run one arm of the experiment over the trials of ``library`` in ``order``.
+
+    Parameters
+    ----------
+    library : TrialLibrary
+    order : sequence of int
+        Library indices of the trials to present, in order.
+    arm : {"CE", "CE-Opt"}
+    config : Table1Config
+    evaluation, order_seed : int
+        Recorded in the result.
+    policy_seed : int
+        Seeds the policy's fits and the learner's choices among an option's actions.
+    closed_loop_seed : int
+        Seeds the closed-loop episodes (:func:`~choicelfd.experiments.run_closed_loop`).
+
+    Returns
+    -------
+    Evaluation
+    """
+    order = [int(i) for i in order]
+    if not order or min(order) < 0 or max(order) >= len(library):
+        raise ValueError(f"order must hold library indices in 0..{len(library) - 1}; got {order}")
+    learner = CBALearner(
+        config.policy(arm, policy_seed), actions=tuple(Action), random_state=policy_seed
+    )
+    n_or = 0
+    demos_per_trial: list[int] = []
+    autonomy_per_trial: list[float] = []
+    for i in order:
+        trial = library[i]
+        learner.teacher = ReplayTeacher(trial, strictness=config.strictness)  # type: ignore[arg-type]
+        learner.reset()
+        demos = autonomous = 0
+        for step in trial.steps:
+            record = learner.step(np.asarray(step.state, dtype=np.float64))
+            if record.demonstrated:
+                demos += 1
+                n_or += step.n_valid > 1
+            else:
+                autonomous += 1
+        demos_per_trial.append(demos)
+        autonomy_per_trial.append(autonomous / len(trial.steps) if trial.steps else 1.0)
+    policy = learner.policy_
+    assert policy is not None  # the first step of the first trial always asks
+
+    # The final pass: every trial again, no learning. Whether the robot acts alone depends on
+    # the state only, so one batch classification answers it; only in an option class does the
+    # action depend on the previous one (commitment), and there ``decide`` is asked.
+    rng = np.random.default_rng(np.random.SeedSequence(policy_seed, spawn_key=(1,)))
+    steps = [s for i in order for s in library[i].steps]
+    starts = np.cumsum([0] + [len(library[i].steps) for i in order])[:-1]
+    first = np.zeros(len(steps), dtype=bool)
+    first[starts] = True
+    batch = policy.classify(np.array([s.state for s in steps], dtype=np.float64))
+    n_steps, requests, wrong = len(steps), 0, 0
+    previous: Hashable | None = None
+    for j, step in enumerate(steps):
+        if first[j]:
+            previous = None
+        labels = policy.labels_[int(batch.label[j])]
+        if not batch.autonomous[j]:
+            requests += 1
+            previous = step.action
+            continue
+        if len(labels) > 1:
+            action = policy.decide(step.state, previous_action=previous, rng=rng).action
+        else:
+            action = next(iter(labels))
+        if _rejects(config.strictness, step, action):
+            wrong += 1
+            previous = step.action
+        else:
+            previous = action
+    n_autonomous = n_steps - requests
+
+    closed: dict[str, int] = {}
+    success: float | None = None
+    if config.closed_loop_episodes:
+        env_kwargs = dict(library.config.get("env_kwargs", {}))
+        res = run_closed_loop(
+            policy, config.closed_loop_episodes, closed_loop_seed, env_kwargs=env_kwargs
+        )
+        success = res.success_rate
+        closed = {
+            "episodes": res.episodes,
+            "successes": res.successes,
+            "collisions": res.collisions,
+            "oscillations": res.oscillations,
+            "timeouts": res.timeouts,
+            "unconfident_steps": res.unconfident_steps,
+            "steps": res.steps,
+        }
+    return Evaluation(
+        arm=arm,
+        evaluation=evaluation,
+        order_seed=order_seed,
+        order=tuple(order),
+        complete=bool(policy.is_complete_),
+        behavioural_complete=requests == 0,
+        total=learner.n_ce_ + learner.n_cd_,
+        ce=learner.n_ce_,
+        cd=learner.n_cd_,
+        or_=int(n_or),
+        final_autonomy=n_autonomous / n_steps,
+        final_wrong=wrong / n_autonomous if n_autonomous else 0.0,
+        final_requests=requests,
+        final_corrections=wrong,
+        closed_loop_success=success,
+        closed_loop=closed,
+        demos_per_trial=tuple(demos_per_trial),
+        autonomy_per_trial=tuple(autonomy_per_trial),
+        option_classes=tuple(o.name for o in policy.option_classes_),
+        misclassified=int(policy.misclassified_.sum()),
+        policy=policy,
+        states=learner.X_,
+        actions=tuple(Action(a) for a in learner.y_),  # type: ignore[arg-type]
+    )
+
+
+@dataclass(frozen=True)
+class _Task:
+    library: TrialLibrary
+    config: Table1Config
+    arm: str
+    evaluation: int
+
+
+def _evaluation_seeds(seed: int, evaluation: int, n_trials: int) -> dict[str, Any]:
+    """The order and the seeds of evaluation ``evaluation``: the same for both arms."""
+    ss = np.random.SeedSequence([seed, _EVAL_ENTROPY], spawn_key=(evaluation,))
+    order_seed, policy_seed, closed_seed = (int(v) for v in ss.generate_state(3))
+    order = np.random.default_rng(order_seed).permutation(n_trials)
+    return {
+        "order": tuple(int(i) for i in order),
+        "order_seed": order_seed,
+        "policy_seed": policy_seed,
+        "closed_loop_seed": closed_seed,
+    }
+
+
+def _run_task(task: _Task) -> Evaluation:
+    seeds = _evaluation_seeds(task.config.seed, task.evaluation, len(task.library))
+    return evaluate_order(
+        task.library,
+        seeds.pop("order"),
+        task.arm,
+        task.config,
+        evaluation=task.evaluation,
+        **seeds,
+    )
+
+
+def _mean_std(values: Sequence[float]) -> dict[str, float]:
+    arr = np.asarray(values, dtype=np.float64)
+    if arr.size == 0:
+        return {"mean": math.nan, "std": math.nan}
+    std = float(arr.std(ddof=1)) if arr.size > 1 else 0.0
+    return {"mean": float(arr.mean()), "std": std}
+
+
+def summarize(evaluations: Sequence[Evaluation]) -> dict[str, dict[str, Any]]:
+    """Per arm: the completeness rates and the mean and sample standard deviation of each count."""
+    arms: dict[str, dict[str, Any]] = {}
+    for arm in ARMS:
+        rows = [e for e in evaluations if e.arm == arm]
+        if not rows:
+            continue
+        out: dict[str, Any] = {
+            "n": len(rows),
+            "complete_rate": float(np.mean([e.complete for e in rows])),
+            "behavioural_complete_rate": float(np.mean([e.behavioural_complete for e in rows])),
+        }
+        for name in COUNTS:
+            out[name] = _mean_std([getattr(e, "or_" if name == "or" else name) for e in rows])
+        for name in _MEASURES:
+            vals = [getattr(e, name) for e in rows if getattr(e, name) is not None]
+            out[name] = _mean_std(vals)
+        out["option_class_rate"] = float(np.mean([bool(e.option_classes) for e in rows]))
+        arms[arm] = out
+    return arms
+
+
+def _pairs(evaluations: Sequence[Evaluation]) -> list[tuple[Evaluation, Evaluation]]:
+    by = {(e.arm, e.evaluation): e for e in evaluations}
+    idx = sorted({e.evaluation for e in evaluations})
+    return [(by["CE", i], by["CE-Opt", i]) for i in idx if ("CE", i) in by and ("CE-Opt", i) in by]
+
+
+def _mcnemar(a: Sequence[bool], b: Sequence[bool]) -> dict[str, Any]:
+    from scipy.stats import binomtest
+
+    only_a = int(sum(x and not y for x, y in zip(a, b, strict=True)))
+    only_b = int(sum(y and not x for x, y in zip(a, b, strict=True)))
+    n = only_a + only_b
+    p = 1.0 if n == 0 else float(binomtest(only_a, n, 0.5).pvalue)
+    return {
+        "test": "McNemar exact (two-sided binomial on the discordant pairs)",
+        "ce_only": only_a,
+        "ce_opt_only": only_b,
+        "p_value": p,
+    }
+
+
+def _wilcoxon(a: Sequence[float], b: Sequence[float]) -> dict[str, Any]:
+    from scipy.stats import wilcoxon
+
+    diff = np.asarray(b, dtype=float) - np.asarray(a, dtype=float)
+    out: dict[str, Any] = {
+        "test": "Wilcoxon signed-rank (two-sided, CE-Opt - CE)",
+        "median_difference": float(np.median(diff)) if diff.size else math.nan,
+    }
+    if diff.size == 0 or np.all(diff == 0):
+        out.update(statistic=None, p_value=1.0)
+        return out
+    res = wilcoxon(a, b)
+    out.update(statistic=float(res.statistic), p_value=float(res.pvalue))
+    return out
+
+
+def paired_tests(evaluations: Sequence[Evaluation]) -> dict[str, dict[str, Any]]:
+    """Paired tests of CE against CE-Opt on the same orders, one per column of the table."""
+    pairs = _pairs(evaluations)
+    ce = [p[0] for p in pairs]
+    opt = [p[1] for p in pairs]
+    tests: dict[str, dict[str, Any]] = {
+        "complete": _mcnemar([e.complete for e in ce], [e.complete for e in opt]),
+        "behavioural_complete": _mcnemar(
+            [e.behavioural_complete for e in ce], [e.behavioural_complete for e in opt]
+        ),
+    }
+    for name in (*COUNTS, *_MEASURES):
+        attr = "or_" if name == "or" else name
+        pa = [(getattr(x, attr), getattr(y, attr)) for x, y in pairs]
+        pa = [(x, y) for x, y in pa if x is not None and y is not None]
+        tests[name] = _wilcoxon([x for x, _ in pa], [y for _, y in pa])
+    for t in tests.values():
+        t["n_pairs"] = len(pairs)
+    return tests
+
+
+@dataclass(frozen=True)
+class Table1Result:
+    """The outcome of :func:`run_table1`.
+
+    Attributes
+    ----------
+    config : Table1Config
+    library : TrialLibrary
+    evaluations : tuple of Evaluation
+        Both arms, evaluation by evaluation (CE then CE-Opt).
+    seconds : float
+        Wall-clock time of the evaluations.
+    """
+
+    config: Table1Config
+    library: TrialLibrary
+    evaluations: tuple[Evaluation, ...]
+    seconds: float = 0.0
+
+    @property
+    def arms(self) -> dict[str, dict[str, Any]]:
+        """:func:`summarize` of the evaluations."""
+        return summarize(self.evaluations)
+
+    @property
+    def tests(self) -> dict[str, dict[str, Any]]:
+        """:func:`paired_tests` of the evaluations."""
+        return paired_tests(self.evaluations)
+
+    def arm(self, name: str) -> list[Evaluation]:
+        """The evaluations of one arm, in order."""
+        return [e for e in self.evaluations if e.arm == name]
+
+    def to_json(self) -> dict[str, Any]:
+        """The ``table1.json`` document: config, paper, arms, evaluations, tests."""
+        lib = self.library
+        config = self.config.to_dict()
+        config["library"] = {
+            "n_trials": len(lib),
+            "n_steps": lib.n_steps,
+            "multi_valid_fraction": lib.multi_valid_fraction,
+            "recording": dict(lib.config),
+        }
+        config["seconds"] = self.seconds
+        return {
+            "config": config,
+            "paper": PAPER,
+            "arms": self.arms,
+            "evaluations": [e.row() for e in self.evaluations],
+            "tests": self.tests,
+        }
+
+    def to_markdown(self) -> str:
+        """Table I, ours beside the paper's, with the paired p-values, as a Markdown table."""
+        arms, tests = self.arms, self.tests
+        head = (
+            "| arm | source | complete (strict) | complete (behavioural) | total | CE | CD | OR "
+            "| final autonomy | final wrong | closed-loop success |"
+        )
+        lines = [head, "|" + "---|" * 11]
+
+        def ms(d: Mapping[str, float], digits: int = 1, pct: bool = False) -> str:
+            if pct:
+                return f"{100 * d['mean']:.0f}% ± {100 * d['std']:.0f}"
+            return f"{d['mean']:.{digits}f} ± {d['std']:.{digits}f}"
+
+        for arm in ARMS:
+            paper = PAPER[arm]
+            lines.append(
+                f"| {arm} | paper | {paper['complete_rate']:.0%} | – | "
+                + " | ".join(ms(paper[c], 0 if c != "ce" or arm == "CE" else 1) for c in COUNTS)
+                + " | – | – | – |"
+            )
+            if arm not in arms:
+                continue
+            a = arms[arm]
+            lines.append(
+                f"| {arm} | ours | {a['complete_rate']:.0%} | "
+                f"{a['behavioural_complete_rate']:.0%} | "
+                + " | ".join(ms(a[c]) for c in COUNTS)
+                + f" | {ms(a['final_autonomy'], pct=True)} | {ms(a['final_wrong'], pct=True)} | "
+                + (
+                    f"{ms(a['closed_loop_success'], pct=True)} |"
+                    if not math.isnan(a["closed_loop_success"]["mean"])
+                    else "– |"
+                )
+            )
+        cols = ("complete", "behavioural_complete", *COUNTS, *_MEASURES)
+        lines.append(
+            "| paired test | p-value | " + " | ".join(_p(tests[c]["p_value"]) for c in cols) + " |"
+        )
+        return "\n".join(lines)
+
+    def format_table(self) -> str:
+        """A plain-text report for the terminal: the table and how it was made."""
+        cfg, lib = self.config, self.library
+        n = len(self.arm("CE"))
+        lines = [
+            f"Table I: {n} evaluations per arm, each presenting {len(lib)} trials "
+            f"({lib.n_steps} steps, {lib.multi_valid_fraction:.0%} with several valid actions) "
+            f"in a random order, the same orders for both arms. seed={cfg.seed}, "
+            f"teacher={cfg.strictness}, distance_multiplier={cfg.distance_multiplier}, "
+            f"option_scale={cfg.option_scale}.",
+            "",
+            self.to_markdown(),
+            "",
+            "complete (strict): every threshold 0 at the end; (behavioural): a final pass without "
+            "learning asked for nothing. final wrong: share of that pass's autonomous actions the "
+            "teacher rejects. p-values: McNemar exact for completeness, Wilcoxon signed-rank for "
+            "the rest, paired by order.",
+        ]
+        return "\n".join(lines)
+
+
+def _p(p: float) -> str:
+    return "<0.001" if p < 0.001 else f"{p:.3f}"
+
+
+def run_table1(
+    config: Table1Config | None = None,
+    *,
+    library: TrialLibrary | None = None,
+    jobs: int | None = 1,
+    backend: str = "loky",
+    scheduler: str | None = None,
+    progress: bool | None = None,
+    arms: Sequence[str] = ARMS,
+) -> Table1Result:
+    """Run the Table I experiment.
+
+    Parameters
+    ----------
+    config : Table1Config, optional
+        Defaults to ``Table1Config()`` (the paper's 20 evaluations of 50 trials).
+    library : TrialLibrary, optional
+        The library to replay; recorded from ``config`` when omitted.
+    jobs, backend, scheduler, progress
+        See :func:`~choicelfd.experiments.runner.run_tasks`. The result does not depend on them.
+    arms : sequence of str, default ("CE", "CE-Opt")
+
+    Returns
+    -------
+    Table1Result
+
+    Examples
+    --------
+    >>> from choicelfd.experiments import Table1Config, run_table1
+    >>> res = run_table1(Table1Config(evaluations=1, trials=2, closed_loop_episodes=1))
+    >>> sorted(res.arms)
+    ['CE', 'CE-Opt']
+    """
+    config = Table1Config() if config is None else config
+    if not isinstance(config, Table1Config):
+        raise TypeError(f"config must be a Table1Config; got {type(config).__name__}")
+    for arm in arms:
+        if arm not in ARMS:
+            raise ValueError(f"arms must be among {ARMS}; got {arm!r}")
+    library = config.record() if library is None else library
+    tasks = [_Task(library, config, arm, e) for e in range(config.evaluations) for arm in arms]
+    start = time.perf_counter()
+    evaluations = run_tasks(
+        _run_task,
+        tasks,
+        jobs=jobs,
+        backend=backend,
+        scheduler=scheduler,
+        progress=progress,
+        desc="Table I",
+    )
+    seconds = time.perf_counter() - start
+    logger.info("%d evaluations in %.1f s", len(evaluations), seconds)
+    return Table1Result(config, library, tuple(evaluations), seconds)
