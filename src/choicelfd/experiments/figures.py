@@ -36,11 +36,12 @@ logger = logging.getLogger(__name__)
 #: Shading of each option class, by its actions in F, L, R order.
 OPTION_COLOURS: dict[str, str] = {
     "LR": "#CC79A7",
-    "FL": "#8FD9C0",
-    "FR": "#F5B88A",
-    "FLR": "#B9A2D8",
+    "FL": "#F0E442",
+    "FR": "#999933",
+    "FLR": "#882255",
 }
-_ASK = np.array([1.0, 1.0, 1.0])
+_ASK = (1.0, 1.0, 1.0)
+_NOVEL = (0.90, 0.90, 0.90)
 _EXTENT = ((-300.0, 1700.0), (-650.0, 650.0))  # (x range, y range) in mm
 
 
@@ -127,9 +128,11 @@ def plot_policy_map(
             img[sel] = colour
             if sel.any():
                 handles.append(Patch(color=colour, label=names[k]))
-    ask = ~res.autonomous
-    img[ask] = _ASK
-    handles.append(Patch(facecolor="white", edgecolor="#888888", label="asks (low confidence)"))
+    img[~res.confident] = _ASK
+    img[res.novel] = _NOVEL
+    handles.append(Patch(facecolor="white", edgecolor="#888888", label="asks: low confidence"))
+    if res.novel.any():
+        handles.append(Patch(color=_NOVEL, label="asks: far from the data"))
     ax.imshow(
         img.reshape(n_x, n_y, 3),
         origin="lower",
@@ -145,6 +148,15 @@ def plot_policy_map(
             sel = (res.label == k) & res.autonomous
             if sel.sum() < 3:
                 continue
+            ax.contour(
+                ys,
+                xs,
+                sel.reshape(n_x, n_y).astype(float),
+                levels=[0.5],
+                colors="black",
+                linewidths=0.8,
+                zorder=2,
+            )
             cx, cy = np.median(grid[sel], axis=0)
             ax.text(
                 cy,
@@ -345,7 +357,7 @@ def write_figures(result: Table1Result, out: str | Path, *, dpi: int = 120) -> l
     if opt:
         chosen = _pick_option_policies(opt, 3)
         fig, ax = plt.subplots(figsize=(5.2, 6.6), layout="constrained")
-        e = chosen[0]
+        e = max(opt, key=lambda e: (len(e.option_classes), -e.evaluation))
         plot_policy_map(e.policy, ax, X=e.states, y=e.actions, mode="option", title=_describe(e))
         fig.suptitle("Fig. 4: a CE-Opt policy's option classes", fontsize=10)
         save(fig, "fig4_option_map.png")
