@@ -1,0 +1,68 @@
+"""Helpers of the teaching-console tests: a teacher that reads the world, a live server."""
+
+from __future__ import annotations
+
+import socket
+import threading
+import time
+from typing import Any
+
+from choicelfd.envs.domain import CONTACT_X, SAFE_CLEARANCE
+
+CHROMIUM = "/usr/bin/chromium"
+CHROMIUM_ARGS = [
+    "--headless",
+    "--no-sandbox",
+    "--disable-gpu",
+    "--disable-quic",
+    "--no-first-run",
+    "--disable-background-networking",
+    "--disable-component-update",
+    "--disable-sync",
+]
+
+
+def plan(state: dict[str, Any]) -> str:
+    """What a sensible person would press, looking at the robot (the console's state)."""
+    x, y = state["robot"]["true"]
+    side = state["robot"]["side"]
+    if abs(y) >= SAFE_CLEARANCE or x < -CONTACT_X or x > 750:
+        return "F"
+    return side or ("L" if y >= 0 else "R")
+
+
+def other(action: str) -> str:
+    """An action different from ``action``."""
+    return {"F": "L", "L": "R", "R": "L"}[action]
+
+
+class LiveServer:
+    """The console's app served by uvicorn in a thread, on a free port of 127.0.0.1."""
+
+    def __init__(self, console: Any) -> None:
+        import uvicorn
+
+        from choicelfd.web.app import _bind, create_app
+
+        self.console = console
+        self._sock: socket.socket = _bind(0)
+        self.url = f"http://127.0.0.1:{self._sock.getsockname()[1]}/"
+        config = uvicorn.Config(create_app(console), log_level="warning", lifespan="off")
+        self._server = uvicorn.Server(config)
+        self._thread = threading.Thread(
+            target=self._server.run, kwargs={"sockets": [self._sock]}, daemon=True
+        )
+
+    def __enter__(self) -> LiveServer:
+        self._thread.start()
+        deadline = time.monotonic() + 20
+        while not self._server.started:
+            if time.monotonic() > deadline:
+                raise RuntimeError("the test server did not start")
+            time.sleep(0.02)
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self._server.should_exit = True
+        self._thread.join(10)
+        self._sock.close()
