@@ -34,11 +34,22 @@ async function api(method, path, body) {
   return data;
 }
 
+let pending = 0;  // requests sent and not yet drawn (body[data-busy] while any)
+function busy(delta) {
+  pending += delta;
+  if (pending > 0) document.body.dataset.busy = "1";
+  else delete document.body.dataset.busy;
+}
+
 function send(method, path, body) {
   // Chain the requests so that a key press and a clock tick never overtake each other.
-  const p = queue.then(() => api(method, path, body));
+  busy(1);
+  const p = queue.then(() => api(method, path, body)).then(async (s) => { await update(s); return s; });
   queue = p.then(() => {}, () => {});
-  return p.then(async (s) => { await update(s); return s; }, (err) => { showError(err); throw err; });
+  return p.then(
+    (s) => { busy(-1); return s; },
+    (err) => { showError(err); busy(-1); throw err; },
+  );
 }
 
 async function update(s) {
