@@ -13,7 +13,7 @@ pytest.importorskip("httpx")
 import warnings
 
 with warnings.catch_warnings():  # starlette's notice about httpx's successor
-    warnings.simplefilter("ignore", DeprecationWarning)
+    warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
 from web_helpers import plan
 
