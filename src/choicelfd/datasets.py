@@ -9,7 +9,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["make_random_band", "make_separable"]
+__all__ = ["make_choice_band", "make_random_band", "make_separable"]
 
 
 def _rng(random_state: int | np.random.Generator | None) -> np.random.Generator:
@@ -54,3 +54,38 @@ def make_separable(
     labels = np.array(["F", "L", "R"], dtype=object)
     idx = rng.integers(0, 3, n)
     return centres[idx] + rng.normal(0, 0.8, (n, 2)), labels[idx]
+
+
+def make_choice_band(
+    n: int = 400,
+    *,
+    band: tuple[float, float] = (4.0, 6.0),
+    actions: tuple[str, str] = ("F", "L"),
+    random_state: int | np.random.Generator | None = None,
+) -> tuple[NDArray[np.float64], NDArray[np.object_], NDArray[np.int_]]:
+    """A band of random choices between two clean single-action regions.
+
+    States are uniform on ``[0, 10) x [0, 10)``. Left of the band (``x < band[0]``) the teacher
+    always chose ``actions[0]``, right of it (``x >= band[1]``) always ``actions[1]``; inside
+    the band either, by a fair coin. The band's labels are not separable by any classifier; the
+    two boundaries of the band with the clean regions are.
+
+    Returns
+    -------
+    X : ndarray of shape (n, 2)
+    y : ndarray of object (str), shape (n,)
+    region : ndarray of int, shape (n,)
+        0 left clean region, 1 band, 2 right clean region.
+    """
+    lo, hi = float(band[0]), float(band[1])
+    if not 0 < lo < hi < 10:
+        raise ValueError(f"band must satisfy 0 < band[0] < band[1] < 10; got {band!r}")
+    if len(actions) != 2 or actions[0] == actions[1]:
+        raise ValueError(f"actions must be two distinct actions; got {actions!r}")
+    rng = _rng(random_state)
+    X = rng.uniform(0, 10, size=(n, 2))
+    region = np.where(X[:, 0] < lo, 0, np.where(X[:, 0] < hi, 1, 2))
+    coin = rng.integers(0, 2, n)
+    pick = np.where(region == 0, 0, np.where(region == 2, 1, coin))
+    y = np.array([actions[int(i)] for i in pick], dtype=object)
+    return X, y, region

@@ -37,7 +37,7 @@ __all__ = [
     "radius_components",
 ]
 
-MEMBER_RULES = ("low_confidence", "conflict", "both")
+MEMBER_RULES = ("low_confidence", "conflict", "both", "inseparable")
 
 
 def option_name(actions: Iterable[Hashable], order: Sequence[Hashable] | None = None) -> str:

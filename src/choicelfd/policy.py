@@ -36,6 +36,7 @@ from choicelfd.options import (
     grow_groups,
     option_name,
 )
+from choicelfd.separability import inseparable_groups, local_separability
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
@@ -159,10 +160,29 @@ class ConfidencePolicy(BaseEstimator):
         the predicted class); it is cloned at every fit.
     confidence : {"posterior", "component"}, default="posterior"
         Confidence measure of the default classifier (ignored with ``classifier``).
-    option_members : {"low_confidence", "conflict", "both"}, default="low_confidence"
+    option_members : {"low_confidence", "conflict", "both", "inseparable"}, \
+default="low_confidence"
         Which points may form option classes: Algorithm 1's low-confidence set (the literal
-        reading), points with a differently labelled neighbour within the linking radius, or
-        either.
+        reading), points with a differently labelled neighbour within the linking radius,
+        either, or ``"inseparable"``: points whose ``option_neighbours`` nearest
+        demonstrations a leave-one-out nearest-neighbour classifier labels no better than
+        chance (:mod:`choicelfd.separability`; the paper's "cannot be separated").
+    option_neighbours : int, default=12
+        Neighbourhood size of the ``"inseparable"`` test.
+    option_alpha : float, default=0.05
+        Level of the ``"inseparable"`` test: a neighbourhood whose agreement beats chance with
+        p-value at most ``option_alpha`` is separable.
+    option_ring : bool, default=True
+        With ``"inseparable"``: add once the conflicting points at the rim of the inseparable
+        region that carry one of its actions (:func:`~choicelfd.separability.extend_ring`).
+    option_absorb : bool, default=True
+        With ``"inseparable"``: the points the classifier misclassifies join an inseparable
+        region they touch (through their near neighbours). With ``option_passes`` above 1 the
+        acting classifier's errors of one pass are absorbed by the next.
+    option_throughout : float or None, default=0.5
+        With ``"inseparable"``: an option keeps an action only if it occurs among the nearest
+        demonstrations of at least this share of its points
+        (:func:`~choicelfd.separability.restrict_throughout`); ``None`` keeps every action.
     option_passes : int, default=1
         Passes of Algorithm 1 per fit. Each further pass re-runs it on the relabelled policy,
         keeping earlier option points as candidates, and stops early at a fixed point.
@@ -233,6 +253,11 @@ class ConfidencePolicy(BaseEstimator):
         option_passes: int = 1,
         option_growth: bool = False,
         option_min_size: int = 3,
+        option_neighbours: int = 12,
+        option_alpha: float = 0.05,
+        option_ring: bool = True,
+        option_absorb: bool = True,
+        option_throughout: float | None = 0.5,
         commit: bool = True,
         commit_actions: Iterable[Hashable] | None = None,
         random_state: int | np.random.Generator | None = None,
@@ -247,6 +272,11 @@ class ConfidencePolicy(BaseEstimator):
         self.option_passes = option_passes
         self.option_growth = option_growth
         self.option_min_size = option_min_size
+        self.option_neighbours = option_neighbours
+        self.option_alpha = option_alpha
+        self.option_ring = option_ring
+        self.option_absorb = option_absorb
+        self.option_throughout = option_throughout
         self.commit = commit
         self.commit_actions = commit_actions
         self.random_state = random_state
@@ -273,6 +303,23 @@ class ConfidencePolicy(BaseEstimator):
         if self.option_members not in MEMBER_RULES:
             raise ValueError(
                 f"option_members must be one of {MEMBER_RULES}; got {self.option_members!r}"
+            )
+        if (
+            not isinstance(self.option_neighbours, Integral)
+            or isinstance(self.option_neighbours, bool)
+            or self.option_neighbours < 3
+        ):
+            raise ValueError(
+                f"option_neighbours must be an integer >= 3; got {self.option_neighbours!r}"
+            )
+        if not isinstance(self.option_alpha, Real) or not 0 < float(self.option_alpha) < 1:
+            raise ValueError(f"option_alpha must be in (0, 1); got {self.option_alpha!r}")
+        if self.option_throughout is not None and (
+            not isinstance(self.option_throughout, Real)
+            or not 0 <= float(self.option_throughout) <= 1
+        ):
+            raise ValueError(
+                f"option_throughout must be in [0, 1] or None; got {self.option_throughout!r}"
             )
         if self.confidence not in ("posterior", "component"):
             raise ValueError(
@@ -442,6 +489,24 @@ class ConfidencePolicy(BaseEstimator):
         )
         return self
 
+    def _nearest_distance(self, x: NDArray[np.float64]) -> float:
+        """Distance from ``x`` to the nearest training point, as the KD-tree computes it.
+
+        A scan over the points stored feature by feature (``sum_j (p_j - x_j)^2``, the KD-tree's
+        own arithmetic, so the result is the same to the bit). Measured for 954 points: ~5 µs
+        idle, ~12 µs on the loaded benchmark machine, against ~15 µs and ~50 µs for one
+        ``cKDTree.query`` (mostly call overhead); the scan is linear, so beyond
+        ``_BRUTE_FORCE_NEAREST`` points the tree is used.
+        """
+        cols: NDArray[np.float64] = self._nearest_cols  # type: ignore[assignment]
+        d2 = cols[0] - x[0]
+        d2 *= d2
+        for j in range(1, len(cols)):
+            diff = cols[j] - x[j]
+            diff *= diff
+            d2 += diff
+        return float(np.sqrt(d2.min()))
+
     def _representative(self, k: int) -> Hashable:
         if k in self._option_of_label:
             w = self._option_of_label[k].weights
@@ -461,7 +526,14 @@ class ConfidencePolicy(BaseEstimator):
         actions = [next(iter(s)) for s in action_labels]
         radius = self.option_radius_
         conflict = (
-            conflict_mask(X, y_codes, radius) if self.option_members != "low_confidence" else None
+            conflict_mask(X, y_codes, radius)
+            if self.option_members in ("conflict", "both")
+            else None
+        )
+        separability = (
+            local_separability(X, y_codes, self.option_neighbours, 3.0 * radius)
+            if self.option_members == "inseparable"
+            else None
         )
         fit, train, labels = base, y_codes, action_labels
         previous: list[tuple[tuple[int, ...], frozenset[int]]] | None = None
@@ -471,10 +543,26 @@ class ConfidencePolicy(BaseEstimator):
                 members = low
             elif self.option_members == "conflict":
                 members = conflict
-            else:
+            elif self.option_members == "both":
                 members = low | conflict
+            else:  # "inseparable": its own members, below
+                members = low
             members = members | (train >= n_actions)
-            groups = find_option_groups(X, y_codes, members, radius, self.option_min_size)
+            if separability is not None:
+                groups = inseparable_groups(
+                    X,
+                    y_codes,
+                    separability,
+                    alpha=float(self.option_alpha),
+                    radius=radius,
+                    ring=self.option_ring,
+                    throughout=self.option_throughout,
+                    min_size=self.option_min_size,
+                    extra=train >= n_actions,
+                    absorb=fit["misclassified"] if self.option_absorb else None,
+                )
+            else:
+                groups = find_option_groups(X, y_codes, members, radius, self.option_min_size)
             if self.option_growth:
                 groups = grow_groups(X, y_codes, groups, radius)
             key = sorted((tuple(g.tolist()), a) for g, a in groups)

@@ -1,0 +1,326 @@
+"""Option classes where the demonstrations are not separable: a local test of label mixing.
+
+The paper (section V) defines an option class as a region whose labels "cannot be separated by
+the classifier". Algorithm 1 approximates that by the classifier's low-confidence set, which
+measured covers only about half of a region of random choices (ALGORITHM.md, section 4). This
+module tests the definition directly and locally, one point at a time:
+
+    A point belongs to an option region when, among its ``k`` nearest demonstrations, a
+    leave-one-out nearest-neighbour classifier agrees with the labels no more often than chance
+    agreement given the labels' proportions (a one-sided binomial test at level ``alpha``).
+
+A clean boundary between two single-action regions has mixed neighbourhoods too, but there a
+point's nearest neighbour nearly always shares its label, so the agreement beats chance and the
+boundary stays separable. Where two actions were demonstrated at random, the nearest neighbour
+agrees only by chance: no classifier can separate them, and the region becomes an option.
+
+Two further rules keep option classes from swallowing structure:
+
+- :func:`extend_ring` adds, once (no iteration), the points next to an option region that are
+  themselves in conflict (a differently labelled neighbour within the linking radius) and carry
+  one of its actions, so the region's rim is covered without growing into clean ground;
+- :func:`restrict_throughout` keeps in an option's action set only the actions demonstrated
+  *throughout* it: an action must occur among the ``k`` nearest demonstrations of at least a
+  share ``throughout`` of the option's points. Points of a dropped action leave the option, so
+  an option never offers an action the data show only at its edge (the O-FLR in front of the
+  post where Forward collides).
+"""
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from scipy.stats import binom
+
+__all__ = [
+    "LocalSeparability",
+    "extend_ring",
+    "inseparable_groups",
+    "inseparable_mask",
+    "local_separability",
+    "restrict_throughout",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class LocalSeparability:
+    """The local test of :func:`local_separability`, point by point.
+
+    Attributes
+    ----------
+    neighbours : ndarray of int, shape (n_samples, k)
+        Each point's ``k`` nearest demonstrations, itself first.
+    agreement : ndarray of float, shape (n_samples,)
+        Share of the neighbourhood whose leave-one-out nearest neighbour (inside it) has the
+        same label.
+    chance : ndarray of float, shape (n_samples,)
+        Agreement expected from the labels' proportions alone: ``sum_a p_a ** 2``.
+    p_value : ndarray of float, shape (n_samples,)
+        One-sided binomial p-value of the agreement beating chance (1 for a neighbourhood of
+        one label).
+    mixed : ndarray of bool, shape (n_samples,)
+        The point's *near* neighbourhood (itself and its ``max(3, k // 3)`` nearest
+        demonstrations, :attr:`near`) holds more than one label: the point is in local conflict.
+        The test's ``k`` points judge whether that conflict is separable; the near ones make
+        sure the conflict is the point's own, not a minority label elsewhere in a sparse
+        neighbourhood.
+    """
+
+    neighbours: NDArray[np.intp]
+    agreement: NDArray[np.float64]
+    chance: NDArray[np.float64]
+    p_value: NDArray[np.float64]
+    mixed: NDArray[np.bool_]
+
+    @property
+    def near(self) -> NDArray[np.intp]:
+        """Each point and its ``max(3, k // 3)`` nearest demonstrations."""
+        m = min(self.neighbours.shape[1], max(3, self.neighbours.shape[1] // 3) + 1)
+        return self.neighbours[:, :m]
+
+    def inseparable(self, alpha: float) -> NDArray[np.bool_]:
+        """Mixed neighbourhoods whose agreement does not beat chance at level ``alpha``."""
+        return self.mixed & (self.p_value > alpha)
+
+
+def _check_k(k: int, name: str = "k") -> int:
+    if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 3:
+        raise ValueError(f"{name} must be an int >= 3; got {k!r}")
+    return int(k)
+
+
+def local_separability(
+    X: ArrayLike, codes: ArrayLike, k: int = 12, max_distance: float | None = None
+) -> LocalSeparability:
+    """Test, around every point, whether its neighbourhood's labels are separable.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_samples, n_features)
+    codes : array-like of int, shape (n_samples,)
+        The demonstrated action of each point, as an integer code.
+    k : int, default=12
+        Neighbourhood size, the point itself included (capped at ``n_samples``).
+    max_distance : float or None, default=None
+        Only demonstrations within this distance count as neighbours, so that in sparse data
+        a neighbourhood stays local; a dropped neighbour is replaced by the point itself in
+        :attr:`LocalSeparability.neighbours`.
+
+    Returns
+    -------
+    LocalSeparability
+    """
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    k = _check_k(k)
+    n = X.shape[0]
+    kk = min(k, n)
+    if kk < 2:
+        zeros = np.zeros(n)
+        return LocalSeparability(
+            np.arange(n)[:, None], np.ones(n), np.ones(n), np.ones(n), zeros.astype(bool)
+        )
+    tree = cKDTree(X)
+    dist, nb = tree.query(X, k=kk)
+    nb = np.asarray(nb, dtype=np.intp).reshape(n, kk)
+    dist = np.asarray(dist).reshape(n, kk)
+    valid = np.ones((n, kk), dtype=bool) if max_distance is None else dist <= max_distance
+    valid[:, 0] = True
+    nb = np.where(valid, nb, nb[:, :1])
+    size = valid.sum(axis=1)
+    pts = X[nb]  # (n, kk, d)
+    lab = codes[nb]  # (n, kk)
+    diff = pts[:, :, None, :] - pts[:, None, :, :]
+    d2 = np.einsum("nijd,nijd->nij", diff, diff)
+    d2[:, np.arange(kk), np.arange(kk)] = np.inf
+    d2[~np.broadcast_to(valid[:, None, :], d2.shape)] = np.inf
+    nearest = d2.argmin(axis=2)  # (n, kk): index inside the neighbourhood
+    agree = (np.take_along_axis(lab, nearest, axis=1) == lab) & valid
+    agree_n = agree.sum(axis=1)
+    n_codes = int(codes.max()) + 1 if codes.size else 1
+    counts = np.stack([((lab == c) & valid).sum(axis=1) for c in range(n_codes)], axis=1)
+    shares = counts / size[:, None]
+    chance = (shares**2).sum(axis=1)
+    m = min(kk, max(3, k // 3) + 1)
+    near = lab[:, :m]
+    mixed = (near != near[:, :1]).any(axis=1)
+    # P(agreements >= observed | Binomial(size, chance)): small when the labels are separable.
+    pure = (counts > 0).sum(axis=1) == 1
+    p_value = np.where(pure | (size < 2), 1.0, binom.sf(agree_n - 1, size, chance))
+    return LocalSeparability(nb, agree_n / size, chance, p_value, mixed)
+
+
+def inseparable_mask(
+    X: ArrayLike, codes: ArrayLike, k: int = 12, alpha: float = 0.05
+) -> NDArray[np.bool_]:
+    """Points whose neighbourhood's labels are not separable (see :func:`local_separability`).
+
+    Examples
+    --------
+    >>> from choicelfd.datasets import make_random_band
+    >>> X, y, band = make_random_band(random_state=0)
+    >>> codes = (y != "F").astype(int) + (y == "R")
+    >>> m = inseparable_mask(X, codes)
+    >>> bool(m[band].mean() > 0.8), bool(m[~band].mean() < 0.05)
+    (True, True)
+    """
+    if not (0 < float(alpha) < 1):
+        raise ValueError(f"alpha must be in (0, 1); got {alpha!r}")
+    return local_separability(X, codes, k).inseparable(float(alpha))
+
+
+def extend_ring(
+    X: ArrayLike,
+    codes: ArrayLike,
+    members: ArrayLike,
+    radius: float,
+) -> NDArray[np.bool_]:
+    """Add once the conflicting points beside an option region that carry one of its actions.
+
+    A point joins when it lies within ``radius`` of a member, was demonstrated with an action
+    some member within ``radius`` was also demonstrated with, and has a differently labelled
+    neighbour within ``radius``. One ring only: the region's rim, not a flood fill.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    members = np.asarray(members, dtype=bool)
+    out = members.copy()
+    if not members.any() or X.shape[0] < 2:
+        return out
+    tree = cKDTree(X)
+    for i in np.flatnonzero(~members):
+        near = np.asarray(tree.query_ball_point(X[i], radius), dtype=np.intp)
+        near = near[near != i]
+        if near.size == 0:
+            continue
+        near_members = near[members[near]]
+        if near_members.size == 0:
+            continue
+        if not np.any(codes[near_members] == codes[i]):
+            continue
+        if np.any(codes[near] != codes[i]):
+            out[i] = True
+    return out
+
+
+def restrict_throughout(
+    groups: list[tuple[NDArray[np.intp], frozenset[int]]],
+    codes: ArrayLike,
+    neighbours: NDArray[np.intp],
+    throughout: float = 0.5,
+    min_size: int = 3,
+) -> list[tuple[NDArray[np.intp], frozenset[int]]]:
+    """Keep in each option only the actions demonstrated throughout it.
+
+    Parameters
+    ----------
+    groups : list of (indices, action codes)
+        Candidate option classes (from :func:`~choicelfd.options.find_option_groups`).
+    codes : array-like of int
+        Demonstrated action codes.
+    neighbours : ndarray of int, shape (n_samples, m)
+        Each point and its nearest demonstrations (:attr:`LocalSeparability.near`).
+    throughout : float, default=0.5
+        An action stays when it occurs among the near neighbours of at least this share of
+        the group's points. Dropping an action removes its points from the group; a group left
+        with ``min_size`` points or fewer, or with one action, is no option.
+    min_size : int, default=3
+
+    Returns
+    -------
+    list of (indices, action codes)
+    """
+    codes = np.asarray(codes, dtype=np.intp)
+    out = []
+    for idx, acts in groups:
+        current = idx
+        kept = set(acts)
+        while True:
+            nb_codes = codes[neighbours[current]]  # (m, k)
+            share = {a: float(np.mean((nb_codes == a).any(axis=1))) for a in kept}
+            drop = {a for a, s in share.items() if s < throughout}
+            if not drop:
+                break
+            kept -= drop
+            current = current[np.isin(codes[current], sorted(kept))]
+            if current.size == 0 or len(kept) < 2:
+                break
+        if current.size > min_size and len(kept) > 1:
+            out.append((current, frozenset(int(a) for a in kept)))
+    return out
+
+
+def neighbourhood_components(
+    neighbours: NDArray[np.intp], mask: ArrayLike
+) -> list[NDArray[np.intp]]:
+    """Connected components of the points in ``mask``, linked through their neighbourhoods.
+
+    Two members are linked when one is among the other's near neighbours
+    (:attr:`LocalSeparability.near`, within the test's ``max_distance``), so a region of
+    scattered points stays whole where a fixed linking radius would break it into pieces.
+    """
+    mask = np.asarray(mask, dtype=bool)
+    n = neighbours.shape[0]
+    rows = np.repeat(np.arange(n), neighbours.shape[1])
+    cols = neighbours.ravel()
+    keep = mask[rows] & mask[cols] & (rows != cols)
+    graph = coo_matrix(
+        (np.ones(int(keep.sum()), dtype=np.int8), (rows[keep], cols[keep])), shape=(n, n)
+    )
+    _, comp = connected_components(graph, directed=False)
+    members = np.flatnonzero(mask)
+    groups = [members[comp[members] == c] for c in np.unique(comp[members])]
+    groups.sort(key=lambda g: int(g.min()))
+    return groups
+
+
+def inseparable_groups(
+    X: ArrayLike,
+    codes: ArrayLike,
+    separability: LocalSeparability,
+    *,
+    alpha: float = 0.05,
+    radius: float | None = None,
+    ring: bool = True,
+    throughout: float | None = 0.5,
+    min_size: int = 3,
+    extra: ArrayLike | None = None,
+    absorb: ArrayLike | None = None,
+) -> list[tuple[NDArray[np.intp], frozenset[int]]]:
+    """The option classes of the ``"inseparable"`` rule: points, then regions, then actions.
+
+    1. Members: points whose neighbourhood is not separable (:meth:`LocalSeparability.inseparable`),
+       plus ``extra`` (e.g. the points of earlier option classes);
+    2. with ``ring`` (and a ``radius``), the conflicting points at the rim (:func:`extend_ring`);
+    3. regions: connected components through the neighbourhoods
+       (:func:`neighbourhood_components`) of the members and of the ``absorb`` points (e.g. the
+       points the classifier misclassifies); a region that holds at least one member, more
+       than ``min_size`` points and more than one action is an option candidate;
+    4. with ``throughout``, each candidate keeps only the actions demonstrated throughout it
+       (:func:`restrict_throughout`).
+
+    Returns
+    -------
+    list of (indices, action codes)
+    """
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    members = separability.inseparable(alpha)
+    if extra is not None:
+        members = members | np.asarray(extra, dtype=bool)
+    if ring and radius is not None:
+        members = extend_ring(X, codes, members, radius)
+    candidates = members if absorb is None else members | np.asarray(absorb, dtype=bool)
+    groups = []
+    for comp in neighbourhood_components(separability.near, candidates):
+        acts = frozenset(int(a) for a in np.unique(codes[comp]))
+        if comp.size > min_size and len(acts) > 1 and members[comp].any():
+            groups.append((comp, acts))
+    if throughout is not None:
+        groups = restrict_throughout(groups, codes, separability.near, throughout, min_size)
+    return groups
