@@ -168,6 +168,12 @@ def _add_sweep(sub: argparse._SubParsersAction) -> _Runner:
     return add_sweep(sub)
 
 
+def _add_study_options(sub: argparse._SubParsersAction) -> _Runner:
+    from choicelfd.experiments.research import add_study_options  # issue 7's study
+
+    return add_study_options(sub)
+
+
 # Subcommands, in the order ``--help`` lists them.
 _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
     _add_demo,
@@ -175,6 +181,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
     _add_teach,
     _add_reproduce,
     _add_sweep,
+    _add_study_options,
 ]
 
 

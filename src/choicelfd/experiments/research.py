@@ -1,0 +1,281 @@
+"""Issue 7: which option-class method covers the conflict and nothing else, on the Table I protocol.
+
+Every method is a set of :class:`~choicelfd.ConfidencePolicy` parameters passed to *both* arms
+through :attr:`~choicelfd.experiments.Table1Config.policy_params` (so a classifier switch such as
+:class:`~choicelfd.classifiers.adaptive.AdaptiveGMMClassifier` changes CE too, and CE stays an
+honest baseline). For each method and library seed the study runs the Table I protocol and keeps,
+per arm: the strict complete rate, the behavioural complete rate, the demonstrations, the final
+pass's wrong autonomous share and the closed-loop success. :func:`plot_frontier` draws complete
+rate against closed-loop success (``docs/figures/frontier.png``).
+
+Development seeds and confirmation seeds are kept apart (:data:`DEV_SEEDS`, :data:`CONFIRM_SEEDS`):
+methods and their parameters were chosen on the first, and only reported on the second.
+"""
+
+from __future__ import annotations
+
+import json
+import logging
+from collections.abc import Mapping, Sequence
+from dataclasses import dataclass
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+
+from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
+from choicelfd.experiments.table1 import Table1Config, run_table1
+
+__all__ = [
+    "CONFIRM_SEEDS",
+    "DEV_SEEDS",
+    "METHODS",
+    "MethodResult",
+    "plot_frontier",
+    "run_study",
+]
+
+logger = logging.getLogger(__name__)
+
+#: Library seeds the methods were developed on.
+DEV_SEEDS: tuple[int, ...] = (1, 2, 3)
+#: Library seeds held out for confirmation: the default seed and five more.
+CONFIRM_SEEDS: tuple[int, ...] = (0, 10, 11, 12, 13, 14)
+
+_INSEP: tuple[tuple[str, Any], ...] = (("option_members", "inseparable"),)
+_ADAPT = (("classifier", AdaptiveGMMClassifier()),)
+
+#: The methods compared: name -> ConfidencePolicy parameters (both arms).
+METHODS: dict[str, tuple[tuple[str, Any], ...]] = {
+    "literal": (),
+    "conflict": (("option_members", "conflict"),),
+    "both+grow": (("option_members", "both"), ("option_growth", True), ("option_passes", 3)),
+    "inseparable": _INSEP,
+    "inseparable, no ring": (*_INSEP, ("option_ring", False)),
+    "inseparable, all actions": (*_INSEP, ("option_throughout", None)),
+    "inseparable, no absorb": (*_INSEP, ("option_absorb", False)),
+    "inseparable, 2 passes": (*_INSEP, ("option_passes", 2)),
+    "inseparable, alpha=0.2": (*_INSEP, ("option_alpha", 0.2)),
+    "inseparable, k=8": (*_INSEP, ("option_neighbours", 8)),
+    "inseparable, k=20": (*_INSEP, ("option_neighbours", 20)),
+    "literal + adaptive GMM": _ADAPT,
+    "inseparable + adaptive GMM": (*_INSEP, *_ADAPT),
+}
+
+
+@dataclass(frozen=True)
+class MethodResult:
+    """One method on one library seed: the two arms' summaries (see :func:`summarize`)."""
+
+    method: str
+    seed: int
+    strictness: str
+    arms: Mapping[str, Mapping[str, Any]]
+
+    def row(self) -> dict[str, Any]:
+        """A flat JSON-ready row."""
+        ce, opt = self.arms["CE"], self.arms["CE-Opt"]
+        return {
+            "method": self.method,
+            "seed": self.seed,
+            "strictness": self.strictness,
+            "n": opt["n"],
+            "ce_complete": ce["complete_rate"],
+            "opt_complete": opt["complete_rate"],
+            "ce_behavioural": ce["behavioural_complete_rate"],
+            "opt_behavioural": opt["behavioural_complete_rate"],
+            "ce_total": ce["total"]["mean"],
+            "opt_total": opt["total"]["mean"],
+            "ce_success": ce["closed_loop_success"]["mean"],
+            "opt_success": opt["closed_loop_success"]["mean"],
+            "ce_wrong": ce["final_wrong"]["mean"],
+            "opt_wrong": opt["final_wrong"]["mean"],
+            "opt_misclassified": opt["misclassified"],
+            "opt_options": opt["options"],
+        }
+
+
+def _summ(res: Any) -> dict[str, dict[str, Any]]:
+    arms = {k: dict(v) for k, v in res.arms.items()}
+    for arm in arms:
+        evs = res.arm(arm)
+        arms[arm]["misclassified"] = float(np.mean([e.misclassified for e in evs]))
+        names: dict[str, int] = {}
+        for e in evs:
+            for o in e.option_classes:
+                names[o] = names.get(o, 0) + 1
+        arms[arm]["options"] = names
+    return arms
+
+
+def run_study(
+    methods: Sequence[str] | None = None,
+    seeds: Sequence[int] = DEV_SEEDS,
+    *,
+    evaluations: int = 10,
+    strictness: str = "lenient",
+    closed_loop_episodes: int = 20,
+    jobs: int = 2,
+) -> list[MethodResult]:
+    """Run the Table I protocol for each method and library seed.
+
+    Parameters
+    ----------
+    methods : sequence of str, optional
+        Keys of :data:`METHODS`; all by default.
+    seeds : sequence of int, default DEV_SEEDS
+    evaluations : int, default 10
+        Trial orders per arm and seed (the paper: 20).
+    strictness : {"lenient", "strict"}
+    closed_loop_episodes : int, default 20
+    jobs : int, default 2
+
+    Returns
+    -------
+    list of MethodResult
+    """
+    names = list(METHODS) if methods is None else list(methods)
+    for m in names:
+        if m not in METHODS:
+            raise ValueError(f"method {m!r} is unknown; expected one of {list(METHODS)}")
+    out = []
+    for seed in seeds:
+        library = None
+        for m in names:
+            cfg = Table1Config(
+                seed=int(seed),
+                evaluations=evaluations,
+                strictness=strictness,
+                closed_loop_episodes=closed_loop_episodes,
+                policy_params=METHODS[m],
+            )
+            library = cfg.record() if library is None else library
+            res = run_table1(cfg, library=library, jobs=jobs, progress=False)
+            out.append(MethodResult(m, int(seed), strictness, _summ(res)))
+            logger.info("%s seed %d: %s", m, seed, out[-1].row())
+    return out
+
+
+def aggregate(results: Sequence[MethodResult]) -> list[dict[str, Any]]:
+    """Per method: the rows' means over seeds (each seed weighted by its evaluations)."""
+    by: dict[str, list[dict[str, Any]]] = {}
+    for r in results:
+        by.setdefault(r.method, []).append(r.row())
+    rows = []
+    keys = (
+        "ce_complete",
+        "opt_complete",
+        "ce_behavioural",
+        "opt_behavioural",
+        "ce_total",
+        "opt_total",
+        "ce_success",
+        "opt_success",
+        "ce_wrong",
+        "opt_wrong",
+        "opt_misclassified",
+    )
+    for m, rs in by.items():
+        w = np.array([r["n"] for r in rs], dtype=float)
+        row: dict[str, Any] = {"method": m, "seeds": [r["seed"] for r in rs], "n": int(w.sum())}
+        for k in keys:
+            row[k] = float(np.average([r[k] for r in rs], weights=w))
+        rows.append(row)
+    return rows
+
+
+def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """The aggregated rows as a Markdown table."""
+    head = (
+        "| method | complete CE | complete CE-Opt | behavioural CE / CE-Opt | demos CE / CE-Opt "
+        "| closed-loop CE / CE-Opt | wrong autonomous CE / CE-Opt | misclassified (CE-Opt) |"
+    )
+    lines = [head, "|" + "---|" * 8]
+    for r in rows:
+        lines.append(
+            f"| {r['method']} | {r['ce_complete']:.0%} | {r['opt_complete']:.0%} | "
+            f"{r['ce_behavioural']:.0%} / {r['opt_behavioural']:.0%} | "
+            f"{r['ce_total']:.1f} / {r['opt_total']:.1f} | "
+            f"{r['ce_success']:.0%} / {r['opt_success']:.0%} | "
+            f"{r['ce_wrong']:.1%} / {r['opt_wrong']:.1%} | {r['opt_misclassified']:.1f} |"
+        )
+    return "\n".join(lines)
+
+
+def plot_frontier(rows_by_set: Mapping[str, Sequence[Mapping[str, Any]]], path: str | Path) -> Path:
+    """Complete rate (CE-Opt, strict) against closed-loop success, one point per method."""
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, ax = plt.subplots(figsize=(7.5, 5.5))
+    markers = ("o", "s", "^", "D")
+    for (label, rows), mk in zip(rows_by_set.items(), markers, strict=False):
+        xs = [r["opt_success"] for r in rows]
+        ys = [r["opt_complete"] for r in rows]
+        ax.scatter(xs, ys, marker=mk, label=f"CE-Opt, {label}")
+        for r, x, y in zip(rows, xs, ys, strict=True):
+            ax.annotate(r["method"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
+        ce_x = [r["ce_success"] for r in rows if r["method"] == "literal"]
+        ce_y = [r["ce_complete"] for r in rows if r["method"] == "literal"]
+        ax.scatter(ce_x, ce_y, marker=mk, facecolors="none", edgecolors="k", label=f"CE, {label}")
+    ax.axhline(0.8, ls=":", c="g")
+    ax.axvline(0.9, ls=":", c="g")
+    ax.set_xlabel("closed-loop success of the final policies")
+    ax.set_ylabel("strictly complete (every threshold 0)")
+    ax.set_xlim(-0.02, 1.02)
+    ax.set_ylim(-0.02, 1.02)
+    ax.set_title("Completeness against safety (dotted: the issue's targets)")
+    ax.legend(fontsize=7, loc="upper left")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=130)
+    plt.close(fig)
+    return path
+
+
+def save(results: Sequence[MethodResult], path: str | Path) -> Path:
+    """Write the per-seed rows as JSON."""
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    path.write_text(json.dumps([r.row() for r in results], indent=1, default=str))
+    return path
+
+
+def add_study_options(sub: Any) -> Any:
+    """The ``choicelfd study-options`` subcommand: this study, from the command line."""
+    p = sub.add_parser(
+        "study-options",
+        help="compare option-class methods on the Table I protocol (issue 7) and plot the "
+        "completeness/safety frontier",
+    )
+    p.add_argument("--methods", default=None, help="';'-separated keys of METHODS (default all)")
+    p.add_argument(
+        "--seeds",
+        default=",".join(map(str, DEV_SEEDS)),
+        help="comma-separated library seeds (default the development seeds 1,2,3; the "
+        "confirmation seeds are 0,10,11,12,13,14)",
+    )
+    p.add_argument("--evaluations", type=int, default=10, help="orders per seed (default 10)")
+    p.add_argument("--strictness", choices=("lenient", "strict"), default="lenient")
+    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--out", default=None, help="write the per-seed rows to this JSON file")
+    p.add_argument("--plot", default=None, help="save the frontier plot to this PNG")
+    return _run_study_options
+
+
+def _run_study_options(args: Any) -> int:
+    methods = None if args.methods is None else [m.strip() for m in args.methods.split(";")]
+    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    results = run_study(
+        methods, seeds, evaluations=args.evaluations, strictness=args.strictness, jobs=args.jobs
+    )
+    rows = aggregate(results)
+    print(markdown(rows))
+    if args.out:
+        print(f"wrote {save(results, args.out)}")
+    if args.plot:
+        print(f"wrote {plot_frontier({args.strictness: rows}, args.plot)}")
+    return 0
