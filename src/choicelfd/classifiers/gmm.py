@@ -23,6 +23,10 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd.classifiers._cache import FitCache, points_key
+from choicelfd.classifiers._em import fit_full_mixture
+from choicelfd.classifiers._fast import ComponentTable, fast_enabled
+
 __all__ = ["GMMClassifier", "LabelMixture", "fit_label_mixture"]
 
 _LOG_2PI = np.log(2.0 * np.pi)
@@ -98,13 +102,18 @@ def fit_label_mixture(
     max_iter: int,
     tol: float,
     seed: int,
+    cache: FitCache | None = None,
 ) -> LabelMixture:
     """Fit the mixture of one label, choosing its number of components by BIC.
 
     Candidates are 1 .. ``min(max_components, n // min_points_per_component)`` components. The
     one-component candidate is the shrunk Gaussian of :func:`_shrunk_gaussian` (so a label with
     one point works); larger candidates are scikit-learn ``GaussianMixture`` fits. The result is a
-    pure function of its arguments, so a caller may cache it by the label's points.
+    pure function of its arguments, so a caller may cache it by the label's points: with
+    ``cache`` (a :class:`~choicelfd.classifiers._cache.FitCache`), the candidates with two or more
+    components are looked up by the label's points and settings before they are fitted. They
+    are fitted by :func:`~choicelfd.classifiers._em.fit_full_mixture`, which computes what
+    ``GaussianMixture`` computes about 4x faster (outside ``_fast.reference_path()``).
     """
     n, d = X.shape
     mean, cov = _shrunk_gaussian(X, prior_cov, prior_strength)
@@ -116,7 +125,16 @@ def fit_label_mixture(
         bic=-2.0 * _gaussian_loglik(X, mean, cov) + n_params_1 * np.log(n),
     )
     k_max = min(max_components, n // max(min_points_per_component, 1))
+    fast = fast_enabled()
+    points = points_key(X) if fast and cache is not None and k_max >= 2 else None
     for k in range(2, k_max + 1):
+        if fast:
+            candidate = _fast_candidate(X, k, reg_covar, n_init, max_iter, tol, seed, cache, points)
+            if candidate is None:  # GaussianMixture would have raised: stop, as below
+                break
+            if candidate.bic < best.bic:
+                best = candidate
+            continue
         gm = GaussianMixture(
             n_components=k,
             covariance_type="full",
@@ -142,6 +160,42 @@ def fit_label_mixture(
                 n_iter=int(gm.n_iter_),
             )
     return best
+
+
+def _fast_candidate(
+    X: NDArray[np.float64],
+    k: int,
+    reg_covar: float,
+    n_init: int,
+    max_iter: int,
+    tol: float,
+    seed: int,
+    cache: FitCache | None,
+    points: tuple[bytes, tuple[int, ...]] | None,
+) -> LabelMixture | None:
+    """The ``k``-component candidate from the cache or the vectorised EM; None if it fails."""
+    key = None
+    if cache is not None and points is not None:
+        key = (points, k, reg_covar, n_init, max_iter, tol, seed)
+        found, value = cache.get(key)
+        if found:
+            return value
+    try:
+        fit = fit_full_mixture(
+            X, k, reg_covar=reg_covar, n_init=n_init, max_iter=max_iter, tol=tol, seed=seed
+        )
+        candidate: LabelMixture | None = LabelMixture(
+            weights=fit.weights,
+            means=fit.means,
+            covariances=fit.covariances,
+            bic=fit.bic,
+            n_iter=fit.n_iter,
+        )
+    except ValueError:
+        candidate = None
+    if key is not None:
+        cache.put(key, candidate)  # type: ignore[union-attr]
+    return candidate
 
 
 def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: float) -> NDArray:
@@ -285,8 +339,11 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         rng = check_random_state(self.random_state)
         seed = int(rng.randint(np.iinfo(np.int32).max))
         settings = self._label_settings(Xv)
+        # A ConfidencePolicy hands its FitCache over here, so labels whose points did not change
+        # since an earlier fit are not refitted (see _cache.py).
+        cache = getattr(self, "_fit_cache", None)
         mixtures = [
-            fit_label_mixture(Xv[y_codes == c], seed=seed, **settings)
+            fit_label_mixture(Xv[y_codes == c], seed=seed, cache=cache, **settings)
             for c in range(len(self.classes_))
         ]
         counts = np.bincount(y_codes, minlength=len(self.classes_))
@@ -330,6 +387,14 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         with np.errstate(divide="ignore"):
             self.log_component_offset_ = np.log(weights) + log_det_prec - 0.5 * d * _LOG_2PI
         self.n_boundaries_ = int(self.means_.shape[0])
+        self._table = ComponentTable.build(
+            self.means_,
+            self.precisions_cholesky_,
+            self.log_component_offset_,
+            self.component_class_,
+            len(mixtures),
+            self.confidence == "posterior",
+        )
 
     # -- classification ------------------------------------------------------------------------
 
@@ -370,11 +435,11 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     def _classify_codes(
         self, X: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        # The table computes what _classify_block computes, about 6x faster (see _fast.py).
+        block = self._table.classify if fast_enabled() else self._classify_block
         if X.shape[0] <= _BLOCK_ROWS:
-            return self._classify_block(X)
-        parts = [
-            self._classify_block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)
-        ]
+            return block(X)
+        parts = [block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore[return-value]
 
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:

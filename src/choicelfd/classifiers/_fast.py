@@ -1,0 +1,192 @@
+"""The fast evaluation of a fitted policy classifier, and the switch back to the reference path.
+
+:class:`ComponentTable` lays out the Gaussian components of a fitted
+:class:`~choicelfd.GMMClassifier` so that classifying states takes one matrix product and a handful
+of whole-array operations: the whitened residuals ``x U_k - mu_k U_k`` of *all* ``K`` components
+come from ``x @ [U_1 | ... | U_K]`` (a ``(d, K d)`` matrix), and the per-label sums of the
+weighted densities from a product with a ``(K, n_labels)`` indicator matrix. The reference path
+(``GMMClassifier._classify_block``) computes the same numbers with ``einsum`` over a
+``(n, K, d)`` array and one ``scipy.special.logsumexp`` per label.
+
+Measured on this project's machine (2 cores, loaded by other jobs; ``benchmarks/run.py``):
+
+- one state: about 10 µs for :meth:`ComponentTable.classify_one` against 150-300 µs for the
+  reference's ``_classify_codes`` on a ``(1, d)`` array (``logsumexp`` alone costs ~20 µs per
+  label through scipy's array-API layer) and 170-300 µs for ``GaussianMixture.predict_proba``;
+- 10^6 states: about 0.3 s against 1.8 s.
+
+Both agree with the reference to rounding (``tests/test_fast_path.py``).
+
+:func:`reference_path` turns every fast path of the package off within a ``with`` block (the EM
+of :mod:`._em`, the fit cache, the table and the lean ``decide``), so benchmarks and tests can run
+the straightforward build side by side with the fast one.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Iterator
+from contextlib import contextmanager
+from contextvars import ContextVar
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["ComponentTable", "fast_enabled", "reference_path"]
+
+_FAST: ContextVar[bool] = ContextVar("choicelfd_fast_path", default=True)
+
+
+def fast_enabled() -> bool:
+    """Whether the fast paths are on (they are, except inside :func:`reference_path`)."""
+    return _FAST.get()
+
+
+@contextmanager
+def reference_path() -> Iterator[None]:
+    """Run the straightforward scikit-learn build inside this block (for tests and benchmarks).
+
+    Examples
+    --------
+    >>> from choicelfd.classifiers._fast import fast_enabled, reference_path
+    >>> with reference_path():
+    ...     fast_enabled()
+    False
+    """
+    token = _FAST.set(False)
+    try:
+        yield
+    finally:
+        _FAST.reset(token)
+
+
+@dataclass(frozen=True, eq=False)
+class ComponentTable:
+    """The components of a fitted GMM policy classifier, arranged for fast classification.
+
+    Attributes
+    ----------
+    whiten : ndarray of shape (n_features, n_components * n_features)
+        ``[U_1 | ... | U_K]``, the precision Cholesky factors side by side.
+    shift : ndarray of shape (n_components * n_features,)
+        ``[mu_1 U_1, ..., mu_K U_K]``.
+    offset : ndarray of shape (n_components,)
+        ``log(prior * weight) + log normaliser`` of each component.
+    whiten_t : ndarray of shape (n_components * n_features, n_features)
+        ``whiten`` transposed, for the component-major batch path.
+    block_sum : ndarray of shape (n_components, n_components * n_features)
+        Sums each component's ``n_features`` squared residuals (a product instead of a
+        reduction over a short axis).
+    half_block : ndarray of shape (n_components * n_features, n_components)
+        ``-block_sum.T / 2``, for one state.
+    indicator : ndarray of shape (n_components, n_classes)
+        1 where a component belongs to a class.
+    component_class : ndarray of shape (n_components,)
+        The class index of each component.
+    class_components : tuple of ndarray
+        The component indices of each class.
+    posterior : bool
+        Confidence is the label's posterior (else the best component's share).
+    """
+
+    whiten: NDArray[np.float64]
+    whiten_t: NDArray[np.float64]
+    block_sum: NDArray[np.float64]
+    half_block: NDArray[np.float64]
+    shift: NDArray[np.float64]
+    offset: NDArray[np.float64]
+    indicator: NDArray[np.float64]
+    component_class: NDArray[np.intp]
+    class_components: tuple[NDArray[np.intp], ...]
+    posterior: bool
+
+    @classmethod
+    def build(
+        cls,
+        means: NDArray[Any],
+        precisions_cholesky: NDArray[Any],
+        log_component_offset: NDArray[Any],
+        component_class: NDArray[Any],
+        n_classes: int,
+        posterior: bool,
+    ) -> ComponentTable:
+        """Arrange the components of a fitted classifier (see :class:`ComponentTable`)."""
+        k, d = means.shape
+        whiten = np.ascontiguousarray(precisions_cholesky.transpose(1, 0, 2).reshape(d, k * d))
+        shift = np.einsum("kd,kde->ke", means, precisions_cholesky).reshape(k * d)
+        member = component_class[:, None] == np.arange(n_classes)[None, :]
+        return cls(
+            whiten=whiten,
+            whiten_t=np.ascontiguousarray(whiten.T),
+            block_sum=np.repeat(np.eye(k), d, axis=1),
+            half_block=-0.5 * np.repeat(np.eye(k), d, axis=0),
+            shift=shift,
+            offset=np.asarray(log_component_offset, dtype=np.float64),
+            indicator=member.astype(np.float64),
+            component_class=np.asarray(component_class, dtype=np.intp),
+            class_components=tuple(np.flatnonzero(member[:, c]) for c in range(n_classes)),
+            posterior=posterior,
+        )
+
+    def classify_one(self, x: NDArray[np.float64]) -> tuple[int, float, int]:
+        """(class index, confidence, boundary) of one state of shape (n_features,)."""
+        z = x @ self.whiten
+        z -= self.shift
+        z *= z
+        log_dens = z @ self.half_block  # -|z_k|^2 / 2, a product rather than a reshape-sum
+        log_dens += self.offset
+        j = int(log_dens.argmax())
+        dens = np.exp(log_dens - log_dens[j])
+        per_class = dens @ self.indicator
+        pred = int(per_class.argmax())
+        if self.component_class[j] == pred:  # the densest component is the label's: its boundary
+            boundary = j
+        else:
+            comps = self.class_components[pred]
+            boundary = int(comps[log_dens[comps].argmax()])
+        top = per_class[pred] if self.posterior else dens[boundary]
+        return pred, float(top / per_class.sum()), boundary
+
+    def classify(
+        self, X: NDArray[np.float64]
+    ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        """Posterior (n, C), class index, confidence and boundary of a block of states.
+
+        Works component-major, on (K, n) arrays: numpy reduces over a leading axis of a few
+        rows about 10x faster than over a trailing axis of a few columns, and the per-row
+        maxima, sums and arg-maxima over components and labels are most of the work.
+        """
+        n = X.shape[0]
+        k, n_classes = self.indicator.shape
+        z = self.whiten_t @ X.T
+        z -= self.shift[:, None]
+        z *= z
+        log_dens = self.offset[:, None] - 0.5 * (self.block_sum @ z)  # (K, n)
+        # Densities relative to each state's largest, so the largest is exactly 1 and sums >= 1.
+        dens = np.exp(log_dens - log_dens.max(axis=0))
+        per_class = self.indicator.T @ dens  # (C, n)
+        total = per_class.sum(axis=0)
+        # First maximum over the labels, then over the predicted label's components, as
+        # argmax would pick them, by running comparisons along the short axis.
+        # (copyto with where= is ~5x faster than boolean-mask assignment at these sizes.)
+        pred = np.zeros(n, dtype=np.intp)
+        best = per_class[0].copy()
+        better = np.empty(n, dtype=bool)
+        for c in range(1, n_classes):
+            np.greater(per_class[c], best, out=better)
+            np.copyto(pred, c, where=better)
+            np.maximum(best, per_class[c], out=best)
+        cls = self.component_class
+        boundary = np.zeros(n, dtype=np.intp)
+        top = np.full(n, -np.inf)
+        own = np.empty(n, dtype=bool)
+        for j in range(k):
+            np.equal(pred, cls[j], out=own)
+            np.greater(log_dens[j], top, out=better)
+            better &= own
+            np.copyto(boundary, j, where=better)
+            np.copyto(top, log_dens[j], where=better)
+        posterior = (per_class / total).T
+        confidence = best / total if self.posterior else dens[boundary, np.arange(n)] / total
+        return posterior, pred, confidence, boundary
