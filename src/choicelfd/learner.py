@@ -20,6 +20,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import clone
 
+from choicelfd.classifiers._cache import FitCache
 from choicelfd.data.records import Source, StepRecord
 from choicelfd.policy import ConfidencePolicy, Decision
 from choicelfd.teachers.base import Teacher
@@ -116,6 +117,9 @@ class CBALearner:
         self.trial_ = 0
         self._previous_action: Hashable | None = None
         self._n_features: int | None = None
+        # Shared by every policy this learner fits: a retrain refits only the labels whose
+        # points changed since the previous one (classifiers/_cache.py).
+        self._fit_cache = FitCache()
 
     # -- data ----------------------------------------------------------------------------------
 
@@ -232,7 +236,9 @@ class CBALearner:
             self._n_features = states[0].size
 
     def _retrain(self) -> None:
-        policy = clone(self.policy).fit(np.vstack(self._states), self._actions)
+        policy = clone(self.policy)
+        policy._fit_cache = self._fit_cache
+        policy.fit(np.vstack(self._states), self._actions)
         self.policy_ = policy
         self.policy_version_ += 1
 

@@ -21,6 +21,8 @@ from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils.validation import check_is_fitted
 
+from choicelfd.classifiers._cache import FitCache
+from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import ProbabilisticClassifier
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.confidence import (
@@ -41,6 +43,10 @@ from choicelfd.separability import inseparable_groups, local_separability
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
 logger = logging.getLogger(__name__)
+
+# decide() finds the nearest demonstration by a scan up to this many points and asks the
+# KD-tree beyond (see _nearest_distance; the crossover measured in benchmarks/run.py).
+_BRUTE_FORCE_NEAREST = 4096
 
 
 @dataclass(frozen=True)
@@ -358,7 +364,9 @@ default="low_confidence"
 
     def _new_classifier(self, seed: int | None) -> Any:
         if self.classifier is None:
-            return GMMClassifier(self.max_components, confidence=self.confidence, random_state=seed)
+            clf = GMMClassifier(self.max_components, confidence=self.confidence, random_state=seed)
+            clf._fit_cache = self._fit_cache  # labels whose points did not change are not refitted
+            return clf
         if hasattr(self.classifier, "classify") and hasattr(self.classifier, "fit"):
             return clone(self.classifier)
         return ProbabilisticClassifier(self.classifier)
@@ -425,6 +433,9 @@ default="low_confidence"
         code_of = {a: i for i, a in enumerate(actions)}
         y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
         seed = self._seed()
+        # Kept across refits of this object; CBALearner hands its own to every clone it fits.
+        if getattr(self, "_fit_cache", None) is None:
+            self._fit_cache = FitCache()
 
         self.n_features_in_ = X.shape[1]
         self.classes_ = np.empty(len(actions), dtype=object)
@@ -481,6 +492,7 @@ default="low_confidence"
         self._label_action = [self._representative(k) for k in range(len(labels))]
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
+        self._prepare_decide(X)
         logger.debug(
             "fitted %d points: labels %s, complete=%s",
             X.shape[0],
@@ -488,6 +500,24 @@ default="low_confidence"
             self.is_complete_,
         )
         return self
+
+    def _prepare_decide(self, X: NDArray[np.float64]) -> None:
+        """Precompute what the single-state path of decide() looks up (see decide)."""
+        clf = self.classifier_
+        self._label_of_code = (
+            [int(k) for k in clf.classes_] if isinstance(clf, GMMClassifier) else None
+        )
+        few = self.novelty_ is not None and X.shape[0] <= _BRUTE_FORCE_NEAREST
+        self._nearest_cols = np.array(X.T, dtype=np.float64, order="C") if few else None
+        # OptionClass.choose draws with Generator.choice(n, p=p), which is cumsum, normalise,
+        # one random() and searchsorted(side="right"); doing those steps here draws the same
+        # action from the same stream in ~2 µs instead of ~25 µs of argument checking.
+        self._option_cdf = {}
+        for k, opt in self._option_of_label.items():
+            p = np.fromiter(opt.weights.values(), dtype=np.float64, count=len(opt.weights))
+            cdf = p.cumsum()
+            cdf /= cdf[-1]
+            self._option_cdf[k] = (list(opt.weights), cdf)
 
     def _nearest_distance(self, x: NDArray[np.float64]) -> float:
         """Distance from ``x`` to the nearest training point, as the KD-tree computes it.
@@ -656,14 +686,26 @@ default="low_confidence"
                 "This ConfidencePolicy is not fitted yet: call fit(X, y) with at least one "
                 "demonstration before decide()"
             )
-        x = self._check_state(state)[None, :]
-        pred, conf, bnd = self._classify_with(self.classifier_, x)
-        k, c, b = int(pred[0]), float(conf[0]), int(bnd[0])
+        x1 = self._check_state(state)
+        x = x1[None, :]
+        # The single-state path: the classifier's ComponentTable, a scan for the nearest point
+        # and the option draw done inline give decide() in ~15 µs where the batch code takes
+        # ~300 µs on one row (benchmarks/run.py); tests/test_fast_path.py checks they agree.
+        fast = fast_enabled() and self._label_of_code is not None
+        if fast:
+            code, c, b = self.classifier_._table.classify_one(x1)
+            k = self._label_of_code[code]  # type: ignore[index]
+        else:
+            pred, conf, bnd = self._classify_with(self.classifier_, x)
+            k, c, b = int(pred[0]), float(conf[0]), int(bnd[0])
         threshold = float(self.thresholds_[b])
         if self.novelty_ is None:
             distance, novel = float("inf"), False
         else:
-            distance = float(self.novelty_.distance(x)[0])
+            if fast and self._nearest_cols is not None:
+                distance = self._nearest_distance(x1)
+            else:
+                distance = float(self.novelty_.distance(x)[0])
             novel = distance > self.novelty_.threshold
         choices = self.labels_[k]
         option = self._option_of_label.get(k)
@@ -676,6 +718,10 @@ default="low_confidence"
             and (self.commit_actions is None or previous_action in set(self.commit_actions))
         ):
             action = previous_action
+        elif fast:
+            acts, cdf = self._option_cdf[k]
+            u = (self.choice_rng_ if rng is None else rng).random()
+            action = acts[int(cdf.searchsorted(u, side="right"))]
         else:
             action = option.choose(self.choice_rng_ if rng is None else rng)
         confident = c > threshold
