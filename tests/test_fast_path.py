@@ -1,0 +1,247 @@
+"""The fast paths (vectorised EM, fit cache, component table, lean decide) change nothing but time.
+
+Every test runs the straightforward build (``reference_path()``: scikit-learn's GaussianMixture,
+no cache, the einsum/logsumexp classifier, the batch code on one row) beside the fast one and
+checks they give the same policy and the same decisions. Tolerance: fitted parameters agree to a
+relative 1e-7 (measured worst over these tests: ~1e-9), confidences to 1e-9; labels, boundaries,
+option classes, thresholds' support and chosen actions are identical.
+"""
+
+from __future__ import annotations
+
+import pickle
+import warnings
+
+import numpy as np
+import pytest
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+
+from choicelfd import CBALearner, ConfidencePolicy, GMMClassifier
+from choicelfd.classifiers._cache import FitCache
+from choicelfd.classifiers._em import fit_full_mixture
+from choicelfd.classifiers._fast import fast_enabled, reference_path
+from choicelfd.datasets import make_random_band, make_separable
+
+
+def _random_labels(rng: np.random.Generator, n: int = 180) -> tuple[np.ndarray, np.ndarray]:
+    """Overlapping blobs with three actions, some of them mixed at random."""
+    X = rng.normal(size=(n, 2)) * [300.0, 150.0] + [800.0, 0.0]
+    y = np.where(X[:, 0] > 900, "F", np.where(X[:, 1] > 0, "L", "R")).astype(object)
+    mixed = rng.random(n) < 0.2
+    y[mixed] = rng.choice(["L", "R"], mixed.sum())
+    return X, y
+
+
+DATASETS = {
+    "band": lambda rng: make_random_band(100, 150, random_state=rng)[:2],
+    "separable": lambda rng: make_separable(120, random_state=rng),
+    "mixed": _random_labels,
+}
+
+
+def _fit_both(X, y, **params):
+    fast = ConfidencePolicy(random_state=3, **params).fit(X, y)
+    with reference_path():
+        assert not fast_enabled()
+        ref = ConfidencePolicy(random_state=3, **params).fit(X, y)
+    return fast, ref
+
+
+def _assert_same_policy(fast: ConfidencePolicy, ref: ConfidencePolicy) -> None:
+    assert fast.labels_ == ref.labels_
+    assert fast.label_names_ == ref.label_names_
+    assert [o.name for o in fast.option_classes_] == [o.name for o in ref.option_classes_]
+    for a, b in zip(fast.option_classes_, ref.option_classes_, strict=True):
+        np.testing.assert_array_equal(a.indices, b.indices)
+    np.testing.assert_array_equal(fast.train_labels_, ref.train_labels_)
+    np.testing.assert_array_equal(fast.misclassified_, ref.misclassified_)
+    np.testing.assert_allclose(fast.thresholds_, ref.thresholds_, rtol=1e-9, atol=1e-12)
+    for ma, mb in zip(fast.classifier_.mixtures_, ref.classifier_.mixtures_, strict=True):
+        assert ma.n_components == mb.n_components
+        for pa, pb in [
+            (ma.means, mb.means),
+            (ma.covariances, mb.covariances),
+            (ma.weights, mb.weights),
+        ]:
+            np.testing.assert_allclose(pa, pb, rtol=1e-7, atol=1e-12 * np.abs(pb).max())
+
+
+def test_vectorised_em_matches_gaussian_mixture(rng):
+    for _ in range(12):
+        n, k = int(rng.integers(8, 300)), int(rng.integers(2, 5))
+        X = rng.normal(size=(n, 2)) * rng.uniform(0.5, 200, 2) + rng.uniform(-900, 900, 2)
+        seed = int(rng.integers(1 << 30))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gm = GaussianMixture(k, random_state=seed).fit(X)
+        fit = fit_full_mixture(X, k, reg_covar=1e-6, n_init=1, max_iter=100, tol=1e-3, seed=seed)
+        assert fit.n_iter == gm.n_iter_
+        np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
+        np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
+        np.testing.assert_allclose(fit.covariances, gm.covariances_, rtol=1e-7)
+        assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+
+
+def test_vectorised_em_with_several_inits_matches(rng):
+    X = rng.normal(size=(120, 2)) * [50.0, 20.0]
+    gm = GaussianMixture(3, n_init=3, random_state=11).fit(X)
+    fit = fit_full_mixture(X, 3, reg_covar=1e-6, n_init=3, max_iter=100, tol=1e-3, seed=11)
+    np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
+    assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+
+
+def test_vectorised_em_refuses_what_gaussian_mixture_refuses():
+    X = np.zeros((6, 2))  # collapsed points: no positive covariance without regularisation
+    with pytest.raises(ValueError):
+        GaussianMixture(2, reg_covar=0.0, random_state=0).fit(X)
+    with pytest.raises(ValueError):
+        fit_full_mixture(X, 2, reg_covar=0.0, n_init=1, max_iter=100, tol=1e-3, seed=0)
+
+
+@pytest.mark.parametrize(
+    ("name", "params"),
+    [
+        ("band", {}),
+        ("band", {"confidence": "component", "option_members": "both", "option_passes": 2}),
+        ("separable", {"options": False}),
+        ("mixed", {"distance_multiplier": None}),
+    ],
+)
+def test_fast_and_straightforward_builds_give_the_same_policy(rng, name, params):
+    X, y = DATASETS[name](rng)
+    fast, ref = _fit_both(X, y, **params)
+    _assert_same_policy(fast, ref)
+
+    states = np.column_stack(
+        [
+            rng.uniform(X[:, 0].min() - 1, X[:, 0].max() + 1, 3000),
+            rng.uniform(X[:, 1].min() - 1, X[:, 1].max() + 1, 3000),
+        ]
+    )
+    a = fast.classify(states)
+    with reference_path():
+        b = ref.classify(states)
+        proba_ref = ref.classifier_.predict_proba(states)
+    np.testing.assert_array_equal(a.label, b.label)
+    np.testing.assert_array_equal(a.boundary, b.boundary)
+    np.testing.assert_allclose(a.confidence, b.confidence, rtol=1e-9, atol=1e-12)
+    np.testing.assert_array_equal(a.distance, b.distance)
+    np.testing.assert_array_equal(a.autonomous, b.autonomous)
+    np.testing.assert_allclose(fast.classifier_.predict_proba(states), proba_ref, atol=1e-9)
+    assert fast.predict(states).tolist() == ref.predict(states).tolist()
+
+
+@pytest.mark.parametrize("name", ["band", "mixed"])
+def test_lean_decide_matches_the_batch_path(rng, name):
+    X, y = DATASETS[name](rng)
+    fast, ref = _fit_both(X, y)
+    states = np.column_stack(
+        [
+            rng.uniform(X[:, 0].min(), X[:, 0].max(), 200),
+            rng.uniform(X[:, 1].min(), X[:, 1].max(), 200),
+        ]
+    )
+    rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
+    previous = [None, "L", "R", "F"]
+    for i, s in enumerate(states):
+        prev = previous[i % 4]
+        da = fast.decide(s, previous_action=prev, rng=rng_a)
+        with reference_path():
+            db = ref.decide(s, previous_action=prev, rng=rng_b)
+        assert (da.action, da.boundary, da.label, da.reason, da.autonomous, da.choices) == (
+            db.action,
+            db.boundary,
+            db.label,
+            db.reason,
+            db.autonomous,
+            db.choices,
+        )
+        assert da.confidence == pytest.approx(db.confidence, rel=1e-9, abs=1e-12)
+        assert da.distance == db.distance
+        assert da.threshold == pytest.approx(db.threshold, rel=1e-9, abs=1e-12)
+    # The option draws consumed the same random numbers.
+    assert rng_a.random() == rng_b.random()
+
+
+def test_option_choice_draws_like_option_class_choose(rng):
+    X, y, _ = make_random_band(random_state=rng)
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    assert policy.option_classes_, "the random band should give an option class"
+    inside = X[policy.option_classes_[0].indices]
+    option = policy.option_classes_[0]
+    a, b = np.random.default_rng(1), np.random.default_rng(1)
+    for s in inside:
+        d = policy.decide(s, rng=a)
+        if len(d.choices) > 1:
+            assert d.action == option.choose(b)
+
+
+def test_learner_with_cache_ends_with_the_reference_policy(rng):
+    X, y = _random_labels(rng, 140)
+
+    class Teacher:
+        def __init__(self) -> None:
+            self.lookup = {tuple(x): a for x, a in zip(X, y, strict=True)}
+
+        def demonstrate(self, state):
+            return self.lookup[tuple(state)]
+
+        def correct(self, state, action):
+            right = self.lookup[tuple(state)]
+            return None if action == right else right
+
+    learner = CBALearner(ConfidencePolicy(random_state=5), Teacher(), random_state=0)
+    for s in X:
+        learner.step(s)
+    assert learner.policy_version_ > 20
+    cache = learner._fit_cache
+    assert cache.hits > cache.misses  # most label fits were reused from earlier retrains
+    with reference_path():
+        ref = ConfidencePolicy(random_state=5).fit(learner.X_, learner.y_)
+    _assert_same_policy(learner.policy_, ref)
+
+
+def test_refitting_a_policy_reuses_its_cache_and_gives_the_same_result(rng):
+    X, y, _ = make_random_band(random_state=rng)
+    policy = ConfidencePolicy(random_state=2).fit(X, y)
+    first = policy.classifier_.mixtures_
+    cache = policy._fit_cache
+    misses = cache.misses
+    policy.fit(X, y)
+    assert cache.misses == misses  # nothing refitted
+    for a, b in zip(first, policy.classifier_.mixtures_, strict=True):
+        np.testing.assert_array_equal(a.means, b.means)
+
+
+def test_gmm_classifier_alone_is_unchanged_by_the_cache(rng):
+    X, y = make_separable(90, random_state=rng)
+    plain = GMMClassifier(random_state=0).fit(X, y)
+    cached = GMMClassifier(random_state=0)
+    cached._fit_cache = FitCache()
+    cached.fit(X, y)
+    cached.fit(X, y)  # the second fit comes from the cache
+    assert cached._fit_cache.hits > 0
+    np.testing.assert_allclose(cached.predict_proba(X), plain.predict_proba(X))
+
+
+def test_fit_cache_is_bounded_and_pickles_empty():
+    cache = FitCache(max_entries=2)
+    for i in range(3):
+        cache.put(i, i)
+    assert len(cache) == 2 and cache.get(0) == (False, None) and cache.get(2) == (True, 2)
+    clone = pickle.loads(pickle.dumps(cache))
+    assert len(clone) == 0 and clone.max_entries == 2
+    with pytest.raises(ValueError, match="max_entries"):
+        FitCache(0)
+
+
+def test_batch_classification_over_several_blocks_matches(rng):
+    X, y, _ = make_random_band(random_state=rng)
+    fast, ref = _fit_both(X, y)
+    states = rng.uniform(-1, 11, size=(70_000, 2))  # more than one block of rows
+    a = fast.classify(states)
+    with reference_path():
+        b = ref.classify(states)
+    np.testing.assert_array_equal(a.label, b.label)
+    np.testing.assert_allclose(a.confidence, b.confidence, rtol=1e-9, atol=1e-12)
