@@ -349,8 +349,8 @@ def write_figures(result: Table1Result, out: str | Path, *, dpi: int = 120) -> l
         for ax, e in zip(axes, (ce[0], opt[0]), strict=True):
             plot_policy_map(e.policy, ax, X=e.states, y=e.actions, title=_describe(e))
         fig.suptitle(
-            "Fig. 3: final policies, background the most likely action, white where the robot "
-            "would ask",
+            "Fig. 3: final policies, background the most likely action; white (low confidence) "
+            "or grey (far from the data) where the robot would ask",
             fontsize=10,
         )
         save(fig, "fig3_policy_maps.png")
