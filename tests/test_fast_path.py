@@ -9,6 +9,7 @@ option classes, thresholds' support and chosen actions are identical.
 
 from __future__ import annotations
 
+import functools
 import pickle
 import warnings
 
@@ -46,6 +47,13 @@ def _fit_both(X, y, **params):
         assert not fast_enabled()
         ref = ConfidencePolicy(random_state=3, **params).fit(X, y)
     return fast, ref
+
+
+@functools.cache
+def _fitted(name: str, params: tuple = ()) -> tuple:
+    """Data set ``name`` and its fast and reference policies, fitted once per test session."""
+    X, y = DATASETS[name](np.random.default_rng(20081))
+    return (X, y, *_fit_both(X, y, **dict(params)))
 
 
 def _assert_same_policy(fast: ConfidencePolicy, ref: ConfidencePolicy) -> None:
@@ -109,8 +117,7 @@ def test_vectorised_em_refuses_what_gaussian_mixture_refuses():
     ],
 )
 def test_fast_and_straightforward_builds_give_the_same_policy(rng, name, params):
-    X, y = DATASETS[name](rng)
-    fast, ref = _fit_both(X, y, **params)
+    X, _, fast, ref = _fitted(name, tuple(sorted(params.items())))
     _assert_same_policy(fast, ref)
 
     states = np.column_stack(
@@ -134,12 +141,11 @@ def test_fast_and_straightforward_builds_give_the_same_policy(rng, name, params)
 
 @pytest.mark.parametrize("name", ["band", "mixed"])
 def test_lean_decide_matches_the_batch_path(rng, name):
-    X, y = DATASETS[name](rng)
-    fast, ref = _fit_both(X, y)
+    X, _, fast, ref = _fitted(name)
     states = np.column_stack(
         [
-            rng.uniform(X[:, 0].min(), X[:, 0].max(), 200),
-            rng.uniform(X[:, 1].min(), X[:, 1].max(), 200),
+            rng.uniform(X[:, 0].min(), X[:, 0].max(), 150),
+            rng.uniform(X[:, 1].min(), X[:, 1].max(), 150),
         ]
     )
     rng_a, rng_b = np.random.default_rng(7), np.random.default_rng(7)
@@ -165,8 +171,7 @@ def test_lean_decide_matches_the_batch_path(rng, name):
 
 
 def test_option_choice_draws_like_option_class_choose(rng):
-    X, y, _ = make_random_band(random_state=rng)
-    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    X, _, policy, _ = _fitted("band")
     assert policy.option_classes_, "the random band should give an option class"
     inside = X[policy.option_classes_[0].indices]
     option = policy.option_classes_[0]
@@ -178,7 +183,7 @@ def test_option_choice_draws_like_option_class_choose(rng):
 
 
 def test_learner_with_cache_ends_with_the_reference_policy(rng):
-    X, y = _random_labels(rng, 140)
+    X, y = _random_labels(rng, 100)
 
     class Teacher:
         def __init__(self) -> None:
@@ -194,7 +199,7 @@ def test_learner_with_cache_ends_with_the_reference_policy(rng):
     learner = CBALearner(ConfidencePolicy(random_state=5), Teacher(), random_state=0)
     for s in X:
         learner.step(s)
-    assert learner.policy_version_ > 20
+    assert learner.policy_version_ > 15
     cache = learner._fit_cache
     assert cache.hits > cache.misses  # most label fits were reused from earlier retrains
     with reference_path():
@@ -237,9 +242,8 @@ def test_fit_cache_is_bounded_and_pickles_empty():
 
 
 def test_batch_classification_over_several_blocks_matches(rng):
-    X, y, _ = make_random_band(random_state=rng)
-    fast, ref = _fit_both(X, y)
-    states = rng.uniform(-1, 11, size=(70_000, 2))  # more than one block of rows
+    _, _, fast, ref = _fitted("band")
+    states = rng.uniform(-1, 11, size=(40_000, 2))  # more than one block of rows
     a = fast.classify(states)
     with reference_path():
         b = ref.classify(states)

@@ -45,8 +45,9 @@ __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 logger = logging.getLogger(__name__)
 
 # decide() finds the nearest demonstration by a scan up to this many points and asks the
-# KD-tree beyond (see _nearest_distance; the crossover measured in benchmarks/run.py).
-_BRUTE_FORCE_NEAREST = 4096
+# KD-tree beyond. Measured for one state: 954 points 18 µs, 4,096 points 27 µs, 8,000 points
+# 37 µs, against 60-70 µs for one cKDTree.query at any of these sizes (a loaded 2-core machine).
+_BRUTE_FORCE_NEAREST = 8192
 
 
 @dataclass(frozen=True)
@@ -523,10 +524,9 @@ default="low_confidence"
         """Distance from ``x`` to the nearest training point, as the KD-tree computes it.
 
         A scan over the points stored feature by feature (``sum_j (p_j - x_j)^2``, the KD-tree's
-        own arithmetic, so the result is the same to the bit). Measured for 954 points: ~5 µs
-        idle, ~12 µs on the loaded benchmark machine, against ~15 µs and ~50 µs for one
-        ``cKDTree.query`` (mostly call overhead); the scan is linear, so beyond
-        ``_BRUTE_FORCE_NEAREST`` points the tree is used.
+        own arithmetic, so the result is the same to the bit; tested). One ``cKDTree.query``
+        is mostly call overhead for a single state, so the scan wins up to
+        ``_BRUTE_FORCE_NEAREST`` points (figures there); beyond, the tree is used.
         """
         cols: NDArray[np.float64] = self._nearest_cols  # type: ignore[assignment]
         d2 = cols[0] - x[0]
@@ -689,8 +689,9 @@ default="low_confidence"
         x1 = self._check_state(state)
         x = x1[None, :]
         # The single-state path: the classifier's ComponentTable, a scan for the nearest point
-        # and the option draw done inline give decide() in ~15 µs where the batch code takes
-        # ~300 µs on one row (benchmarks/run.py); tests/test_fast_path.py checks they agree.
+        # and the option draw done inline give decide() in ~50 µs where the batch code on one
+        # row takes ~1.8 ms (benchmarks/run.py, loaded machine); tests/test_fast_path.py
+        # checks that both give the same decisions.
         fast = fast_enabled() and self._label_of_code is not None
         if fast:
             code, c, b = self.classifier_._table.classify_one(x1)

@@ -13,8 +13,9 @@ recomputed in closed form at every fit. Keys are a BLAKE2b digest of the points'
 included), their shape, the number of components and every setting of the fit; the result is the
 same object the fit would return, so a cache hit changes nothing but the time.
 
-Measured in the learning loop on the obstacle library (``benchmarks/run.py``): one retrain refits
-about 6 of the 18-24 candidate mixtures.
+Measured on the obstacle library, one demonstration added then a retrain, at 200 and at 2,000
+demonstrations: 6 candidate mixtures refitted (occasionally 18, when Algorithm 1 regroups),
+of the ~18 the straightforward build fits.
 """
 
 from __future__ import annotations

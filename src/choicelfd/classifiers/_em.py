@@ -13,9 +13,11 @@ costs more than the arithmetic itself; ``KMeans.fit`` alone spends ~1.5 ms in in
 thread-pool set-up and its Cython kernels' wrappers for a few hundred points. Here each step is
 a few whole-array numpy calls.
 
-Measured on this project's machine (2 cores, scikit-learn 1.9.1, 300 points, 4 components,
-one thread): one EM iteration takes about 1 ms in ``GaussianMixture`` and 60-80 µs here; the
-k-means initialisation ~1.5-2.5 ms in ``KMeans`` and ~0.2 ms here. The k-means labels are
+Measured on this project's machine (2 cores shared with other jobs, scikit-learn 1.9.1, one
+BLAS thread; 300 obstacle-domain states, 4 components, 11 EM iterations): a whole fit takes
+~21 ms with ``GaussianMixture`` and ~6 ms here, of which the k-means initialisation ~2.9 ms in
+``KMeans`` and ~1.8 ms here (its Lloyd loop is a dozen numpy calls per iteration). The k-means
+labels are
 identical to ``KMeans``'s, and the fitted parameters agree with ``GaussianMixture``'s to rounding
 (relative differences below 1e-9, ``tests/test_fast_path.py``), unless a run's last change
 of the lower bound falls within rounding of ``tol``, or two points are equidistant from two
@@ -136,8 +138,9 @@ def kmeans_labels(
 
 
 # The EM below keeps per-component arrays as (k, n), components first: numpy reduces over a
-# leading axis of 2-4 rows about 10x faster than over a trailing axis of 2-4 columns (measured:
-# max over (4, 1690) 14 µs, over (1690, 4) 140 µs), and those reductions are most of an E step.
+# leading axis of a few rows about 10x faster than over a trailing axis of a few columns
+# (measured: max over a (13, 32768) array 0.14 ms, over (32768, 13) 1.4 ms), and such
+# reductions are most of an E step.
 
 
 def _m_step(
@@ -164,7 +167,7 @@ def _precision_cholesky(cov: NDArray[np.float64]) -> NDArray[np.float64]:
             "empirical covariance (for instance caused by singleton or collapsed samples)."
         ) from None
     # inv(L) is LAPACK's gesv against the identity, as solve(L, I) is, without the broadcast
-    # identity's copy: 12 µs against 44 µs for four 2x2 factors.
+    # identity's copy: 12 µs against 44 µs for four 2x2 factors (measured).
     return np.linalg.inv(chol).transpose(0, 2, 1)
 
 

@@ -8,12 +8,14 @@ weighted densities from a product with a ``(K, n_labels)`` indicator matrix. The
 (``GMMClassifier._classify_block``) computes the same numbers with ``einsum`` over a
 ``(n, K, d)`` array and one ``scipy.special.logsumexp`` per label.
 
-Measured on this project's machine (2 cores, loaded by other jobs; ``benchmarks/run.py``):
+Measured on this project's machine (2 cores shared with other jobs, load 4-5, one BLAS
+thread; a 15-component policy fitted on the 954 states of the obstacle library):
 
-- one state: about 10 µs for :meth:`ComponentTable.classify_one` against 150-300 µs for the
-  reference's ``_classify_codes`` on a ``(1, d)`` array (``logsumexp`` alone costs ~20 µs per
-  label through scipy's array-API layer) and 170-300 µs for ``GaussianMixture.predict_proba``;
-- 10^6 states: about 0.3 s against 1.8 s.
+- one state: ~23 µs for :meth:`ComponentTable.classify_one` against ~1.9 ms for the
+  reference's ``_classify_codes`` on a ``(1, d)`` array (one ``scipy.special.logsumexp`` per
+  label, each going through scipy's array-API layer) and ~0.5 ms for
+  ``GaussianMixture.predict_proba`` on one sample;
+- a block of 32,768 states: ~33 ms against ~87 ms.
 
 Both agree with the reference to rounding (``tests/test_fast_path.py``).
 
@@ -169,24 +171,19 @@ class ComponentTable:
         total = per_class.sum(axis=0)
         # First maximum over the labels, then over the predicted label's components, as
         # argmax would pick them, by running comparisons along the short axis.
-        # (copyto with where= is ~5x faster than boolean-mask assignment at these sizes.)
         pred = np.zeros(n, dtype=np.intp)
         best = per_class[0].copy()
-        better = np.empty(n, dtype=bool)
         for c in range(1, n_classes):
-            np.greater(per_class[c], best, out=better)
-            np.copyto(pred, c, where=better)
+            better = per_class[c] > best
+            pred[better] = c
             np.maximum(best, per_class[c], out=best)
         cls = self.component_class
         boundary = np.zeros(n, dtype=np.intp)
         top = np.full(n, -np.inf)
-        own = np.empty(n, dtype=bool)
         for j in range(k):
-            np.equal(pred, cls[j], out=own)
-            np.greater(log_dens[j], top, out=better)
-            better &= own
-            np.copyto(boundary, j, where=better)
-            np.copyto(top, log_dens[j], where=better)
+            better = (pred == cls[j]) & (log_dens[j] > top)
+            boundary[better] = j
+            top[better] = log_dens[j][better]
         posterior = (per_class / total).T
         confidence = best / total if self.posterior else dens[boundary, np.arange(n)] / total
         return posterior, pred, confidence, boundary

@@ -113,7 +113,7 @@ def fit_label_mixture(
     ``cache`` (a :class:`~choicelfd.classifiers._cache.FitCache`), the candidates with two or more
     components are looked up by the label's points and settings before they are fitted. They
     are fitted by :func:`~choicelfd.classifiers._em.fit_full_mixture`, which computes what
-    ``GaussianMixture`` computes about 4x faster (outside ``_fast.reference_path()``).
+    ``GaussianMixture`` computes about 3x faster (outside ``_fast.reference_path()``).
     """
     n, d = X.shape
     mean, cov = _shrunk_gaussian(X, prior_cov, prior_strength)
@@ -435,7 +435,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     def _classify_codes(
         self, X: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
-        # The table computes what _classify_block computes, about 6x faster (see _fast.py).
+        # The table computes what _classify_block computes, ~2.6x faster (measured in _fast.py).
         block = self._table.classify if fast_enabled() else self._classify_block
         if X.shape[0] <= _BLOCK_ROWS:
             return block(X)
