@@ -1,0 +1,295 @@
+"""Speed of decisions and updates, against the straightforward scikit-learn build (``make bench``).
+
+Every comparison runs both arms in this one process, on the same data, one after the other:
+
+- *decide*: ``ConfidencePolicy.decide`` on one state, against ``GaussianMixture.predict_proba``
+  on one sample (target: at least 8x faster, about 20 µs or less);
+- *update*: the retrain after one more demonstration with option classes, as ``CBALearner``
+  does it, at 200 and 2,000 demonstrations, against the straightforward build (one
+  ``GaussianMixture`` per label and per number of components, BIC over 1..4, fitted on the action
+  labels and again on the relabelled ones, nothing reused). Target: at least 5x faster, with the
+  same fitted policy;
+- *batch*: ``ConfidencePolicy.classify`` on 10^6 states (target: under a second);
+- *scaling*: update, cold fit and decide for N = 50 ... 20,000 demonstrations; the update's cost
+  should grow no faster than N log N.
+
+The straightforward build is the package's own reference path (``reference_path()``): the same
+algorithm with scikit-learn's ``GaussianMixture`` for every candidate with two or more components,
+no cache, the einsum/logsumexp classifier and the batch code on one row. (Its one-component
+candidate is the package's closed-form shrunk Gaussian, cheaper than a ``GaussianMixture(1)``, so
+the baseline is if anything faster than the literal "one GaussianMixture per label and k".)
+
+The data are demonstrations of the obstacle domain (``record_library``): the simulated teacher's
+trials in a seeded random order, their noisy states and actions. BLAS and OpenMP are limited to
+one thread for both arms (``--threads``): on a shared 2-core machine scikit-learn's ``KMeans``
+otherwise loses 10-20x to thread contention, which would measure the machine, not the code.
+
+Run: ``python benchmarks/run.py`` or ``make bench`` (about 30 s here; ``--quick`` for a smoke
+run). Exits 1 when a target is missed.
+"""
+
+from __future__ import annotations
+
+import argparse
+import itertools
+import math
+import platform
+import statistics
+import sys
+import time
+import warnings
+from collections.abc import Callable
+from typing import Any
+
+import numpy as np
+import sklearn
+from sklearn.exceptions import ConvergenceWarning
+from sklearn.mixture import GaussianMixture
+from threadpoolctl import threadpool_limits
+
+from choicelfd import ConfidencePolicy
+from choicelfd.classifiers._cache import FitCache
+from choicelfd.classifiers._fast import reference_path
+from choicelfd.data.library import record_library
+
+SCALING_N = (50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000)
+
+
+def demonstrations(n: int, seed: int = 0) -> tuple[np.ndarray, list[Any]]:
+    """At least ``n`` demonstrations of the obstacle domain, trials in a seeded random order."""
+    n_trials = max(50, math.ceil(n / 17 * 1.1))
+    lib = record_library(n_trials=n_trials, seed=seed)
+    order = np.random.default_rng(seed).permutation(len(lib))
+    X = np.vstack([lib[int(i)].states for i in order])
+    y = [a for i in order for a in lib[int(i)].actions.tolist()]
+    if X.shape[0] < n:
+        raise RuntimeError(f"the library gave {X.shape[0]} steps, fewer than {n}")
+    return X[:n], y[:n]
+
+
+def per_call(fn: Callable[[], Any], calls: int, repeats: int = 5) -> float:
+    """Seconds per call: the best of ``repeats`` loops of ``calls`` calls (timeit's rule)."""
+    fn()
+    best = math.inf
+    for _ in range(repeats):
+        t0 = time.perf_counter()
+        for _ in range(calls):
+            fn()
+        best = min(best, (time.perf_counter() - t0) / calls)
+    return best
+
+
+def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
+    t0 = time.perf_counter()
+    out = fn()
+    return time.perf_counter() - t0, out
+
+
+def policy(**kw: Any) -> ConfidencePolicy:
+    return ConfidencePolicy(random_state=0, **kw)
+
+
+def same_policy(a: ConfidencePolicy, b: ConfidencePolicy) -> bool:
+    """Same labels, option classes, training labels and misclassified points; thresholds to 1e-9."""
+    return (
+        a.labels_ == b.labels_
+        and [o.indices.tolist() for o in a.option_classes_]
+        == [o.indices.tolist() for o in b.option_classes_]
+        and np.array_equal(a.train_labels_, b.train_labels_)
+        and np.array_equal(a.misclassified_, b.misclassified_)
+        and np.allclose(a.thresholds_, b.thresholds_, rtol=1e-9, atol=1e-12)
+    )
+
+
+def update_times(X: np.ndarray, y: list[Any], n: int, updates: int) -> tuple[list[float], Any]:
+    """Seconds of each retrain at n, n+1, ... demonstrations, and the policy fitted at n.
+
+    As in ``CBALearner``: every retrain fits a fresh clone of the policy on all the data so far,
+    handed the fit cache the previous retrains filled.
+    """
+    cache = FitCache()
+    warm = policy()
+    warm._fit_cache = cache
+    warm.fit(X[: n - 1], y[: n - 1])
+    times, fits = [], []
+    for m in range(n, n + updates):
+        p = policy()
+        p._fit_cache = cache
+        t, fitted = timed(lambda p=p, m=m: p.fit(X[:m], y[:m]))
+        times.append(t)
+        fits.append(fitted)
+    return times, fits[0]
+
+
+def line(text: str = "") -> None:
+    print(text, flush=True)
+
+
+def verdict(ok: bool) -> str:
+    return "PASS" if ok else "FAIL"
+
+
+def bench_decide(X: np.ndarray, y: list[Any], calls: int) -> bool:
+    line("## One decision (one state, one process, both arms on the same states)")
+    rng = np.random.default_rng(1)
+    states = X[rng.integers(0, X.shape[0], calls)]
+    gm = GaussianMixture(4, random_state=0).fit(X)
+    fitted = policy().fit(X, y)
+    it = itertools.cycle(states)
+    t_sk = per_call(lambda: gm.predict_proba(next(it)[None, :]), calls)
+    t_fast = per_call(lambda: fitted.decide(next(it)), calls)
+    with reference_path():
+        t_ref = per_call(lambda: fitted.decide(next(it)), max(calls // 4, 50))
+    ratio = t_sk / t_fast
+    line(f"demonstrations: {X.shape[0]}, policy components: {fitted.classifier_.n_boundaries_}")
+    line("| path | µs per state | vs predict_proba |")
+    line("|---|---:|---:|")
+    line(f"| GaussianMixture(4).predict_proba(x[None]) | {t_sk * 1e6:.1f} | 1.0x |")
+    line(
+        f"| decide(), reference path (batch code on one row) | {t_ref * 1e6:.1f} | "
+        f"{t_sk / t_ref:.1f}x |"
+    )
+    line(f"| decide(), fast path | {t_fast * 1e6:.1f} | {ratio:.1f}x |")
+    ok = ratio >= 8.0
+    line(f"target: decide at least 8x faster than predict_proba -> {ratio:.1f}x {verdict(ok)}")
+    line()
+    return ok
+
+
+def bench_update(X: np.ndarray, y: list[Any], sizes: tuple[int, ...], updates: int) -> bool:
+    line("## Policy update with option classes (one more demonstration, then retrain)")
+    line(
+        "| N | straightforward build s | fast cold fit s | fast update s (median) | "
+        "speed-up | same policy |"
+    )
+    line("|---:|---:|---:|---:|---:|:---:|")
+    ok = True
+    for n in sizes:
+        with reference_path():
+            t_ref, ref = timed(lambda n=n: policy().fit(X[:n], y[:n]))
+        t_cold, cold = timed(lambda n=n: policy().fit(X[:n], y[:n]))
+        times, looped = update_times(X, y, n, updates)
+        t_upd = statistics.median(times)
+        speed = t_ref / t_upd
+        # The cold fit and the retrain at n in the loop must both equal the reference fit at n.
+        same = same_policy(cold, ref) and same_policy(looped, ref)
+        ok &= speed >= 5.0 and same
+        line(
+            f"| {n} | {t_ref:.3f} | {t_cold:.3f} | {t_upd:.4f} | {speed:.1f}x | "
+            f"{'yes' if same else 'NO'} |"
+        )
+    line(f"target: update at least 5x faster with the same fitted policy -> {verdict(ok)}")
+    line()
+    return ok
+
+
+def bench_batch(X: np.ndarray, y: list[Any], n_states: int) -> bool:
+    line(f"## Batch classification of {n_states:,} states")
+    rng = np.random.default_rng(2)
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    states = rng.uniform(lo, hi, size=(n_states, X.shape[1]))
+    fitted = policy().fit(X, y)
+    gm = GaussianMixture(4, random_state=0).fit(X)
+    t_sk, _ = timed(lambda: gm.predict_proba(states))
+    t_fast, res = timed(lambda: fitted.classify(states))
+    t_clf, _ = timed(lambda: fitted.classifier_._classify_codes(states))
+    with reference_path():
+        t_ref, ref = timed(lambda: fitted.classify(states))
+    same = np.array_equal(res.label, ref.label) and np.allclose(
+        res.confidence, ref.confidence, rtol=1e-9, atol=1e-12
+    )
+    line("| path | seconds |")
+    line("|---|---:|")
+    line(f"| GaussianMixture(4).predict_proba | {t_sk:.3f} |")
+    line(f"| ConfidencePolicy.classify, reference path | {t_ref:.3f} |")
+    line(f"| ConfidencePolicy.classify, fast path | {t_fast:.3f} |")
+    line(f"| of which the GMM classifier | {t_clf:.3f} |")
+    line(f"| of which the nearest-demonstration distance (cKDTree) | {t_fast - t_clf:.3f} |")
+    ok = t_fast < 1.0 and same
+    line(f"same labels and confidences as the reference: {'yes' if same else 'NO'}")
+    line(f"target: 10^6 states in under a second -> {t_fast:.2f} s {verdict(ok)}")
+    line()
+    return ok
+
+
+def bench_scaling(
+    X: np.ndarray, y: list[Any], sizes: tuple[int, ...], updates: int, reference_max: int
+) -> bool:
+    line("## Scaling with the number of demonstrations")
+    line("| N | update s (median) | fast cold fit s | straightforward build s | decide µs |")
+    line("|---:|---:|---:|---:|---:|")
+    rows = []
+    for n in sizes:
+        times, fitted = update_times(X, y, n, updates)
+        t_upd = statistics.median(times)
+        t_cold, _ = timed(lambda n=n: policy().fit(X[:n], y[:n]))
+        if n <= reference_max:
+            with reference_path():
+                t_ref, _ = timed(lambda n=n: policy().fit(X[:n], y[:n]))
+            ref_txt = f"{t_ref:.3f}"
+        else:
+            ref_txt = "-"
+        it = itertools.cycle(X[np.random.default_rng(3).integers(0, n, 500)])
+        t_dec = per_call(lambda f=fitted, it=it: f.decide(next(it)), 500, repeats=3)
+        rows.append((n, t_upd))
+        line(f"| {n} | {t_upd:.4f} | {t_cold:.3f} | {ref_txt} | {t_dec * 1e6:.1f} |")
+    # Growth no worse than N log N: the update's time divided by N log N must not trend upwards.
+    # Compare the large end with the middle (small N is dominated by fixed per-call costs).
+    norm = {n: t / (n * math.log(n)) for n, t in rows}
+    ns = [n for n, _ in rows]
+    mid = [n for n in ns if 500 <= n <= 2000] or ns[: len(ns) // 2]
+    top = [n for n in ns if n >= 5000] or ns[len(ns) // 2 :]
+    growth = statistics.median(norm[n] for n in top) / statistics.median(norm[n] for n in mid)
+    slope = math.log(rows[-1][1] / rows[0][1]) / math.log(rows[-1][0] / rows[0][0])
+    ok = growth <= 1.5
+    line(f"log-log slope of the update time from N={rows[0][0]} to N={rows[-1][0]}: {slope:.2f}")
+    line(
+        f"update time / (N log N), large N over mid N: {growth:.2f} "
+        f"(<= 1.5 means no worse than N log N) -> {verdict(ok)}"
+    )
+    line()
+    return ok
+
+
+def main(argv: list[str] | None = None) -> int:
+    ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    ap.add_argument("--quick", action="store_true", help="fewer repeats, N up to 2,000")
+    ap.add_argument("--threads", type=int, default=1, help="BLAS/OpenMP threads (default 1)")
+    ap.add_argument(
+        "--reference-max-n",
+        type=int,
+        default=5000,
+        help="largest N at which the scaling table also times the reference build",
+    )
+    args = ap.parse_args(argv)
+    warnings.simplefilter("ignore", ConvergenceWarning)
+    sizes = tuple(n for n in SCALING_N if not args.quick or n <= 2000)
+    updates = 3 if args.quick else 7
+    line("# choicelfd benchmarks")
+    line(
+        f"python {platform.python_version()}, numpy {np.__version__}, scikit-learn "
+        f"{sklearn.__version__}, {platform.machine()}, threads={args.threads}"
+    )
+    t0 = time.perf_counter()
+    X, y = demonstrations(max(sizes) + updates + 1)
+    line(
+        f"data: {X.shape[0]} obstacle-domain demonstrations ({time.perf_counter() - t0:.1f} s "
+        "to record)"
+    )
+    line()
+    with threadpool_limits(limits=args.threads):
+        results = [
+            bench_decide(X[:954], y[:954], 500 if args.quick else 2000),
+            bench_update(X, y, (200, 2000), updates),
+            bench_batch(X[:954], y[:954], 10**5 if args.quick else 10**6),
+            bench_scaling(X, y, sizes, updates, min(args.reference_max_n, max(sizes))),
+        ]
+    line(
+        f"all targets met: {'yes' if all(results) else 'NO'} "
+        f"({time.perf_counter() - t0:.0f} s in all)"
+    )
+    return 0 if all(results) else 1
+
+
+if __name__ == "__main__":
+    sys.exit(main())
