@@ -236,6 +236,29 @@ def plot_frontier(rows_by_set: Mapping[str, Sequence[Mapping[str, Any]]], path: 
     return path
 
 
+def load_rows(path: str | Path) -> list[dict[str, Any]]:
+    """Read the per-seed rows :func:`save` wrote and aggregate them by method."""
+    raw = json.loads(Path(path).read_text())
+    results = [MethodResult(r["method"], r["seed"], r["strictness"], _arms_of_row(r)) for r in raw]
+    return aggregate(results)
+
+
+def _arms_of_row(r: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
+    def arm(prefix: str) -> dict[str, Any]:
+        return {
+            "n": r["n"],
+            "complete_rate": r[f"{prefix}_complete"],
+            "behavioural_complete_rate": r[f"{prefix}_behavioural"],
+            "total": {"mean": r[f"{prefix}_total"]},
+            "closed_loop_success": {"mean": r[f"{prefix}_success"]},
+            "final_wrong": {"mean": r[f"{prefix}_wrong"]},
+            "misclassified": r["opt_misclassified"],
+            "options": r["opt_options"] if prefix == "opt" else {},
+        }
+
+    return {"CE": arm("ce"), "CE-Opt": arm("opt")}
+
+
 def save(results: Sequence[MethodResult], path: str | Path) -> Path:
     """Write the per-seed rows as JSON."""
     path = Path(path)
@@ -263,10 +286,27 @@ def add_study_options(sub: Any) -> Any:
     p.add_argument("--jobs", type=int, default=2)
     p.add_argument("--out", default=None, help="write the per-seed rows to this JSON file")
     p.add_argument("--plot", default=None, help="save the frontier plot to this PNG")
+    p.add_argument(
+        "--from",
+        dest="from_json",
+        action="append",
+        default=None,
+        metavar="LABEL=FILE",
+        help="no new runs: aggregate and plot saved rows (repeat for several seed sets)",
+    )
     return _run_study_options
 
 
 def _run_study_options(args: Any) -> int:
+    if args.from_json:
+        sets = {}
+        for item in args.from_json:
+            label, _, file = item.partition("=")
+            sets[label] = load_rows(file)
+            print(f"## {label}\n\n{markdown(sets[label])}\n")
+        if args.plot:
+            print(f"wrote {plot_frontier(sets, args.plot)}")
+        return 0
     methods = None if args.methods is None else [m.strip() for m in args.methods.split(";")]
     seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     results = run_study(
