@@ -103,3 +103,19 @@ def test_bad_state_is_a_value_error(state: object) -> None:
 def test_bad_side_is_a_value_error() -> None:
     with pytest.raises(ValueError, match="side must be"):
         valid_actions((0.0, 0.0), F)
+
+
+def test_lenient_tolerance_is_one_extra_sidestep_away_from_the_post() -> None:
+    from choicelfd.envs import tolerated_actions
+    from choicelfd.envs.domain import SAFE_CLEARANCE, WANDER_MARGIN
+
+    clear = (200.0, SAFE_CLEARANCE + 10.0)
+    valid = valid_actions(clear, Action.L)
+    assert valid == {Action.F}  # once clear only Forward is *valid* (OR does not count more)
+    assert tolerated_actions(clear, valid) == {Action.F, Action.L}
+    assert tolerated_actions((200.0, -SAFE_CLEARANCE - 10.0), valid) == {Action.F, Action.R}
+    far = (200.0, SAFE_CLEARANCE + WANDER_MARGIN + 1.0)
+    assert tolerated_actions(far, valid_actions(far, Action.L)) == {Action.F}
+    # Before the robot is clear nothing more is tolerated than what is valid.
+    band = (700.0, 0.0)
+    assert tolerated_actions(band, valid_actions(band)) == valid_actions(band)

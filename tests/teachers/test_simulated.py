@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 
 from choicelfd.data import record_library
-from choicelfd.envs import Action, ObstacleAvoidanceEnv, valid_actions
+from choicelfd.envs import Action, ObstacleAvoidanceEnv, tolerated_actions, valid_actions
 from choicelfd.envs.domain import AVOID_FAR, AVOID_NEAR
 from choicelfd.teachers import ReplayTeacher, SimulatedTeacher, Teacher
 
@@ -95,7 +95,8 @@ def test_lenient_corrects_reversal_and_wandering() -> None:
     teacher.avoid_distance = 600.0
     assert teacher.correct(np.array([500.0, 0.0]), L) is None  # the robot commits left
     assert teacher.correct(np.array([500.0, 100.0]), R) is L  # reversing the side
-    assert teacher.correct(np.array([300.0, 300.0]), L) is F  # wandering past clearance
+    assert teacher.correct(np.array([300.0, 300.0]), L) is None  # one harmless extra sidestep
+    assert teacher.correct(np.array([300.0, 400.0]), L) is F  # wandering far past clearance
 
 
 def test_strict_corrects_every_difference_from_its_plan() -> None:
@@ -160,7 +161,7 @@ def test_replay_corrects_only_invalid_actions(trial) -> None:
     teacher = ReplayTeacher(trial)
     for s in trial.steps:
         for a in Action:
-            expected = None if a in s.valid_actions else s.action
+            expected = None if a in tolerated_actions(s.true_state, s.valid_actions) else s.action
             assert teacher.correct(np.array(s.state), a) == expected
 
 

@@ -11,7 +11,7 @@ import gymnasium as gym
 
 from choicelfd.envs.domain import Action
 from choicelfd.envs.obstacle import ObstacleAvoidanceEnv
-from choicelfd.envs.oracle import collides, committed_side, valid_actions
+from choicelfd.envs.oracle import collides, committed_side, tolerated_actions, valid_actions
 
 __all__ = [
     "ENV_ID",
@@ -20,6 +20,7 @@ __all__ = [
     "ObstacleAvoidanceEnv",
     "collides",
     "committed_side",
+    "tolerated_actions",
     "valid_actions",
 ]
 

@@ -31,6 +31,7 @@ __all__ = [
     "START_X",
     "START_Y",
     "STEP",
+    "WANDER_MARGIN",
     "Action",
 ]
 
@@ -80,6 +81,12 @@ PASS_MARGIN: float = 50.0
 #: mm. Lateral offset at which the robot counts as clear of the post: clearance plus pass margin.
 #: From ``y = 0`` it takes three sidesteps to get there, from half a step off centre, two.
 SAFE_CLEARANCE: float = CLEARANCE + PASS_MARGIN
+
+#: mm. How far past ``SAFE_CLEARANCE`` a lenient teacher lets the robot wander sideways before
+#: correcting it: one step. An extra 10 cm sidestep once clear of the post is harmless and a person
+#: watching would let it pass; a robot that keeps walking sideways is corrected (ALGORITHM.md,
+#: section 7: the lenient teacher corrects "wandering far past clearance", not every deviation).
+WANDER_MARGIN: float = STEP
 
 #: mm. Forward margin kept when stepping towards the post before being clear: a forward step is only
 #: safe if it ends at least this far outside the contact zone. Half a step covers three standard

@@ -36,10 +36,11 @@ from choicelfd.envs.domain import (
     FORWARD_MARGIN,
     SAFE_CLEARANCE,
     STEP,
+    WANDER_MARGIN,
     Action,
 )
 
-__all__ = ["collides", "committed_side", "valid_actions"]
+__all__ = ["collides", "committed_side", "tolerated_actions", "valid_actions"]
 
 _ALL = frozenset(Action)
 _SIDES = (Action.L, Action.R)
@@ -142,3 +143,30 @@ def valid_actions(state: Any, side: Any = None) -> frozenset[Action]:
     if not valid:
         valid = {a for a in _ALL if not collides(_after(x, y, a))} or set(_ALL)
     return frozenset(valid)
+
+
+def tolerated_actions(state: Any, valid: Any) -> frozenset[Action]:
+    """Return the actions a lenient teacher lets pass at true position ``state``.
+
+    The valid actions (``valid``, from :func:`valid_actions`), plus a sidestep *away* from the post
+    once the robot is clear of it and not yet more than ``WANDER_MARGIN`` past the safe clearance.
+    A lenient teacher corrects only real mistakes: towards a collision, reversing a committed
+    side, forward too early, wandering far past clearance (ALGORITHM.md, section 7). The
+    extra sidestep is not an equivalent choice (it is not in ``valid``, and OR does not count it);
+    it is a harmless deviation not worth a correction.
+
+    Examples
+    --------
+    >>> from choicelfd.envs import Action, tolerated_actions, valid_actions
+    >>> state = (200.0, 260.0)  # clear on the left
+    >>> sorted(a.name for a in tolerated_actions(state, valid_actions(state, Action.L)))
+    ['F', 'L']
+    >>> far = (200.0, 400.0)
+    >>> sorted(a.name for a in tolerated_actions(far, valid_actions(far, Action.L)))
+    ['F']
+    """
+    x, y = _xy(state)
+    out = set(valid)
+    if SAFE_CLEARANCE <= abs(y) < SAFE_CLEARANCE + WANDER_MARGIN and x >= -CONTACT_X:
+        out.add(Action.L if y > 0 else Action.R)
+    return frozenset(out)

@@ -36,7 +36,7 @@ from typing import Any
 import numpy as np
 
 from choicelfd.data.library import TrialLibrary, record_library
-from choicelfd.envs import Action
+from choicelfd.envs import Action, tolerated_actions
 from choicelfd.experiments.closed_loop import run_closed_loop
 from choicelfd.experiments.runner import run_tasks
 from choicelfd.learner import CBALearner
@@ -285,7 +285,7 @@ class Evaluation:
 
 def _rejects(strictness: str, step: Any, action: Hashable) -> bool:
     if strictness == "lenient":
-        return action not in step.valid_actions
+        return action not in tolerated_actions(step.true_state, step.valid_actions)
     return action != step.action
 
 

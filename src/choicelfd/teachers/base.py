@@ -28,5 +28,5 @@ class Teacher(Protocol):
         ...
 
     def correct(self, state: NDArray[np.floating], action: Hashable) -> Hashable | None:
-        """Return the action that should replace ``action`` in ``state``, or ``None`` to accept it."""
+        """Return the action that should replace ``action`` in ``state``, or ``None`` if right."""
         ...

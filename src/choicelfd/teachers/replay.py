@@ -9,6 +9,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from choicelfd.envs.domain import Action
+from choicelfd.envs.oracle import tolerated_actions
 
 if TYPE_CHECKING:  # data imports the simulated teacher; keep the import one way at run time
     from choicelfd.data.library import Trial
@@ -34,8 +35,9 @@ class ReplayTeacher:
         The recorded trial.
     strictness : {"lenient", "strict"}, default "lenient"
         ``"lenient"`` corrects an action not in the step's recorded ``valid_actions`` (the oracle's
-        verdict); ``"strict"`` corrects any action other than the recorded one. The same switch as
-        :class:`~choicelfd.teachers.SimulatedTeacher`'s.
+        verdict), except a harmless extra sidestep away from the post once clear
+        (:func:`~choicelfd.envs.tolerated_actions`); ``"strict"`` corrects any action other than
+        the recorded one. The same switch as :class:`~choicelfd.teachers.SimulatedTeacher`'s.
     """
 
     def __init__(
@@ -78,7 +80,7 @@ class ReplayTeacher:
         except (ValueError, TypeError):
             raise ValueError(f"action must be an Action or 0-2, got {action!r}") from None
         if self.strictness == "lenient":
-            wrong = proposed not in step.valid_actions
+            wrong = proposed not in tolerated_actions(step.true_state, step.valid_actions)
         else:
             wrong = proposed is not step.action
         return step.action if wrong else None

@@ -17,7 +17,7 @@ from choicelfd.envs.domain import (
     SAFE_CLEARANCE,
     Action,
 )
-from choicelfd.envs.oracle import valid_actions
+from choicelfd.envs.oracle import tolerated_actions, valid_actions
 
 __all__ = ["STRICTNESS", "SimulatedTeacher"]
 
@@ -65,9 +65,10 @@ class SimulatedTeacher:
         An :class:`~choicelfd.envs.ObstacleAvoidanceEnv`, possibly wrapped.
     strictness : {"lenient", "strict"}, default "lenient"
         ``"lenient"`` corrects only real mistakes, actions the oracle calls invalid (towards the
-        post, reversing the committed side, sidestepping when already clear, avoiding while still
-        far). ``"strict"`` corrects every action that differs from its own plan, including a
-        choice among equivalent actions (the other side, an early or late sidestep). Lenient is the
+        post, reversing the committed side, wandering sideways more than a step past clearance,
+        avoiding while still far; see :func:`~choicelfd.envs.tolerated_actions`). ``"strict"``
+        corrects every action that differs from its own plan, including a choice among equivalent
+        actions (the other side, an early or late sidestep). Lenient is the
         default because it is what the paper's Corrective Demonstration is for, "indicates to the
         robot that the wrong action was selected" (section IV-B): a teacher who thinks left and
         right equally good does not overrule one with the other. ALGORITHM.md section 7 measured a
@@ -212,7 +213,11 @@ class SimulatedTeacher:
         except (ValueError, TypeError):
             raise ValueError(f"action must be an Action or 0-2, got {action!r}") from None
         planned, valid = self._planned(state)
-        wrong = proposed not in valid if self.strictness == "lenient" else proposed is not planned
+        if self.strictness == "lenient":
+            true, _ = self._truth(state)
+            wrong = proposed not in tolerated_actions(true, valid)
+        else:
+            wrong = proposed is not planned
         self._executed(planned if wrong else proposed)
         return planned if wrong else None
 
