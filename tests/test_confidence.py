@@ -56,3 +56,16 @@ def test_novelty_threshold_and_no_data():
     assert test.is_novel(d).tolist() == [False, True]
     empty = NoveltyTest(np.empty((0, 2)), multiplier=1.5)
     assert np.isinf(empty.distance([[0.0, 0.0]])).all()
+
+
+def test_bounded_distance_is_exact_up_to_the_threshold():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 10, (200, 2))
+    test = NoveltyTest(X, multiplier=3.0)
+    Q = np.vstack([rng.uniform(-5, 15, (2000, 2)), X[:3] + np.array([test.threshold, 0.0])])
+    exact = test.distance(Q)
+    bounded = test.distance(Q, exact=False)
+    near = exact <= test.threshold
+    np.testing.assert_array_equal(bounded[near], exact[near])
+    assert np.isinf(bounded[~near]).all() and (~near).any()
+    np.testing.assert_array_equal(test.is_novel(bounded), test.is_novel(exact))

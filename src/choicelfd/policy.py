@@ -93,7 +93,9 @@ class Classification:
     """The policy's view of many states at once (for maps, sweeps and replays).
 
     Every attribute is an array with one entry per state. ``label`` indexes
-    :attr:`ConfidencePolicy.labels_`.
+    :attr:`ConfidencePolicy.labels_`. ``distance`` is the distance to the nearest
+    demonstration where the state is not novel, and ``inf`` where it is (beyond the threshold
+    the exact value is not computed; ``policy.novelty_.distance(X)`` gives it).
     """
 
     label: NDArray[np.intp]
@@ -646,7 +648,7 @@ default="low_confidence"
             dist = np.full(X.shape[0], np.inf)
             novel = np.zeros(X.shape[0], dtype=bool)
         else:
-            dist = self.novelty_.distance(X)
+            dist = self.novelty_.distance(X, exact=False)
             novel = self.novelty_.is_novel(dist)
         return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
 

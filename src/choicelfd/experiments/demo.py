@@ -49,7 +49,7 @@ def run_demo(seed: int = 0, n_per_region: int = 60) -> str:
     d = p.decide(band)
     lines += [
         "",
-        f"CE-Opt at {band.tolist()}: label {d.label}, choices {sorted(d.choices)}, "
+        f"CE-Opt at {band.tolist()}: label {d.label}, choices {sorted(map(str, d.choices))}, "
         f"action {d.action}, confidence {d.confidence:.2f} (threshold {d.threshold:.2f}), "
         f"{'acts alone' if d.autonomous else 'asks the teacher'}",
     ]
