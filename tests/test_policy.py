@@ -177,3 +177,26 @@ def test_bad_states_are_refused_and_unfitted_policy_says_so():
         policy.decide([0.0, np.nan])
     with pytest.raises(ValueError, match="fitted with 2"):
         policy.classify([[0.0, 0.0, 1.0]])
+
+
+def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
+    rng = np.random.default_rng(5)
+    # An O-FLR region: F, L and R demonstrated at random.
+    X = rng.uniform(0, 10, (400, 2))
+    y = [str(a) for a in rng.choice(["F", "L", "R"], 400)]
+    keep = ConfidencePolicy(commit_actions={"L", "R"}, random_state=0).fit(X, y)
+    opt = max(keep.option_classes_, key=lambda o: len(o.actions))
+    assert opt.actions == frozenset("FLR")
+    state = X[opt.indices][keep.classify(X[opt.indices]).label == keep.labels_.index(opt.actions)][
+        0
+    ]
+    # A forward step does not release a commitment to the left.
+    committed = keep.next_commitment(keep.next_commitment(None, "L"), "F")
+    assert committed == "L"
+    assert {keep.decide(state, previous_action=committed).action for _ in range(30)} == {"L"}
+    # "no_reverse": having gone left the robot may walk on or keep left, never turn right.
+    nr = ConfidencePolicy(commit="no_reverse", commit_actions={"L", "R"}, random_state=0).fit(X, y)
+    draws = {nr.decide(state, previous_action="L").action for _ in range(60)}
+    assert draws == {"F", "L"}
+    with pytest.raises(ValueError, match="commit"):
+        ConfidencePolicy(commit="always").fit(X, y)

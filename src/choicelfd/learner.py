@@ -181,7 +181,12 @@ class CBALearner:
             reset()
 
     def decide(self, state: ArrayLike) -> Decision:
-        """The policy's decision for ``state``, committing to this trial's previous action."""
+        """The policy's decision for ``state``, honouring this trial's commitment.
+
+        The commitment is the last action of the trial that binds (see
+        :meth:`ConfidencePolicy.next_commitment`); :meth:`step` keeps it, and a caller that
+        executes actions itself reports each with :meth:`executed`.
+        """
         x = self._check_state(state)
         if self.policy_ is None:
             return _NO_DATA
@@ -285,8 +290,12 @@ class CBALearner:
             policy_version=version,
         )
         self.records_.append(record)
-        self._previous_action = action
+        self.executed(action)
         return record
+
+    def executed(self, action: Hashable) -> None:
+        """Tell the learner which action the robot took, to keep the trial's commitment."""
+        self._previous_action = self.policy.next_commitment(self._previous_action, action)
 
     def counts(self) -> dict[str, Any]:
         """Counters of the steps so far: ``{"ce", "cd", "autonomous", "total"}``."""

@@ -98,11 +98,19 @@ class OptionClass:
         weights = MappingProxyType({a: c / total for a, c in counts.items()})
         return cls(frozenset(counts), idx, weights, option_name(counts, order))
 
-    def choose(self, rng: np.random.Generator) -> Hashable:
-        """Draw one action, with probability proportional to how often it was demonstrated."""
+    def choose(
+        self, rng: np.random.Generator, among: frozenset[Hashable] | set[Hashable] | None = None
+    ) -> Hashable:
+        """Draw one action, with probability proportional to how often it was demonstrated.
+
+        ``among`` restricts the draw to some of the class's actions (their weights renormalised);
+        when it leaves none, all are drawn from.
+        """
         acts = list(self.weights)
-        p = np.fromiter(self.weights.values(), dtype=np.float64, count=len(acts))
-        return acts[int(rng.choice(len(acts), p=p))]
+        if among is not None and any(a in among for a in acts):
+            acts = [a for a in acts if a in among]
+        p = np.fromiter((self.weights[a] for a in acts), dtype=np.float64, count=len(acts))
+        return acts[int(rng.choice(len(acts), p=p / p.sum()))]
 
     def __repr__(self) -> str:
         w = ", ".join(f"{getattr(a, 'name', a)}: {p:.2f}" for a, p in self.weights.items())

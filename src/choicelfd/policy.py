@@ -199,9 +199,14 @@ default="low_confidence"
         Grow each option class through neighbouring points demonstrated with one of its actions.
     option_min_size : int, default=3
         A component becomes an option class when it has *more than* this many points.
-    commit : bool, default=True
-        In an option class, keep the previous action while it is one of the choices, so the
-        robot does not oscillate (paper, section III).
+    commit : {"keep", "no_reverse"} or bool, default="keep"
+        How an option class honours the action the robot is committed to in this trial (the
+        last action it took that binds, see ``commit_actions`` and :meth:`next_commitment`), so
+        that it does not oscillate (paper, section III). ``"keep"`` (or ``True``): keep that
+        action while the option offers it (ALGORITHM.md, section 4). ``"no_reverse"``: never
+        take another binding action while committed, but draw freely among the rest (having
+        sidestepped left, the robot may walk on or keep left, never turn right). ``False``:
+        draw anew at every step.
     commit_actions : iterable or None, default=None
         The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
         sidesteps should bind: committing to Forward in front of the post walks into it.
@@ -267,7 +272,7 @@ default="low_confidence"
         option_ring: bool = True,
         option_absorb: bool = True,
         option_throughout: float | None = 0.5,
-        commit: bool = True,
+        commit: bool | str = "keep",
         commit_actions: Iterable[Hashable] | None = None,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
@@ -329,6 +334,12 @@ default="low_confidence"
         ):
             raise ValueError(
                 f"option_throughout must be in [0, 1] or None; got {self.option_throughout!r}"
+            )
+        if not any(
+            self.commit is v or self.commit == v for v in (True, False, "keep", "no_reverse")
+        ):
+            raise ValueError(
+                f"commit must be 'keep', 'no_reverse', True or False; got {self.commit!r}"
             )
         if self.confidence not in ("posterior", "component"):
             raise ValueError(
@@ -673,8 +684,9 @@ default="low_confidence"
         ----------
         state : array-like of shape (n_features,)
         previous_action : hashable, optional
-            The action taken at the previous step of this trial. In an option class that
-            offers it (and with ``commit``), the robot keeps it rather than drawing anew.
+            The action this trial is committed to: the last one taken that binds (use
+            :meth:`next_commitment` to keep it; with ``commit_actions=None`` it is simply the
+            previous action). In an option class it is honoured as ``commit`` says.
         rng : numpy.random.Generator, optional
             Source of the random choice among an option's actions; defaults to the policy's
             own generator, seeded by ``random_state`` at every fit.
@@ -715,12 +727,20 @@ default="low_confidence"
         if option is None:
             action = next(iter(choices))
         elif (
-            self.commit
-            and previous_action is not None
+            previous_action is not None
+            and self.commit in (True, "keep")
             and previous_action in choices
-            and (self.commit_actions is None or previous_action in set(self.commit_actions))
+            and self._binds(previous_action)
         ):
             action = previous_action
+        elif (
+            previous_action is not None
+            and self.commit == "no_reverse"
+            and self._binds(previous_action)
+            and any(a != previous_action and self._binds(a) for a in choices)
+        ):
+            allowed = {a for a in choices if a == previous_action or not self._binds(a)}
+            action = option.choose(self.choice_rng_ if rng is None else rng, allowed)
         elif fast:
             acts, cdf = self._option_cdf[k]
             u = (self.choice_rng_ if rng is None else rng).random()
@@ -740,3 +760,22 @@ default="low_confidence"
             label=self.label_names_[k],
             distance=distance,
         )
+
+    def _binds(self, action: Hashable) -> bool:
+        return self.commit_actions is None or action in set(self.commit_actions)
+
+    def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
+        """The action a trial is committed to after taking ``action``.
+
+        ``action`` if it binds (it is in ``commit_actions``, or ``commit_actions`` is ``None``),
+        else the commitment before it: in the obstacle domain, a forward step after a left
+        sidestep leaves the robot committed to the left. Pass the result as ``previous_action``
+        to the next :meth:`decide`; start each trial from ``None``.
+
+        Examples
+        --------
+        >>> p = ConfidencePolicy(commit_actions={"L", "R"})
+        >>> p.next_commitment(None, "F"), p.next_commitment(None, "L"), p.next_commitment("L", "F")
+        (None, 'L', 'L')
+        """
+        return action if self._binds(action) else commitment

@@ -138,7 +138,7 @@ def run_closed_loop(
             action = Action(decision.action)  # type: ignore[arg-type]
             obs, _, done, _, info = env.step(int(action))
             taken.append(action)
-            previous = action
+            previous = policy.next_commitment(previous, action)
         steps += len(taken)
         oscillated = is_oscillation(taken)
         collisions += bool(info["collided"])

@@ -363,7 +363,7 @@ def evaluate_order(
         labels = policy.labels_[int(batch.label[j])]
         if not batch.autonomous[j]:
             requests += 1
-            previous = step.action
+            previous = policy.next_commitment(previous, step.action)
             continue
         if len(labels) > 1:
             action = policy.decide(step.state, previous_action=previous, rng=rng).action
@@ -371,9 +371,8 @@ def evaluate_order(
             action = next(iter(labels))
         if _rejects(config.strictness, step, action):
             wrong += 1
-            previous = step.action
-        else:
-            previous = action
+            action = step.action
+        previous = policy.next_commitment(previous, action)
     n_autonomous = n_steps - requests
 
     closed: dict[str, int] = {}

@@ -461,7 +461,8 @@ class TeachingConsole:
         assert self._trial is not None
         obs, _, terminated, _, info = self._env.step(int(action))
         self._obs, self._info = np.asarray(obs, dtype=np.float64), info
-        self._previous_action = action
+        committed = self._learner.policy.next_commitment(self._previous_action, action)
+        self._previous_action = None if committed is None else Action(committed)  # type: ignore[arg-type]
         self._sources.append(source)
         self._t += 1
         outcome = None
