@@ -69,6 +69,10 @@ class CBALearner:
         Number of retrains so far.
     n_ce_, n_cd_, n_autonomous_ : int
         Counters of the steps by source.
+    commitment_ : hashable or None
+        The action this trial is committed to (the last binding action taken, see
+        :meth:`ConfidencePolicy.next_commitment`); ``None`` at the start of a trial. A replay,
+        whose states follow the *recorded* actions rather than the learner's, sets it from them.
 
     Examples
     --------
@@ -115,7 +119,7 @@ class CBALearner:
         self.n_cd_ = 0
         self.n_autonomous_ = 0
         self.trial_ = 0
-        self._previous_action: Hashable | None = None
+        self.commitment_: Hashable | None = None
         self._n_features: int | None = None
         # Shared by every policy this learner fits: a retrain refits only the labels whose
         # points changed since the previous one (classifiers/_cache.py).
@@ -175,7 +179,7 @@ class CBALearner:
         """Start a new trial: forget the previous action and reset the teacher if it can."""
         if self.records_ and self.records_[-1].trial == self.trial_:
             self.trial_ += 1
-        self._previous_action = None
+        self.commitment_ = None
         reset = getattr(self.teacher, "reset", None)
         if callable(reset):
             reset()
@@ -190,7 +194,7 @@ class CBALearner:
         x = self._check_state(state)
         if self.policy_ is None:
             return _NO_DATA
-        return self.policy_.decide(x, previous_action=self._previous_action, rng=self._rng)
+        return self.policy_.decide(x, previous_action=self.commitment_, rng=self._rng)
 
     def demonstrate(
         self, state: ArrayLike, action: Hashable, source: Source | str = Source.CE
@@ -295,7 +299,7 @@ class CBALearner:
 
     def executed(self, action: Hashable) -> None:
         """Tell the learner which action the robot took, to keep the trial's commitment."""
-        self._previous_action = self.policy.next_commitment(self._previous_action, action)
+        self.commitment_ = self.policy.next_commitment(self.commitment_, action)
 
     def counts(self) -> dict[str, Any]:
         """Counters of the steps so far: ``{"ce", "cd", "autonomous", "total"}``."""

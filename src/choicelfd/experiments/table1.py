@@ -335,7 +335,11 @@ def evaluate_order(
         learner.reset()
         demos = autonomous = 0
         for step in trial.steps:
+            committed = learner.commitment_
             record = learner.step(np.asarray(step.state, dtype=np.float64))
+            # The replayed states follow the recorded actions, whatever the learner chose: the
+            # robot is committed to the side the recording took.
+            learner.commitment_ = learner.policy.next_commitment(committed, step.action)
             if record.demonstrated:
                 demos += 1
                 n_or += step.n_valid > 1
@@ -363,16 +367,14 @@ def evaluate_order(
         labels = policy.labels_[int(batch.label[j])]
         if not batch.autonomous[j]:
             requests += 1
-            previous = policy.next_commitment(previous, step.action)
-            continue
-        if len(labels) > 1:
-            action = policy.decide(step.state, previous_action=previous, rng=rng).action
         else:
-            action = next(iter(labels))
-        if _rejects(config.strictness, step, action):
-            wrong += 1
-            action = step.action
-        previous = policy.next_commitment(previous, action)
+            if len(labels) > 1:
+                action = policy.decide(step.state, previous_action=previous, rng=rng).action
+            else:
+                action = next(iter(labels))
+            wrong += _rejects(config.strictness, step, action)
+        # The replayed states follow the recorded actions: so does the commitment.
+        previous = policy.next_commitment(previous, step.action)
     n_autonomous = n_steps - requests
 
     closed: dict[str, int] = {}
