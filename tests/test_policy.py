@@ -184,7 +184,7 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     # An O-FLR region: F, L and R demonstrated at random.
     X = rng.uniform(0, 10, (400, 2))
     y = [str(a) for a in rng.choice(["F", "L", "R"], 400)]
-    keep = ConfidencePolicy(commit_actions={"L", "R"}, random_state=0).fit(X, y)
+    keep = ConfidencePolicy(commit="keep", commit_actions={"L", "R"}, random_state=0).fit(X, y)
     opt = max(keep.option_classes_, key=lambda o: len(o.actions))
     assert opt.actions == frozenset("FLR")
     state = X[opt.indices][keep.classify(X[opt.indices]).label == keep.labels_.index(opt.actions)][
@@ -198,5 +198,8 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     nr = ConfidencePolicy(commit="no_reverse", commit_actions={"L", "R"}, random_state=0).fit(X, y)
     draws = {nr.decide(state, previous_action="L").action for _ in range(60)}
     assert draws == {"F", "L"}
+    # "hold": while the option still offers the other side, keep the chosen one.
+    hold = ConfidencePolicy(commit="hold", commit_actions={"L", "R"}, random_state=0).fit(X, y)
+    assert {hold.decide(state, previous_action="L").action for _ in range(30)} == {"L"}
     with pytest.raises(ValueError, match="commit"):
         ConfidencePolicy(commit="always").fit(X, y)

@@ -153,10 +153,15 @@ class ConfidencePolicy(BaseEstimator):
     ----------
     options : bool, default=True
         Learn option classes (CE-Opt). ``False`` gives the plain Confident Execution policy (CE).
-    distance_multiplier : float or None, default=3.0
+    distance_multiplier : float or None, default=1.0
         A state farther than ``distance_multiplier`` times the mean nearest-neighbour distance
         from every demonstration is *novel* and asks for help (ALGORITHM.md, section 3).
         ``None`` switches the distance test off (confidence alone, as in the paper's summary).
+        1.0 was chosen by measurement on the Table I protocol (library seeds 1-3, 8 orders):
+        0.75 asks for 224-256 demonstrations; 1.0 for 68 (CE-Opt) and 85 (CE), with 91-92% of
+        the final policies passing the post in closed loop; 1.5-3.0 for only 16-24, with 73-81%
+        closed-loop success: the threshold scales with the data's own spacing, so with few
+        demonstrations it is wide and the robot stops asking before it has seen enough.
     option_scale : float, default=1.5
         Linking radius of Algorithm 1's connected components, in units of the mean
         nearest-neighbour distance (paper, section V: "scaling ... by 1.5 provides a good
@@ -199,14 +204,20 @@ default="low_confidence"
         Grow each option class through neighbouring points demonstrated with one of its actions.
     option_min_size : int, default=3
         A component becomes an option class when it has *more than* this many points.
-    commit : {"keep", "no_reverse"} or bool, default="keep"
+    commit : {"keep", "hold", "no_reverse"} or bool, default="no_reverse"
         How an option class honours the action the robot is committed to in this trial (the
         last action it took that binds, see ``commit_actions`` and :meth:`next_commitment`), so
         that it does not oscillate (paper, section III). ``"keep"`` (or ``True``): keep that
         action while the option offers it (ALGORITHM.md, section 4). ``"no_reverse"``: never
         take another binding action while committed, but draw freely among the rest (having
-        sidestepped left, the robot may walk on or keep left, never turn right). ``False``:
-        draw anew at every step.
+        sidestepped left, the robot may walk on or keep left, never turn right; the default:
+        ALGORITHM.md section 4 measured this rule safest, and on the Table I protocol it equals
+        ``"keep"`` with the literal option classes and beats it with wider ones, 82% against
+        37% closed-loop success with ``option_members="inseparable"``). ``"hold"``: keep
+        the committed action while the option still offers another binding one (in front of
+        the post, where either side is open, keep sidestepping the chosen way), and elsewhere
+        draw as ``"no_reverse"`` does (in O-FL, walk on or keep left). ``False``: draw anew at
+        every step.
     commit_actions : iterable or None, default=None
         The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
         sidesteps should bind: committing to Forward in front of the post walks into it.
@@ -257,7 +268,7 @@ default="low_confidence"
     def __init__(
         self,
         options: bool = True,
-        distance_multiplier: float | None = 3.0,
+        distance_multiplier: float | None = 1.0,
         option_scale: float = 1.5,
         max_components: int = 4,
         classifier: Any = None,
@@ -272,7 +283,7 @@ default="low_confidence"
         option_ring: bool = True,
         option_absorb: bool = True,
         option_throughout: float | None = 0.5,
-        commit: bool | str = "keep",
+        commit: bool | str = "no_reverse",
         commit_actions: Iterable[Hashable] | None = None,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
@@ -336,10 +347,11 @@ default="low_confidence"
                 f"option_throughout must be in [0, 1] or None; got {self.option_throughout!r}"
             )
         if not any(
-            self.commit is v or self.commit == v for v in (True, False, "keep", "no_reverse")
+            self.commit is v or self.commit == v
+            for v in (True, False, "keep", "hold", "no_reverse")
         ):
             raise ValueError(
-                f"commit must be 'keep', 'no_reverse', True or False; got {self.commit!r}"
+                f"commit must be 'keep', 'hold', 'no_reverse', True or False; got {self.commit!r}"
             )
         if self.confidence not in ("posterior", "component"):
             raise ValueError(
@@ -726,27 +738,8 @@ default="low_confidence"
         option = self._option_of_label.get(k)
         if option is None:
             action = next(iter(choices))
-        elif (
-            previous_action is not None
-            and self.commit in (True, "keep")
-            and previous_action in choices
-            and self._binds(previous_action)
-        ):
-            action = previous_action
-        elif (
-            previous_action is not None
-            and self.commit == "no_reverse"
-            and self._binds(previous_action)
-            and any(a != previous_action and self._binds(a) for a in choices)
-        ):
-            allowed = {a for a in choices if a == previous_action or not self._binds(a)}
-            action = option.choose(self.choice_rng_ if rng is None else rng, allowed)
-        elif fast:
-            acts, cdf = self._option_cdf[k]
-            u = (self.choice_rng_ if rng is None else rng).random()
-            action = acts[int(cdf.searchsorted(u, side="right"))]
         else:
-            action = option.choose(self.choice_rng_ if rng is None else rng)
+            action = self._choose_in_option(k, option, choices, previous_action, rng, fast)
         confident = c > threshold
         reason = "novel" if novel else ("confident" if confident else "low_confidence")
         return Decision(
@@ -779,3 +772,27 @@ default="low_confidence"
         (None, 'L', 'L')
         """
         return action if self._binds(action) else commitment
+
+    def _choose_in_option(
+        self,
+        k: int,
+        option: OptionClass,
+        choices: frozenset[Hashable],
+        committed: Hashable | None,
+        rng: np.random.Generator | None,
+        fast: bool,
+    ) -> Hashable:
+        """The action taken in option class ``k``, honouring the commitment (see ``commit``)."""
+        rng = self.choice_rng_ if rng is None else rng
+        rule = "keep" if self.commit is True else self.commit
+        if rule and committed is not None and self._binds(committed):
+            rivals = any(a != committed and self._binds(a) for a in choices)
+            if committed in choices and (rule == "keep" or (rule == "hold" and rivals)):
+                return committed
+            if rule in ("no_reverse", "hold") and rivals:
+                allowed = {a for a in choices if a == committed or not self._binds(a)}
+                return option.choose(rng, allowed)
+        if fast:
+            acts, cdf = self._option_cdf[k]
+            return acts[int(cdf.searchsorted(rng.random(), side="right"))]
+        return option.choose(rng)

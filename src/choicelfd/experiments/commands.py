@@ -62,8 +62,15 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
     p.add_argument(
         "--distance-multiplier",
         type=float,
-        default=3.0,
-        help="novelty test multiplier; 0 switches it off (default 3.0)",
+        default=1.0,
+        help="novelty test multiplier; 0 switches it off (default 1.0)",
+    )
+    p.add_argument(
+        "--option-members",
+        choices=("low_confidence", "conflict", "both", "inseparable"),
+        default="low_confidence",
+        help="which points form option classes: the paper's Algorithm 1 (low_confidence, the "
+        "default) or a variant (inseparable: where a local classifier cannot beat chance)",
     )
     p.add_argument(
         "--option-scale", type=float, default=1.5, help="Algorithm 1 radius scale (default 1.5)"
@@ -91,6 +98,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
         option_scale=args.option_scale,
         strictness=args.strictness,
         closed_loop_episodes=args.closed_loop_episodes,
+        policy_params=(
+            ()
+            if args.option_members == "low_confidence"
+            else (("option_members", args.option_members),)
+        ),
     )
     result = run_table1(
         config,

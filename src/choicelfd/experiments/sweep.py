@@ -35,7 +35,7 @@ logger = logging.getLogger(__name__)
 #: The values tried for each parameter; the others stay at the base configuration's.
 DEFAULT_GRID: dict[str, tuple[Any, ...]] = {
     "option_scale": (0.75, 1.5, 3.0, 5.0),
-    "distance_multiplier": (None, 2.0, 3.0, 5.0),
+    "distance_multiplier": (None, 0.75, 1.0, 1.5, 3.0),
     "sensor_noise": (0.0, 0.03, 0.06, 0.1),
     "inconsistency": (0.0, 0.5, 1.0),
     "strictness": ("lenient", "strict"),

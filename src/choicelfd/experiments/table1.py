@@ -110,7 +110,7 @@ class Table1Config:
         Random trial orders per arm (the paper: 20).
     trials : int, default 50
         Trials in the library (the paper: 50).
-    distance_multiplier : float or None, default 3.0
+    distance_multiplier : float or None, default 1.0
         The policy's novelty test (ALGORITHM.md section 3); ``None`` switches it off.
     option_scale : float, default 1.5
         Algorithm 1's linking radius in mean nearest-neighbour distances.
@@ -130,7 +130,7 @@ class Table1Config:
     seed: int = 0
     evaluations: int = 20
     trials: int = 50
-    distance_multiplier: float | None = 3.0
+    distance_multiplier: float | None = 1.0
     option_scale: float = 1.5
     strictness: str = "lenient"
     sensor_noise: float | None = None
