@@ -203,3 +203,16 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     assert {hold.decide(state, previous_action="L").action for _ in range(30)} == {"L"}
     with pytest.raises(ValueError, match="commit"):
         ConfidencePolicy(commit="always").fit(X, y)
+
+
+def test_a_classifier_without_a_seed_is_seeded_by_the_policy(band):
+    from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
+
+    X, y, _ = band
+    runs = [
+        ConfidencePolicy(classifier=AdaptiveGMMClassifier(), random_state=3).fit(X, y)
+        for _ in range(2)
+    ]
+    np.testing.assert_array_equal(runs[0].thresholds_, runs[1].thresholds_)
+    np.testing.assert_array_equal(runs[0].classifier_.means_, runs[1].classifier_.means_)
+    assert runs[0].classifier_.random_state == 3

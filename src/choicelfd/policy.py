@@ -394,8 +394,16 @@ default="low_confidence"
             clf._fit_cache = self._fit_cache  # labels whose points did not change are not refitted
             return clf
         if hasattr(self.classifier, "classify") and hasattr(self.classifier, "fit"):
-            return clone(self.classifier)
-        return ProbabilisticClassifier(self.classifier)
+            clf = clone(self.classifier)
+        else:
+            clf = ProbabilisticClassifier(clone(self.classifier))
+        # A classifier given without a seed of its own is seeded by the policy's, so the same
+        # random_state gives the same policy whatever classifier stands in.
+        inner = clf.estimator if isinstance(clf, ProbabilisticClassifier) else clf
+        params = inner.get_params(deep=False) if hasattr(inner, "get_params") else {}
+        if "random_state" in params and params["random_state"] is None and seed is not None:
+            inner.set_params(random_state=seed)
+        return clf
 
     def _fit_labels(
         self,
