@@ -216,3 +216,22 @@ def test_a_classifier_without_a_seed_is_seeded_by_the_policy(band):
     np.testing.assert_array_equal(runs[0].thresholds_, runs[1].thresholds_)
     np.testing.assert_array_equal(runs[0].classifier_.means_, runs[1].classifier_.means_)
     assert runs[0].classifier_.random_state == 3
+
+
+def test_option_classes_can_be_kept_to_where_there_are_data(band):
+    X, y, _ = band
+    kept = ConfidencePolicy(random_state=0).fit(X, y)
+    local = ConfidencePolicy(options_in_novel_states=False, random_state=0).fit(X, y)
+    grid = np.random.default_rng(0).uniform(-5, 15, (4000, 2))
+    k_opt = kept.labels_.index(frozenset("LR"))
+    res = kept.classify(grid)
+    far = grid[res.novel & (res.label == k_opt)]  # O-LR, but away from every demonstration
+    assert len(far) > 0
+    res_local = local.classify(far)
+    # Without data nearby there is no evidence of a choice: the option-free classifier decides.
+    assert all(len(local.labels_[k]) == 1 for k in res_local.label)
+    for i, s in enumerate(far):
+        d = local.decide(s)
+        assert d.label == local.label_names_[res_local.label[i]] and len(d.choices) == 1
+    # Near the data nothing changes.
+    np.testing.assert_array_equal(kept.classify(X).label, local.classify(X).label)

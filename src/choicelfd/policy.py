@@ -221,6 +221,11 @@ default="low_confidence"
     commit_actions : iterable or None, default=None
         The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
         sidesteps should bind: committing to Forward in front of the post walks into it.
+    options_in_novel_states : bool, default=True
+        Whether an option class also governs states far from every demonstration (novel ones,
+        where the robot asks when a teacher is there). ``False``: an option class holds only
+        where there are data; in a novel state the robot's best guess is the option-free
+        classifier's action (``base_classifier_``), not a draw among the option's actions.
     random_state : int, Generator or None, default=None
         Seeds the classifier's initialisations and the choice among an option's actions.
 
@@ -285,6 +290,7 @@ default="low_confidence"
         option_throughout: float | None = 0.5,
         commit: bool | str = "no_reverse",
         commit_actions: Iterable[Hashable] | None = None,
+        options_in_novel_states: bool = True,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.options = options
@@ -304,6 +310,7 @@ default="low_confidence"
         self.option_throughout = option_throughout
         self.commit = commit
         self.commit_actions = commit_actions
+        self.options_in_novel_states = options_in_novel_states
         self.random_state = random_state
 
     # -- validation ----------------------------------------------------------------------------
@@ -492,6 +499,10 @@ default="low_confidence"
         if self.options and len(actions) > 1:
             fit, train, labels = self._option_passes(X, y_codes, labels, base, seed)
 
+        # Every action keeps a label of its own, even one whose points all went into option
+        # classes: a state outside the data's support may fall back to it (options_in_novel_states).
+        labels = labels + [frozenset([a]) for a in actions if frozenset([a]) not in labels]
+        self._singleton = {next(iter(s)): k for k, s in enumerate(labels) if len(s) == 1}
         self.labels_ = labels
         self.label_names_ = [
             str(getattr(next(iter(s)), "name", next(iter(s))))
@@ -681,6 +692,11 @@ default="low_confidence"
         else:
             dist = self.novelty_.distance(X, exact=False)
             novel = self.novelty_.is_novel(dist)
+            if not self.options_in_novel_states and self._option_of_label:
+                swap = novel & np.isin(pred, list(self._option_of_label))
+                if swap.any():
+                    pred = pred.copy()
+                    pred[swap] = self._base_label(X[swap])
         return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
 
     def predict(self, X: ArrayLike) -> NDArray:
@@ -742,6 +758,8 @@ default="low_confidence"
             else:
                 distance = float(self.novelty_.distance(x)[0])
             novel = distance > self.novelty_.threshold
+        if novel and not self.options_in_novel_states and k in self._option_of_label:
+            k = self._base_label(x)[0]
         choices = self.labels_[k]
         option = self._option_of_label.get(k)
         if option is None:
@@ -804,3 +822,8 @@ default="low_confidence"
             acts, cdf = self._option_cdf[k]
             return acts[int(cdf.searchsorted(rng.random(), side="right"))]
         return option.choose(rng)
+
+    def _base_label(self, X: NDArray[np.float64]) -> NDArray[np.intp]:
+        """Index into ``labels_`` of the action the option-free classifier gives each row."""
+        codes, _, _ = self._classify_with(self.base_classifier_, X)
+        return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
