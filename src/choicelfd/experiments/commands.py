@@ -17,8 +17,16 @@ __all__ = ["add_reproduce", "add_sweep", "run_reproduce", "run_sweep_command"]
 _Runner = Callable[[argparse.Namespace], int]
 
 
-def _add_experiment_options(p: argparse.ArgumentParser, evaluations: int, out: str) -> None:
+def _add_experiment_options(
+    p: argparse.ArgumentParser, evaluations: int, out: str, episodes: int
+) -> None:
     p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    p.add_argument(
+        "--closed-loop-episodes",
+        type=int,
+        default=episodes,
+        help=f"episodes each final policy walks alone (default {episodes}; 0 skips)",
+    )
     p.add_argument(
         "--evaluations",
         type=int,
@@ -52,13 +60,7 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         "Table I beside the paper's with paired tests, and write table1.json, table1.md and the "
         "figures into --out.",
     )
-    _add_experiment_options(p, 20, "results")
-    p.add_argument(
-        "--closed-loop-episodes",
-        type=int,
-        default=20,
-        help="episodes each final policy walks alone (default 20; 0 skips)",
-    )
+    _add_experiment_options(p, 20, "results", episodes=20)
     p.add_argument(
         "--distance-multiplier",
         type=float,
@@ -135,13 +137,7 @@ def add_sweep(sub: argparse._SubParsersAction) -> _Runner:
         help="rerun Table I varying option_scale, distance_multiplier, sensor noise and the "
         "teacher, one at a time; write a CSV and a plot",
     )
-    _add_experiment_options(p, 6, "results/sweep")
-    p.add_argument(
-        "--closed-loop-episodes",
-        type=int,
-        default=10,
-        help="episodes each final policy walks alone (default 10; 0 skips)",
-    )
+    _add_experiment_options(p, 6, "results/sweep", episodes=10)
     p.add_argument(
         "--parameters",
         nargs="+",
