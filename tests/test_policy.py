@@ -235,3 +235,26 @@ def test_option_classes_can_be_kept_to_where_there_are_data(band):
         assert d.label == local.label_names_[res_local.label[i]] and len(d.choices) == 1
     # Near the data nothing changes.
     np.testing.assert_array_equal(kept.classify(X).label, local.classify(X).label)
+
+
+def test_local_option_weights_follow_the_action_posterior_where_the_robot_is(band):
+    from scipy import stats
+
+    X, y, _ = band
+    policy = ConfidencePolicy(option_weights="local", commit=False, random_state=0).fit(X, y)
+    opt = policy.option_classes_[0]
+    inside = policy.classify(X[opt.indices]).label == policy.labels_.index(opt.actions)
+    state = X[opt.indices][inside][0]
+    post = dict(
+        zip(
+            policy.base_classifier_.classes_,
+            policy.base_classifier_.predict_proba([state])[0],
+            strict=True,
+        )
+    )
+    p = {a: post[list(policy.classes_).index(a)] for a in ("L", "R")}
+    rng = np.random.default_rng(1)
+    draws = [policy.decide(state, rng=rng).action for _ in range(3000)]
+    observed = [draws.count("L"), draws.count("R")]
+    expected = np.array([p["L"], p["R"]]) / (p["L"] + p["R"]) * 3000
+    assert stats.chisquare(observed, f_exp=expected).pvalue > 0.01

@@ -13,6 +13,7 @@ import logging
 from collections.abc import Hashable, Iterable, Sequence
 from dataclasses import dataclass
 from numbers import Integral, Real
+from types import MappingProxyType
 from typing import Any
 
 import numpy as np
@@ -221,6 +222,11 @@ default="low_confidence"
     commit_actions : iterable or None, default=None
         The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
         sidesteps should bind: committing to Forward in front of the post walks into it.
+    option_weights : {"class", "local"}, default="class"
+        How the choice among an option's actions is biased. ``"class"``: by how often each
+        was demonstrated in the whole option class (paper, section V). ``"local"``: by the
+        option-free classifier's posterior of each action at the current state, so that
+        within a large option the bias follows where each action was demonstrated.
     options_in_novel_states : bool, default=True
         Whether an option class also governs states far from every demonstration (novel ones,
         where the robot asks when a teacher is there). ``False``: an option class holds only
@@ -291,6 +297,7 @@ default="low_confidence"
         commit: bool | str = "no_reverse",
         commit_actions: Iterable[Hashable] | None = None,
         options_in_novel_states: bool = True,
+        option_weights: str = "class",
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.options = options
@@ -311,6 +318,7 @@ default="low_confidence"
         self.commit = commit
         self.commit_actions = commit_actions
         self.options_in_novel_states = options_in_novel_states
+        self.option_weights = option_weights
         self.random_state = random_state
 
     # -- validation ----------------------------------------------------------------------------
@@ -765,7 +773,7 @@ default="low_confidence"
         if option is None:
             action = next(iter(choices))
         else:
-            action = self._choose_in_option(k, option, choices, previous_action, rng, fast)
+            action = self._choose_in_option(k, option, choices, previous_action, rng, fast, x)
         confident = c > threshold
         reason = "novel" if novel else ("confident" if confident else "low_confidence")
         return Decision(
@@ -807,9 +815,13 @@ default="low_confidence"
         committed: Hashable | None,
         rng: np.random.Generator | None,
         fast: bool,
+        x: NDArray[np.float64],
     ) -> Hashable:
         """The action taken in option class ``k``, honouring the commitment (see ``commit``)."""
         rng = self.choice_rng_ if rng is None else rng
+        if self.option_weights == "local":
+            option = self._local_option(option, x)
+            fast = False
         rule = "keep" if self.commit is True else self.commit
         if rule and committed is not None and self._binds(committed):
             rivals = any(a != committed and self._binds(a) for a in choices)
@@ -827,3 +839,20 @@ default="low_confidence"
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
         codes, _, _ = self._classify_with(self.base_classifier_, X)
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
+
+    def _local_option(self, option: OptionClass, x: NDArray[np.float64]) -> OptionClass:
+        """``option`` with weights from the option-free classifier's posterior at ``x``."""
+        clf = self.base_classifier_
+        if isinstance(clf, GMMClassifier):
+            proba = clf._classify_codes(x)[0][0]
+            codes = clf.classes_
+        else:
+            proba = clf.predict_proba(x)[0]
+            codes = clf.classes_
+        post = {self.classes_[int(c)]: float(p) for c, p in zip(codes, proba, strict=True)}
+        w = {a: post.get(a, 0.0) for a in option.weights}
+        total = sum(w.values())
+        if not total > 0:
+            return option
+        weights = MappingProxyType({a: v / total for a, v in w.items()})
+        return OptionClass(option.actions, option.indices, weights, option.name)
