@@ -75,6 +75,13 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         "default) or a variant (inseparable: where a local classifier cannot beat chance)",
     )
     p.add_argument(
+        "--option-weights",
+        choices=("class", "local"),
+        default="class",
+        help="bias of the choice in an option class: its demonstration counts (class, the "
+        "default) or the action posterior at the robot's state (local)",
+    )
+    p.add_argument(
         "--option-scale", type=float, default=1.5, help="Algorithm 1 radius scale (default 1.5)"
     )
     p.add_argument(
@@ -100,10 +107,13 @@ def run_reproduce(args: argparse.Namespace) -> int:
         option_scale=args.option_scale,
         strictness=args.strictness,
         closed_loop_episodes=args.closed_loop_episodes,
-        policy_params=(
-            ()
-            if args.option_members == "low_confidence"
-            else (("option_members", args.option_members),)
+        policy_params=tuple(
+            (name, value)
+            for name, value, default in (
+                ("option_members", args.option_members, "low_confidence"),
+                ("option_weights", args.option_weights, "class"),
+            )
+            if value != default
         ),
     )
     result = run_table1(
