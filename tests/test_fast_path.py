@@ -171,7 +171,7 @@ def test_lean_decide_matches_the_batch_path(rng, name):
 
 
 def test_option_choice_draws_like_option_class_choose(rng):
-    X, _, policy, _ = _fitted("band")
+    X, _, policy, _ = _fitted("band", (("option_weights", "class"),))
     assert policy.option_classes_, "the random band should give an option class"
     inside = X[policy.option_classes_[0].indices]
     option = policy.option_classes_[0]

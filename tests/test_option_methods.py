@@ -87,9 +87,12 @@ def test_throughout_drops_an_action_seen_only_at_the_edge() -> None:
 
 
 def test_literal_method_stays_selectable_and_unchanged() -> None:
+    """The paper's Algorithm 1 is one switch away and is what the Table I reproduction runs."""
+    from choicelfd.experiments.table1 import Table1Config
+
     X, y, _ = make_random_band(random_state=0)
     a = ConfidencePolicy(random_state=0, option_members="low_confidence").fit(X, y)
-    b = ConfidencePolicy(random_state=0).fit(X, y)
+    b = Table1Config().policy("CE-Opt", 0).set_params(commit_actions=None).fit(X, y)
     assert [o.name for o in a.option_classes_] == [o.name for o in b.option_classes_]
     assert np.array_equal(a.train_labels_, b.train_labels_)
 

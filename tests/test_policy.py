@@ -11,6 +11,9 @@ from choicelfd import ConfidencePolicy, Decision
 from choicelfd.datasets import make_random_band, make_separable
 
 
+# The paper's Algorithm 1 as written (the library's default option classes are "inseparable").
+LITERAL = {"option_members": "low_confidence", "option_weights": "class"}
+
 @pytest.fixture
 def band(rng):
     return make_random_band(150, 300, random_state=rng)
@@ -19,7 +22,7 @@ def band(rng):
 def test_option_classes_leave_fewer_misclassified_points_than_plain_ce(band):
     X, y, _ = band
     ce = ConfidencePolicy(options=False, random_state=0).fit(X, y)
-    opt = ConfidencePolicy(options=True, random_state=0).fit(X, y)
+    opt = ConfidencePolicy(options=True, **LITERAL, random_state=0).fit(X, y)
     assert not ce.is_complete_ and ce.option_classes_ == []
     assert opt.misclassified_.sum() < ce.misclassified_.sum()
     # The stored labels are what the teacher demonstrated; option labels are temporary.
@@ -31,7 +34,7 @@ def test_point_falling_into_its_own_option_class_is_correct(rng):
     X_clean = np.column_stack([rng.uniform(0, 4, 150), rng.uniform(0, 10, 150)])
     X_band = np.column_stack([rng.uniform(5, 10, 400), rng.uniform(0, 10, 400)])
     y = ["L"] * 150 + [str(a) for a in rng.choice(["F", "L"], 400)]
-    policy = ConfidencePolicy(random_state=0).fit(np.vstack([X_clean, X_band]), y)
+    policy = ConfidencePolicy(**LITERAL, random_state=0).fit(np.vstack([X_clean, X_band]), y)
     assert "O-FL" in policy.label_names_
     k = policy.label_names_.index("O-FL")
     res = policy.classify(np.vstack([X_clean, X_band]))
@@ -122,9 +125,9 @@ def test_classifier_independence(classifier, rng):
 
 def test_variants_cover_more_of_the_band(band):
     X, y, _ = band
-    literal = ConfidencePolicy(random_state=0).fit(X, y)
+    literal = ConfidencePolicy(**LITERAL, random_state=0).fit(X, y)
     wide = ConfidencePolicy(option_members="both", option_passes=5, random_state=0).fit(X, y)
-    grown = ConfidencePolicy(option_growth=True, random_state=0).fit(X, y)
+    grown = ConfidencePolicy(**LITERAL, option_growth=True, random_state=0).fit(X, y)
 
     def covered(p):
         return sum(len(o.indices) for o in p.option_classes_ if o.actions == frozenset("LR"))

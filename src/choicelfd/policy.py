@@ -176,12 +176,16 @@ class ConfidencePolicy(BaseEstimator):
     confidence : {"posterior", "component"}, default="posterior"
         Confidence measure of the default classifier (ignored with ``classifier``).
     option_members : {"low_confidence", "conflict", "both", "inseparable"}, \
-default="low_confidence"
+default="inseparable"
         Which points may form option classes: Algorithm 1's low-confidence set (the literal
         reading), points with a differently labelled neighbour within the linking radius,
         either, or ``"inseparable"``: points whose ``option_neighbours`` nearest
         demonstrations a leave-one-out nearest-neighbour classifier labels no better than
-        chance (:mod:`choicelfd.separability`; the paper's "cannot be separated").
+        chance (:mod:`choicelfd.separability`; the paper's "cannot be separated"). The
+        default by measurement (README, "Beyond the paper"): with ``option_weights="local"``
+        it made 70-96% of Table I runs complete against 0-17% for the literal reading, with
+        half the demonstrations and the same closed-loop safety (about 88% over 80 runs).
+        ``"low_confidence"`` is the paper's Algorithm 1, which ``choicelfd reproduce`` runs.
     option_neighbours : int, default=12
         Neighbourhood size of the ``"inseparable"`` test.
     option_alpha : float, default=0.05
@@ -222,11 +226,12 @@ default="low_confidence"
     commit_actions : iterable or None, default=None
         The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
         sidesteps should bind: committing to Forward in front of the post walks into it.
-    option_weights : {"class", "local"}, default="class"
+    option_weights : {"class", "local"}, default="local"
         How the choice among an option's actions is biased. ``"class"``: by how often each
         was demonstrated in the whole option class (paper, section V). ``"local"``: by the
         option-free classifier's posterior of each action at the current state, so that
-        within a large option the bias follows where each action was demonstrated.
+        within a large option the bias follows where each action was demonstrated (the
+        default, measured with ``option_members="inseparable"``; "class" with the literal one).
     options_in_novel_states : bool, default=True
         Whether an option class also governs states far from every demonstration (novel ones,
         where the robot asks when a teacher is there). ``False``: an option class holds only
@@ -285,7 +290,7 @@ default="low_confidence"
         classifier: Any = None,
         *,
         confidence: str = "posterior",
-        option_members: str = "low_confidence",
+        option_members: str = "inseparable",
         option_passes: int = 1,
         option_growth: bool = False,
         option_min_size: int = 3,
@@ -297,7 +302,7 @@ default="low_confidence"
         commit: bool | str = "no_reverse",
         commit_actions: Iterable[Hashable] | None = None,
         options_in_novel_states: bool = True,
-        option_weights: str = "class",
+        option_weights: str = "local",
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.options = options
