@@ -18,9 +18,9 @@ from choicelfd.options import (
     radius_components,
 )
 
-
 # The paper's Algorithm 1 as written; the library's default option classes are another method.
 LITERAL = {"option_members": "low_confidence", "option_weights": "class"}
+
 
 def test_algorithm_1_step_by_step_on_a_hand_made_dataset():
     """A dataset whose option class can be worked out on paper.

@@ -10,9 +10,9 @@ from sklearn.svm import SVC
 from choicelfd import ConfidencePolicy, Decision
 from choicelfd.datasets import make_random_band, make_separable
 
-
 # The paper's Algorithm 1 as written (the library's default option classes are "inseparable").
 LITERAL = {"option_members": "low_confidence", "option_weights": "class"}
+
 
 @pytest.fixture
 def band(rng):
