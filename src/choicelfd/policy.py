@@ -794,7 +794,14 @@ default="inseparable"
         )
 
     def _binds(self, action: Hashable) -> bool:
-        return self.commit_actions is None or action in set(self.commit_actions)
+        # The set is built once per fit (decide() asks several times per option decision);
+        # an unfitted policy (next_commitment before fit) builds it on the spot.
+        binding = getattr(self, "_binding", None)
+        if binding is None or binding[0] is not self.commit_actions:
+            ca = self.commit_actions
+            binding = (ca, None if ca is None else frozenset(ca))
+            self._binding = binding
+        return binding[1] is None or action in binding[1]
 
     def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
         """The action a trial is committed to after taking ``action``.
