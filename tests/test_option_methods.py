@@ -10,7 +10,12 @@ import pytest
 from choicelfd import ConfidencePolicy, GMMClassifier
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.datasets import make_choice_band, make_random_band, make_separable
-from choicelfd.separability import inseparable_mask, local_separability, restrict_throughout
+from choicelfd.separability import (
+    inseparable_mask,
+    local_separability,
+    restrict_throughout,
+    split_region,
+)
 
 GRID = np.random.default_rng(12345).uniform(0, 10, size=(3000, 2))
 HEART = (GRID[:, 0] > 4.4) & (GRID[:, 0] < 5.6)
@@ -122,3 +127,151 @@ def test_adaptive_gmm_never_misclassifies_more_and_respects_its_cap() -> None:
     assert max(m.n_components for m in adapt.mixtures_) <= 6
     _, _, boundary = adapt.classify(X[:5])
     assert boundary.max() < adapt.n_boundaries_
+
+
+def _two_conflicts(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """F or L at random on the left half of a strip, F or R at random on its right half."""
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.uniform(0, 10, 240), rng.uniform(0, 2, 240)])
+    coin = rng.integers(0, 2, 240).astype(bool)
+    y = np.where(coin, "F", np.where(X[:, 0] < 5, "L", "R")).astype(object)
+    return X, y
+
+
+@pytest.mark.parametrize("seed", [0, 2, 3])
+def test_split_gives_each_conflict_its_own_option(seed: int) -> None:
+    """One connected region, two conflicts: split, no option offers an action never seen there."""
+    X, y = _two_conflicts(seed)
+    whole = ConfidencePolicy(option_split=False, random_state=0).fit(X, y)
+    split = ConfidencePolicy(option_split=True, random_state=0).fit(X, y)
+    # Unsplit, the strip is one region, and its option offers on one side an action
+    # demonstrated only on the other.
+    far_left, far_right = X[:, 0] < 4, X[:, 0] > 6
+    offered = [whole.labels_[k] for k in whole.classify(X).label]
+    assert any(
+        ("R" in s and m_l) or ("L" in s and m_r)
+        for s, m_l, m_r in zip(offered, far_left, far_right, strict=True)
+    )
+    names = {o.name for o in split.option_classes_}
+    assert {"O-FL", "O-FR"} <= names <= {"O-FL", "O-FR", "O-LR", "O-FLR"}
+    offered = [split.labels_[k] for k in split.classify(X).label]
+    assert not any("R" in s for s, m in zip(offered, far_left, strict=True) if m)
+    assert not any("L" in s for s, m in zip(offered, far_right, strict=True) if m)
+    # Both conflicts stay covered.
+    assert np.mean([len(s) > 1 for s, m in zip(offered, far_left, strict=True) if m]) > 0.8
+    assert np.mean([len(s) > 1 for s, m in zip(offered, far_right, strict=True) if m]) > 0.8
+
+
+def test_split_leaves_a_single_conflict_as_it_was() -> None:
+    X, y, _ = make_choice_band(random_state=0)
+    a = ConfidencePolicy(option_split=False, random_state=0).fit(X, y)
+    b = ConfidencePolicy(option_split=True, random_state=0).fit(X, y)
+    assert [o.name for o in a.option_classes_] == [o.name for o in b.option_classes_] == ["O-FL"]
+    assert abs(len(a.option_classes_[0].indices) - len(b.option_classes_[0].indices)) <= 3
+
+
+def test_split_region_ends_and_keeps_points_of_the_region() -> None:
+    X, y = _two_conflicts(3)
+    codes = np.select([y == "F", y == "L"], [0, 1], 2)
+    sep = local_separability(X, codes, k=12)
+    region = np.arange(len(X))
+    groups = split_region(region, codes, sep.near, sep.inseparable(0.05))
+    idx = np.concatenate([g for g, _ in groups])
+    assert len(np.unique(idx)) == len(idx)  # no point in two options
+    assert {frozenset({0, 1}), frozenset({0, 2})} <= {a for _, a in groups}
+
+
+def test_neighbour_weights_follow_the_nearest_demonstrations() -> None:
+    """An L/R option, mostly L at one end and mostly R at the other: the choice follows."""
+    rng = np.random.default_rng(0)
+    X = np.column_stack([rng.uniform(0, 10, 400), rng.uniform(0, 2, 400)])
+    p_left = np.clip(1 - X[:, 0] / 10, 0.15, 0.85)
+    y = np.where(rng.random(400) < p_left, "L", "R").astype(object)
+    policy = ConfidencePolicy(option_weights="neighbours", commit=False, random_state=0).fit(X, y)
+    assert [o.name for o in policy.option_classes_] == ["O-LR"]
+    draw = np.random.default_rng(1)
+    assert policy.decide([2.5, 1.0]).label == policy.decide([7.5, 1.0]).label == "O-LR"
+    at_l = [policy.decide([2.5, 1.0], rng=draw).action for _ in range(400)]
+    at_r = [policy.decide([7.5, 1.0], rng=draw).action for _ in range(400)]
+    assert at_l.count("L") > 0.65 * 400 and at_r.count("R") > 0.65 * 400
+
+
+def test_novel_state_takes_the_action_of_the_nearest_demonstrations() -> None:
+    """Far beside the data, the robot's guess is what was demonstrated nearest, not the option."""
+    X, y, _ = make_random_band(150, 300, random_state=0)
+    X = np.vstack([X, [[20.0, 5.0], [20.2, 5.3], [20.1, 4.8]]])
+    y = np.r_[y, ["F", "F", "F"]].astype(object)
+    nn = ConfidencePolicy(novel_action="neighbours", random_state=0).fit(X, y)
+    state = [22.5, 5.0]
+    d = nn.decide(state)
+    assert d.reason == "novel" and not d.autonomous
+    assert d.action == "F" and d.choices == frozenset({"F"}) and d.label == "F"
+    # The rule binds only novel states: near the data the option classes act as before.
+    clf = ConfidencePolicy(novel_action="classifier", random_state=0).fit(X, y)
+    np.testing.assert_array_equal(nn.classify(X).label, clf.classify(X).label)
+
+
+def test_novel_neighbours_honour_the_commitment() -> None:
+    """A novel state near both sidesteps: committed to L, the robot never turns R."""
+    rng = np.random.default_rng(0)
+    shift = np.array([0.0, 0.05])
+    X = np.vstack([rng.uniform(0, 1, (40, 2)), rng.uniform(0, 1, (40, 2)) + shift])
+    y = np.array(["L"] * 40 + ["R"] * 40, dtype=object)
+    X = np.vstack([X, rng.uniform(0, 10, (60, 2)) + np.array([5.0, 0.0])])
+    y = np.r_[y, ["F"] * 60].astype(object)
+    policy = ConfidencePolicy(novel_action="neighbours", commit="no_reverse", random_state=0)
+    policy.fit(X, y)
+    state = [0.5, -1.5]
+    d = policy.decide(state)
+    assert d.reason == "novel" and {"L", "R"} <= set(d.choices)
+    draw = np.random.default_rng(2)
+    assert all(
+        policy.decide(state, previous_action="L", rng=draw).action != "R" for _ in range(200)
+    )
+
+
+@pytest.mark.parametrize(
+    ("name", "value"),
+    [("option_weights", "nearest"), ("novel_action", "ask"), ("option_split", "yes")],
+)
+def test_bad_choice_parameters_are_refused(name: str, value: Any) -> None:
+    X, y, _ = make_random_band(30, 30, random_state=0)
+    with pytest.raises(ValueError, match=name):
+        ConfidencePolicy(**{name: value}).fit(X, y)
+
+
+def test_ring_matches_its_definition_point_by_point() -> None:
+    """extend_ring, vectorised, against its definition written out one point at a time."""
+    from scipy.spatial import cKDTree
+
+    from choicelfd.separability import extend_ring
+
+    rng = np.random.default_rng(4)
+    for trial in range(20):
+        n = int(rng.integers(2, 200))
+        X = rng.uniform(0, 10, (n, 2))
+        if trial % 2:
+            X = np.round(X, 1)  # ties and duplicate states
+        codes = rng.integers(0, 3, n)
+        members = rng.random(n) < 0.3
+        radius = float(rng.uniform(0.3, 2.0))
+        tree = cKDTree(X)
+        expected = members.copy()
+        for i in np.flatnonzero(~members):
+            near = np.array([j for j in tree.query_ball_point(X[i], radius) if j != i], dtype=int)
+            if near.size and np.any(members[near] & (codes[near] == codes[i])):
+                expected[i] = np.any(codes[near] != codes[i])
+        np.testing.assert_array_equal(extend_ring(X, codes, members, radius), expected)
+
+
+def test_split_regroups_like_the_components_of_the_whole_graph() -> None:
+    from choicelfd.separability import _components_within, neighbourhood_components
+
+    rng = np.random.default_rng(5)
+    X = rng.uniform(0, 10, (300, 2))
+    near = local_separability(X, rng.integers(0, 3, 300), k=12).near
+    idx = np.flatnonzero(rng.random(300) < 0.4)
+    mask = np.zeros(300, dtype=bool)
+    mask[idx] = True
+    whole = neighbourhood_components(near, mask)
+    assert [g.tolist() for g in _components_within(near, idx)] == [g.tolist() for g in whole]

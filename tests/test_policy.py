@@ -69,12 +69,17 @@ def test_decide_agrees_with_batch_classification(band):
     for i, s in enumerate(grid):
         d = policy.decide(s)
         assert isinstance(d, Decision)
-        assert d.label == policy.label_names_[res.label[i]]
         assert d.confidence == pytest.approx(res.confidence[i])
         assert d.threshold == pytest.approx(res.threshold[i])
         assert d.autonomous == bool(res.autonomous[i])
         assert d.action in d.choices
+        assert (d.reason == "novel") == bool(res.novel[i])
+        if res.novel[i]:  # far from the data the nearest demonstrations decide
+            assert d.choices <= set(policy.classes_)
+            continue
+        assert d.label == policy.label_names_[res.label[i]]
         assert d.choices == policy.labels_[res.label[i]]
+    assert res.novel.any() and not res.novel.all()
 
 
 def test_same_seed_same_policy_and_decisions(band):
@@ -187,7 +192,9 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     # An O-FLR region: F, L and R demonstrated at random.
     X = rng.uniform(0, 10, (400, 2))
     y = [str(a) for a in rng.choice(["F", "L", "R"], 400)]
-    keep = ConfidencePolicy(commit="keep", commit_actions={"L", "R"}, random_state=0).fit(X, y)
+    # Class-wide weights: every action of the option has a share wherever the robot is.
+    weights = {"option_weights": "class", "commit_actions": {"L", "R"}, "random_state": 0}
+    keep = ConfidencePolicy(commit="keep", **weights).fit(X, y)
     opt = max(keep.option_classes_, key=lambda o: len(o.actions))
     assert opt.actions == frozenset("FLR")
     state = X[opt.indices][keep.classify(X[opt.indices]).label == keep.labels_.index(opt.actions)][
@@ -198,7 +205,7 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     assert committed == "L"
     assert {keep.decide(state, previous_action=committed).action for _ in range(30)} == {"L"}
     # "no_reverse": having gone left the robot may walk on or keep left, never turn right.
-    nr = ConfidencePolicy(commit="no_reverse", commit_actions={"L", "R"}, random_state=0).fit(X, y)
+    nr = ConfidencePolicy(commit="no_reverse", **weights).fit(X, y)
     draws = {nr.decide(state, previous_action="L").action for _ in range(60)}
     assert draws == {"F", "L"}
     # "hold": while the option still offers the other side, keep the chosen one.
@@ -224,7 +231,9 @@ def test_a_classifier_without_a_seed_is_seeded_by_the_policy(band):
 def test_option_classes_can_be_kept_to_where_there_are_data(band):
     X, y, _ = band
     kept = ConfidencePolicy(random_state=0).fit(X, y)
-    local = ConfidencePolicy(options_in_novel_states=False, random_state=0).fit(X, y)
+    local = ConfidencePolicy(
+        options_in_novel_states=False, novel_action="classifier", random_state=0
+    ).fit(X, y)
     grid = np.random.default_rng(0).uniform(-5, 15, (4000, 2))
     k_opt = kept.labels_.index(frozenset("LR"))
     res = kept.classify(grid)

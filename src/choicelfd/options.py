@@ -103,14 +103,22 @@ class OptionClass:
     ) -> Hashable:
         """Draw one action, with probability proportional to how often it was demonstrated.
 
-        ``among`` restricts the draw to some of the class's actions (their weights renormalised);
-        when it leaves none, all are drawn from.
+        ``among`` restricts the draw to some of the class's actions (their weights renormalised,
+        or equal when none of them has any); when it leaves none, all are drawn from.
         """
         acts = list(self.weights)
         if among is not None and any(a in among for a in acts):
             acts = [a for a in acts if a in among]
-        p = np.fromiter((self.weights[a] for a in acts), dtype=np.float64, count=len(acts))
-        return acts[int(rng.choice(len(acts), p=p / p.sum()))]
+        p = np.array([self.weights[a] for a in acts], dtype=np.float64)
+        total = p.sum()
+        if not total > 0:
+            p, total = np.ones(len(acts)), float(len(acts))
+        # ``rng.choice(len(acts), p=p / total)``, step by step: the same cumulative sum, the
+        # same single ``rng.random()`` and the same search, so the same draw to the bit (tested),
+        # in 2 µs instead of 7 (the checks ``choice`` makes on ``p`` dominate one draw).
+        cdf = np.cumsum(p / total)
+        cdf /= cdf[-1]
+        return acts[int(cdf.searchsorted(rng.random(), side="right"))]
 
     def __repr__(self) -> str:
         w = ", ".join(f"{getattr(a, 'name', a)}: {p:.2f}" for a, p in self.weights.items())

@@ -18,6 +18,7 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
+from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, clone
 from sklearn.exceptions import NotFittedError
 from sklearn.utils.validation import check_is_fitted
@@ -182,9 +183,10 @@ default="inseparable"
         either, or ``"inseparable"``: points whose ``option_neighbours`` nearest
         demonstrations a leave-one-out nearest-neighbour classifier labels no better than
         chance (:mod:`choicelfd.separability`; the paper's "cannot be separated"). The
-        default by measurement (README, "Beyond the paper"): with ``option_weights="local"``
-        it made 70-96% of Table I runs complete against 0-17% for the literal reading, with
-        half the demonstrations and the same closed-loop safety (about 88% over 80 runs).
+        default by measurement (README, "Beyond the paper"): with the default ``option_split``,
+        ``option_weights`` and ``novel_action`` it made 87-100% of Table I runs complete
+        against 0-17% for the literal reading, with 93-95% closed-loop success (literal 85-92%)
+        and fewer demonstrations (47-61 against 68-80).
         ``"low_confidence"`` is the paper's Algorithm 1, which ``choicelfd reproduce`` runs.
     option_neighbours : int, default=12
         Neighbourhood size of the ``"inseparable"`` test.
@@ -202,6 +204,15 @@ default="inseparable"
         With ``"inseparable"``: an option keeps an action only if it occurs among the nearest
         demonstrations of at least this share of its points
         (:func:`~choicelfd.separability.restrict_throughout`); ``None`` keeps every action.
+    option_split : bool, default=True
+        With ``"inseparable"``: a point stays in an option only while its conflict is the
+        option's own; a point whose near neighbours disagree with it only through actions the
+        option does not offer leaves it, and the region's remaining points are grouped and
+        tested again (:func:`~choicelfd.separability.split_region`). One inseparable region
+        running from the left of the post round its front to its right thus becomes O-FL,
+        O-FLR and O-FR instead of one O-FR that offers Right beside the post's left edge. An
+        option that keeps every action of its region is not split. Measured on the Table I
+        protocol (README, "Beyond the paper"): 87-100% of runs complete against 50-92% unsplit.
     option_passes : int, default=1
         Passes of Algorithm 1 per fit. Each further pass re-runs it on the relabelled policy,
         keeping earlier option points as candidates, and stops early at a fixed point.
@@ -226,17 +237,34 @@ default="inseparable"
     commit_actions : iterable or None, default=None
         The actions that bind a commitment; ``None`` means all. In the obstacle domain only the
         sidesteps should bind: committing to Forward in front of the post walks into it.
-    option_weights : {"class", "local"}, default="local"
+    option_weights : {"class", "local", "neighbours"}, default="neighbours"
         How the choice among an option's actions is biased. ``"class"``: by how often each
         was demonstrated in the whole option class (paper, section V). ``"local"``: by the
-        option-free classifier's posterior of each action at the current state, so that
-        within a large option the bias follows where each action was demonstrated (the
-        default, measured with ``option_members="inseparable"``; "class" with the literal one).
+        option-free classifier's posterior of each action at the current state.
+        ``"neighbours"``: by how often each was demonstrated among the ``option_neighbours``
+        nearest demonstrations, each weighted by a Gaussian kernel of its distance with the
+        data's mean nearest-neighbour distance as bandwidth (a Nadaraya-Watson estimate of the
+        teacher's choice where the robot is). The default by measurement on the Table I
+        protocol (README, "Beyond the paper"; four seed sets, inseparable split options): with
+        few demonstrations a K <= 4 mixture's posterior is smooth over the whole front of the
+        post, so "local" walked Forward one sidestep short of clearance where the nearest
+        demonstrations sidestep. Closed-loop success 93-95% ("neighbours"), 90-95% ("local"),
+        85-93% ("class"); complete 87-100%, 80-100% and 75-92%.
+    novel_action : {"classifier", "neighbours"}, default="neighbours"
+        What the robot does in a novel state (far from every demonstration, where it asks when
+        a teacher is there, and acts alone when none is). ``"classifier"``: the acting
+        classifier's label, as near the data (see ``options_in_novel_states``).
+        ``"neighbours"``: the actions of the nearest demonstrations, kernel-weighted as in
+        ``option_weights="neighbours"`` (an action under 1% left out), with the commitment
+        honoured as in an option class: a classifier's far tails extend an option class into
+        ground where no choice was ever shown (the robot sidestepped on, far beside the post,
+        until it timed out). It changes only the unsupervised action; the robot still asks.
     options_in_novel_states : bool, default=True
         Whether an option class also governs states far from every demonstration (novel ones,
         where the robot asks when a teacher is there). ``False``: an option class holds only
         where there are data; in a novel state the robot's best guess is the option-free
         classifier's action (``base_classifier_``), not a draw among the option's actions.
+        Used only with ``novel_action="classifier"``.
     random_state : int, Generator or None, default=None
         Seeds the classifier's initialisations and the choice among an option's actions.
 
@@ -263,8 +291,10 @@ default="inseparable"
     is_complete_ : bool
         Every threshold is 0: no training point is misclassified (paper, section IV-C).
     novelty_ : NoveltyTest or None
+    spacing_ : float
+        The data's spacing: the mean nearest-neighbour distance of the demonstrations.
     option_radius_ : float
-        The linking radius used: ``option_scale`` times the mean nearest-neighbour distance.
+        The linking radius used: ``option_scale`` times ``spacing_``.
     n_features_in_ : int
 
     Examples
@@ -299,10 +329,12 @@ default="inseparable"
         option_ring: bool = True,
         option_absorb: bool = True,
         option_throughout: float | None = 0.5,
+        option_split: bool = True,
         commit: bool | str = "no_reverse",
         commit_actions: Iterable[Hashable] | None = None,
         options_in_novel_states: bool = True,
-        option_weights: str = "local",
+        option_weights: str = "neighbours",
+        novel_action: str = "neighbours",
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.options = options
@@ -320,10 +352,12 @@ default="inseparable"
         self.option_ring = option_ring
         self.option_absorb = option_absorb
         self.option_throughout = option_throughout
+        self.option_split = option_split
         self.commit = commit
         self.commit_actions = commit_actions
         self.options_in_novel_states = options_in_novel_states
         self.option_weights = option_weights
+        self.novel_action = novel_action
         self.random_state = random_state
 
     # -- validation ----------------------------------------------------------------------------
@@ -372,6 +406,17 @@ default="inseparable"
         ):
             raise ValueError(
                 f"commit must be 'keep', 'hold', 'no_reverse', True or False; got {self.commit!r}"
+            )
+        if self.option_weights not in ("class", "local", "neighbours"):
+            raise ValueError(
+                "option_weights must be 'class', 'local' or 'neighbours'; got "
+                f"{self.option_weights!r}"
+            )
+        if not isinstance(self.option_split, (bool, np.bool_)):
+            raise ValueError(f"option_split must be True or False; got {self.option_split!r}")
+        if self.novel_action not in ("classifier", "neighbours"):
+            raise ValueError(
+                f"novel_action must be 'classifier' or 'neighbours'; got {self.novel_action!r}"
             )
         if self.confidence not in ("posterior", "component"):
             raise ValueError(
@@ -502,7 +547,12 @@ default="inseparable"
             if self.novelty_ is not None
             else NoveltyTest(X, 1.0).mean_distance
         )
+        self.spacing_ = float(mean_nn)
         self.option_radius_ = self.option_scale * mean_nn
+        known = self.novelty_._tree if self.novelty_ is not None else None
+        self._tree: cKDTree = known if known is not None else cKDTree(X)
+        self._y_codes = y_codes
+        self._code_of = {a: i for i, a in enumerate(self.classes_)}
 
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
         base = self._fit_labels(X, y_codes, labels, seed)
@@ -585,6 +635,10 @@ default="inseparable"
         is mostly call overhead for a single state, so the scan wins up to
         ``_BRUTE_FORCE_NEAREST`` points (figures there); beyond, the tree is used.
         """
+        return float(np.sqrt(self._squared_distances(x).min()))
+
+    def _squared_distances(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Squared distances from ``x`` to every training point (see ``_nearest_distance``)."""
         cols: NDArray[np.float64] = self._nearest_cols  # type: ignore[assignment]
         d2 = cols[0] - x[0]
         d2 *= d2
@@ -592,7 +646,7 @@ default="inseparable"
             diff = cols[j] - x[j]
             diff *= diff
             d2 += diff
-        return float(np.sqrt(d2.min()))
+        return d2
 
     def _representative(self, k: int) -> Hashable:
         if k in self._option_of_label:
@@ -647,6 +701,7 @@ default="inseparable"
                     min_size=self.option_min_size,
                     extra=train >= n_actions,
                     absorb=fit["misclassified"] if self.option_absorb else None,
+                    split=bool(self.option_split),
                 )
             else:
                 groups = find_option_groups(X, y_codes, members, radius, self.option_min_size)
@@ -751,6 +806,7 @@ default="inseparable"
             )
         x1 = self._check_state(state)
         x = x1[None, :]
+        d2: NDArray[np.float64] | None = None
         # The single-state path: the classifier's ComponentTable, a scan for the nearest point
         # and the option draw done inline give decide() in ~50 µs where the batch code on one
         # row takes ~1.8 ms (benchmarks/run.py, loaded machine); tests/test_fast_path.py
@@ -767,18 +823,29 @@ default="inseparable"
             distance, novel = float("inf"), False
         else:
             if fast and self._nearest_cols is not None:
-                distance = self._nearest_distance(x1)
+                d2 = self._squared_distances(x1)
+                distance = float(np.sqrt(d2.min()))
             else:
                 distance = float(self.novelty_.distance(x)[0])
             novel = distance > self.novelty_.threshold
         if novel and not self.options_in_novel_states and k in self._option_of_label:
             k = self._base_label(x)[0]
-        choices = self.labels_[k]
-        option = self._option_of_label.get(k)
-        if option is None:
-            action = next(iter(choices))
+        label = self.label_names_[k]
+        if novel and self.novel_action == "neighbours":
+            nearest = self._neighbour_choice(x1, d2)
+            choices, label = nearest.actions, nearest.name
+            action = self._choose_in_option(
+                k, nearest, choices, previous_action, rng, False, x, True
+            )
         else:
-            action = self._choose_in_option(k, option, choices, previous_action, rng, fast, x)
+            choices = self.labels_[k]
+            option = self._option_of_label.get(k)
+            if option is None:
+                action = next(iter(choices))
+            else:
+                action = self._choose_in_option(
+                    k, option, choices, previous_action, rng, fast, x, d2=d2
+                )
         confident = c > threshold
         reason = "novel" if novel else ("confident" if confident else "low_confidence")
         return Decision(
@@ -789,7 +856,7 @@ default="inseparable"
             autonomous=confident and not novel,
             choices=choices,
             reason=reason,
-            label=self.label_names_[k],
+            label=label,
             distance=distance,
         )
 
@@ -828,11 +895,22 @@ default="inseparable"
         rng: np.random.Generator | None,
         fast: bool,
         x: NDArray[np.float64],
+        weighted: bool = False,
+        d2: NDArray[np.float64] | None = None,
     ) -> Hashable:
-        """The action taken in option class ``k``, honouring the commitment (see ``commit``)."""
+        """The action taken in option class ``k``, honouring the commitment (see ``commit``).
+
+        ``weighted``: ``option`` already carries the weights to draw with. ``d2``: the squared
+        distances from ``x`` to every training point, when decide() has them.
+        """
         rng = self.choice_rng_ if rng is None else rng
-        if self.option_weights == "local":
+        if weighted:
+            pass
+        elif self.option_weights == "local":
             option = self._local_option(option, x)
+            fast = False
+        elif self.option_weights == "neighbours":
+            option = self._neighbour_option(option, x[0], d2)
             fast = False
         rule = "keep" if self.commit is True else self.commit
         if rule and committed is not None and self._binds(committed):
@@ -851,6 +929,66 @@ default="inseparable"
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
         codes, _, _ = self._classify_with(self.base_classifier_, X)
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
+
+    def _neighbour_weights(
+        self, x: NDArray[np.float64], d2: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Kernel-weighted share of each action (``classes_`` order) near the state ``x``.
+
+        The ``option_neighbours`` nearest demonstrations, each weighted by a Gaussian kernel of
+        its distance with the data's spacing ``spacing_`` (the mean nearest-neighbour distance)
+        as bandwidth (a Nadaraya-Watson estimate of the teacher's choice at ``x``): a far
+        demonstration counts for little, so where the data are sparse the nearest ones decide.
+        The weights are taken relative to the nearest demonstration's, which keeps them finite
+        however far ``x`` lies.
+
+        ``d2``, the squared distances to every training point (decide()'s scan for the novelty
+        test), saves the KD-tree query: a partial sort of them finds the same neighbours in
+        about 4 µs where one ``cKDTree.query`` takes 12 (954 demonstrations, benchmarks/run.py).
+        """
+        k = min(int(self.option_neighbours), self.n_samples_)
+        if d2 is not None:
+            idx = np.argpartition(d2, k - 1)[:k] if k < d2.size else np.arange(d2.size)
+            sq = d2[idx]
+        else:
+            dist, idx = self._tree.query(x, k=k)
+            idx = np.atleast_1d(idx)
+            sq = np.atleast_1d(dist) ** 2
+        h2 = self.spacing_**2 if self.spacing_ > 0 else 1.0
+        w = np.exp((sq.min() - sq) / (2.0 * h2))
+        sums = np.bincount(self._y_codes[idx], weights=w, minlength=len(self.classes_))
+        return sums / sums.sum()
+
+    def _neighbour_choice(
+        self, x: NDArray[np.float64], d2: NDArray[np.float64] | None = None
+    ) -> OptionClass:
+        """The actions of the nearest demonstrations to ``x``, with their kernel weights.
+
+        An action whose share is under 1% (demonstrated only far beyond the nearest ones) is
+        left out, so the choices name what the data near ``x`` show.
+        """
+        share = self._neighbour_weights(x, d2)
+        keep = np.flatnonzero(share >= 0.01)
+        acts = [self.classes_[i] for i in keep]
+        weights = MappingProxyType(dict(zip(acts, share[keep] / share[keep].sum(), strict=True)))
+        name = (
+            str(getattr(acts[0], "name", acts[0]))
+            if len(acts) == 1
+            else option_name(acts, list(self.classes_))
+        )
+        return OptionClass(frozenset(acts), np.empty(0, dtype=np.intp), weights, name)
+
+    def _neighbour_option(
+        self, option: OptionClass, x: NDArray[np.float64], d2: NDArray[np.float64] | None = None
+    ) -> OptionClass:
+        """``option`` with weights from the actions of the nearest demonstrations to ``x``."""
+        share = self._neighbour_weights(x, d2)
+        w = {a: float(share[self._code_of[a]]) for a in option.weights}
+        total = sum(w.values())
+        if not total > 0:
+            return option
+        weights = MappingProxyType({a: v / total for a, v in w.items()})
+        return OptionClass(option.actions, option.indices, weights, option.name)
 
     def _local_option(self, option: OptionClass, x: NDArray[np.float64]) -> OptionClass:
         """``option`` with weights from the option-free classifier's posterior at ``x``."""

@@ -44,6 +44,7 @@ __all__ = [
     "inseparable_mask",
     "local_separability",
     "restrict_throughout",
+    "split_region",
 ]
 
 
@@ -192,19 +193,17 @@ def extend_ring(
     out = members.copy()
     if not members.any() or X.shape[0] < 2:
         return out
-    tree = cKDTree(X)
-    for i in np.flatnonzero(~members):
-        near = np.asarray(tree.query_ball_point(X[i], radius), dtype=np.intp)
-        near = near[near != i]
-        if near.size == 0:
-            continue
-        near_members = near[members[near]]
-        if near_members.size == 0:
-            continue
-        if not np.any(codes[near_members] == codes[i]):
-            continue
-        if np.any(codes[near] != codes[i]):
-            out[i] = True
+    # Every pair within ``radius`` at once, both ways round: the same neighbours as one
+    # ``query_ball_point`` per point, in one call (2 ms instead of 14 at 2,000 points).
+    pairs = cKDTree(X).query_pairs(radius, output_type="ndarray")
+    i = np.concatenate([pairs[:, 0], pairs[:, 1]])
+    j = np.concatenate([pairs[:, 1], pairs[:, 0]])
+    n = X.shape[0]
+    same_member = np.zeros(n, dtype=bool)
+    same_member[i[members[j] & (codes[j] == codes[i])]] = True
+    differs = np.zeros(n, dtype=bool)
+    differs[i[codes[j] != codes[i]]] = True
+    out |= ~members & same_member & differs
     return out
 
 
@@ -255,6 +254,74 @@ def restrict_throughout(
     return out
 
 
+def split_region(
+    region: NDArray[np.intp],
+    codes: ArrayLike,
+    neighbours: NDArray[np.intp],
+    members: ArrayLike,
+    throughout: float | None = 0.5,
+    min_size: int = 3,
+) -> list[tuple[NDArray[np.intp], frozenset[int]]]:
+    """The options of one region, split where its conflict is with actions an option lacks.
+
+    A point stays in an option when its local conflict is the option's own: a point whose near
+    neighbours (:attr:`LocalSeparability.near`) disagree with it only through actions the
+    option does not offer belongs to another conflict (Forward beside Left at the left edge of
+    the post is no part of an O-FR on its right). Such points leave the option, and the
+    region's points the option did not keep (these and the points of actions dropped by
+    :func:`restrict_throughout`) are grouped again (:func:`neighbourhood_components`) and
+    split in turn. Each round takes points out of a region, so it ends.
+
+    Parameters
+    ----------
+    region : ndarray of int
+        Indices of one connected region of candidate points.
+    codes : array-like of int
+        Demonstrated action codes.
+    neighbours : ndarray of int, shape (n_samples, m)
+        Each point and its nearest demonstrations (:attr:`LocalSeparability.near`).
+    members : array-like of bool
+        The inseparable points: a region needs one of them to hold an option.
+    throughout : float or None, default=0.5
+        See :func:`restrict_throughout`; ``None`` keeps every action.
+    min_size : int, default=3
+        An option needs more than this many points.
+
+    Returns
+    -------
+    list of (indices, action codes)
+    """
+    codes = np.asarray(codes, dtype=np.intp)
+    members = np.asarray(members, dtype=bool)
+    out: list[tuple[NDArray[np.intp], frozenset[int]]] = []
+    pending = [np.asarray(region, dtype=np.intp)]
+    while pending:
+        part = pending.pop()
+        acts = frozenset(int(a) for a in np.unique(codes[part]))
+        if part.size <= min_size or len(acts) < 2 or not members[part].any():
+            continue
+        groups = [(part, acts)]
+        if throughout is not None:
+            groups = restrict_throughout(groups, codes, neighbours, throughout, min_size)
+        kept = part[:0]
+        for idx, kept_acts in groups:
+            nb = codes[neighbours[idx]]
+            own = np.isin(nb, sorted(kept_acts))
+            rival = (own & (nb != codes[idx][:, None])).any(axis=1)
+            foreign = (~own).any(axis=1)
+            idx = idx[rival | ~foreign]
+            idx_acts = frozenset(int(a) for a in np.unique(codes[idx]))
+            if idx.size > min_size and len(idx_acts) > 1:
+                out.append((idx, idx_acts))
+                kept = idx
+        rest = np.setdiff1d(part, kept)
+        if rest.size == part.size:
+            continue
+        pending.extend(_components_within(neighbours, rest))
+    out.sort(key=lambda g: int(g[0].min()))
+    return out
+
+
 def neighbourhood_components(
     neighbours: NDArray[np.intp], mask: ArrayLike
 ) -> list[NDArray[np.intp]]:
@@ -279,6 +346,29 @@ def neighbourhood_components(
     return groups
 
 
+def _components_within(
+    neighbours: NDArray[np.intp], idx: NDArray[np.intp]
+) -> list[NDArray[np.intp]]:
+    """:func:`neighbourhood_components` of the points ``idx`` (sorted), on their graph alone.
+
+    The same components, from a graph of ``len(idx)`` nodes instead of all the points: a split
+    regroups small remainders many times per fit.
+    """
+    pos = np.full(neighbours.shape[0], -1, dtype=np.intp)
+    pos[idx] = np.arange(idx.size)
+    rows = np.repeat(np.arange(idx.size), neighbours.shape[1])
+    cols = pos[neighbours[idx]].ravel()
+    keep = (cols >= 0) & (cols != rows)
+    graph = coo_matrix(
+        (np.ones(int(keep.sum()), dtype=np.int8), (rows[keep], cols[keep])),
+        shape=(idx.size, idx.size),
+    )
+    _, comp = connected_components(graph, directed=False)
+    groups = [idx[comp == c] for c in np.unique(comp)]
+    groups.sort(key=lambda g: int(g.min()))
+    return groups
+
+
 def inseparable_groups(
     X: ArrayLike,
     codes: ArrayLike,
@@ -291,6 +381,7 @@ def inseparable_groups(
     min_size: int = 3,
     extra: ArrayLike | None = None,
     absorb: ArrayLike | None = None,
+    split: bool = False,
 ) -> list[tuple[NDArray[np.intp], frozenset[int]]]:
     """The option classes of the ``"inseparable"`` rule: points, then regions, then actions.
 
@@ -316,6 +407,13 @@ def inseparable_groups(
     if ring and radius is not None:
         members = extend_ring(X, codes, members, radius)
     candidates = members if absorb is None else members | np.asarray(absorb, dtype=bool)
+    if split:
+        groups = []
+        for comp in neighbourhood_components(separability.near, candidates):
+            groups.extend(
+                split_region(comp, codes, separability.near, members, throughout, min_size)
+            )
+        return groups
     groups = []
     for comp in neighbourhood_components(separability.near, candidates):
         acts = frozenset(int(a) for a in np.unique(codes[comp]))
