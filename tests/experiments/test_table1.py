@@ -186,3 +186,31 @@ def test_sweep_writes_one_row_per_point_and_arm(tmp_path: Path) -> None:
     assert tuple(header) == SWEEP_COLUMNS
     with pytest.raises(ValueError, match="not a sweepable"):
         run_sweep(base, {"colour": (1,)})
+
+
+def test_reproduce_method_flags_name_the_policy_parameters() -> None:
+    import argparse
+
+    from choicelfd.experiments.commands import _policy_params
+
+    def ns(**kw: object) -> argparse.Namespace:
+        base = {"method": "paper", "option_members": None, "option_weights": None}
+        base |= {"option_split": None, "novel_action": None}
+        return argparse.Namespace(**(base | kw))
+
+    assert _policy_params(ns()) == ()  # Table1Config's own pins: the paper's Algorithm 1
+    lib = dict(_policy_params(ns(method="library")))
+    defaults = ConfidencePolicy().get_params()
+    assert lib == {k: defaults[k] for k in lib} and len(lib) == 4
+    assert (
+        dict(_policy_params(ns(method="library", novel_action="classifier")))["novel_action"]
+        == "classifier"
+    )
+    assert _policy_params(ns(option_weights="local", option_split="no")) == (
+        ("option_weights", "local"),
+        ("option_split", False),
+    )
+    # The paper's run does not move when the library's defaults do.
+    paper = Table1Config().policy("CE-Opt", 0)
+    assert paper.option_members == "low_confidence" and paper.option_weights == "class"
+    assert paper.novel_action == "classifier" and paper.option_split is False

@@ -68,18 +68,40 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         help="novelty test multiplier; 0 switches it off (default 1.0)",
     )
     p.add_argument(
+        "--method",
+        choices=("paper", "library"),
+        default="paper",
+        help="option classes as the paper's Algorithm 1 (paper, the default) or as the "
+        "library's default ConfidencePolicy (library: inseparable regions, split by conflict, "
+        "choices by the nearest demonstrations); the flags below override single parts",
+    )
+    p.add_argument(
         "--option-members",
         choices=("low_confidence", "conflict", "both", "inseparable"),
-        default="low_confidence",
-        help="which points form option classes: the paper's Algorithm 1 (low_confidence, the "
-        "default) or a variant (inseparable: where a local classifier cannot beat chance)",
+        default=None,
+        help="which points form option classes: the paper's Algorithm 1 (low_confidence) or a "
+        "variant (inseparable: where a local classifier cannot beat chance)",
     )
     p.add_argument(
         "--option-weights",
-        choices=("class", "local"),
-        default="class",
-        help="bias of the choice in an option class: its demonstration counts (class, the "
-        "default) or the action posterior at the robot's state (local)",
+        choices=("class", "local", "neighbours"),
+        default=None,
+        help="bias of the choice in an option class: its demonstration counts (class), the "
+        "action posterior at the robot's state (local) or the nearest demonstrations "
+        "(neighbours)",
+    )
+    p.add_argument(
+        "--option-split",
+        choices=("yes", "no"),
+        default=None,
+        help="split inseparable regions where their conflict is with actions an option lacks",
+    )
+    p.add_argument(
+        "--novel-action",
+        choices=("classifier", "neighbours"),
+        default=None,
+        help="the unsupervised action in a novel state: the classifier's or the nearest "
+        "demonstrations'",
     )
     p.add_argument(
         "--option-scale", type=float, default=1.5, help="Algorithm 1 radius scale (default 1.5)"
@@ -92,6 +114,29 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
     )
     p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
     return run_reproduce
+
+
+def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
+    """The policy parameters of ``--method`` and the flags that override it.
+
+    ``paper`` is what :class:`~choicelfd.experiments.Table1Config` runs by itself, so it adds
+    nothing; ``library`` spells out the library's defaults (:class:`~choicelfd.ConfidencePolicy`).
+    """
+    params: dict[str, object] = {}
+    if args.method == "library":
+        from choicelfd.policy import ConfidencePolicy
+
+        defaults = ConfidencePolicy().get_params()
+        for name in ("option_members", "option_weights", "option_split", "novel_action"):
+            params[name] = defaults[name]
+    flags = {
+        "option_members": args.option_members,
+        "option_weights": args.option_weights,
+        "option_split": None if args.option_split is None else args.option_split == "yes",
+        "novel_action": args.novel_action,
+    }
+    params.update({k: v for k, v in flags.items() if v is not None})
+    return tuple(params.items())
 
 
 def run_reproduce(args: argparse.Namespace) -> int:
@@ -107,14 +152,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         option_scale=args.option_scale,
         strictness=args.strictness,
         closed_loop_episodes=args.closed_loop_episodes,
-        policy_params=tuple(
-            (name, value)
-            for name, value, default in (
-                ("option_members", args.option_members, "low_confidence"),
-                ("option_weights", args.option_weights, "class"),
-            )
-            if value != default
-        ),
+        policy_params=_policy_params(args),
     )
     result = run_table1(
         config,

@@ -44,6 +44,19 @@ CONFIRM_SEEDS: tuple[int, ...] = (0, 10, 11, 12, 13, 14)
 
 _INSEP: tuple[tuple[str, Any], ...] = (("option_members", "inseparable"),)
 _ADAPT = (("classifier", AdaptiveGMMClassifier()),)
+#: The library's default: inseparable regions split where their conflict is foreign, choices
+#: biased by the nearest demonstrations (in option classes and in novel states).
+_SPLIT: tuple[tuple[str, Any], ...] = (
+    *_INSEP,
+    ("option_split", True),
+    ("option_weights", "neighbours"),
+    ("novel_action", "neighbours"),
+)
+
+
+def _without(params: tuple[tuple[str, Any], ...], name: str) -> tuple[tuple[str, Any], ...]:
+    return tuple(p for p in params if p[0] != name)
+
 
 #: The methods compared: name -> ConfidencePolicy parameters (both arms).
 METHODS: dict[str, tuple[tuple[str, Any], ...]] = {
@@ -58,6 +71,17 @@ METHODS: dict[str, tuple[tuple[str, Any], ...]] = {
     "inseparable, alpha=0.2": (*_INSEP, ("option_alpha", 0.2)),
     "inseparable, k=8": (*_INSEP, ("option_neighbours", 8)),
     "inseparable, k=20": (*_INSEP, ("option_neighbours", 20)),
+    "inseparable, local weights": (*_INSEP, ("option_weights", "local")),
+    "inseparable, local, novel by neighbours": (
+        *_INSEP,
+        ("option_weights", "local"),
+        ("novel_action", "neighbours"),
+    ),
+    "split": _SPLIT,
+    "split, not split": _without(_SPLIT, "option_split"),
+    "split, local weights": (*_without(_SPLIT, "option_weights"), ("option_weights", "local")),
+    "split, class weights": (*_without(_SPLIT, "option_weights"), ("option_weights", "class")),
+    "split, novel by classifier": _without(_SPLIT, "novel_action"),
     "literal + adaptive GMM": _ADAPT,
     "inseparable + adaptive GMM": (*_INSEP, *_ADAPT),
 }

@@ -161,9 +161,12 @@ class Table1Config:
             "option_scale": self.option_scale,
             # Only the sidesteps bind a commitment in this domain (ALGORITHM.md section 4).
             "commit_actions": (Action.L, Action.R),
-            # Table I reproduces the paper's own Algorithm 1 unless policy_params say otherwise.
+            # Table I reproduces the paper's own Algorithm 1 unless policy_params say otherwise
+            # (the library's own method: ``choicelfd reproduce --method library``).
             "option_members": "low_confidence",
             "option_weights": "class",
+            "novel_action": "classifier",
+            "option_split": False,
         }
         params.update(dict(self.policy_params))
         params.update(options=arm == "CE-Opt", random_state=random_state)
