@@ -8,8 +8,9 @@ per arm: the strict complete rate, the behavioural complete rate, the demonstrat
 pass's wrong autonomous share and the closed-loop success. :func:`plot_frontier` draws complete
 rate against closed-loop success (``docs/figures/frontier.png``).
 
-Development seeds and confirmation seeds are kept apart (:data:`DEV_SEEDS`, :data:`CONFIRM_SEEDS`):
-methods and their parameters were chosen on the first, and only reported on the second.
+Development seeds and confirmation seeds are kept apart (:data:`DEV_SEEDS`, :data:`CONFIRM_SEEDS`,
+:data:`FRESH_SEEDS`): methods and their parameters were chosen on the first and only reported on
+the others; the fresh seeds were first run for the final report of the library's default.
 """
 
 from __future__ import annotations
@@ -29,6 +30,7 @@ from choicelfd.experiments.table1 import Table1Config, run_table1
 __all__ = [
     "CONFIRM_SEEDS",
     "DEV_SEEDS",
+    "FRESH_SEEDS",
     "METHODS",
     "MethodResult",
     "plot_frontier",
@@ -41,6 +43,8 @@ logger = logging.getLogger(__name__)
 DEV_SEEDS: tuple[int, ...] = (1, 2, 3)
 #: Library seeds held out for confirmation: the default seed and five more.
 CONFIRM_SEEDS: tuple[int, ...] = (0, 10, 11, 12, 13, 14)
+#: Library seeds never run before the final report of the library's default method.
+FRESH_SEEDS: tuple[int, ...] = (20, 21, 22, 23, 24, 25)
 
 _INSEP: tuple[tuple[str, Any], ...] = (("option_members", "inseparable"),)
 _ADAPT = (("classifier", AdaptiveGMMClassifier()),)
@@ -82,6 +86,11 @@ METHODS: dict[str, tuple[tuple[str, Any], ...]] = {
     "split, local weights": (*_without(_SPLIT, "option_weights"), ("option_weights", "local")),
     "split, class weights": (*_without(_SPLIT, "option_weights"), ("option_weights", "class")),
     "split, novel by classifier": _without(_SPLIT, "novel_action"),
+    "split, k=8": (*_SPLIT, ("option_neighbours", 8)),
+    "split, k=20": (*_SPLIT, ("option_neighbours", 20)),
+    "split, alpha=0.2": (*_SPLIT, ("option_alpha", 0.2)),
+    "split, novelty 0.75": (*_SPLIT, ("distance_multiplier", 0.75)),
+    "split, novelty 1.5": (*_SPLIT, ("distance_multiplier", 1.5)),
     "literal + adaptive GMM": _ADAPT,
     "inseparable + adaptive GMM": (*_INSEP, *_ADAPT),
 }
@@ -226,32 +235,68 @@ def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
     return "\n".join(lines)
 
 
-def plot_frontier(rows_by_set: Mapping[str, Sequence[Mapping[str, Any]]], path: str | Path) -> Path:
-    """Complete rate (CE-Opt, strict) against closed-loop success, one point per method."""
+#: The methods :func:`plot_frontier` names; the others are drawn unlabelled.
+HIGHLIGHT: tuple[str, ...] = ("literal", "inseparable", "inseparable, local weights", "split")
+
+
+def plot_frontier(
+    rows_by_set: Mapping[str, Sequence[Mapping[str, Any]]],
+    path: str | Path,
+    highlight: Sequence[str] = HIGHLIGHT,
+) -> Path:
+    """Complete rate (CE-Opt, strict) against closed-loop success, one point per method and set.
+
+    The methods in ``highlight`` are drawn large and named; every other method and parameter
+    setting is a small unlabelled point of its set (their numbers are in the rows). CE appears
+    once per set, from the ``"literal"`` rows (its arm does not depend on the option method).
+    """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    fig, ax = plt.subplots(figsize=(7.5, 5.5))
-    markers = ("o", "s", "^", "D")
-    for (label, rows), mk in zip(rows_by_set.items(), markers, strict=False):
-        xs = [r["opt_success"] for r in rows]
-        ys = [r["opt_complete"] for r in rows]
-        ax.scatter(xs, ys, marker=mk, label=f"CE-Opt, {label}")
-        for r, x, y in zip(rows, xs, ys, strict=True):
-            ax.annotate(r["method"], (x, y), fontsize=6, xytext=(3, 3), textcoords="offset points")
-        ce_x = [r["ce_success"] for r in rows if r["method"] == "literal"]
-        ce_y = [r["ce_complete"] for r in rows if r["method"] == "literal"]
-        ax.scatter(ce_x, ce_y, marker=mk, facecolors="none", edgecolors="k", label=f"CE, {label}")
+    fig, ax = plt.subplots(figsize=(8, 6))
+    markers = ("o", "s", "^", "D", "v", "P")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    xs_all: list[float] = []
+    for n, ((label, rows), mk) in enumerate(zip(rows_by_set.items(), markers, strict=False)):
+        colour = colours[n % len(colours)]
+        rest = [r for r in rows if r["method"] not in highlight]
+        ax.scatter(
+            [r["opt_success"] for r in rest],
+            [r["opt_complete"] for r in rest],
+            marker=mk,
+            s=18,
+            color=colour,
+            alpha=0.45,
+            label=f"CE-Opt, {label}: other methods and parameters",
+        )
+        for r in rows:
+            if r["method"] not in highlight:
+                continue
+            x, y = r["opt_success"], r["opt_complete"]
+            ax.scatter([x], [y], marker=mk, s=70, color=colour, edgecolors="k")
+            ax.annotate(r["method"], (x, y), fontsize=7, xytext=(4, 3), textcoords="offset points")
+        ce = [r for r in rows if r["method"] == "literal"]
+        ax.scatter(
+            [r["ce_success"] for r in ce],
+            [r["ce_complete"] for r in ce],
+            marker=mk,
+            s=50,
+            facecolors="none",
+            edgecolors=colour,
+            label=f"CE (no option classes), {label}",
+        )
+        xs_all += [r["opt_success"] for r in rows] + [r["ce_success"] for r in ce]
     ax.axhline(0.8, ls=":", c="g")
     ax.axvline(0.9, ls=":", c="g")
     ax.set_xlabel("closed-loop success of the final policies")
     ax.set_ylabel("strictly complete (every threshold 0)")
-    ax.set_xlim(-0.02, 1.02)
+    lo = min(xs_all, default=0.0)
+    ax.set_xlim(max(0.0, lo - 0.03), 1.0)
     ax.set_ylim(-0.02, 1.02)
-    ax.set_title("Completeness against safety (dotted: the issue's targets)")
-    ax.legend(fontsize=7, loc="upper left")
+    ax.set_title("Completeness against safety (dotted: the targets; large points named)")
+    ax.legend(fontsize=7, loc="center left")
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
@@ -303,7 +348,7 @@ def add_study_options(sub: Any) -> Any:
         "--seeds",
         default=",".join(map(str, DEV_SEEDS)),
         help="comma-separated library seeds (default the development seeds 1,2,3; the "
-        "confirmation seeds are 0,10,11,12,13,14)",
+        "confirmation seeds are 0,10,11,12,13,14 and 20,21,22,23,24,25)",
     )
     p.add_argument("--evaluations", type=int, default=10, help="orders per seed (default 10)")
     p.add_argument("--strictness", choices=("lenient", "strict"), default="lenient")
