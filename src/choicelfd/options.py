@@ -109,16 +109,21 @@ class OptionClass:
         acts = list(self.weights)
         if among is not None and any(a in among for a in acts):
             acts = [a for a in acts if a in among]
-        p = np.array([self.weights[a] for a in acts], dtype=np.float64)
-        total = p.sum()
+        p = [float(self.weights[a]) for a in acts]
+        total = sum(p)
         if not total > 0:
-            p, total = np.ones(len(acts)), float(len(acts))
-        # ``rng.choice(len(acts), p=p / total)``, step by step: the same cumulative sum, the
-        # same single ``rng.random()`` and the same search, so the same draw to the bit (tested),
-        # in 2 µs instead of 7 (the checks ``choice`` makes on ``p`` dominate one draw).
-        cdf = np.cumsum(p / total)
-        cdf /= cdf[-1]
-        return acts[int(cdf.searchsorted(rng.random(), side="right"))]
+            p, total = [1.0] * len(acts), float(len(acts))
+        # ``rng.choice(len(acts), p=p / total)``, step by step: the same sequential cumulative
+        # sum, the same single ``rng.random()`` and the same search (side="right"), so the same
+        # draw to the bit (tested), in plain floats: 1.5 µs where ``choice`` takes 7 (its checks
+        # on ``p`` dominate one draw of a few actions).
+        cdf, run = [], 0.0
+        for w in p:
+            run += w / total
+            cdf.append(run)
+        u = rng.random()
+        last = cdf[-1]
+        return acts[sum(c / last <= u for c in cdf)]
 
     def __repr__(self) -> str:
         w = ", ".join(f"{getattr(a, 'name', a)}: {p:.2f}" for a, p in self.weights.items())

@@ -987,7 +987,8 @@ default="inseparable"
         total = sum(w.values())
         if not total > 0:
             return option
-        weights = MappingProxyType({a: v / total for a, v in w.items()})
+        # A plain dict: this option lives for one draw.
+        weights = {a: v / total for a, v in w.items()}
         return OptionClass(option.actions, option.indices, weights, option.name)
 
     def _local_option(self, option: OptionClass, x: NDArray[np.float64]) -> OptionClass:
