@@ -275,3 +275,45 @@ def test_split_regroups_like_the_components_of_the_whole_graph() -> None:
     mask[idx] = True
     whole = neighbourhood_components(near, mask)
     assert [g.tolist() for g in _components_within(near, idx)] == [g.tolist() for g in whole]
+
+
+@pytest.mark.parametrize("rounded", [False, True])
+def test_neighbourhoods_updated_point_by_point_equal_the_full_computation(rounded: bool) -> None:
+    """One more demonstration at a time, as CBA retrains: the same as computing from scratch."""
+    from choicelfd.separability import neighbour_geometry
+
+    rng = np.random.default_rng(8)
+    X = rng.uniform(0, 10, (160, 2))
+    if rounded:
+        X = np.round(X, 1)  # exact ties: the update must fall back to the full computation
+    codes = rng.integers(0, 3, 160)
+    previous = None
+    for n in range(20, 160, 7):
+        for m in (n, n + 1):  # one more point, then the same points again
+            bound = 1.5 + 0.01 * m  # the linking radius moves with the data
+            geo = neighbour_geometry(X[:m], 12, bound, previous=previous)
+            full = neighbour_geometry(X[:m], 12, bound)
+            for name in ("neighbours", "distances", "valid", "nearest"):
+                np.testing.assert_array_equal(getattr(geo, name), getattr(full, name), name)
+            a = local_separability(X[:m], codes[:m], 12, bound, geometry=geo)
+            b = local_separability(X[:m], codes[:m], 12, bound)
+            np.testing.assert_array_equal(a.p_value, b.p_value)
+            np.testing.assert_array_equal(a.neighbours, b.neighbours)
+            previous = geo
+        previous = neighbour_geometry(X[: n + 7 - 1], 12, 1.5)  # the state before the next step
+
+
+def test_a_retrained_policy_equals_one_fitted_from_scratch() -> None:
+    """The fit cache's neighbourhoods change the time of a retrain, never its policy."""
+    from choicelfd.classifiers._cache import FitCache
+
+    X, y, _ = make_choice_band(200, random_state=1)
+    cache = FitCache()
+    for m in (120, 121, 122, 150):
+        warm = ConfidencePolicy(random_state=0)
+        warm._fit_cache = cache
+        warm.fit(X[:m], y[:m])
+        cold = ConfidencePolicy(random_state=0).fit(X[:m], y[:m])
+        assert warm.label_names_ == cold.label_names_
+        np.testing.assert_array_equal(warm.train_labels_, cold.train_labels_)
+        np.testing.assert_array_equal(warm.misclassified_, cold.misclassified_)

@@ -40,7 +40,7 @@ from choicelfd.options import (
     grow_groups,
     option_name,
 )
-from choicelfd.separability import inseparable_groups, local_separability
+from choicelfd.separability import inseparable_groups, local_separability, neighbour_geometry
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
@@ -671,11 +671,17 @@ default="inseparable"
             if self.option_members in ("conflict", "both")
             else None
         )
-        separability = (
-            local_separability(X, y_codes, self.option_neighbours, 3.0 * radius)
-            if self.option_members == "inseparable"
-            else None
-        )
+        separability = None
+        if self.option_members == "inseparable":
+            # The neighbourhoods of the last retrain's demonstrations, updated for this one's.
+            cache = self._fit_cache
+            geometry = neighbour_geometry(
+                X, self.option_neighbours, 3.0 * radius, previous=cache.geometry
+            )
+            cache.geometry = geometry
+            separability = local_separability(
+                X, y_codes, self.option_neighbours, 3.0 * radius, geometry=geometry
+            )
         fit, train, labels = base, y_codes, action_labels
         previous: list[tuple[tuple[int, ...], frozenset[int]]] | None = None
         for _ in range(self.option_passes):

@@ -39,10 +39,12 @@ from scipy.stats import binom
 
 __all__ = [
     "LocalSeparability",
+    "NeighbourGeometry",
     "extend_ring",
     "inseparable_groups",
     "inseparable_mask",
     "local_separability",
+    "neighbour_geometry",
     "restrict_throughout",
     "split_region",
 ]
@@ -95,8 +97,124 @@ def _check_k(k: int, name: str = "k") -> int:
     return int(k)
 
 
+@dataclass(frozen=True, eq=False)
+class NeighbourGeometry:
+    """Where each point's neighbours are: what :func:`local_separability` computes from ``X``.
+
+    The labels do not enter it, so a retrain after one more demonstration can update it for the
+    rows that new point reaches instead of recomputing it (:func:`neighbour_geometry`).
+
+    Attributes
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+    neighbours : ndarray of int, shape (n_samples, k)
+        Each point's ``k`` nearest demonstrations, itself first, before ``max_distance`` applies.
+    distances : ndarray of shape (n_samples, k)
+    valid : ndarray of bool, shape (n_samples, k)
+        Within ``max_distance`` (the point itself always).
+    nearest : ndarray of int, shape (n_samples, k)
+        For each valid member of a neighbourhood, the index (inside it) of its nearest other
+        valid member.
+    max_distance : float or None
+    """
+
+    X: NDArray[np.float64]
+    neighbours: NDArray[np.intp]
+    distances: NDArray[np.float64]
+    valid: NDArray[np.bool_]
+    nearest: NDArray[np.intp]
+    max_distance: float | None
+
+
+def _nearest_within(
+    X: NDArray[np.float64], nb: NDArray[np.intp], valid: NDArray[np.bool_]
+) -> NDArray[np.intp]:
+    """For each valid member of each neighbourhood, its nearest other valid member (an index)."""
+    n, kk = nb.shape
+    pts = X[nb]  # (n, kk, d)
+    # Squared distances inside each neighbourhood, one coordinate at a time: in 2-D the same
+    # numbers as einsum over the (n, k, k, d) differences, in 1.2 ms instead of 4.1 at 2,000
+    # points, without building that array.
+    d2 = np.zeros((n, kk, kk))
+    for j in range(pts.shape[2]):
+        col = pts[:, :, j]
+        step = col[:, :, None] - col[:, None, :]
+        step *= step
+        d2 += step
+    d2[:, np.arange(kk), np.arange(kk)] = np.inf
+    d2[~np.broadcast_to(valid[:, None, :], d2.shape)] = np.inf
+    return d2.argmin(axis=2)
+
+
+def neighbour_geometry(
+    X: ArrayLike,
+    k: int = 12,
+    max_distance: float | None = None,
+    previous: NeighbourGeometry | None = None,
+) -> NeighbourGeometry:
+    """The neighbourhoods of :func:`local_separability`, updated from ``previous`` when it can.
+
+    With ``previous`` computed for ``X`` without its last row (one more demonstration since),
+    only the rows the new point enters (those whose k-th neighbour is not nearer than it), the
+    new row, and the rows whose ``max_distance`` test changed are recomputed: at 2,000 points
+    about 1 ms instead of 8 (benchmarks/run.py). The result is the full computation's: where
+    two neighbours of a row are at exactly the same distance, their order could depend on the
+    tree, and the whole is recomputed.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    n = X.shape[0]
+    kk = min(_check_k(k), n)
+    bound = None if max_distance is None else float(max_distance)
+    tree = cKDTree(X)
+    prev = previous
+    if (
+        prev is not None
+        and prev.neighbours.shape[1] == kk
+        and prev.X.shape[0] in (n - 1, n)
+        and prev.X.shape[1] == X.shape[1]
+        and np.array_equal(prev.X, X[: prev.X.shape[0]])
+    ):
+        m = prev.X.shape[0]
+        nb = np.empty((n, kk), dtype=np.intp)
+        dist = np.empty((n, kk))
+        nb[:m], dist[:m] = prev.neighbours, prev.distances
+        rows = np.arange(m, n)
+        if m < n:
+            reach = np.sqrt(((prev.X - X[-1]) ** 2).sum(axis=1))
+            # Conservative: a row the new point might enter is recomputed by the tree.
+            rows = np.r_[np.flatnonzero(reach <= prev.distances[:, -1] * (1 + 1e-9) + 1e-12), rows]
+        if rows.size:
+            d_rows, nb_rows = tree.query(X[rows], k=kk)
+            nb[rows] = np.asarray(nb_rows, dtype=np.intp).reshape(rows.size, kk)
+            dist[rows] = np.asarray(d_rows).reshape(rows.size, kk)
+        if not np.any(dist[:, 1:] == dist[:, :-1]):
+            valid = np.ones((n, kk), dtype=bool) if bound is None else dist <= bound
+            valid[:, 0] = True
+            redo = np.zeros(n, dtype=bool)
+            redo[rows] = True
+            redo[:m] |= (valid[:m] != prev.valid).any(axis=1)
+            nearest = np.empty((n, kk), dtype=np.intp)
+            nearest[:m] = prev.nearest
+            idx = np.flatnonzero(redo)
+            if idx.size:
+                masked = np.where(valid[idx], nb[idx], nb[idx, :1])
+                nearest[idx] = _nearest_within(X, masked, valid[idx])
+            return NeighbourGeometry(X.copy(), nb, dist, valid, nearest, bound)
+    d_all, nb_all = tree.query(X, k=kk)
+    nb = np.asarray(nb_all, dtype=np.intp).reshape(n, kk)
+    dist = np.asarray(d_all).reshape(n, kk)
+    valid = np.ones((n, kk), dtype=bool) if bound is None else dist <= bound
+    valid[:, 0] = True
+    nearest = _nearest_within(X, np.where(valid, nb, nb[:, :1]), valid)
+    return NeighbourGeometry(X.copy(), nb, dist, valid, nearest, bound)
+
+
 def local_separability(
-    X: ArrayLike, codes: ArrayLike, k: int = 12, max_distance: float | None = None
+    X: ArrayLike,
+    codes: ArrayLike,
+    k: int = 12,
+    max_distance: float | None = None,
+    geometry: NeighbourGeometry | None = None,
 ) -> LocalSeparability:
     """Test, around every point, whether its neighbourhood's labels are separable.
 
@@ -111,6 +229,9 @@ def local_separability(
         Only demonstrations within this distance count as neighbours, so that in sparse data
         a neighbourhood stays local; a dropped neighbour is replaced by the point itself in
         :attr:`LocalSeparability.neighbours`.
+    geometry : NeighbourGeometry, optional
+        The neighbourhoods of ``X``, ``k`` and ``max_distance`` (:func:`neighbour_geometry`),
+        when already computed.
 
     Returns
     -------
@@ -126,28 +247,12 @@ def local_separability(
         return LocalSeparability(
             np.arange(n)[:, None], np.ones(n), np.ones(n), np.ones(n), zeros.astype(bool)
         )
-    tree = cKDTree(X)
-    dist, nb = tree.query(X, k=kk)
-    nb = np.asarray(nb, dtype=np.intp).reshape(n, kk)
-    dist = np.asarray(dist).reshape(n, kk)
-    valid = np.ones((n, kk), dtype=bool) if max_distance is None else dist <= max_distance
-    valid[:, 0] = True
-    nb = np.where(valid, nb, nb[:, :1])
+    geo = neighbour_geometry(X, k, max_distance) if geometry is None else geometry
+    valid = geo.valid
+    nb = np.where(valid, geo.neighbours, geo.neighbours[:, :1])
     size = valid.sum(axis=1)
-    pts = X[nb]  # (n, kk, d)
     lab = codes[nb]  # (n, kk)
-    # Squared distances inside each neighbourhood, one coordinate at a time: in 2-D the same
-    # numbers as einsum over the (n, k, k, d) differences, in 1.2 ms instead of 4.1 at 2,000
-    # points, without building that array.
-    d2 = np.zeros((n, kk, kk))
-    for j in range(pts.shape[2]):
-        col = pts[:, :, j]
-        step = col[:, :, None] - col[:, None, :]
-        step *= step
-        d2 += step
-    d2[:, np.arange(kk), np.arange(kk)] = np.inf
-    d2[~np.broadcast_to(valid[:, None, :], d2.shape)] = np.inf
-    nearest = d2.argmin(axis=2)  # (n, kk): index inside the neighbourhood
+    nearest = geo.nearest  # (n, kk): index inside the neighbourhood
     agree = (np.take_along_axis(lab, nearest, axis=1) == lab) & valid
     agree_n = agree.sum(axis=1)
     n_codes = int(codes.max()) + 1 if codes.size else 1
@@ -322,7 +427,13 @@ def split_region(
                 out.append((idx, idx_acts))
                 kept = idx
         rest = np.setdiff1d(part, kept)
-        if rest.size == part.size:
+        # Nothing taken out, or too little left to hold an option: no regrouping needed.
+        if (
+            rest.size == part.size
+            or rest.size <= min_size
+            or not members[rest].any()
+            or np.unique(codes[rest]).size < 2
+        ):
             continue
         pending.extend(_components_within(neighbours, rest))
     out.sort(key=lambda g: int(g[0].min()))

@@ -64,6 +64,10 @@ class FitCache:
         self._entries: OrderedDict[Hashable, Any] = OrderedDict()
         self.hits = 0
         self.misses = 0
+        #: The neighbourhoods of the last fit's demonstrations (one slot, not an LRU entry:
+        #: a retrain after one more demonstration updates them; see
+        #: :func:`choicelfd.separability.neighbour_geometry`).
+        self.geometry: Any = None
 
     def __len__(self) -> int:
         return len(self._entries)
