@@ -814,9 +814,9 @@ default="inseparable"
         x = x1[None, :]
         d2: NDArray[np.float64] | None = None
         # The single-state path: the classifier's ComponentTable, a scan for the nearest point
-        # and the option draw done inline give decide() in ~50 µs where the batch code on one
-        # row takes ~1.8 ms (benchmarks/run.py, loaded machine); tests/test_fast_path.py
-        # checks that both give the same decisions.
+        # (reused for the neighbour weights) and the option draw done inline give decide() in
+        # ~23 µs where the batch code on one row takes ~560 µs (benchmarks/run.py);
+        # tests/test_fast_path.py checks that both give the same decisions.
         fast = fast_enabled() and self._label_of_code is not None
         if fast:
             code, c, b = self.classifier_._table.classify_one(x1)
@@ -910,14 +910,10 @@ default="inseparable"
         distances from ``x`` to every training point, when decide() has them.
         """
         rng = self.choice_rng_ if rng is None else rng
-        if weighted:
-            pass
-        elif self.option_weights == "local":
-            option = self._local_option(option, x)
-            fast = False
-        elif self.option_weights == "neighbours":
-            option = self._neighbour_option(option, x[0], d2)
-            fast = False
+        if not weighted and self.option_weights == "local":
+            option, fast = self._local_option(option, x), False
+        elif not weighted and self.option_weights == "neighbours":
+            option, fast = self._neighbour_option(option, x[0], d2), False
         rule = "keep" if self.commit is True else self.commit
         if rule and committed is not None and self._binds(committed):
             rivals = any(a != committed and self._binds(a) for a in choices)
