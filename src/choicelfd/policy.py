@@ -774,7 +774,12 @@ default="inseparable"
         return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
 
     def predict(self, X: ArrayLike) -> NDArray:
-        """The most likely action of each state (an option class's most demonstrated action)."""
+        """The most likely action of each state (an option class's most demonstrated action).
+
+        A batch summary: in an option class it is the class-wide most demonstrated action,
+        whatever ``option_weights`` says, and in a novel state the classifier's. What the robot
+        does, drawn as ``option_weights`` and ``novel_action`` say, is :meth:`decide`.
+        """
         res = self.classify(X)
         out = np.empty(len(res.label), dtype=object)
         acts = self._label_action
