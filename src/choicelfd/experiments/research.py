@@ -10,7 +10,7 @@ rate against closed-loop success (``docs/figures/frontier.png``).
 
 Development seeds and confirmation seeds are kept apart (:data:`DEV_SEEDS`, :data:`CONFIRM_SEEDS`,
 :data:`FRESH_SEEDS`): methods and their parameters were chosen on the first and only reported on
-the others; the fresh seeds were first run for the final report of the library's default.
+the others; the fresh seeds were first run once the library's default was fixed.
 """
 
 from __future__ import annotations
@@ -43,7 +43,7 @@ logger = logging.getLogger(__name__)
 DEV_SEEDS: tuple[int, ...] = (1, 2, 3)
 #: Library seeds held out for confirmation: the default seed and five more.
 CONFIRM_SEEDS: tuple[int, ...] = (0, 10, 11, 12, 13, 14)
-#: Library seeds never run before the final report of the library's default method.
+#: Library seeds first run once the library's default method was fixed (nothing changed after).
 FRESH_SEEDS: tuple[int, ...] = (20, 21, 22, 23, 24, 25)
 
 _INSEP: tuple[tuple[str, Any], ...] = (("option_members", "inseparable"),)
