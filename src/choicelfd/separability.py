@@ -115,7 +115,6 @@ class NeighbourGeometry:
     nearest : ndarray of int, shape (n_samples, k)
         For each valid member of a neighbourhood, the index (inside it) of its nearest other
         valid member.
-    max_distance : float or None
     """
 
     X: NDArray[np.float64]
@@ -123,7 +122,13 @@ class NeighbourGeometry:
     distances: NDArray[np.float64]
     valid: NDArray[np.bool_]
     nearest: NDArray[np.intp]
-    max_distance: float | None
+
+
+def _within(dist: NDArray[np.float64], bound: float | None) -> NDArray[np.bool_]:
+    """Neighbours within ``bound`` (all when ``None``); a point is always its own neighbour."""
+    valid = np.ones(dist.shape, dtype=bool) if bound is None else dist <= bound
+    valid[:, 0] = True
+    return valid
 
 
 def _nearest_within(
@@ -188,8 +193,7 @@ def neighbour_geometry(
             nb[rows] = np.asarray(nb_rows, dtype=np.intp).reshape(rows.size, kk)
             dist[rows] = np.asarray(d_rows).reshape(rows.size, kk)
         if not np.any(dist[:, 1:] == dist[:, :-1]):
-            valid = np.ones((n, kk), dtype=bool) if bound is None else dist <= bound
-            valid[:, 0] = True
+            valid = _within(dist, bound)
             redo = np.zeros(n, dtype=bool)
             redo[rows] = True
             redo[:m] |= (valid[:m] != prev.valid).any(axis=1)
@@ -199,14 +203,13 @@ def neighbour_geometry(
             if idx.size:
                 masked = np.where(valid[idx], nb[idx], nb[idx, :1])
                 nearest[idx] = _nearest_within(X, masked, valid[idx])
-            return NeighbourGeometry(X.copy(), nb, dist, valid, nearest, bound)
+            return NeighbourGeometry(X.copy(), nb, dist, valid, nearest)
     d_all, nb_all = tree.query(X, k=kk)
     nb = np.asarray(nb_all, dtype=np.intp).reshape(n, kk)
     dist = np.asarray(d_all).reshape(n, kk)
-    valid = np.ones((n, kk), dtype=bool) if bound is None else dist <= bound
-    valid[:, 0] = True
+    valid = _within(dist, bound)
     nearest = _nearest_within(X, np.where(valid, nb, nb[:, :1]), valid)
-    return NeighbourGeometry(X.copy(), nb, dist, valid, nearest, bound)
+    return NeighbourGeometry(X.copy(), nb, dist, valid, nearest)
 
 
 def local_separability(
@@ -405,13 +408,19 @@ def split_region(
     """
     codes = np.asarray(codes, dtype=np.intp)
     members = np.asarray(members, dtype=bool)
+
+    def may_hold_option(part: NDArray[np.intp]) -> bool:
+        return (
+            part.size > min_size and bool(members[part].any()) and np.unique(codes[part]).size > 1
+        )
+
     out: list[tuple[NDArray[np.intp], frozenset[int]]] = []
     pending = [np.asarray(region, dtype=np.intp)]
     while pending:
         part = pending.pop()
-        acts = frozenset(int(a) for a in np.unique(codes[part]))
-        if part.size <= min_size or len(acts) < 2 or not members[part].any():
+        if not may_hold_option(part):
             continue
+        acts = frozenset(int(a) for a in np.unique(codes[part]))
         groups = [(part, acts)]
         if throughout is not None:
             groups = restrict_throughout(groups, codes, neighbours, throughout, min_size)
@@ -427,15 +436,9 @@ def split_region(
                 out.append((idx, idx_acts))
                 kept = idx
         rest = np.setdiff1d(part, kept)
-        # Nothing taken out, or too little left to hold an option: no regrouping needed.
-        if (
-            rest.size == part.size
-            or rest.size <= min_size
-            or not members[rest].any()
-            or np.unique(codes[rest]).size < 2
-        ):
-            continue
-        pending.extend(_components_within(neighbours, rest))
+        # Nothing taken out, or too little left for any part of it to hold an option.
+        if rest.size < part.size and may_hold_option(rest):
+            pending.extend(_components_within(neighbours, rest))
     out.sort(key=lambda g: int(g[0].min()))
     return out
 
@@ -449,19 +452,7 @@ def neighbourhood_components(
     (:attr:`LocalSeparability.near`, within the test's ``max_distance``), so a region of
     scattered points stays whole where a fixed linking radius would break it into pieces.
     """
-    mask = np.asarray(mask, dtype=bool)
-    n = neighbours.shape[0]
-    rows = np.repeat(np.arange(n), neighbours.shape[1])
-    cols = neighbours.ravel()
-    keep = mask[rows] & mask[cols] & (rows != cols)
-    graph = coo_matrix(
-        (np.ones(int(keep.sum()), dtype=np.int8), (rows[keep], cols[keep])), shape=(n, n)
-    )
-    _, comp = connected_components(graph, directed=False)
-    members = np.flatnonzero(mask)
-    groups = [members[comp[members] == c] for c in np.unique(comp[members])]
-    groups.sort(key=lambda g: int(g.min()))
-    return groups
+    return _components_within(neighbours, np.flatnonzero(np.asarray(mask, dtype=bool)))
 
 
 def _components_within(
@@ -469,8 +460,8 @@ def _components_within(
 ) -> list[NDArray[np.intp]]:
     """:func:`neighbourhood_components` of the points ``idx`` (sorted), on their graph alone.
 
-    The same components, from a graph of ``len(idx)`` nodes instead of all the points: a split
-    regroups small remainders many times per fit.
+    The graph has ``len(idx)`` nodes, not one per point: a split regroups small remainders many
+    times per fit.
     """
     pos = np.full(neighbours.shape[0], -1, dtype=np.intp)
     pos[idx] = np.arange(idx.size)
