@@ -1,0 +1,127 @@
+"""A task: a Gymnasium environment, a teacher for it, and the oracle that judges a policy.
+
+Confidence-Based Autonomy needs three things from a domain: states the robot sees (a feature
+vector per observation), a teacher who answers requests and corrects mistakes, and, to evaluate
+what was learned, the actions that are really right at each true state. :class:`Task` bundles
+them so that the learning loop, the Table I protocol and the baselines run unchanged on the
+obstacle domain, on highway driving or on a grid world.
+
+The oracle (``valid_actions``, ``tolerated_actions``) is for evaluation only: no policy and no
+learner reads it.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass, field
+from typing import Any
+
+import gymnasium as gym
+import numpy as np
+from numpy.typing import NDArray
+
+__all__ = ["Task", "flatten_observation"]
+
+
+def flatten_observation(observation: Any) -> NDArray[np.float64]:
+    """The default feature function: an observation as a flat vector of floats.
+
+    ``Box`` observations of any shape are flattened, ``Discrete`` ones (a Python or numpy int)
+    become a one-coordinate vector; ``Dict`` and ``Tuple`` observations need a feature function
+    of the task's own.
+    """
+    if isinstance(observation, dict | tuple):
+        raise TypeError(
+            f"a {type(observation).__name__} observation needs a feature function "
+            "(Task(features=...)) that turns it into a vector of numbers"
+        )
+    arr = np.asarray(observation, dtype=np.float64).reshape(-1)
+    if arr.size == 0:
+        raise ValueError("the observation is empty: a state needs at least one coordinate")
+    return arr
+
+
+@dataclass(frozen=True)
+class Task:
+    """One domain to teach: its environment, features, teacher and oracle.
+
+    Parameters
+    ----------
+    name : str
+        Short name (``"obstacle"``, ``"highway"``, ``"minigrid"``), used in file names.
+    make_env : callable
+        ``make_env()`` returns a new environment; episodes are started with
+        ``env.reset(seed=...)``.
+    make_teacher : callable
+        ``make_teacher(env, rng)`` returns a teacher watching ``env`` (it reads the true state
+        from it): an object with ``demonstrate(state)``, ``correct(state, action)`` and
+        ``reset()`` (the :class:`~choicelfd.Teacher` protocol). ``rng`` is a
+        ``numpy.random.Generator`` for the teacher's own choices.
+    valid_actions : callable
+        ``valid_actions(env)``: the actions that are right at the environment's current true
+        state (the oracle; evaluation only).
+    success : callable
+        ``success(info, terminated, truncated)``: whether an ended episode succeeded.
+    actions : sequence of hashable
+        The actions, in the environment's order (``actions[i]`` is sent as ``env.step(i)``
+        unless ``to_env`` says otherwise). Policies learn these values as labels.
+    action_names : sequence of str, optional
+        Readable names of ``actions`` (default: ``str`` of each).
+    features : callable, optional
+        Observation to state vector; default :func:`flatten_observation`.
+    tolerated_actions : callable, optional
+        ``tolerated_actions(env)``: the actions a lenient teacher lets pass (a superset of
+        ``valid_actions``); default the valid ones.
+    binding_actions : frozenset, optional
+        The actions that commit the robot for the rest of an episode (sidesteps, lane
+        changes); ``None`` when no action binds.
+    max_steps : int, default 100
+        Steps after which an episode is cut off (counted as a failure unless ``success`` says
+        otherwise).
+    to_env : callable, optional
+        Action value to what ``env.step`` takes; default ``int``.
+    description : str, optional
+    """
+
+    name: str
+    make_env: Callable[[], gym.Env]
+    make_teacher: Callable[[gym.Env, np.random.Generator], Any]
+    valid_actions: Callable[[gym.Env], frozenset[Hashable]]
+    success: Callable[[dict[str, Any], bool, bool], bool]
+    actions: Sequence[Hashable]
+    action_names: Sequence[str] | None = None
+    features: Callable[[Any], NDArray[np.float64]] = flatten_observation
+    tolerated_actions: Callable[[gym.Env], frozenset[Hashable]] | None = None
+    binding_actions: frozenset[Hashable] | None = None
+    max_steps: int = 100
+    to_env: Callable[[Any], Any] = int
+    description: str = field(default="", repr=False)
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.name, str) or not self.name:
+            raise ValueError(f"name must be a non-empty string; got {self.name!r}")
+        for attr in ("make_env", "make_teacher", "valid_actions", "success", "features"):
+            if not callable(getattr(self, attr)):
+                raise TypeError(f"{attr} must be callable; got {getattr(self, attr)!r}")
+        if len(self.actions) < 1 or len(set(self.actions)) != len(self.actions):
+            raise ValueError(f"actions must be distinct and non-empty; got {self.actions!r}")
+        if self.action_names is not None and len(self.action_names) != len(self.actions):
+            raise ValueError(
+                f"action_names has {len(self.action_names)} names for {len(self.actions)} actions"
+            )
+        if isinstance(self.max_steps, bool) or not isinstance(self.max_steps, int):
+            raise TypeError(f"max_steps must be an int; got {self.max_steps!r}")
+        if self.max_steps < 1:
+            raise ValueError(f"max_steps must be >= 1; got {self.max_steps}")
+
+    def name_of(self, action: Hashable) -> str:
+        """The readable name of ``action``."""
+        if self.action_names is None:
+            return str(getattr(action, "name", action))
+        return str(self.action_names[list(self.actions).index(action)])
+
+    def tolerated(self, env: gym.Env) -> frozenset[Hashable]:
+        """The actions a lenient teacher accepts at ``env``'s true state."""
+        if self.tolerated_actions is None:
+            return self.valid_actions(env)
+        return self.tolerated_actions(env)
