@@ -9,7 +9,14 @@ import pytest
 
 from choicelfd import ConfidencePolicy
 from choicelfd.envs import Action
-from choicelfd.tasks import Task, flatten_observation, obstacle_task, run_alone, run_on_teacher
+from choicelfd.tasks import (
+    Task,
+    flatten_observation,
+    obstacle_task,
+    run_alone,
+    run_cba,
+    run_on_teacher,
+)
 from choicelfd.tasks.evaluate import ChoiceFidelity, _Tally
 
 
@@ -84,3 +91,16 @@ def test_task_checks_its_arguments():
             actions=(0, 1),
             max_steps=0,
         )
+
+
+def test_run_cba_learns_the_obstacle_domain():
+    task = obstacle_task()
+    run = run_cba(task, episodes=8, seed=0)
+    again = run_cba(task, episodes=8, seed=0)
+    assert [e.demonstrations for e in run.episodes] == [e.demonstrations for e in again.episodes]
+    counts = run.learner.counts()
+    assert counts["total"] == run.demonstrations > 0
+    # teaching gets cheaper: the last episodes ask for less than the first
+    assert run.episodes[-1].demonstrations < run.episodes[0].demonstrations
+    alone = run_alone(run.policy, task, episodes=5, seed=1)
+    assert alone.success_rate > 0
