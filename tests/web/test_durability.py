@@ -3,64 +3,18 @@
 from __future__ import annotations
 
 import contextlib
-import os
-import signal
-import subprocess
-import sys
 import threading
 from pathlib import Path
 from typing import Any
 
 import pytest
 
-httpx = pytest.importorskip("httpx")
+pytest.importorskip("httpx")
 pytest.importorskip("uvicorn")
 
-from web_helpers import other, plan  # noqa: E402
+from web_helpers import Server, other, plan
 
-from choicelfd.web.session import SessionStore  # noqa: E402
-
-
-class Server:
-    """``choicelfd teach`` in a subprocess, on a free port."""
-
-    def __init__(self, session: Path) -> None:
-        self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "choicelfd.cli",
-                "teach",
-                "--no-browser",
-                "--port",
-                "0",
-                "--session",
-                str(session),
-            ],
-            stdout=subprocess.PIPE,
-            stderr=subprocess.PIPE,
-            text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
-        )
-        line = self.proc.stdout.readline() if self.proc.stdout else ""
-        if "serving http://" not in line:
-            self.proc.kill()
-            raise RuntimeError(f"server did not start: {line!r} {self.proc.stderr.read()!r}")
-        self.url = line.split("serving ")[1].split()[0].rstrip("/")
-        self.http = httpx.Client(base_url=self.url, timeout=30)
-
-    def post(self, path: str, body: dict[str, Any]) -> dict[str, Any]:
-        r = self.http.post(path, json=body)
-        assert r.status_code == 200, r.text
-        return r.json()
-
-    def kill(self) -> None:
-        self.proc.send_signal(signal.SIGKILL)
-        self.proc.wait(10)
-        self.http.close()
-        for f in (self.proc.stdout, self.proc.stderr):
-            if f:
-                f.close()
+from choicelfd.web.session import SessionStore
 
 
 def drive(server: Server, n_steps: int, acked: list[tuple[tuple[float, float], str, str]]) -> dict:

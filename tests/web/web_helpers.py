@@ -2,9 +2,14 @@
 
 from __future__ import annotations
 
+import os
+import signal
 import socket
+import subprocess
+import sys
 import threading
 import time
+from pathlib import Path
 from typing import Any
 
 from choicelfd.envs.domain import CONTACT_X, SAFE_CLEARANCE
@@ -66,3 +71,47 @@ class LiveServer:
         self._server.should_exit = True
         self._thread.join(10)
         self._sock.close()
+
+
+class Server:
+    """``choicelfd teach`` in a subprocess, on a free port."""
+
+    def __init__(self, session: Path) -> None:
+        self.proc = subprocess.Popen(
+            [
+                sys.executable,
+                "-m",
+                "choicelfd.cli",
+                "teach",
+                "--no-browser",
+                "--port",
+                "0",
+                "--session",
+                str(session),
+            ],
+            stdout=subprocess.PIPE,
+            stderr=subprocess.PIPE,
+            text=True,
+            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+        )
+        line = self.proc.stdout.readline() if self.proc.stdout else ""
+        if "serving http://" not in line:
+            self.proc.kill()
+            raise RuntimeError(f"server did not start: {line!r} {self.proc.stderr.read()!r}")
+        self.url = line.split("serving ")[1].split()[0].rstrip("/")
+        import httpx
+
+        self.http = httpx.Client(base_url=self.url, timeout=30)
+
+    def post(self, path: str, body: dict[str, Any]) -> dict[str, Any]:
+        r = self.http.post(path, json=body)
+        assert r.status_code == 200, r.text
+        return r.json()
+
+    def kill(self) -> None:
+        self.proc.send_signal(signal.SIGKILL)
+        self.proc.wait(10)
+        self.http.close()
+        for f in (self.proc.stdout, self.proc.stderr):
+            if f:
+                f.close()

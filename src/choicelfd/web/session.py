@@ -40,14 +40,24 @@ An SQLite 3 database with four tables:
   teacher corrected step ``step``).
 
 Actions are written by their letter (``F``, ``L``, ``R``).
+
+One writer at a time
+--------------------
+A :class:`SessionStore` holds an exclusive lock on ``<session file>.lock`` (an OS file lock,
+``flock``) from opening to :meth:`SessionStore.close`, so a second console on the same file is
+refused with :class:`SessionInUseError` instead of drifting apart from the first. The operating
+system frees the lock when the process ends, however it ends (``kill -9`` included); a clean
+close also removes the lock file.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
 import sqlite3
+import sys
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -68,6 +78,8 @@ __all__ = [
     "OUTCOMES",
     "SESSION_FORMAT",
     "SESSION_VERSION",
+    "SessionError",
+    "SessionInUseError",
     "SessionStore",
     "StoredDemonstration",
     "StoredStep",
@@ -152,6 +164,106 @@ def _action(value: Any, name: str) -> Action:
     raise ValueError(f"{name} must be one of F, L, R; got {value!r}")
 
 
+class SessionError(ValueError):
+    """A session file that cannot be opened or used; the message names the file and the problem."""
+
+
+class SessionInUseError(SessionError):
+    """The session file is already open in another console (its lock is held)."""
+
+
+class _FileLock:
+    """An exclusive OS lock on ``path`` (``flock``), held until :meth:`release` or process exit.
+
+    The lock file is removed on release; a process that locked a file removed in the meantime
+    notices (the inode changed) and locks the new one instead, so two holders never coexist.
+    """
+
+    def __init__(self, path: Path, session: Path) -> None:
+        self.path = path
+        self._session = session
+        self._fd: int | None = None
+
+    def acquire(self) -> None:
+        while True:
+            try:
+                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
+            except OSError as exc:
+                raise SessionError(
+                    f"cannot create the lock file {self.path} of session {self._session} "
+                    f"({exc.strerror}); the session's directory must be writable"
+                ) from None
+            try:
+                _lock_fd(fd)
+            except BlockingIOError:
+                holder = _read_holder(fd)
+                os.close(fd)
+                raise SessionInUseError(
+                    f"session file {self._session} is already open in another choicelfd "
+                    f"teach{holder}; stop that one first, or pass another --session"
+                ) from None
+            except BaseException:
+                os.close(fd)
+                raise
+            if _same_file(fd, self.path):
+                break
+            os.close(fd)  # the previous holder removed the file as we locked it: lock anew
+        with contextlib.suppress(OSError):  # the pid only serves a refused opener's message
+            os.ftruncate(fd, 0)
+            os.write(fd, f"{os.getpid()}\n".encode())
+        self._fd = fd
+
+    def release(self) -> None:
+        fd, self._fd = self._fd, None
+        if fd is None:
+            return
+        if sys.platform != "win32":  # unlink while still holding it (see the class docstring)
+            self._unlink()
+        os.close(fd)
+        if sys.platform == "win32":  # pragma: no cover - an open file cannot be removed there
+            self._unlink()
+
+    def _unlink(self) -> None:
+        with contextlib.suppress(OSError):
+            os.unlink(self.path)
+
+
+if sys.platform == "win32":  # pragma: no cover - exercised on Windows only
+
+    def _lock_fd(fd: int) -> None:
+        import msvcrt
+
+        try:
+            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
+        except OSError as exc:
+            raise BlockingIOError(str(exc)) from None
+
+    def _same_file(fd: int, path: Path) -> bool:
+        return True
+
+else:
+    import fcntl
+
+    def _lock_fd(fd: int) -> None:
+        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
+
+    def _same_file(fd: int, path: Path) -> bool:
+        try:
+            st = os.stat(path)
+        except FileNotFoundError:
+            return False
+        own = os.fstat(fd)
+        return (own.st_dev, own.st_ino) == (st.st_dev, st.st_ino)
+
+
+def _read_holder(fd: int) -> str:
+    try:
+        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
+    except (OSError, AttributeError):
+        return ""
+    return f" (process {text})" if text.isdigit() else ""
+
+
 @dataclass(frozen=True)
 class StoredTrial:
     """One trial of a session (a row of ``trials``)."""
@@ -229,6 +341,10 @@ class StoredDemonstration:
         }
 
 
+class _Probe(Exception):
+    """Rolls back the write probe of :meth:`SessionStore._check_writable`."""
+
+
 class SessionStore:
     """A teaching session stored in an SQLite file (WAL, ``synchronous=FULL``).
 
@@ -250,8 +366,11 @@ class SessionStore:
 
     Raises
     ------
-    ValueError
-        If the file exists but is not a session file of a version this code reads.
+    SessionInUseError
+        If another store (another ``choicelfd teach``) has the file open.
+    SessionError
+        If the file cannot be used: it is not a session file of a version this code reads, it
+        is damaged, read-only, or its directory does not exist. A subclass of ``ValueError``.
     """
 
     def __init__(
@@ -265,38 +384,101 @@ class SessionStore:
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
             raise ValueError(f"seed must be an int >= 0; got {seed!r}")
         self.path = Path(path)
-        exists = self.path.exists() and self.path.stat().st_size > 0
         if self.path.is_dir():
-            raise ValueError(f"session path {self.path} is a directory, expected a file")
-        self._conn = sqlite3.connect(
-            self.path, isolation_level=None, check_same_thread=False, timeout=10.0
-        )
+            raise SessionError(f"session path {self.path} is a directory, expected a file")
+        parent = self.path.parent
+        if not parent.is_dir():
+            raise SessionError(
+                f"cannot create session file {self.path}: the directory {parent} does not exist"
+            )
+        self._conn: sqlite3.Connection | None = None
         self._in_transaction = False
+        self._lock = _FileLock(self.path.with_name(self.path.name + ".lock"), self.path)
+        self._lock.acquire()
+        exists = True
         try:
-            self._configure()
-            if exists:
-                self._check_format()
-            else:
-                self._create(0 if seed is None else seed, options, env_kwargs or {})
-        except Exception:
-            self._conn.close()
+            exists = self.path.exists() and self.path.stat().st_size > 0
+            self._open(exists, seed, options, env_kwargs)
+        except BaseException:
+            conn, self._conn = self._conn, None
+            if conn is not None:
+                conn.close()
+            if not exists:  # a new session that could not be created: leave no half-made file
+                for suffix in ("", "-wal", "-shm"):
+                    with contextlib.suppress(OSError):
+                        os.unlink(f"{self.path}{suffix}")
+            self._lock.release()
             raise
         if seed is not None and exists and seed != self.seed:
             logger.warning("session %s has seed %d; ignoring seed=%d", self.path, self.seed, seed)
 
     # -- setting up ------------------------------------------------------------------------------
 
+    def _open(
+        self,
+        exists: bool,
+        seed: int | None,
+        options: bool,
+        env_kwargs: dict[str, float] | None,
+    ) -> None:
+        """Connect, configure, check (or create) the file, and make sure it can be written."""
+        try:
+            self._conn = sqlite3.connect(
+                self.path, isolation_level=None, check_same_thread=False, timeout=10.0
+            )
+            self._configure()
+            if exists:
+                self._check_format()
+            else:
+                self._create(0 if seed is None else seed, options, env_kwargs or {})
+            self._check_writable()
+        except sqlite3.Error as exc:
+            if "readonly" in str(exc):
+                raise self._read_only(exc) from None
+            raise SessionError(f"cannot open session file {self.path}: {exc}") from None
+        except OSError as exc:
+            raise SessionError(
+                f"cannot open session file {self.path}: {exc.strerror or exc}"
+            ) from None
+
+    @property
+    def _db(self) -> sqlite3.Connection:
+        if self._conn is None:
+            raise SessionError(f"session file {self.path} is closed")
+        return self._conn
+
     def _configure(self) -> None:
         try:
-            mode = self._conn.execute("PRAGMA journal_mode=WAL").fetchone()[0]
+            mode = self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0]
         except sqlite3.DatabaseError as exc:
-            raise ValueError(f"{self.path} is not a choicelfd session file ({exc})") from None
+            if "readonly" in str(exc):
+                raise self._read_only(exc) from None
+            raise SessionError(f"{self.path} is not a choicelfd session file ({exc})") from None
         if str(mode).lower() != "wal":
-            raise ValueError(f"{self.path}: could not switch the journal to WAL (got {mode!r})")
-        self._conn.execute("PRAGMA synchronous=FULL")
-        self._conn.execute("PRAGMA foreign_keys=ON")
-        if int(self._conn.execute("PRAGMA synchronous").fetchone()[0]) != 2:
-            raise ValueError(f"{self.path}: could not set synchronous=FULL")
+            raise SessionError(f"{self.path}: could not switch the journal to WAL (got {mode!r})")
+        self._db.execute("PRAGMA synchronous=FULL")
+        self._db.execute("PRAGMA foreign_keys=ON")
+        if int(self._db.execute("PRAGMA synchronous").fetchone()[0]) != 2:
+            raise SessionError(f"{self.path}: could not set synchronous=FULL")
+
+    def _read_only(self, exc: Exception) -> SessionError:
+        return SessionError(
+            f"session file {self.path} is read-only ({exc}); the console stores every "
+            "demonstration in it: make it writable, or pass another --session"
+        )
+
+    def _check_writable(self) -> None:
+        """Write and roll back, so a read-only or immutable file is refused now, not mid-session."""
+        try:
+            with self.transaction():
+                self._db.execute("UPDATE meta SET value = value WHERE key = 'format'")
+                raise _Probe
+        except _Probe:
+            pass
+        except sqlite3.OperationalError as exc:
+            if "readonly" in str(exc):
+                raise self._read_only(exc) from None
+            raise
 
     def _create(self, seed: int, options: bool, env_kwargs: dict[str, float]) -> None:
         from choicelfd import __version__
@@ -304,7 +486,7 @@ class SessionStore:
         with self.transaction():
             for statement in _SCHEMA.split(";"):
                 if statement.strip():
-                    self._conn.execute(statement)
+                    self._db.execute(statement)
             meta = {
                 "format": SESSION_FORMAT,
                 "version": str(SESSION_VERSION),
@@ -314,23 +496,33 @@ class SessionStore:
                 "created": repr(time.time()),
                 "choicelfd": __version__,
             }
-            self._conn.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
         logger.info("created session %s (seed %d)", self.path, seed)
 
     def _check_format(self) -> None:
         try:
-            rows = dict(self._conn.execute("SELECT key, value FROM meta").fetchall())
+            problems = [str(r[0]) for r in self._db.execute("PRAGMA quick_check").fetchall()]
+        except sqlite3.DatabaseError as exc:
+            problems = [str(exc)]
+        if problems != ["ok"]:
+            raise SessionError(
+                f"session file {self.path} is damaged ({problems[0]}"
+                f"{'; ...' if len(problems) > 1 else ''}); nothing was changed in it: restore "
+                "a copy, or pass another --session"
+            )
+        try:
+            rows = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError:
-            raise ValueError(
+            raise SessionError(
                 f"{self.path} is not a choicelfd session file (no meta table); pass a new "
                 "file name or an existing session"
             ) from None
         if rows.get("format") != SESSION_FORMAT:
-            raise ValueError(
+            raise SessionError(
                 f"{self.path}: format is {rows.get('format')!r}, expected {SESSION_FORMAT!r}"
             )
         if rows.get("version") != str(SESSION_VERSION):
-            raise ValueError(
+            raise SessionError(
                 f"{self.path}: session format version {rows.get('version')!r} is not supported; "
                 f"this choicelfd reads version {SESSION_VERSION}"
             )
@@ -347,21 +539,39 @@ class SessionStore:
         if self._in_transaction:
             yield
             return
-        self._conn.execute("BEGIN IMMEDIATE")
+        db = self._db
+        db.execute("BEGIN IMMEDIATE")
         self._in_transaction = True
         try:
-            yield
-        except BaseException:
-            self._conn.execute("ROLLBACK")
-            raise
-        else:
-            self._conn.execute("COMMIT")
+            try:
+                yield
+            except BaseException:
+                self._rollback()
+                raise
+            try:
+                db.execute("COMMIT")
+            except BaseException:  # e.g. the disk is full: nothing of it is kept
+                self._rollback()
+                raise
         finally:
             self._in_transaction = False
 
+    def _rollback(self) -> None:
+        db = self._db
+        if db.in_transaction:  # SQLite may have rolled back already (a full disk, an I/O error)
+            try:
+                db.execute("ROLLBACK")
+            except sqlite3.Error:
+                logger.exception("rolling back a failed transaction on %s failed", self.path)
+
     def close(self) -> None:
-        """Close the file (a checkpoint folds the write-ahead log back into it)."""
-        self._conn.close()
+        """Close the file (a checkpoint folds the write-ahead log back into it), free its lock."""
+        conn, self._conn = self._conn, None
+        try:
+            if conn is not None:
+                conn.close()
+        finally:
+            self._lock.release()
 
     def __enter__(self) -> SessionStore:
         return self
@@ -377,7 +587,7 @@ class SessionStore:
     # -- meta ------------------------------------------------------------------------------------
 
     def _meta(self, key: str) -> str:
-        row = self._conn.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
+        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
         if row is None:
             raise ValueError(f"{self.path}: the meta table has no {key!r}")
         return str(row[0])
@@ -395,7 +605,7 @@ class SessionStore:
     def set_options(self, enabled: bool) -> None:
         """Switch option classes on or off (stored)."""
         with self.transaction():
-            self._conn.execute(
+            self._db.execute(
                 "UPDATE meta SET value = ? WHERE key = 'options'", ("1" if enabled else "0",)
             )
 
@@ -409,8 +619,8 @@ class SessionStore:
     def begin_trial(self, seed: int) -> int:
         """Store a new trial reset with ``seed``; return its number."""
         with self.transaction():
-            (n,) = self._conn.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
-            self._conn.execute(
+            (n,) = self._db.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
+            self._db.execute(
                 "INSERT INTO trials (trial, seed, started) VALUES (?, ?, ?)",
                 (int(n), int(seed), time.time()),
             )
@@ -418,7 +628,7 @@ class SessionStore:
 
     def next_trial(self) -> int:
         """The number the next trial will get."""
-        (n,) = self._conn.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
+        (n,) = self._db.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
         return int(n)
 
     def end_trial(
@@ -438,7 +648,7 @@ class SessionStore:
             else _pair(final_true_state, "final_true_state")
         )
         with self.transaction():
-            self._conn.execute(
+            self._db.execute(
                 "UPDATE trials SET outcome = ?, final_x = ?, final_y = ?, final_true_x = ?, "
                 "final_true_y = ? WHERE trial = ?",
                 (outcome, *fs, *ft, int(trial)),
@@ -447,7 +657,7 @@ class SessionStore:
     def reopen_trial(self, trial: int) -> None:
         """Mark ``trial`` as running again (its last step was corrected after it ended)."""
         with self.transaction():
-            self._conn.execute(
+            self._db.execute(
                 "UPDATE trials SET outcome = NULL, final_x = NULL, final_y = NULL, "
                 "final_true_x = NULL, final_true_y = NULL WHERE trial = ?",
                 (int(trial),),
@@ -456,14 +666,14 @@ class SessionStore:
     def interrupt_open_trials(self) -> int:
         """Mark every trial still running as ``interrupted``; return how many there were."""
         with self.transaction():
-            cur = self._conn.execute(
+            cur = self._db.execute(
                 "UPDATE trials SET outcome = 'interrupted' WHERE outcome IS NULL"
             )
         return int(cur.rowcount)
 
     def trials(self) -> list[StoredTrial]:
         """Every trial, in order."""
-        rows = self._conn.execute(
+        rows = self._db.execute(
             "SELECT trial, seed, started, outcome, final_x, final_y, final_true_x, final_true_y "
             "FROM trials ORDER BY trial"
         ).fetchall()
@@ -509,7 +719,7 @@ class SessionStore:
         pol = None if policy_action is None else _action(policy_action, "policy_action").name
         now = time.time()
         with self.transaction():
-            cur = self._conn.execute(
+            cur = self._db.execute(
                 "INSERT INTO steps (trial, t, x, y, true_x, true_y, action, source, "
                 "policy_action, confidence, threshold, label, reason, valid, policy_version, "
                 "created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
@@ -534,7 +744,7 @@ class SessionStore:
             )
             step_id = int(cur.lastrowid or 0)
             if source == "ce":
-                self._conn.execute(
+                self._db.execute(
                     "INSERT INTO demonstrations (step, x, y, action, source, created) "
                     "VALUES (?, ?, ?, ?, 'ce', ?)",
                     (step_id, x, y, act.name, now),
@@ -549,7 +759,7 @@ class SessionStore:
         """
         act = _action(action, "action")
         with self.transaction():
-            row = self._conn.execute(
+            row = self._db.execute(
                 "SELECT x, y, source, action FROM steps WHERE id = ?", (int(step_id),)
             ).fetchone()
             if row is None:
@@ -558,11 +768,11 @@ class SessionStore:
                 raise ValueError(
                     f"step {step_id} was a {row[2]} step; only an autonomous step can be corrected"
                 )
-            self._conn.execute(
+            self._db.execute(
                 "UPDATE steps SET action = ?, source = 'cd', policy_action = ? WHERE id = ?",
                 (act.name, row[3], int(step_id)),
             )
-            self._conn.execute(
+            self._db.execute(
                 "INSERT INTO demonstrations (step, x, y, action, source, created) "
                 "VALUES (?, ?, ?, ?, 'cd', ?)",
                 (int(step_id), float(row[0]), float(row[1]), act.name, time.time()),
@@ -578,7 +788,7 @@ class SessionStore:
         if trial is not None:
             sql += " WHERE trial = ?"
             args = (int(trial),)
-        rows = self._conn.execute(sql + " ORDER BY id", args).fetchall()
+        rows = self._db.execute(sql + " ORDER BY id", args).fetchall()
         return [
             StoredStep(
                 id=int(r[0]),
@@ -601,7 +811,7 @@ class SessionStore:
 
     def demonstrations(self) -> list[StoredDemonstration]:
         """Every demonstration, in the order the learner received them."""
-        rows = self._conn.execute(
+        rows = self._db.execute(
             "SELECT id, step, x, y, action, source FROM demonstrations ORDER BY id"
         ).fetchall()
         return [
@@ -620,14 +830,14 @@ class SessionStore:
     def counts(self) -> dict[str, int]:
         """Steps by source, demonstrations and trials by outcome."""
         by_source = dict(
-            self._conn.execute("SELECT source, COUNT(*) FROM steps GROUP BY source").fetchall()
+            self._db.execute("SELECT source, COUNT(*) FROM steps GROUP BY source").fetchall()
         )
         by_outcome = dict(
-            self._conn.execute(
+            self._db.execute(
                 "SELECT COALESCE(outcome, 'running'), COUNT(*) FROM trials GROUP BY outcome"
             ).fetchall()
         )
-        (n_demos,) = self._conn.execute("SELECT COUNT(*) FROM demonstrations").fetchone()
+        (n_demos,) = self._db.execute("SELECT COUNT(*) FROM demonstrations").fetchone()
         out = {s: int(by_source.get(s, 0)) for s in _SOURCES}
         out["steps"] = sum(out[s] for s in _SOURCES)
         out["demonstrations"] = int(n_demos)
