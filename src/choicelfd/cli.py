@@ -120,40 +120,49 @@ def _add_teach(sub: argparse._SubParsersAction) -> _Runner:
 
 
 def _run_teach(args: argparse.Namespace) -> int:
+    import contextlib
+    import sqlite3
     from pathlib import Path
 
-    if args.export is not None:
+    try:
         from choicelfd.web.session import SessionStore
 
-        if not Path(args.session).exists():
-            raise FileNotFoundError(f"no session file {args.session}")
-        with SessionStore(args.session) as store:
-            library = store.to_library()
-            library.save(args.export)
-        print(f"exported {len(library)} trials, {library.n_steps} steps to {args.export}")
+        if args.export is not None:
+            if not Path(args.session).exists():
+                raise FileNotFoundError(f"no session file {args.session}")
+            with SessionStore(args.session) as store:
+                library = store.to_library()
+                library.save(args.export)
+            print(f"exported {len(library)} trials, {library.n_steps} steps to {args.export}")
+            return 0
+        try:
+            import uvicorn  # noqa: F401
+
+            from choicelfd.web.app import serve
+        except ImportError as exc:
+            hint = "" if "web extra" in str(exc) else "; pip install 'choicelfd[web]'"
+            print(f"choicelfd teach: {exc}{hint}", file=sys.stderr)
+            return 2
+
+        def announce(url: str) -> None:
+            print(
+                f"choicelfd teach: serving {url} (session {args.session}); Ctrl-C to stop",
+                flush=True,
+            )
+
+        with contextlib.suppress(KeyboardInterrupt):
+            serve(
+                args.session,
+                port=args.port,
+                open_browser=not args.no_browser,
+                seed=args.seed,
+                announce=announce,
+            )
         return 0
-    try:
-        from choicelfd.web.app import serve
-    except ImportError as exc:
-        print(f"choicelfd teach: {exc}", file=sys.stderr)
+    except (ValueError, OSError, sqlite3.Error) as exc:  # a session that cannot be served
+        message = " ".join(str(exc).split()) or type(exc).__name__
+        print(f"choicelfd teach: error: {message}", file=sys.stderr)
         return 2
-
-    def announce(url: str) -> None:
-        print(
-            f"choicelfd teach: serving {url} (session {args.session}); Ctrl-C to stop", flush=True
-        )
-
-    import contextlib
-
-    with contextlib.suppress(KeyboardInterrupt):
-        serve(
-            args.session,
-            port=args.port,
-            open_browser=not args.no_browser,
-            seed=args.seed,
-            announce=announce,
-        )
-    return 0
 
 
 def _add_reproduce(sub: argparse._SubParsersAction) -> _Runner:

@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sqlite3
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -95,9 +97,13 @@ def test_teach_in_the_browser_then_reload(
     steps = {s["id"]: s for s in records["steps"]}
     fix = steps[demos[-1]["step"]]
     assert fix["source"] == "cd" and fix["policy_action"] != fix["action"] == demos[-1]["action"]
-    from choicelfd.web import SessionStore
-
-    with SessionStore(console.store.path) as again:
-        assert [d.to_json() for d in again.demonstrations()] == demos
+    # (the console holds the session's lock: read the file itself, read-only, beside it)
+    with contextlib.closing(sqlite3.connect(f"file:{console.store.path}?mode=ro", uri=True)) as db:
+        rows = db.execute("SELECT id, step, x, y, action, source FROM demonstrations ORDER BY id")
+        stored = [
+            {"id": i, "step": st, "state": [x, y], "action": a, "source": src}
+            for i, st, x, y, a, src in rows
+        ]
+    assert stored == demos
     assert errors == []
     page.close()

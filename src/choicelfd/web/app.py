@@ -15,10 +15,21 @@ teacher's keys. It listens on 127.0.0.1 only. Endpoints (all JSON):
 ``POST /api/options``      ``{"enabled": false}``: switch option classes off (or on)
 =========================  ====================================================================
 
-Every POST answers with the new state. A refused message gets HTTP 4xx with
-``{"error": {"code": ..., "message": ..., "field": ...}}`` and changes nothing: 400 for a body
-that is not a JSON object or has unknown fields, 415 for a body that is not sent as
-``application/json``, 422 for a bad value (an unknown action), 409 for a message out of turn.
+Every POST answers with the new state. Every error, whatever its cause, is a JSON reply of one
+shape, ``{"error": {"status": 422, "code": "unknown_action", "message": "...", "field":
+"action"}}`` (``field`` is null when no single field is to blame; long values in ``message`` are
+cut short), and changes nothing:
+
+* 400 ``malformed`` (not a JSON object, or a number or nesting too large to read),
+  ``unknown_field``, ``bad_host`` (a ``Host`` other than 127.0.0.1 or localhost);
+* 404 ``not_found``, 405 ``method_not_allowed``;
+* 409 for a message out of turn; 413 ``body_too_large`` for a body over
+  :data:`MAX_BODY_BYTES` (refused from its ``Content-Length``, or as soon as a streamed body
+  exceeds it, without reading the rest); 415 ``unsupported_media_type``;
+* 422 for a bad value (an unknown action) or a missing field;
+* 503 ``storage_failed`` when the session file cannot be written (a full disk): the request is
+  not acknowledged and everything stored before is kept; 500 ``internal_error`` for a bug.
+
 A demonstration or correction is committed to the session file before the reply is sent.
 """
 
@@ -28,10 +39,11 @@ import json
 import logging
 import os
 import socket
+import sqlite3
 import sys
 import threading
 import webbrowser
-from collections.abc import Callable
+from collections.abc import Callable, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -39,9 +51,11 @@ from typing import Any
 try:
     from fastapi import FastAPI, Request
     from fastapi.concurrency import run_in_threadpool
+    from fastapi.exceptions import RequestValidationError
     from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
     from fastapi.staticfiles import StaticFiles
-    from starlette.middleware.trustedhost import TrustedHostMiddleware
+    from starlette.exceptions import HTTPException
+    from starlette.types import Message, Receive, Scope, Send
 except ImportError as exc:  # pragma: no cover - only without the extra
     raise ImportError(
         "the teaching console needs the web extra: pip install 'choicelfd[web]'"
@@ -50,30 +64,189 @@ except ImportError as exc:  # pragma: no cover - only without the extra
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
 from choicelfd.web.session import SessionStore
 
-__all__ = ["HOST", "create_app", "serve"]
+__all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve"]
 
 logger = logging.getLogger(__name__)
 
 #: The only address the console listens on: it is a local tool, not a public service.
 HOST = "127.0.0.1"
+#: The largest request body accepted, in bytes (a message of the console is under 100 bytes).
+MAX_BODY_BYTES = 16 * 1024
+#: The host names the console answers to (a guard against DNS rebinding).
+ALLOWED_HOSTS = (HOST, "localhost")
+#: Longest text of an error reply's ``message`` and ``field``; longer ones are cut short.
+_MAX_ERROR_TEXT = 300
+
+_CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}
 
 
 def _static_dir() -> Path:
     return Path(str(resources.files("choicelfd.web").joinpath("static")))
 
 
+def _clip(text: str) -> str:
+    if len(text) <= _MAX_ERROR_TEXT:
+        return text
+    return f"{text[:_MAX_ERROR_TEXT]}... ({len(text)} characters in all)"
+
+
+def _error_response(
+    status: int,
+    code: str,
+    message: str,
+    field: str | None = None,
+    headers: Mapping[str, str] | None = None,
+) -> JSONResponse:
+    """The console's one error reply: ``{"error": {"status", "code", "message", "field"}}``."""
+    body = {
+        "error": {
+            "status": status,
+            "code": code,
+            "message": _clip(message),
+            "field": None if field is None else _clip(str(field)),
+        }
+    }
+    return JSONResponse(body, status_code=status, headers=headers)
+
+
+class _BodyTooLarge(BadInput):
+    """A request body over :data:`MAX_BODY_BYTES` (HTTP 413)."""
+
+    status = 413
+
+    def __init__(self, what: str) -> None:
+        super().__init__(
+            "body_too_large",
+            f"the request body is too large ({what}); the console accepts at most "
+            f"{MAX_BODY_BYTES} bytes",
+        )
+
+
+def _header(scope: Scope, name: bytes) -> str | None:
+    for key, value in scope.get("headers", ()):
+        if key == name:
+            return bytes(value).decode("latin-1")
+    return None
+
+
+def _screen(scope: Scope) -> JSONResponse | None:
+    """Refuse a request from its head alone: a foreign ``Host``, a too-large ``Content-Length``."""
+    host = (_header(scope, b"host") or "").split(":")[0]
+    if host not in ALLOWED_HOSTS:
+        return _error_response(
+            400,
+            "bad_host",
+            f"the console answers only to http://{HOST} or http://localhost; got Host {host!r}",
+            "host",
+        )
+    length = _header(scope, b"content-length")
+    if length is not None:
+        if not (length.strip().isascii() and length.strip().isdigit()):
+            return _error_response(
+                400, "bad_request", f"Content-Length must be a number of bytes; got {length!r}"
+            )
+        if int(length) > MAX_BODY_BYTES:
+            exc = _BodyTooLarge(f"Content-Length {int(length)}")
+            return _error_response(
+                exc.status, exc.code, exc.message, headers={"Connection": "close"}
+            )
+    return None
+
+
+class _ConsoleApp(FastAPI):
+    """FastAPI with an outer guard: the host check, the body limit, and JSON for every error."""
+
+    async def __call__(self, scope: Scope, receive: Receive, send: Send) -> None:
+        if scope["type"] != "http":
+            await super().__call__(scope, receive, send)
+            return
+        refusal = _screen(scope)
+        if refusal is not None:
+            await refusal(scope, receive, send)
+            return
+        received = 0
+        started = False
+
+        async def limited_receive() -> Message:
+            nonlocal received
+            message = await receive()
+            if message["type"] == "http.request":
+                received += len(message.get("body", b""))
+                if received > MAX_BODY_BYTES:
+                    raise _BodyTooLarge(f"more than {MAX_BODY_BYTES} bytes streamed")
+            return message
+
+        async def tracking_send(message: Message) -> None:
+            nonlocal started
+            if message["type"] == "http.response.start":
+                started = True
+            await send(message)
+
+        try:
+            await super().__call__(scope, limited_receive, tracking_send)
+        except Exception:  # already answered (as JSON) by the 500 handler when it could be
+            logger.exception("error serving %s %s", scope.get("method"), scope.get("path"))
+            if not started:
+                await _internal_error()(scope, receive, send)
+
+
+def _internal_error() -> JSONResponse:
+    return _error_response(
+        500,
+        "internal_error",
+        "the console failed on this request (a bug; the server's log has the details)",
+    )
+
+
 def create_app(console: TeachingConsole) -> FastAPI:
     """The FastAPI application serving ``console``."""
-    app = FastAPI(title="choicelfd teaching console", docs_url=None, redoc_url=None)
-    # A page on another site must not be able to reach the console through DNS rebinding.
-    app.add_middleware(TrustedHostMiddleware, allowed_hosts=[HOST, "localhost"])
+    app = _ConsoleApp(
+        title="choicelfd teaching console", docs_url=None, redoc_url=None, openapi_url=None
+    )
     static = _static_dir()
     app.mount("/static", StaticFiles(directory=static), name="static")
 
     @app.exception_handler(ConsoleError)
     async def _refused(request: Request, exc: ConsoleError) -> JSONResponse:
-        logger.info("refused %s %s: %s", request.method, request.url.path, exc.message)
-        return JSONResponse(exc.to_json(), status_code=exc.status)
+        logger.info("refused %s %s: %s", request.method, request.url.path, _clip(exc.message))
+        headers = {"Connection": "close"} if isinstance(exc, _BodyTooLarge) else None
+        return _error_response(exc.status, exc.code, exc.message, exc.field, headers)
+
+    @app.exception_handler(HTTPException)
+    async def _http_error(request: Request, exc: HTTPException) -> JSONResponse:
+        status = exc.status_code
+        if status == 404:
+            message = f"there is no {request.url.path!r} here; the API is under /api/"
+        elif status == 405:
+            allowed = (exc.headers or {}).get("Allow") or (exc.headers or {}).get("allow")
+            message = f"{request.method} is not allowed on {request.url.path!r}" + (
+                f"; use {allowed}" if allowed else ""
+            )
+        else:
+            message = str(exc.detail)
+        return _error_response(
+            status, _CODES.get(status, f"http_{status}"), message, headers=exc.headers
+        )
+
+    @app.exception_handler(RequestValidationError)
+    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
+        return _error_response(422, "invalid", f"the request is not valid: {exc.errors()}")
+
+    async def _storage_failed(request: Request, exc: Exception) -> JSONResponse:
+        logger.error("storage failed on %s %s: %s", request.method, request.url.path, exc)
+        return _error_response(
+            503,
+            "storage_failed",
+            f"the session file could not be written ({exc}); this request was not stored, "
+            "and everything stored before is kept: free disk space (or fix the file) and retry",
+        )
+
+    app.add_exception_handler(sqlite3.Error, _storage_failed)
+    app.add_exception_handler(OSError, _storage_failed)
+
+    @app.exception_handler(Exception)
+    async def _bug(request: Request, exc: Exception) -> JSONResponse:
+        return _internal_error()
 
     async def body(request: Request, fields: tuple[str, ...]) -> dict[str, Any]:
         """The JSON object of a POST, with only ``fields``; raises a ConsoleError otherwise."""
@@ -87,10 +260,16 @@ def create_app(console: TeachingConsole) -> FastAPI:
             )
         raw = await request.body()
         try:
-            data = json.loads(raw.decode("utf-8")) if raw.strip() else {}
-        except (UnicodeDecodeError, json.JSONDecodeError) as exc:
+            data = (
+                json.loads(raw.decode("utf-8"), parse_constant=_no_constant) if raw.strip() else {}
+            )
+        except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
             raise BadInput(
                 "malformed", f"the message is not valid JSON: {exc}", status=400
+            ) from None
+        except RecursionError:
+            raise BadInput(
+                "malformed", "the message is nested too deeply to read", status=400
             ) from None
         if not isinstance(data, dict):
             raise BadInput(
@@ -169,9 +348,17 @@ def create_app(console: TeachingConsole) -> FastAPI:
     return app
 
 
-def _bind(port: int) -> socket.socket:
+def _no_constant(name: str) -> Any:
+    raise ValueError(f"{name} is not a JSON value")
+
+
+def _check_port(port: int) -> None:
     if isinstance(port, bool) or not isinstance(port, int) or not 0 <= port <= 65535:
         raise ValueError(f"port must be an integer in 0-65535 (0: any free port); got {port!r}")
+
+
+def _bind(port: int) -> socket.socket:
+    _check_port(port)
     sock = socket.socket(socket.AF_INET, socket.SOCK_STREAM)
     sock.setsockopt(socket.SOL_SOCKET, socket.SO_REUSEADDR, 1)
     try:
@@ -210,9 +397,11 @@ def serve(
     """
     import uvicorn
 
-    sock = _bind(port)
-    store = SessionStore(session, seed=seed)
+    _check_port(port)
+    store = SessionStore(session, seed=seed)  # refused first when another server holds it
+    sock: socket.socket | None = None
     try:
+        sock = _bind(port)
         console = TeachingConsole(store)
         app = create_app(console)
         url = f"http://{HOST}:{sock.getsockname()[1]}/"
@@ -224,5 +413,6 @@ def serve(
         uvicorn.Server(config).run(sockets=[sock])
     finally:
         store.close()
-        sock.close()
+        if sock is not None:
+            sock.close()
         sys.stdout.flush()
