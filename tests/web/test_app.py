@@ -273,8 +273,8 @@ def _asgi_post(app: Any, path: str, chunks: Iterator[bytes]) -> tuple[int, dict,
 
 def test_a_streamed_body_is_cut_as_soon_as_it_passes_the_limit(console: TeachingConsole) -> None:
     app = create_app(console)
-    endless = itertools.repeat(b" " * 4096)  # a chunked body that never ends (500 MB and more)
-    status, body, read = _asgi_post(app, "/api/options", endless)
+    long = itertools.repeat(b" " * 4096, 2560)  # a 10 MB chunked body
+    status, body, read = _asgi_post(app, "/api/options", long)
     assert status == 413 and body["error"]["code"] == "body_too_large"
     assert read == MAX_BODY_BYTES // 4096 + 1  # not one chunk more than the limit needs
     status, body, read = _asgi_post(app, "/api/options", iter([b'{"enabled": ', b"false}"]))
@@ -430,9 +430,9 @@ def test_a_real_server_refuses_a_huge_body_without_reading_it(live_console: Live
         sock.sendall(head + b"Transfer-Encoding: chunked\r\n\r\n")
         chunk = b"%x\r\n%s\r\n" % (65536, b" " * 65536)
         sent = 0
-        sock.settimeout(0.05)
+        sock.settimeout(0.01)
         reply = b""
-        while sent < 500 * 2**20:
+        while sent < 64 * 2**20:
             try:
                 reply += sock.recv(65536)
                 break
@@ -447,7 +447,7 @@ def test_a_real_server_refuses_a_huge_body_without_reading_it(live_console: Live
         if not reply:
             reply = sock.recv(65536)
         assert reply.startswith(b"HTTP/1.1 413"), reply[:200]
-        assert sent < 64 * 2**20  # what socket buffers took, far from the 500 MB
+        assert sent < 32 * 2**20  # what socket buffers took, not the whole body
     assert live_console.console.state()["options"] is True
 
 

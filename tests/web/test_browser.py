@@ -107,3 +107,24 @@ def test_teach_in_the_browser_then_reload(
     assert stored == demos
     assert errors == []
     page.close()
+
+
+def test_a_storage_failure_stops_the_robot_and_says_why(
+    browser: Any, live_console: LiveServer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sqlite3
+
+    def full(*args: object, **kwargs: object) -> None:
+        raise sqlite3.OperationalError("database or disk is full")
+
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page.goto(live_console.url)
+    page.wait_for_selector("body[data-ready='1']")
+    monkeypatch.setattr(live_console.console.store, "begin_trial", full)
+    with page.expect_response(lambda r: r.url.endswith("/api/reset") and r.status == 503):
+        page.click("#btn-start")
+    page.wait_for_selector("#error:not([hidden])")
+    assert "could not be written (database or disk is full)" in _text(page, "#error")
+    page.wait_for_function("() => document.getElementById('btn-start').textContent === 'Start'")
+    assert live_console.console.state()["phase"] == "idle"
+    page.close()

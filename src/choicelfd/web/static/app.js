@@ -48,7 +48,12 @@ function send(method, path, body) {
   queue = p.then(() => {}, () => {});
   return p.then(
     (s) => { busy(-1); return s; },
-    (err) => { showError(err); busy(-1); throw err; },
+    (err) => {
+      showError(err);
+      busy(-1);
+      if (err.status >= 500 && running) setRunning(false);  // e.g. a full disk: stop and show it
+      throw err;
+    },
   );
 }
 
