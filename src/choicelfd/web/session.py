@@ -10,7 +10,7 @@ demonstrations, in the order the learner received them, into a fresh
 :class:`~choicelfd.CBALearner`, which then fits the same policy.
 
 This module is pure storage: no web framework, no learner. It is usable on its own, for instance
-to inspect a session or to export it::
+to inspect a session or to export it (while no console has it open)::
 
     from choicelfd.web.session import SessionStore
     with SessionStore("teach-session.sqlite") as store:
