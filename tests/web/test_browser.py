@@ -2,7 +2,9 @@
 
 from __future__ import annotations
 
+import contextlib
 import os
+import sqlite3
 from collections.abc import Iterator
 from pathlib import Path
 from typing import Any
@@ -95,9 +97,34 @@ def test_teach_in_the_browser_then_reload(
     steps = {s["id"]: s for s in records["steps"]}
     fix = steps[demos[-1]["step"]]
     assert fix["source"] == "cd" and fix["policy_action"] != fix["action"] == demos[-1]["action"]
-    from choicelfd.web import SessionStore
-
-    with SessionStore(console.store.path) as again:
-        assert [d.to_json() for d in again.demonstrations()] == demos
+    # (the console holds the session's lock: read the file itself, read-only, beside it)
+    with contextlib.closing(sqlite3.connect(f"file:{console.store.path}?mode=ro", uri=True)) as db:
+        rows = db.execute("SELECT id, step, x, y, action, source FROM demonstrations ORDER BY id")
+        stored = [
+            {"id": i, "step": st, "state": [x, y], "action": a, "source": src}
+            for i, st, x, y, a, src in rows
+        ]
+    assert stored == demos
     assert errors == []
+    page.close()
+
+
+def test_a_storage_failure_stops_the_robot_and_says_why(
+    browser: Any, live_console: LiveServer, monkeypatch: pytest.MonkeyPatch
+) -> None:
+    import sqlite3
+
+    def full(*args: object, **kwargs: object) -> None:
+        raise sqlite3.OperationalError("database or disk is full")
+
+    page = browser.new_page(viewport={"width": 1280, "height": 900})
+    page.goto(live_console.url)
+    page.wait_for_selector("body[data-ready='1']")
+    monkeypatch.setattr(live_console.console.store, "begin_trial", full)
+    with page.expect_response(lambda r: r.url.endswith("/api/reset") and r.status == 503):
+        page.click("#btn-start")
+    page.wait_for_selector("#error:not([hidden])")
+    assert "could not be written (database or disk is full)" in _text(page, "#error")
+    page.wait_for_function("() => document.getElementById('btn-start').textContent === 'Start'")
+    assert live_console.console.state()["phase"] == "idle"
     page.close()
