@@ -50,7 +50,7 @@ from threadpoolctl import threadpool_limits
 from choicelfd import ConfidencePolicy
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import reference_path
-from choicelfd.data.library import record_library
+from choicelfd.teachers import record_library
 
 SCALING_N = (50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000)
 

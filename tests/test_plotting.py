@@ -7,8 +7,8 @@ from pathlib import Path
 import matplotlib
 import pytest
 
-from choicelfd.data import record_library
 from choicelfd.plotting import plot_library
+from choicelfd.teachers import record_library
 
 matplotlib.use("Agg")
 

@@ -61,7 +61,7 @@ def _add_record(sub: argparse._SubParsersAction) -> _Runner:
 
 
 def _run_record(args: argparse.Namespace) -> int:
-    from choicelfd.data import record_library
+    from choicelfd.teachers import record_library
 
     library = record_library(
         n_trials=args.trials,

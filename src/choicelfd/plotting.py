@@ -69,7 +69,7 @@ def plot_library(
     Parameters
     ----------
     library : TrialLibrary
-        The recorded trials (:func:`~choicelfd.data.record_library`).
+        The recorded trials (:func:`~choicelfd.teachers.record_library`).
     ax : matplotlib Axes, optional
         Where to draw; a new figure is made when omitted.
     true_states : bool, default False

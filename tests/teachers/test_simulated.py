@@ -5,10 +5,9 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from choicelfd.data import record_library
 from choicelfd.envs import Action, ObstacleAvoidanceEnv, tolerated_actions, valid_actions
 from choicelfd.envs.domain import AVOID_FAR, AVOID_NEAR
-from choicelfd.teachers import ReplayTeacher, SimulatedTeacher, Teacher
+from choicelfd.teachers import ReplayTeacher, SimulatedTeacher, Teacher, record_library
 
 F, L, R = Action.F, Action.L, Action.R
 

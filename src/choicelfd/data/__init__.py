@@ -1,24 +1,39 @@
-"""Data: recorded demonstration trials (steps, trials, libraries), their storage and export."""
+"""Data: recorded demonstration trials (steps, trials, libraries), their storage and export.
+
+Recording a library needs a teacher: :func:`choicelfd.teachers.record_library`.
+"""
 
 from __future__ import annotations
+
+from typing import Any
 
 from choicelfd.data.library import (
     FORMAT_NAME,
     FORMAT_VERSION,
+    READ_VERSIONS,
     Step,
     Trial,
     TrialLibrary,
-    record_library,
 )
 from choicelfd.data.records import Source, StepRecord
 
 __all__ = [
     "FORMAT_NAME",
     "FORMAT_VERSION",
+    "READ_VERSIONS",
     "Source",
     "Step",
     "StepRecord",
     "Trial",
     "TrialLibrary",
-    "record_library",
 ]
+
+
+def __getattr__(name: str) -> Any:
+    if name == "record_library":
+        # data does not import the teachers; say where recording lives instead of a bare error
+        raise ImportError(
+            "record_library records with the simulated teacher and lives in choicelfd.teachers: "
+            "from choicelfd.teachers import record_library"
+        )
+    raise AttributeError(f"module {__name__!r} has no attribute {name!r}")

@@ -3,8 +3,9 @@
 from __future__ import annotations
 
 from collections.abc import Hashable
-from dataclasses import dataclass, field
+from dataclasses import dataclass, field, fields
 from enum import StrEnum
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -23,7 +24,7 @@ class Source(StrEnum):
     """Corrective Demonstration: the robot acted alone and the teacher corrected it."""
 
 
-@dataclass(frozen=True)
+@dataclass(frozen=True, eq=False)
 class StepRecord:
     """One step of the Confident Execution / Corrective Demonstration loop.
 
@@ -51,6 +52,11 @@ class StepRecord:
         ``"no_data"``.
     policy_version : int
         The version of the policy that decided (the number of retrains before this step).
+
+    Notes
+    -----
+    Records compare equal field by field (``state`` by value), and survive ``pickle``,
+    ``copy.deepcopy`` and ``joblib`` with ``state`` still read-only.
     """
 
     index: int
@@ -65,6 +71,25 @@ class StepRecord:
     label: str
     reason: str
     policy_version: int
+
+    __hash__ = None  # type: ignore[assignment]  # state is an array
+
+    def __eq__(self, other: object) -> bool:
+        if not isinstance(other, StepRecord):
+            return NotImplemented
+        return all(
+            np.array_equal(getattr(self, f.name), getattr(other, f.name))
+            if f.name == "state"
+            else getattr(self, f.name) == getattr(other, f.name)
+            for f in fields(self)
+        )
+
+    def __setstate__(self, state: dict[str, Any]) -> None:
+        # pickle and deepcopy rebuild arrays writeable: keep the record's state read-only
+        self.__dict__.update(state)
+        arr = self.__dict__.get("state")
+        if isinstance(arr, np.ndarray):
+            arr.setflags(write=False)
 
     @property
     def demonstrated(self) -> bool:

@@ -35,12 +35,13 @@ from typing import Any
 
 import numpy as np
 
-from choicelfd.data.library import TrialLibrary, record_library
+from choicelfd.data.library import TrialLibrary
 from choicelfd.envs import Action, tolerated_actions
 from choicelfd.experiments.closed_loop import run_closed_loop
 from choicelfd.experiments.runner import run_tasks
 from choicelfd.learner import CBALearner
 from choicelfd.policy import ConfidencePolicy
+from choicelfd.teachers.recording import record_library
 from choicelfd.teachers.replay import ReplayTeacher
 
 __all__ = [

@@ -1,9 +1,10 @@
-"""Teachers: the :class:`Teacher` protocol and its simulated, replayed and human implementations."""
+"""Teachers: the :class:`Teacher` protocol, simulated and replayed teachers, and recording."""
 
 from __future__ import annotations
 
 from choicelfd.teachers.base import Teacher
+from choicelfd.teachers.recording import record_library
 from choicelfd.teachers.replay import ReplayTeacher
 from choicelfd.teachers.simulated import SimulatedTeacher
 
-__all__ = ["ReplayTeacher", "SimulatedTeacher", "Teacher"]
+__all__ = ["ReplayTeacher", "SimulatedTeacher", "Teacher", "record_library"]

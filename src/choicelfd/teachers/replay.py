@@ -11,7 +11,7 @@ from numpy.typing import NDArray
 from choicelfd.envs.domain import Action
 from choicelfd.envs.oracle import tolerated_actions
 
-if TYPE_CHECKING:  # data imports the simulated teacher; keep the import one way at run time
+if TYPE_CHECKING:
     from choicelfd.data.library import Trial
 
 __all__ = ["ReplayTeacher"]
