@@ -93,12 +93,16 @@ def _int(text: str) -> int:
 def _float(text: str) -> float:
     value = float(text)
     if not math.isfinite(value):
-        raise _NumberError(f"the number {_short(text)} is out of the range of a float")
+        raise _NumberError(f"the number {_short(text, quote=False)} is out of the range of a float")
     return value
 
 
-def _short(value: Any, limit: int = 60) -> str:
-    text = value if isinstance(value, str) else repr(value)
+_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int)
+_HEADER_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int, parse_float=_float)
+
+
+def _short(value: Any, limit: int = 60, *, quote: bool = True) -> str:
+    text = repr(value) if quote or not isinstance(value, str) else value
     return text if len(text) <= limit else f"{text[: limit - 20]}...({len(text)} characters)"
 
 
@@ -125,12 +129,7 @@ class _Reader:
         except UnicodeDecodeError as exc:
             raise self.fail(lineno, f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
         try:
-            obj = json.loads(
-                text,
-                parse_constant=_constant,
-                parse_int=_int,
-                parse_float=_float if header else float,
-            )
+            obj = (_HEADER_DECODER if header else _DECODER).decode(text)
         except _NumberError as exc:
             raise self.fail(lineno, str(exc)) from None
         except json.JSONDecodeError as exc:
@@ -177,8 +176,10 @@ class _Reader:
             raise self.fail(lineno, f"field {name!r} is {_short(value)}, expected a finite number")
         return float(value)
 
-    def pair(self, value: Any, name: str, lineno: int) -> tuple[float, float]:
-        if value is None:
+    def pair(
+        self, value: Any, name: str, lineno: int, *, nullable: bool = True
+    ) -> tuple[float, float]:
+        if value is None and nullable:
             return (math.nan, math.nan)
         if (
             type(value) is not list
@@ -206,7 +207,7 @@ class _Reader:
         if arr is None or arr.shape != (len(value), 2) or not np.isfinite(arr).all():
             for j, p in enumerate(value):
                 try:
-                    self.pair(p, name, lineno)
+                    self.pair(p, name, lineno, nullable=False)
                 except ValueError:
                     raise self.fail(
                         lineno,
@@ -216,53 +217,39 @@ class _Reader:
         return arr
 
     def trial(self, obj: dict[str, Any], lineno: int) -> dict[str, Any]:
+        """Check a trial's fields; its step columns are checked in batches by :class:`_Columns`."""
         self.keys(obj, _TRIAL_KEYS, lineno, "")
         steps = obj["steps"]
         if type(steps) is not dict:
             raise self.fail(lineno, f"field 'steps' is {_short(steps)}, expected an object")
         self.keys(steps, _STEP_KEYS, lineno, " in steps")
-        action, valid = steps["action"], steps["valid"]
+        states, trues, action, valid = (
+            steps[k] for k in ("state", "true_state", "action", "valid")
+        )
+        for name, value in (("state", states), ("true_state", trues), ("valid", valid)):
+            if type(value) is not list:
+                raise self.fail(lineno, f"steps field {name!r} is {_short(value)}, expected a list")
         if type(action) is not str:
             raise self.fail(lineno, f"steps field 'action' is {_short(action)}, expected letters")
-        if type(valid) is not list:
-            raise self.fail(lineno, f"steps field 'valid' is {_short(valid)}, expected a list")
-        states = self.points(steps["state"], "state", lineno)
-        trues = self.points(steps["true_state"], "true_state", lineno)
         if not len(states) == len(trues) == len(action) == len(valid):
             raise self.fail(
                 lineno,
                 f"the step columns have different lengths (state {len(states)}, true_state "
                 f"{len(trues)}, action {len(action)}, valid {len(valid)})",
             )
-        codes = np.frombuffer(action.encode("utf-8", errors="replace"), dtype=np.uint8)
-        actions = _ACTION_OF[codes] if len(codes) == len(action) else np.full(len(action), -1)
-        if (actions < 0).any():
-            j = next(i for i, c in enumerate(action) if c not in "FLR")
-            raise self.fail(
-                lineno, f"unknown action {_short(action[j])} at step {j}, expected F, L or R"
-            )
-        masks = np.array(
-            [_CODE_OF.get(v, 0) if type(v) is str else 0 for v in valid], dtype=np.uint8
-        )
-        if (masks == 0).any():
-            j = int(np.argmax(masks == 0))
-            raise self.fail(
-                lineno,
-                f"valid actions of step {j} are {_short(valid[j])}, expected some of the letters "
-                "F, L, R in that order (e.g. 'FL')",
-            )
         passed = self.flag(obj["passed"], "passed", lineno)
         collided = self.flag(obj["collided"], "collided", lineno)
         if passed and collided:
             raise self.fail(lineno, "passed and collided are both true: a trial ends one way")
         side = obj["side"]
-        if side not in ("L", "R", None) or type(side) not in (str, type(None)):
+        if type(side) not in (str, type(None)) or side not in _SIDE_OF:
             raise self.fail(lineno, f"field 'side' is {_short(side)}, expected 'L', 'R' or null")
         return {
-            "states": states,
-            "true_states": trues,
-            "actions": actions.astype(np.int8, copy=False),
-            "valid": masks,
+            "lineno": lineno,
+            "state": states,
+            "true_state": trues,
+            "action": action,
+            "valid": valid,
             "index": self.count(obj["index"], "index", lineno),
             "seed": self.integer(obj["seed"], "seed", lineno, nullable=True),
             "side": _SIDE_OF[side],
@@ -274,32 +261,91 @@ class _Reader:
             "final_true_state": self.pair(obj["final_true_state"], "final_true_state", lineno),
         }
 
+    def steps(self, trial: dict[str, Any]) -> None:
+        """Check one trial's step columns step by step; raise naming the first bad step."""
+        lineno, action, valid = trial["lineno"], trial["action"], trial["valid"]
+        self.points(trial["state"], "state", lineno)
+        self.points(trial["true_state"], "true_state", lineno)
+        for j, c in enumerate(action):
+            if c not in "FLR":
+                raise self.fail(
+                    lineno, f"unknown action {_short(c)} at step {j}, expected F, L or R"
+                )
+        for j, v in enumerate(valid):
+            if type(v) is not str or v not in _CODE_OF:
+                raise self.fail(
+                    lineno,
+                    f"valid actions of step {j} are {_short(v)}, expected some of the letters "
+                    "F, L, R in that order (e.g. 'FL')",
+                )
+
+
+_META = (
+    "index",
+    "seed",
+    "side",
+    "passed",
+    "collided",
+    "truncated",
+    "avoid_distance",
+    "final_state",
+    "final_true_state",
+)
+
+
+def _convert(
+    states: list[Any], trues: list[Any], action: str, valid: list[Any]
+) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.int8], NDArray[np.uint8]] | None:
+    """The step columns of a batch of trials as arrays, or ``None`` if any value is wrong."""
+    k = len(action)
+    try:
+        kinds = set(map(type, chain.from_iterable(states)))
+        kinds.update(map(type, chain.from_iterable(trues)))
+        if not kinds <= {int, float}:
+            return None
+        s = np.array(states, dtype=float).reshape(-1, 2) if k else np.zeros((0, 2))
+        t = np.array(trues, dtype=float).reshape(-1, 2) if k else np.zeros((0, 2))
+    except (TypeError, ValueError):
+        return None
+    if (
+        s.shape != (k, 2)
+        or t.shape != (k, 2)
+        or not (np.isfinite(s).all() and np.isfinite(t).all())
+    ):
+        return None
+    codes = np.frombuffer(action.encode("utf-8", errors="replace"), dtype=np.uint8)
+    if len(codes) != k:
+        return None
+    actions = _ACTION_OF[codes]
+    masks = np.array([_CODE_OF.get(v, 0) if type(v) is str else 0 for v in valid], np.uint8)
+    if (actions < 0).any() or (masks == 0).any():
+        return None
+    return s, t, actions, masks
+
 
 class _Columns:
-    """Growing arrays for the steps, lists for the trials."""
+    """Growing step arrays and trial lists; the step columns are converted in batches.
 
-    def __init__(self, capacity: int) -> None:
+    Converting a batch of trials at once keeps numpy's per-call cost off every line; a batch
+    that holds a wrong value is checked again trial by trial for a precise message.
+    """
+
+    BATCH = 1 << 14  # steps
+
+    def __init__(self, reader: _Reader, capacity: int, n_invalid: int | None) -> None:
+        self.r = reader
+        self.claim = n_invalid
+        self.invalid = 0
         self.m = 0
         self.steps: dict[str, NDArray[Any]] = {}
         self._alloc(max(capacity, 16))
-        self.trials: dict[str, list[Any]] = {
-            k: []
-            for k in (
-                "index",
-                "seed",
-                "side",
-                "passed",
-                "collided",
-                "truncated",
-                "avoid_distance",
-                "final_state",
-                "final_true_state",
-            )
-        }
+        self.trials: dict[str, list[Any]] = {k: [] for k in _META}
         self.lengths: list[int] = []
+        self.pending: list[dict[str, Any]] = []
+        self.pending_steps = 0
 
     def _alloc(self, capacity: int) -> None:
-        new = {
+        new: dict[str, NDArray[Any]] = {
             "states": np.empty((capacity, 2)),
             "true_states": np.empty((capacity, 2)),
             "actions": np.empty(capacity, dtype=np.int8),
@@ -310,17 +356,56 @@ class _Columns:
         self.steps = new
 
     def add(self, trial: dict[str, Any]) -> None:
-        k = len(trial["actions"])
-        if self.m + k > len(self.steps["actions"]):
-            self._alloc(max(2 * len(self.steps["actions"]), self.m + k))
-        for key, arr in self.steps.items():
-            arr[self.m : self.m + k] = trial[key]
-        self.m += k
-        self.lengths.append(k)
+        self.pending.append(trial)
+        self.pending_steps += len(trial["action"])
+        self.lengths.append(len(trial["action"]))
         for key, values in self.trials.items():
             values.append(trial[key])
+        if self.pending_steps >= self.BATCH:
+            self.flush()
+
+    def flush(self) -> None:
+        batch = self.pending
+        if not batch:
+            return
+        out = _convert(
+            list(chain.from_iterable(t["state"] for t in batch)),
+            list(chain.from_iterable(t["true_state"] for t in batch)),
+            "".join(t["action"] for t in batch),
+            list(chain.from_iterable(t["valid"] for t in batch)),
+        )
+        if out is None:
+            for trial in batch:
+                self.r.steps(trial)
+            raise AssertionError("a wrong step value was not found")  # pragma: no cover
+        states, trues, actions, masks = out
+        bad = (masks >> actions.astype(np.uint8)) & 1 == 0
+        if self.claim is not None and self.invalid + np.count_nonzero(bad) > self.claim:
+            first = int(np.flatnonzero(self.invalid + np.cumsum(bad) > self.claim)[0])
+            ends = np.cumsum([len(t["action"]) for t in batch])
+            i = int(np.searchsorted(ends, first, side="right"))
+            j = first - (int(ends[i - 1]) if i else 0)
+            raise self.r.fail(
+                batch[i]["lineno"],
+                f"step {j}'s action {'FLR'[int(actions[first])]!r} is not among its valid "
+                f"actions {_LETTERS_OF[int(masks[first])]!r}, but the header counts only "
+                f"{self.claim} such steps (n_invalid_actions)",
+            )
+        self.invalid += int(np.count_nonzero(bad))
+        k = len(actions)
+        if self.m + k > len(self.steps["actions"]):
+            self._alloc(max(2 * len(self.steps["actions"]), self.m + k))
+        for key, arr in zip(
+            ("states", "true_states", "actions", "valid"),
+            (states, trues, actions, masks),
+            strict=True,
+        ):
+            self.steps[key][self.m : self.m + k] = arr
+        self.m += k
+        self.pending, self.pending_steps = [], 0
 
     def finish(self) -> dict[str, Any]:
+        self.flush()
         m = self.m
         out: dict[str, Any] = {
             k: (a if len(a) == m else a[:m].copy()) for k, a in self.steps.items()
@@ -375,7 +460,8 @@ def read(f: BinaryIO, source: str, size: int) -> tuple[dict[str, Any], dict[str,
     if type(config) is not dict:
         raise r.fail(1, f"field 'config' is {_short(config)}, expected an object")
     max_steps = size // _MIN_STEP_BYTES
-    n_steps = n_invalid = 0
+    n_steps = 0
+    n_invalid: int | None = None
     trials_sha = ""
     if version >= 2:
         n_steps = r.count(header["n_steps"], "n_steps", 1, max_steps)
@@ -383,55 +469,33 @@ def read(f: BinaryIO, source: str, size: int) -> tuple[dict[str, Any], dict[str,
         trials_sha = header["trials_sha256"]
         if type(trials_sha) is not str or len(trials_sha) != 64:
             raise r.fail(1, f"field 'trials_sha256' is {_short(trials_sha)}, expected 64 hex")
-    cols = _Columns(n_steps if version >= 2 else min(max_steps, 1 << 16))
+    cols = _Columns(r, n_steps if version >= 2 else min(max_steps, 1 << 16), n_invalid)
     digests = hashlib.sha256()
     first_line: dict[int, int] = {}
-    invalid = 0
     for i in range(n):
         lineno = i + 2
-        body = line(lineno)
-        if body is None:
-            raise ValueError(
-                f"{source}: the header announces {n} trials but the file has {i}: the file is "
-                "truncated or has extra lines"
-            )
-        if version >= 2:
-            if not (
-                body.startswith(_PREFIX)
-                and body[_DIGEST.stop : _PAYLOAD] == _MID
-                and body.endswith(b"}")
-                and len(body) > _PAYLOAD + 1
-            ):
-                raise r.fail(
-                    lineno, 'not a trial line, expected {"sha256":"<64 hex>","trial":{...}}'
+        try:
+            trial = _trial_line(r, line(lineno), lineno, version, digests)
+            if trial is None:
+                raise ValueError(
+                    f"{source}: the header announces {n} trials but the file has {i}: the file "
+                    "is truncated or has extra lines"
                 )
-            digest, payload = body[_DIGEST], body[_PAYLOAD:-1]
-            if _sha(payload).encode() != digest:
-                raise r.fail(lineno, "the trial's sha256 does not match it: the trial was changed")
-            digests.update(digest)
-            trial = r.trial(r.json(payload, lineno), lineno)
+            index = trial["index"]
+            if index in first_line:
+                raise r.fail(
+                    lineno, f"trial index {index} is repeated (first on line {first_line[index]})"
+                )
+        except ValueError as exc:
+            error = exc
         else:
-            trial = r.trial(r.json(body, lineno), lineno)
-        index = trial["index"]
-        if index in first_line:
-            raise r.fail(
-                lineno, f"trial index {index} is repeated (first on line {first_line[index]})"
-            )
-        first_line[index] = lineno
-        if version >= 2:
-            bad = np.flatnonzero((trial["valid"] >> trial["actions"].astype(np.uint8)) & 1 == 0)
-            invalid += len(bad)
-            if invalid > n_invalid:
-                j = int(bad[0])
-                act = "FLR"[int(trial["actions"][j])]
-                raise r.fail(
-                    lineno,
-                    f"step {j}'s action {act!r} is not among its valid actions "
-                    f"{_LETTERS_OF[int(trial['valid'][j])]!r}, but the header counts only "
-                    f"{n_invalid} such steps (n_invalid_actions)",
-                )
-        cols.add(trial)
+            first_line[index] = lineno
+            cols.add(trial)
+            continue
+        cols.flush()  # an earlier line's wrong step comes first
+        raise error
     extra = sum(1 for _ in lines)
+    result = cols.finish()
     if extra:
         raise ValueError(
             f"{source}: the header announces {n} trials but the file has {n + extra}: the file "
@@ -440,17 +504,38 @@ def read(f: BinaryIO, source: str, size: int) -> tuple[dict[str, Any], dict[str,
     if version >= 2:
         if cols.m != n_steps:
             raise r.fail(1, f"the header announces {n_steps} steps but the trials hold {cols.m}")
-        if invalid != n_invalid:
+        if cols.invalid != n_invalid:
             raise r.fail(
                 1,
                 f"the header counts {n_invalid} steps whose action is not valid, the trials hold "
-                f"{invalid}",
+                f"{cols.invalid}",
             )
         if digests.hexdigest() != trials_sha:
             raise r.fail(
                 1, "trials_sha256 does not match the trial lines: lines were moved or replaced"
             )
-    return cols.finish(), config
+    return result, config
+
+
+def _trial_line(
+    r: _Reader, body: bytes | None, lineno: int, version: int, digests: Any
+) -> dict[str, Any] | None:
+    if body is None:
+        return None
+    if version < 2:
+        return r.trial(r.json(body, lineno), lineno)
+    if not (
+        body.startswith(_PREFIX)
+        and body[_DIGEST.stop : _PAYLOAD] == _MID
+        and body.endswith(b"}")
+        and len(body) > _PAYLOAD + 1
+    ):
+        raise r.fail(lineno, 'not a trial line, expected {"sha256":"<64 hex>","trial":{...}}')
+    digest, payload = body[_DIGEST], body[_PAYLOAD:-1]
+    if _sha(payload).encode() != digest:
+        raise r.fail(lineno, "the trial's sha256 does not match it: the trial was changed")
+    digests.update(digest)
+    return r.trial(r.json(payload, lineno), lineno)
 
 
 def load(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:

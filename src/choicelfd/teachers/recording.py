@@ -22,6 +22,10 @@ __all__ = ["record_library"]
 logger = logging.getLogger(__name__)
 
 
+def _xy(obs: Any) -> tuple[float, float]:
+    return float(obs[0]), float(obs[1])
+
+
 def _check_count(value: Any, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)):
         raise TypeError(f"{name} must be an int, got {value!r} ({type(value).__name__})")
@@ -95,7 +99,7 @@ def record_library(
         terminated = truncated = False
         while not (terminated or truncated):
             action = Action(teacher.demonstrate(obs))  # type: ignore[arg-type]
-            steps.append(Step(obs, info["true_state"], action, info["valid_actions"]))
+            steps.append(Step(_xy(obs), info["true_state"], action, info["valid_actions"]))
             obs, _, terminated, _, info = env.step(action)
             truncated = len(steps) >= MAX_EPISODE_STEPS and not terminated
         side = env.committed_side
@@ -109,7 +113,7 @@ def record_library(
                 index=i,
                 seed=env_seed,
                 avoid_distance=teacher.avoid_distance,
-                final_state=obs,
+                final_state=_xy(obs),
                 final_true_state=info["true_state"],
             )
         )
