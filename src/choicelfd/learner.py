@@ -21,6 +21,7 @@ from numpy.typing import ArrayLike, NDArray
 from sklearn.base import clone
 
 from choicelfd.classifiers._cache import FitCache
+from choicelfd.commitment import Episode
 from choicelfd.data.records import Source, StepRecord
 from choicelfd.policy import ConfidencePolicy, Decision
 from choicelfd.teachers.base import Teacher
@@ -69,10 +70,11 @@ class CBALearner:
         Number of retrains so far.
     n_ce_, n_cd_, n_autonomous_ : int
         Counters of the steps by source.
+    episode_ : Episode
+        The current trial's :class:`~choicelfd.commitment.Episode`: it carries the commitment.
     commitment_ : hashable or None
-        The action this trial is committed to (the last binding action taken, see
-        :meth:`ConfidencePolicy.next_commitment`); ``None`` at the start of a trial. A replay,
-        whose states follow the *recorded* actions rather than the learner's, sets it from them.
+        The action this trial is committed to (the last binding action taken); ``None`` at the
+        start of a trial.
 
     Examples
     --------
@@ -119,7 +121,8 @@ class CBALearner:
         self.n_cd_ = 0
         self.n_autonomous_ = 0
         self.trial_ = 0
-        self.commitment_: Hashable | None = None
+        # Decides with the retrained policy_ once there is one; the template binds as it does.
+        self.episode_ = Episode(self.policy, self._rng)
         self._n_features: int | None = None
         # Shared by every policy this learner fits: a retrain refits only the labels whose
         # points changed since the previous one (classifiers/_cache.py).
@@ -143,6 +146,11 @@ class CBALearner:
     def sources_(self) -> list[Source]:
         """How each demonstration was given (CE or CD), in order."""
         return list(self._sources)
+
+    @property
+    def commitment_(self) -> Hashable | None:
+        """The action this trial is committed to (see :attr:`episode_`)."""
+        return self.episode_.commitment
 
     @property
     def n_demonstrations(self) -> int:
@@ -179,7 +187,7 @@ class CBALearner:
         """Start a new trial: forget the previous action and reset the teacher if it can."""
         if self.records_ and self.records_[-1].trial == self.trial_:
             self.trial_ += 1
-        self.commitment_ = None
+        self.episode_.reset()
         reset = getattr(self.teacher, "reset", None)
         if callable(reset):
             reset()
@@ -187,14 +195,13 @@ class CBALearner:
     def decide(self, state: ArrayLike) -> Decision:
         """The policy's decision for ``state``, honouring this trial's commitment.
 
-        The commitment is the last action of the trial that binds (see
-        :meth:`ConfidencePolicy.next_commitment`); :meth:`step` keeps it, and a caller that
-        executes actions itself reports each with :meth:`executed`.
+        The commitment is the last action of the trial that binds; :meth:`step` keeps it, and a
+        caller that executes actions itself reports each with :meth:`executed`.
         """
         x = self._check_state(state)
         if self.policy_ is None:
             return _NO_DATA
-        return self.policy_.decide(x, previous_action=self.commitment_, rng=self._rng)
+        return self.episode_.decide(x)
 
     def demonstrate(
         self, state: ArrayLike, action: Hashable, source: Source | str = Source.CE
@@ -246,17 +253,18 @@ class CBALearner:
 
     def _retrain(self) -> None:
         policy = clone(self.policy)
-        policy._fit_cache = self._fit_cache
-        policy.fit(np.vstack(self._states), self._actions)
-        self.policy_ = policy
+        policy.fit(np.vstack(self._states), self._actions, fit_cache=self._fit_cache)
+        self.policy_ = self.episode_.policy = policy
         self.policy_version_ += 1
 
-    def step(self, state: ArrayLike) -> StepRecord:
+    def step(self, state: ArrayLike, *, executed: Hashable | None = None) -> StepRecord:
         """One step of Confident Execution with Corrective Demonstration.
 
         Asks the teacher when the policy is not confident (CE); otherwise takes the policy's
         action and lets the teacher correct it (CD). Returns the record of the step, whose
-        ``action`` is the one the robot executes.
+        ``action`` is the one the robot executes. ``executed`` names the action that was
+        actually carried out when it is another (a replay, whose states follow the recorded
+        trajectory): the commitment follows it.
         """
         if self.teacher is None:
             raise ValueError("step() needs a teacher; pass teacher= or use decide()/demonstrate()")
@@ -294,12 +302,12 @@ class CBALearner:
             policy_version=version,
         )
         self.records_.append(record)
-        self.executed(action)
+        self.executed(action if executed is None else executed)
         return record
 
     def executed(self, action: Hashable) -> None:
         """Tell the learner which action the robot took, to keep the trial's commitment."""
-        self.commitment_ = self.policy.next_commitment(self.commitment_, action)
+        self.episode_.executed(action)
 
     def counts(self) -> dict[str, Any]:
         """Counters of the steps so far: ``{"ce", "cd", "autonomous", "total"}``."""

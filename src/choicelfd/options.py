@@ -10,34 +10,49 @@ Paper, section V, Algorithm 1::
         if Size(c) > 3 and Size(A) > 1: CreateClass(D, c, Option-A)
     UpdateClassifier(D); ResetClass(D)
 
-This module holds the pure pieces (components, membership rules, growth, the biased choice);
-:class:`~choicelfd.ConfidencePolicy` runs them at every retrain. Labels are frozensets of actions:
-an action label is a set of one, an option class ``O-A`` is the set ``A``.
+An *option finder* runs this at every fit of :class:`~choicelfd.ConfidencePolicy`:
+:class:`Algorithm1Options` is the paper's algorithm (with its ablation switches), and
+:class:`InseparableOptions` the library's own method, which tests the paper's definition ("cannot
+be separated") directly (:mod:`choicelfd.separability`). Labels are frozensets of actions: an
+action label is a set of one, an option class ``O-A`` is the set ``A``.
 """
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Iterable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from dataclasses import dataclass
 from itertools import chain
+from numbers import Integral, Real
 from types import MappingProxyType
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.sparse import coo_matrix
 from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
+from sklearn.base import BaseEstimator
+from sklearn.utils._param_validation import StrOptions
+
+from choicelfd._params import Number
+from choicelfd.classifiers._cache import FitCache
+from choicelfd.separability import inseparable_groups, local_separability, neighbour_geometry
 
 __all__ = [
+    "Algorithm1Options",
+    "InseparableOptions",
+    "LabelFit",
     "OptionClass",
+    "OptionFinder",
     "conflict_mask",
     "find_option_groups",
     "grow_groups",
     "option_name",
     "radius_components",
+    "relabel",
 ]
 
-MEMBER_RULES = ("low_confidence", "conflict", "both", "inseparable")
+Groups = list[tuple[NDArray[np.intp], frozenset[int]]]
 
 
 def option_name(actions: Iterable[Hashable], order: Sequence[Hashable] | None = None) -> str:
@@ -248,3 +263,309 @@ def grow_groups(
             frontier = new
         out.append((np.flatnonzero(owner == g), acts))
     return out
+
+
+@dataclass(frozen=True, eq=False)
+class LabelFit:
+    """A classifier fitted on training labels and scored on its own training points.
+
+    Attributes
+    ----------
+    classifier : estimator
+    confidence, boundary : ndarray
+        Each training point's confidence and decision boundary.
+    misclassified : ndarray of bool
+        The predicted label contradicts the point's own (the compatibility rule).
+    thresholds : ndarray
+        One confidence threshold per decision boundary.
+    """
+
+    classifier: Any
+    confidence: NDArray[np.float64]
+    boundary: NDArray[np.intp]
+    misclassified: NDArray[np.bool_]
+    thresholds: NDArray[np.float64]
+
+    @property
+    def low_confidence(self) -> NDArray[np.bool_]:
+        """Algorithm 1's set M: points at or below their boundary's threshold."""
+        return self.confidence <= self.thresholds[self.boundary]
+
+
+def relabel(
+    codes: NDArray[np.intp], groups: Groups, actions: Sequence[Hashable]
+) -> tuple[NDArray[np.intp], list[frozenset[Hashable]]]:
+    """Label indices with option classes (Algorithm 1, line 8), unused labels dropped.
+
+    Returns each point's index into the labels, and the labels: the actions (sets of one)
+    that keep points, then the option classes.
+    """
+    n_actions = len(actions)
+    train = codes.copy()
+    option_sets: list[frozenset[int]] = []
+    for idx, acts in groups:
+        if acts not in option_sets:
+            option_sets.append(acts)
+        train[idx] = n_actions + option_sets.index(acts)
+    all_labels = [frozenset([a]) for a in actions] + [
+        frozenset(actions[c] for c in sorted(s)) for s in option_sets
+    ]
+    used = np.unique(train)
+    remap = np.full(len(all_labels), -1, dtype=np.intp)
+    remap[used] = np.arange(used.size)
+    return remap[train], [all_labels[i] for i in used]
+
+
+class OptionFinder(BaseEstimator):
+    """Finds option classes at every fit; subclasses say which points form them.
+
+    Each pass relabels the option points and refits the classifier; up to ``passes`` passes,
+    stopping early at a fixed point. The linking radius is ``scale`` times the data's mean
+    nearest-neighbour distance.
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        "scale": [Number(Real, 0, None, closed="neither")],
+        "passes": [Number(Integral, 1, None, closed="left")],
+        "min_size": [Number(Integral, 0, None, closed="left")],
+    }
+
+    scale: float
+    passes: int
+    min_size: int
+
+    def find(
+        self,
+        X: NDArray[np.float64],
+        codes: NDArray[np.intp],
+        actions: Sequence[Hashable],
+        base: LabelFit,
+        refit: Callable[[NDArray[np.intp], list[frozenset[Hashable]]], LabelFit],
+        *,
+        spacing: float,
+        cache: FitCache | None = None,
+    ) -> tuple[LabelFit, NDArray[np.intp], list[frozenset[Hashable]]]:
+        """Run the passes from the option-free fit ``base``.
+
+        Parameters
+        ----------
+        X : ndarray of shape (n_samples, n_features)
+        codes : ndarray of int
+            Each point's action, as an index into ``actions``.
+        actions : sequence
+        base : LabelFit
+            The classifier fitted on the actions alone.
+        refit : callable
+            ``refit(train, labels)`` fits the classifier on label indices ``train``.
+        spacing : float
+            The data's mean nearest-neighbour distance.
+        cache : FitCache, optional
+            Carries what one retrain can reuse from the previous one.
+
+        Returns
+        -------
+        fit, train, labels
+            The final fit, each point's label index and the labels.
+        """
+        radius = self.scale * spacing
+        context = self._prepare(X, codes, radius, cache)
+        n_actions = len(actions)
+        fit, train = base, codes
+        labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
+        previous: list[tuple[tuple[int, ...], frozenset[int]]] | None = None
+        for _ in range(self.passes):
+            groups = self._groups(X, codes, train >= n_actions, fit, radius, context)
+            key = sorted((tuple(g.tolist()), a) for g, a in groups)
+            if key == previous or (not groups and previous is None):
+                break
+            previous = key
+            train, labels = relabel(codes, groups, actions)
+            fit = refit(train, labels)
+        return fit, train, labels
+
+    def _prepare(
+        self, X: NDArray[np.float64], codes: NDArray[np.intp], radius: float, cache: FitCache | None
+    ) -> Any:
+        return None
+
+    def _groups(
+        self,
+        X: NDArray[np.float64],
+        codes: NDArray[np.intp],
+        earlier: NDArray[np.bool_],
+        fit: LabelFit,
+        radius: float,
+        context: Any,
+    ) -> Groups:
+        raise NotImplementedError
+
+
+class Algorithm1Options(OptionFinder):
+    """The paper's Algorithm 1: components of the low-confidence points become option classes.
+
+    Parameters
+    ----------
+    scale : float, default=1.5
+        Linking radius in mean nearest-neighbour distances (paper, section V: "scaling ... by
+        1.5 provides a good balance").
+    members : {"low_confidence", "conflict", "both"}, default="low_confidence"
+        The candidate points: the low-confidence set (the paper), the points with a differently
+        labelled neighbour within the radius (:func:`conflict_mask`), or either.
+    passes : int, default=1
+        Passes per fit; a later pass keeps the earlier option points as candidates.
+    growth : bool, default=False
+        Grow each option class through neighbouring points of its actions (:func:`grow_groups`).
+    min_size : int, default=3
+        A component becomes an option class when it has *more than* this many points.
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        **OptionFinder._parameter_constraints,
+        "members": [StrOptions({"low_confidence", "conflict", "both"})],
+        "growth": ["boolean"],
+    }
+
+    def __init__(
+        self,
+        scale: float = 1.5,
+        *,
+        members: str = "low_confidence",
+        passes: int = 1,
+        growth: bool = False,
+        min_size: int = 3,
+    ) -> None:
+        self.scale = scale
+        self.members = members
+        self.passes = passes
+        self.growth = growth
+        self.min_size = min_size
+
+    def _prepare(
+        self, X: NDArray[np.float64], codes: NDArray[np.intp], radius: float, cache: FitCache | None
+    ) -> NDArray[np.bool_] | None:
+        return conflict_mask(X, codes, radius) if self.members != "low_confidence" else None
+
+    def _groups(
+        self,
+        X: NDArray[np.float64],
+        codes: NDArray[np.intp],
+        earlier: NDArray[np.bool_],
+        fit: LabelFit,
+        radius: float,
+        context: Any,
+    ) -> Groups:
+        if self.members == "low_confidence":
+            members = fit.low_confidence
+        elif self.members == "conflict":
+            members = context
+        else:
+            members = fit.low_confidence | context
+        groups = find_option_groups(X, codes, members | earlier, radius, self.min_size)
+        if self.growth:
+            groups = grow_groups(X, codes, groups, radius)
+        return groups
+
+
+class InseparableOptions(OptionFinder):
+    """Option classes where the demonstrations are not separable (:mod:`choicelfd.separability`).
+
+    A point belongs to an option region when a leave-one-out nearest-neighbour classifier over
+    its ``k`` nearest demonstrations agrees with their labels no better than chance.
+
+    Parameters
+    ----------
+    k : int, default=12
+        Neighbourhood size of the test.
+    alpha : float, default=0.05
+        Level of the test: a neighbourhood whose agreement beats chance with p-value at most
+        ``alpha`` is separable.
+    throughout : float or None, default=0.5
+        An option keeps an action only if it occurs among the nearest demonstrations of at
+        least this share of its points; ``None`` keeps every action.
+    ring : bool, default=True
+        Add once the conflicting points at the region's rim that carry one of its actions.
+    absorb : bool, default=True
+        Points the classifier misclassifies join an inseparable region they touch.
+    split : bool, default=True
+        A point stays in an option only while its conflict is the option's own; the rest of
+        the region is grouped and tested again (:func:`~choicelfd.separability.split_region`).
+    scale : float, default=1.5
+        Linking radius (for the ring) in mean nearest-neighbour distances.
+    reach : float, default=3.0
+        Only demonstrations within ``reach`` linking radii count as a point's neighbours, so
+        that in sparse data a neighbourhood stays local.
+    passes : int, default=1
+        Passes per fit, as in :class:`Algorithm1Options`.
+    min_size : int, default=3
+        An option class needs *more than* this many points.
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        **OptionFinder._parameter_constraints,
+        "k": [Number(Integral, 3, None, closed="left")],
+        "alpha": [Number(Real, 0, 1, closed="neither")],
+        "throughout": [Number(Real, 0, 1, closed="both"), None],
+        "ring": ["boolean"],
+        "absorb": ["boolean"],
+        "split": ["boolean"],
+        "reach": [Number(Real, 0, None, closed="neither")],
+    }
+
+    def __init__(
+        self,
+        k: int = 12,
+        alpha: float = 0.05,
+        throughout: float | None = 0.5,
+        *,
+        ring: bool = True,
+        absorb: bool = True,
+        split: bool = True,
+        scale: float = 1.5,
+        reach: float = 3.0,
+        passes: int = 1,
+        min_size: int = 3,
+    ) -> None:
+        self.k = k
+        self.alpha = alpha
+        self.throughout = throughout
+        self.ring = ring
+        self.absorb = absorb
+        self.split = split
+        self.scale = scale
+        self.reach = reach
+        self.passes = passes
+        self.min_size = min_size
+
+    def _prepare(
+        self, X: NDArray[np.float64], codes: NDArray[np.intp], radius: float, cache: FitCache | None
+    ) -> Any:
+        # The neighbourhoods of the last retrain's demonstrations, updated for this one's.
+        reach = self.reach * radius
+        previous = None if cache is None else cache.geometry
+        geometry = neighbour_geometry(X, self.k, reach, previous=previous)
+        if cache is not None:
+            cache.geometry = geometry
+        return local_separability(X, codes, self.k, reach, geometry=geometry)
+
+    def _groups(
+        self,
+        X: NDArray[np.float64],
+        codes: NDArray[np.intp],
+        earlier: NDArray[np.bool_],
+        fit: LabelFit,
+        radius: float,
+        context: Any,
+    ) -> Groups:
+        return inseparable_groups(
+            X,
+            codes,
+            context,
+            alpha=float(self.alpha),
+            radius=radius,
+            ring=self.ring,
+            throughout=self.throughout,
+            min_size=self.min_size,
+            extra=earlier,
+            absorb=fit.misclassified if self.absorb else None,
+            split=bool(self.split),
+        )

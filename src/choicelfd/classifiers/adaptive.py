@@ -23,6 +23,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from sklearn.utils._param_validation import Interval
 
+from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers.gmm import GMMClassifier, LabelMixture
 
 __all__ = ["AdaptiveGMMClassifier"]
@@ -85,9 +86,11 @@ class AdaptiveGMMClassifier(GMMClassifier):
         self.adapt_max_components = adapt_max_components
         self.adapt_rounds = adapt_rounds
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> AdaptiveGMMClassifier:
+    def fit(
+        self, X: ArrayLike, y: ArrayLike, *, fit_cache: FitCache | None = None
+    ) -> AdaptiveGMMClassifier:
         """Fit as :class:`~choicelfd.GMMClassifier`, then refine where training points err."""
-        super().fit(X, y)
+        super().fit(X, y, fit_cache=fit_cache)
         Xv = np.asarray(X, dtype=np.float64)
         _, codes = np.unique(np.asarray(y), return_inverse=True)
         self.n_adapted_ = 0
@@ -134,7 +137,7 @@ class AdaptiveGMMClassifier(GMMClassifier):
         return int(rs) if isinstance(rs, (int, np.integer)) else 0
 
     def _wrong(self, X: NDArray[np.float64], codes: NDArray[np.intp]) -> NDArray[np.bool_]:
-        return self._classify_codes(X)[1] != codes
+        return self.classify_codes(X)[1] != codes
 
     def _fit_k(self, X: NDArray[np.float64], k: int, seed: int) -> LabelMixture | None:
         gm = GaussianMixture(

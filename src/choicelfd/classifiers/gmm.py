@@ -317,7 +317,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
     # -- fitting -------------------------------------------------------------------------------
 
-    def fit(self, X: ArrayLike, y: ArrayLike) -> GMMClassifier:
+    def fit(
+        self, X: ArrayLike, y: ArrayLike, *, fit_cache: FitCache | None = None
+    ) -> GMMClassifier:
         """Fit one Gaussian mixture per label.
 
         Parameters
@@ -326,6 +328,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
             States.
         y : array-like of shape (n_samples,)
             Labels; a label may have a single point.
+        fit_cache : FitCache, optional
+            Mixtures of earlier fits, looked up by a label's points: a label whose points did
+            not change is not refitted (the result is the same).
 
         Returns
         -------
@@ -339,11 +344,8 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         rng = check_random_state(self.random_state)
         seed = int(rng.randint(np.iinfo(np.int32).max))
         settings = self._label_settings(Xv)
-        # A ConfidencePolicy hands its FitCache over here, so labels whose points did not change
-        # since an earlier fit are not refitted (see _cache.py).
-        cache = getattr(self, "_fit_cache", None)
         mixtures = [
-            fit_label_mixture(Xv[y_codes == c], seed=seed, cache=cache, **settings)
+            fit_label_mixture(Xv[y_codes == c], seed=seed, cache=fit_cache, **settings)
             for c in range(len(self.classes_))
         ]
         counts = np.bincount(y_codes, minlength=len(self.classes_))
@@ -432,15 +434,23 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
             confidence = np.exp(best - log_total[:, 0])
         return posterior, pred, confidence, boundary
 
-    def _classify_codes(
+    def classify_codes(
         self, X: NDArray[np.float64]
     ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        """Posterior, class index, confidence and boundary of rows already validated.
+
+        No checks: ``X`` must be a float64 array of shape (n_samples, ``n_features_in_``).
+        """
         # The table computes what _classify_block computes, ~2.6x faster (measured in _fast.py).
         block = self._table.classify if fast_enabled() else self._classify_block
         if X.shape[0] <= _BLOCK_ROWS:
             return block(X)
         parts = [block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore[return-value]
+
+    def classify_one(self, x: NDArray[np.float64]) -> tuple[int, float, int]:
+        """(class index, confidence, boundary) of one validated state of shape (n_features,)."""
+        return self._table.classify_one(x)  # type: ignore[no-any-return]
 
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
         """Classify states into (label, confidence, decision boundary).
@@ -459,15 +469,15 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
             Index of the predicted label's component with the largest weighted density.
         """
         X = self._check_X(X)
-        _, pred, confidence, boundary = self._classify_codes(X)
+        _, pred, confidence, boundary = self.classify_codes(X)
         return self.classes_[pred], confidence, boundary
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Posterior probability of each class, shape (n_samples, n_classes)."""
         X = self._check_X(X)
-        return self._classify_codes(X)[0]
+        return self.classify_codes(X)[0]
 
     def predict(self, X: ArrayLike) -> NDArray:
         """The most probable class of each state."""
         X = self._check_X(X)
-        return self.classes_[self._classify_codes(X)[1]]
+        return self.classes_[self.classify_codes(X)[1]]

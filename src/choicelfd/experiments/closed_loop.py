@@ -129,16 +129,16 @@ def run_closed_loop(
         env_seed = int(children[2 * i].generate_state(1)[0])
         rng = np.random.default_rng(children[2 * i + 1])
         obs, info = env.reset(seed=env_seed)
-        previous: Hashable | None = None
+        episode = policy.episode(rng)
         taken: list[Action] = []
         done = False
         while not done and len(taken) < max_steps:
-            decision = policy.decide(obs, previous_action=previous, rng=rng)
+            decision = episode.decide(obs)
             unconfident += not decision.autonomous
             action = Action(decision.action)  # type: ignore[arg-type]
             obs, _, done, _, info = env.step(int(action))
             taken.append(action)
-            previous = policy.next_commitment(previous, action)
+            episode.executed(action)
         steps += len(taken)
         oscillated = is_oscillation(taken)
         collisions += bool(info["collided"])

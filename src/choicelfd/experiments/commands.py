@@ -117,25 +117,38 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
 
 
 def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
-    """The policy parameters of ``--method`` and the flags that override it.
+    """The policy parts of ``--method`` and the flags that override single parts.
 
-    ``paper`` is what :class:`~choicelfd.experiments.Table1Config` runs by itself, so it adds
-    nothing; ``library`` spells out the library's defaults (:class:`~choicelfd.ConfidencePolicy`).
+    ``paper`` is :func:`~choicelfd.paper_policy`, what
+    :class:`~choicelfd.experiments.Table1Config` runs by itself, so it adds nothing; ``library``
+    takes the parts of the library's default :class:`~choicelfd.ConfidencePolicy`.
     """
-    params: dict[str, object] = {}
-    if args.method == "library":
-        from choicelfd.policy import ConfidencePolicy
+    from choicelfd import choice
+    from choicelfd.options import Algorithm1Options, InseparableOptions
+    from choicelfd.policy import ConfidencePolicy
 
-        defaults = ConfidencePolicy().get_params()
-        for name in ("option_members", "option_weights", "option_split", "novel_action"):
-            params[name] = defaults[name]
-    flags = {
-        "option_members": args.option_members,
-        "option_weights": args.option_weights,
-        "option_split": None if args.option_split is None else args.option_split == "yes",
-        "novel_action": args.novel_action,
+    params: dict[str, object] = {}
+    library = args.method == "library"
+    if library:
+        defaults = ConfidencePolicy().get_params(deep=False)
+        params = {name: defaults[name] for name in ("options", "choice", "novel")}
+    split = None if args.option_split is None else args.option_split == "yes"
+    if args.option_members == "inseparable":
+        params["options"] = InseparableOptions(split=library if split is None else split)
+    elif args.option_members is not None:
+        params["options"] = Algorithm1Options(members=args.option_members)
+    elif library and split is not None:
+        params["options"] = InseparableOptions(split=split)
+    weights = {
+        "class": choice.ClassShares,
+        "local": choice.LocalPosterior,
+        "neighbours": choice.NeighbourShares,
     }
-    params.update({k: v for k, v in flags.items() if v is not None})
+    if args.option_weights is not None:
+        params["choice"] = weights[args.option_weights]()
+    novel = {"classifier": choice.ClassifierAction, "neighbours": choice.NearestDemonstrations}
+    if args.novel_action is not None:
+        params["novel"] = novel[args.novel_action]()
     return tuple(params.items())
 
 

@@ -1,7 +1,7 @@
-"""Issue 7: which option-class method covers the conflict and nothing else, on the Table I protocol.
+"""Which option-class method covers the conflict and nothing else, on the Table I protocol.
 
-Every method is a set of :class:`~choicelfd.ConfidencePolicy` parameters passed to *both* arms
-through :attr:`~choicelfd.experiments.Table1Config.policy_params` (so a classifier switch such as
+Every method is a set of parts of :func:`~choicelfd.paper_policy` passed to *both* arms through
+:attr:`~choicelfd.experiments.Table1Config.policy_params` (so a classifier switch such as
 :class:`~choicelfd.classifiers.adaptive.AdaptiveGMMClassifier` changes CE too, and CE stays an
 honest baseline). For each method and library seed the study runs the Table I protocol and keeps,
 per arm: the strict complete rate, the behavioural complete rate, the demonstrations, the final
@@ -24,8 +24,16 @@ from typing import Any
 
 import numpy as np
 
+from choicelfd.choice import (
+    ClassifierAction,
+    ClassShares,
+    LocalPosterior,
+    NearestDemonstrations,
+    NeighbourShares,
+)
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.experiments.table1 import Table1Config, run_table1
+from choicelfd.options import Algorithm1Options, InseparableOptions
 
 __all__ = [
     "CONFIRM_SEEDS",
@@ -46,51 +54,53 @@ CONFIRM_SEEDS: tuple[int, ...] = (0, 10, 11, 12, 13, 14)
 #: Library seeds first run once the library's default method was fixed (nothing changed after).
 FRESH_SEEDS: tuple[int, ...] = (20, 21, 22, 23, 24, 25)
 
-_INSEP: tuple[tuple[str, Any], ...] = (("option_members", "inseparable"),)
-_ADAPT = (("classifier", AdaptiveGMMClassifier()),)
-#: The library's default: inseparable regions split where their conflict is foreign, choices
-#: biased by the nearest demonstrations (in option classes and in novel states).
-_SPLIT: tuple[tuple[str, Any], ...] = (
-    *_INSEP,
-    ("option_split", True),
-    ("option_weights", "neighbours"),
-    ("novel_action", "neighbours"),
-)
+Params = tuple[tuple[str, Any], ...]
+
+#: Algorithm 1's finder replaced by the inseparable test, the rest as the paper.
+_INSEP: Params = (("options", InseparableOptions(split=False)),)
+_ADAPT: Params = (("classifier", AdaptiveGMMClassifier()),)
 
 
-def _without(params: tuple[tuple[str, Any], ...], name: str) -> tuple[tuple[str, Any], ...]:
-    return tuple(p for p in params if p[0] != name)
+def _split(k: int = 12, **options: Any) -> Params:
+    """The library's default parts (``ConfidencePolicy()``), with neighbourhoods of ``k``."""
+    return (
+        ("options", InseparableOptions(k, **options)),
+        ("choice", NeighbourShares(k)),
+        ("novel", NearestDemonstrations(k)),
+    )
 
 
-#: The methods compared: name -> ConfidencePolicy parameters (both arms).
-METHODS: dict[str, tuple[tuple[str, Any], ...]] = {
+def _with(params: Params, **parts: Any) -> Params:
+    return (*(p for p in params if p[0] not in parts), *parts.items())
+
+
+#: The methods compared: name -> set_params arguments of the paper's policy (both arms).
+METHODS: dict[str, Params] = {
     "literal": (),
-    "conflict": (("option_members", "conflict"),),
-    "both+grow": (("option_members", "both"), ("option_growth", True), ("option_passes", 3)),
+    "conflict": (("options__members", "conflict"),),
+    "both+grow": (("options", Algorithm1Options(members="both", growth=True, passes=3)),),
     "inseparable": _INSEP,
-    "inseparable, no ring": (*_INSEP, ("option_ring", False)),
-    "inseparable, all actions": (*_INSEP, ("option_throughout", None)),
-    "inseparable, no absorb": (*_INSEP, ("option_absorb", False)),
-    "inseparable, 2 passes": (*_INSEP, ("option_passes", 2)),
-    "inseparable, alpha=0.2": (*_INSEP, ("option_alpha", 0.2)),
-    "inseparable, k=8": (*_INSEP, ("option_neighbours", 8)),
-    "inseparable, k=20": (*_INSEP, ("option_neighbours", 20)),
-    "inseparable, local weights": (*_INSEP, ("option_weights", "local")),
-    "inseparable, local, novel by neighbours": (
-        *_INSEP,
-        ("option_weights", "local"),
-        ("novel_action", "neighbours"),
+    "inseparable, no ring": (("options", InseparableOptions(split=False, ring=False)),),
+    "inseparable, all actions": (("options", InseparableOptions(throughout=None, split=False)),),
+    "inseparable, no absorb": (("options", InseparableOptions(split=False, absorb=False)),),
+    "inseparable, 2 passes": (("options", InseparableOptions(split=False, passes=2)),),
+    "inseparable, alpha=0.2": (("options", InseparableOptions(alpha=0.2, split=False)),),
+    "inseparable, k=8": (("options", InseparableOptions(8, split=False)),),
+    "inseparable, k=20": (("options", InseparableOptions(20, split=False)),),
+    "inseparable, local weights": _with(_INSEP, choice=LocalPosterior()),
+    "inseparable, local, novel by neighbours": _with(
+        _INSEP, choice=LocalPosterior(), novel=NearestDemonstrations()
     ),
-    "split": _SPLIT,
-    "split, not split": _without(_SPLIT, "option_split"),
-    "split, local weights": (*_without(_SPLIT, "option_weights"), ("option_weights", "local")),
-    "split, class weights": (*_without(_SPLIT, "option_weights"), ("option_weights", "class")),
-    "split, novel by classifier": _without(_SPLIT, "novel_action"),
-    "split, k=8": (*_SPLIT, ("option_neighbours", 8)),
-    "split, k=20": (*_SPLIT, ("option_neighbours", 20)),
-    "split, alpha=0.2": (*_SPLIT, ("option_alpha", 0.2)),
-    "split, novelty 0.75": (*_SPLIT, ("distance_multiplier", 0.75)),
-    "split, novelty 1.5": (*_SPLIT, ("distance_multiplier", 1.5)),
+    "split": _split(),
+    "split, not split": _split(split=False),
+    "split, local weights": _with(_split(), choice=LocalPosterior()),
+    "split, class weights": _with(_split(), choice=ClassShares()),
+    "split, novel by classifier": _with(_split(), novel=ClassifierAction()),
+    "split, k=8": _split(8),
+    "split, k=20": _split(20),
+    "split, alpha=0.2": _split(alpha=0.2),
+    "split, novelty 0.75": (*_split(), ("distance_multiplier", 0.75)),
+    "split, novelty 1.5": (*_split(), ("distance_multiplier", 1.5)),
     "literal + adaptive GMM": _ADAPT,
     "inseparable + adaptive GMM": (*_INSEP, *_ADAPT),
 }

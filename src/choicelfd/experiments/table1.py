@@ -2,8 +2,9 @@
 
 The protocol is ALGORITHM.md section 6 (paper, section VI). A library of demonstration trials is
 recorded once. Each *evaluation* presents all its trials to a fresh learner in a random order; the
-two arms, CE (``ConfidencePolicy(options=False)``) and CE-Opt (``options=True``), see the same
-orders (a paired design). Replaying a trial, the learner decides at each recorded state:
+two arms, CE (no option classes, ``options=None``) and CE-Opt (:func:`~choicelfd.paper_policy`, or
+the policy ``policy_params`` make of it), see the same orders (a paired design). Replaying a trial,
+the learner decides at each recorded state:
 
 * a request for help is answered with the recorded action (**CE**);
 * an autonomous action the teacher rejects is corrected with the recorded action (**CD**). The
@@ -34,13 +35,16 @@ from dataclasses import asdict, dataclass, field
 from typing import Any
 
 import numpy as np
+from sklearn.base import BaseEstimator, clone
 
+from choicelfd.commitment import Episode
 from choicelfd.data.library import TrialLibrary, record_library
 from choicelfd.envs import Action, tolerated_actions
 from choicelfd.experiments.closed_loop import run_closed_loop
 from choicelfd.experiments.runner import run_tasks
 from choicelfd.learner import CBALearner
 from choicelfd.policy import ConfidencePolicy
+from choicelfd.presets import paper_policy
 from choicelfd.teachers.replay import ReplayTeacher
 
 __all__ = [
@@ -113,7 +117,8 @@ class Table1Config:
     distance_multiplier : float or None, default 1.0
         The policy's novelty test (ALGORITHM.md section 3); ``None`` switches it off.
     option_scale : float, default 1.5
-        Algorithm 1's linking radius in mean nearest-neighbour distances.
+        The option finder's linking radius in mean nearest-neighbour distances (whichever
+        finder ``policy_params`` choose).
     strictness : {"lenient", "strict"}, default "lenient"
         What the replaying teacher corrects (ALGORITHM.md section 7).
     sensor_noise : float or None, default None
@@ -123,8 +128,9 @@ class Table1Config:
     closed_loop_episodes : int, default 20
         Episodes each final policy walks alone; 0 skips the closed-loop check.
     policy_params : tuple of (str, value) pairs, default ()
-        Further :class:`~choicelfd.ConfidencePolicy` parameters, the same for both arms (for
-        instance ``(("option_members", "conflict"),)``).
+        :meth:`~choicelfd.ConfidencePolicy.set_params` arguments applied to
+        :func:`~choicelfd.paper_policy`, the same for both arms (for instance
+        ``(("options__members", "conflict"),)`` or ``(("options", InseparableOptions()),)``).
     """
 
     seed: int = 0
@@ -143,6 +149,9 @@ class Table1Config:
         _check_int(self.evaluations, "evaluations", 1)
         _check_int(self.trials, "trials", 1)
         _check_int(self.closed_loop_episodes, "closed_loop_episodes", 0)
+        scale = self.option_scale
+        if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
+            raise ValueError(f"option_scale must be a positive number; got {scale!r}")
         if self.strictness not in _STRICTNESS:
             raise ValueError(f"strictness must be one of {_STRICTNESS}; got {self.strictness!r}")
         object.__setattr__(self, "policy_params", tuple(tuple(p) for p in self.policy_params))
@@ -150,27 +159,26 @@ class Table1Config:
             if len(pair) != 2 or not isinstance(pair[0], str):
                 raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
         # Fail now, not in a worker, on a policy parameter the policy refuses.
-        self.policy("CE-Opt", 0)._check_params()
+        self.policy("CE-Opt", 0)._validate_params()
 
     def policy(self, arm: str, random_state: int) -> ConfidencePolicy:
-        """The unfitted policy of ``arm`` ("CE" or "CE-Opt")."""
+        """The unfitted policy of ``arm`` ("CE" or "CE-Opt"): the paper's unless told otherwise."""
         if arm not in ARMS:
             raise ValueError(f"arm must be one of {ARMS}; got {arm!r}")
-        params: dict[str, Any] = {
-            "distance_multiplier": self.distance_multiplier,
-            "option_scale": self.option_scale,
-            # Only the sidesteps bind a commitment in this domain (ALGORITHM.md section 4).
-            "commit_actions": (Action.L, Action.R),
-            # Table I reproduces the paper's own Algorithm 1 unless policy_params say otherwise
-            # (the library's own method: ``choicelfd reproduce --method library``).
-            "option_members": "low_confidence",
-            "option_weights": "class",
-            "novel_action": "classifier",
-            "option_split": False,
-        }
-        params.update(dict(self.policy_params))
-        params.update(options=arm == "CE-Opt", random_state=random_state)
-        return ConfidencePolicy(**params)
+        # Only the sidesteps bind a commitment in this domain (ALGORITHM.md section 4).
+        policy = paper_policy(distance_multiplier=self.distance_multiplier)
+        policy.set_params(commitment__actions=(Action.L, Action.R))
+        if self.policy_params:
+            # Parts are cloned: one configuration's object is never mutated by another's run.
+            params = {
+                k: clone(v) if isinstance(v, BaseEstimator) else v for k, v in self.policy_params
+            }
+            policy.set_params(**params)
+        if policy.options is not None:
+            policy.set_params(options__scale=self.option_scale)
+        if arm == "CE":
+            policy.set_params(options=None)
+        return policy.set_params(random_state=random_state)
 
     def record(self) -> TrialLibrary:
         """Record the library this configuration replays."""
@@ -341,11 +349,9 @@ def evaluate_order(
         learner.reset()
         demos = autonomous = 0
         for step in trial.steps:
-            committed = learner.commitment_
-            record = learner.step(np.asarray(step.state, dtype=np.float64))
             # The replayed states follow the recorded actions, whatever the learner chose: the
             # robot is committed to the side the recording took.
-            learner.commitment_ = learner.policy.next_commitment(committed, step.action)
+            record = learner.step(np.asarray(step.state, dtype=np.float64), executed=step.action)
             if record.demonstrated:
                 demos += 1
                 n_or += step.n_valid > 1
@@ -366,21 +372,18 @@ def evaluate_order(
     first[starts] = True
     batch = policy.classify(np.array([s.state for s in steps], dtype=np.float64))
     n_steps, requests, wrong = len(steps), 0, 0
-    previous: Hashable | None = None
+    episode = Episode(policy, rng)
     for j, step in enumerate(steps):
         if first[j]:
-            previous = None
+            episode.reset()
         labels = policy.labels_[int(batch.label[j])]
         if not batch.autonomous[j]:
             requests += 1
         else:
-            if len(labels) > 1:
-                action = policy.decide(step.state, previous_action=previous, rng=rng).action
-            else:
-                action = next(iter(labels))
+            action = episode.decide(step.state).action if len(labels) > 1 else next(iter(labels))
             wrong += _rejects(config.strictness, step, action)
         # The replayed states follow the recorded actions: so does the commitment.
-        previous = policy.next_commitment(previous, step.action)
+        episode.executed(step.action)
     n_autonomous = n_steps - requests
 
     closed: dict[str, int] = {}

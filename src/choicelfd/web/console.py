@@ -30,6 +30,7 @@ from typing import Any, TypeVar
 import numpy as np
 from numpy.typing import NDArray
 
+from choicelfd.commitment import Episode, NoReverse
 from choicelfd.data.records import Source
 from choicelfd.envs import MAX_EPISODE_STEPS, ObstacleAvoidanceEnv, domain
 from choicelfd.envs.domain import Action
@@ -68,7 +69,6 @@ _WORLD = {
     "safe_clearance": domain.SAFE_CLEARANCE,
     "step": domain.STEP,
 }
-_PHASES = ("idle", "ready", "asking", "done")
 
 
 class ConsoleError(Exception):
@@ -126,7 +126,8 @@ def make_policy(options: bool, seed: int) -> ConfidencePolicy:
     Only L and R bind a commitment inside an option class: committing to Forward in front of the
     post walks the robot into it (ALGORITHM.md, section 4).
     """
-    return ConfidencePolicy(options=options, commit_actions=(Action.L, Action.R), random_state=seed)
+    policy = ConfidencePolicy(commitment=NoReverse(actions=(Action.L, Action.R)), random_state=seed)
+    return policy if options else policy.set_params(options=None)
 
 
 def parse_action(value: Any, field: str = "action") -> Action:
@@ -168,7 +169,7 @@ class _LastStep:
     env_before: ObstacleAvoidanceEnv
     info_before: dict[str, Any]
     obs_before: NDArray[np.float64]
-    previous_action: Action | None
+    commitment: Action | None
     sources_before: tuple[str, ...]
 
 
@@ -199,16 +200,15 @@ class TeachingConsole:
         self._obs = np.zeros(2)
         self._info: dict[str, Any] = {}
         self._outcome: str | None = None
-        self._previous_action: Action | None = None
         self._request: _Request | None = None
         self._last: _LastStep | None = None
         self._sources: list[str] = []
-        self._rng = np.random.default_rng(store.seed)
         self._map_cache: tuple[tuple[int, bool], dict[str, Any]] | None = None
         n = store.interrupt_open_trials()
         if n:
             logger.info("marked %d trial(s) left running as interrupted", n)
         self._learner = self._build_learner(store.options)
+        self._episode = Episode(self._learner.policy, np.random.default_rng(store.seed))
 
     # -- the learner -----------------------------------------------------------------------------
 
@@ -234,7 +234,8 @@ class TeachingConsole:
         policy = self._learner.policy_
         if policy is None:
             return None
-        return policy.decide(state, previous_action=self._previous_action, rng=self._rng)
+        self._episode.policy = policy
+        return self._episode.decide(state)
 
     # -- turns -----------------------------------------------------------------------------------
 
@@ -255,11 +256,11 @@ class TeachingConsole:
         obs, info = self._env.reset(seed=seed)
         self._trial, self._t, self._outcome = trial, 0, None
         self._obs, self._info = np.asarray(obs, dtype=np.float64), info
-        self._previous_action = None
         self._request = None
         self._last = None
         self._sources = []
-        self._rng = np.random.default_rng(np.random.SeedSequence(self.store.seed, spawn_key=(n, 1)))
+        rng = np.random.default_rng(np.random.SeedSequence(self.store.seed, spawn_key=(n, 1)))
+        self._episode = Episode(self._learner.policy, rng)
         self._phase = "ready"
         return self._state()
 
@@ -276,7 +277,7 @@ class TeachingConsole:
             self._phase = "asking"
             return self._state()
         action = _act(decision.action)
-        before = (copy.deepcopy(self._env), self._info, self._obs, self._previous_action)
+        before = (copy.deepcopy(self._env), self._info, self._obs, self._episode.commitment)
         step_id = self.store.add_step(
             **self._step_fields(state, decision),
             action=action,
@@ -301,7 +302,7 @@ class TeachingConsole:
             )
         act = parse_action(action)
         req = self._request
-        before = (copy.deepcopy(self._env), self._info, self._obs, self._previous_action)
+        before = (copy.deepcopy(self._env), self._info, self._obs, self._episode.commitment)
         version = self._learner.n_demonstrations
 
         def store_and_learn() -> int:
@@ -375,10 +376,10 @@ class TeachingConsole:
         # Put the robot back where it decided and execute the correction instead.
         self._env = last.env_before
         self._info, self._obs = last.info_before, last.obs_before
-        self._previous_action = last.previous_action
+        self._episode.commitment = last.commitment
         self._sources = list(last.sources_before)
         self._t, self._outcome, self._phase = last.t, None, "ready"
-        before = (copy.deepcopy(self._env), self._info, self._obs, self._previous_action)
+        before = (copy.deepcopy(self._env), self._info, self._obs, self._episode.commitment)
         self._remember(last.id, act, "cd", last.state, last.decision, before)
         self._execute(act, "cd")
         return self._state()
@@ -461,8 +462,7 @@ class TeachingConsole:
         assert self._trial is not None
         obs, _, terminated, _, info = self._env.step(int(action))
         self._obs, self._info = np.asarray(obs, dtype=np.float64), info
-        committed = self._learner.policy.next_commitment(self._previous_action, action)
-        self._previous_action = None if committed is None else Action(committed)  # type: ignore[arg-type]
+        self._episode.executed(action)
         self._sources.append(source)
         self._t += 1
         outcome = None

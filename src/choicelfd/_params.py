@@ -1,0 +1,75 @@
+"""Declarative parameter constraints shared by the policy and its parts (scikit-learn style)."""
+
+from __future__ import annotations
+
+from collections.abc import Callable, Hashable, Sequence
+from typing import Any
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from sklearn.utils._param_validation import Interval
+
+__all__ = ["Default", "Number", "check_float_matrix", "order_actions", "part"]
+
+
+class Number(Interval):
+    """:class:`sklearn.utils._param_validation.Interval` that refuses booleans.
+
+    ``True`` is an ``int`` to Python, but ``k=True`` or ``scale=True`` is a mistake, not 1.
+    """
+
+    def is_satisfied_by(self, val: Any) -> bool:
+        if isinstance(val, (bool, np.bool_)):
+            return False
+        return bool(super().is_satisfied_by(val))
+
+
+class Default:
+    """A constructor default that builds a fresh part per policy (never one shared instance).
+
+    Its repr is the part's, so the signature reads ``options=InseparableOptions()``.
+    """
+
+    def __init__(self, factory: Callable[[], Any]) -> None:
+        self.factory = factory
+
+    def __repr__(self) -> str:
+        return repr(self.factory())
+
+
+def part(value: Any) -> Any:
+    return value.factory() if isinstance(value, Default) else value
+
+
+def check_float_matrix(X: ArrayLike, name: str, n_features: int | None = None) -> NDArray:
+    try:
+        arr = np.asarray(X, dtype=np.float64)
+    except (TypeError, ValueError) as exc:
+        raise TypeError(f"{name} must be an array of numbers; got {type(X).__name__}") from exc
+    if arr.ndim != 2:
+        raise ValueError(
+            f"{name} must be 2-D, of shape (n_samples, n_features); got shape {arr.shape}"
+        )
+    if arr.shape[0] == 0:
+        raise ValueError(f"{name} is empty: at least one demonstration is needed")
+    if n_features is not None and arr.shape[1] != n_features:
+        raise ValueError(
+            f"{name} has {arr.shape[1]} features per state, but the policy was fitted "
+            f"with {n_features}"
+        )
+    if arr.shape[1] == 0:
+        raise ValueError(f"{name} has no features: states need at least one coordinate")
+    bad = ~np.isfinite(arr)
+    if bad.any():
+        row = int(np.flatnonzero(bad.any(axis=1))[0])
+        raise ValueError(f"{name} contains NaN or infinity (first at row {row}: {arr[row]})")
+    return arr
+
+
+def order_actions(y: Sequence[Hashable]) -> list[Hashable]:
+    """Distinct actions, sorted when they are comparable, else in order of first appearance."""
+    distinct = list(dict.fromkeys(y))
+    try:
+        return sorted(distinct)  # type: ignore[type-var]
+    except TypeError:
+        return distinct

@@ -1,0 +1,259 @@
+"""Which action the robot takes among equivalent ones, and what it does in a novel state.
+
+Inside an option class any of its actions may be taken; a *choice rule* says with which weights
+(paper, section V: "more frequently demonstrated actions are more likely to be selected"):
+
+- :class:`ClassShares`: each action's share of the option class's demonstrated points (the
+  paper's rule);
+- :class:`NeighbourShares`: the actions of the nearest demonstrations, each weighted by a
+  Gaussian kernel of its distance (a Nadaraya-Watson estimate of the teacher's choice where the
+  robot is);
+- :class:`LocalPosterior`: the option-free classifier's posterior at the robot's state.
+
+A *novel-state rule* says what the robot does far from every demonstration (where it asks when a
+teacher is there and acts alone when none is): :class:`ClassifierAction` takes the acting
+classifier's label, :class:`NearestDemonstrations` the actions of the nearest demonstrations.
+"""
+
+from __future__ import annotations
+
+from collections.abc import Hashable, Mapping, Sequence
+from dataclasses import dataclass
+from numbers import Integral, Real
+from types import MappingProxyType
+from typing import TYPE_CHECKING, Any, ClassVar
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.spatial import cKDTree
+from sklearn.base import BaseEstimator
+
+from choicelfd._params import Number
+from choicelfd.classifiers.gmm import GMMClassifier
+from choicelfd.options import OptionClass, option_name
+
+if TYPE_CHECKING:
+    from choicelfd.policy import ConfidencePolicy
+
+__all__ = [
+    "ChoiceRule",
+    "ClassShares",
+    "ClassifierAction",
+    "LocalPosterior",
+    "NearestDemonstrations",
+    "NeighbourShares",
+    "Neighbourhood",
+    "NovelStateRule",
+]
+
+
+@dataclass(frozen=True, eq=False)
+class Neighbourhood:
+    """The demonstrations as the neighbour rules see them.
+
+    Attributes
+    ----------
+    tree : cKDTree
+        Over the demonstrated states.
+    codes : ndarray of int
+        Each demonstration's action, as an index into ``actions``.
+    actions : sequence
+        The demonstrated actions (the policy's ``classes_``).
+    spacing : float
+        The mean nearest-neighbour distance, the kernel's bandwidth.
+    code_of : mapping
+        The index of each action in ``actions``.
+    """
+
+    tree: cKDTree
+    codes: NDArray[np.intp]
+    actions: Sequence[Hashable]
+    spacing: float
+    code_of: Mapping[Hashable, int]
+
+    def shares(
+        self, x: NDArray[np.float64], k: int, d2: NDArray[np.float64] | None = None
+    ) -> NDArray[np.float64]:
+        """Kernel-weighted share of each action among the ``k`` nearest demonstrations to ``x``.
+
+        The weights are taken relative to the nearest demonstration's, so they stay finite
+        however far ``x`` lies. ``d2``, the squared distances from ``x`` to every demonstration
+        when the caller has them, saves the KD-tree query (a partial sort finds the same ones).
+        """
+        k = min(int(k), self.codes.size)
+        if d2 is not None:
+            idx = np.argpartition(d2, k - 1)[:k] if k < d2.size else np.arange(d2.size)
+            sq = d2[idx]
+        else:
+            dist, idx = self.tree.query(x, k=k)
+            idx = np.atleast_1d(idx)
+            sq = np.atleast_1d(dist) ** 2
+        h2 = self.spacing**2 if self.spacing > 0 else 1.0
+        w = np.exp((sq.min() - sq) / (2.0 * h2))
+        sums = np.bincount(self.codes[idx], weights=w, minlength=len(self.actions))
+        return sums / sums.sum()
+
+
+def _reweighted(option: OptionClass, w: dict[Hashable, float]) -> OptionClass | None:
+    total = sum(w.values())
+    if not total > 0:
+        return None
+    return OptionClass(
+        option.actions, option.indices, {a: v / total for a, v in w.items()}, option.name
+    )
+
+
+class ChoiceRule(BaseEstimator):
+    """How the action is chosen among an option class's actions; subclasses say how."""
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
+
+    def option_at(
+        self,
+        policy: ConfidencePolicy,
+        option: OptionClass,
+        x: NDArray[np.float64],
+        d2: NDArray[np.float64] | None,
+    ) -> tuple[OptionClass, bool]:
+        """``option`` with the weights to draw with at state ``x`` (shape ``(1, n_features)``).
+
+        The flag says whether they are the class-wide shares (``option``'s own weights).
+        """
+        raise NotImplementedError
+
+
+class ClassShares(ChoiceRule):
+    """By each action's share of the option class's demonstrated points (paper, section V)."""
+
+    def option_at(
+        self,
+        policy: ConfidencePolicy,
+        option: OptionClass,
+        x: NDArray[np.float64],
+        d2: NDArray[np.float64] | None,
+    ) -> tuple[OptionClass, bool]:
+        return option, True
+
+
+class NeighbourShares(ChoiceRule):
+    """By the actions of the ``k`` nearest demonstrations, kernel-weighted by their distance.
+
+    Parameters
+    ----------
+    k : int, default=12
+        How many nearest demonstrations weigh in.
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        "k": [Number(Integral, 1, None, closed="left")],
+    }
+
+    def __init__(self, k: int = 12) -> None:
+        self.k = k
+
+    def option_at(
+        self,
+        policy: ConfidencePolicy,
+        option: OptionClass,
+        x: NDArray[np.float64],
+        d2: NDArray[np.float64] | None,
+    ) -> tuple[OptionClass, bool]:
+        near = policy.neighbourhood_
+        share = near.shares(x[0], self.k, d2)
+        w = {a: float(share[near.code_of[a]]) for a in option.weights}
+        return _reweighted(option, w) or option, False
+
+
+class LocalPosterior(ChoiceRule):
+    """By the option-free classifier's posterior of each action at the robot's state."""
+
+    def option_at(
+        self,
+        policy: ConfidencePolicy,
+        option: OptionClass,
+        x: NDArray[np.float64],
+        d2: NDArray[np.float64] | None,
+    ) -> tuple[OptionClass, bool]:
+        clf = policy.base_classifier_
+        if isinstance(clf, GMMClassifier):
+            proba = clf.classify_codes(x)[0][0]
+        else:
+            proba = clf.predict_proba(x)[0]
+        post = {policy.classes_[int(c)]: float(p) for c, p in zip(clf.classes_, proba, strict=True)}
+        return _reweighted(option, {a: post.get(a, 0.0) for a in option.weights}) or option, False
+
+
+class NovelStateRule(BaseEstimator):
+    """What the robot does in a novel state (far from every demonstration)."""
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
+
+    def keeps_options(self) -> bool:
+        """Whether an option class of the acting classifier also governs novel states."""
+        return True
+
+    def choices(
+        self, policy: ConfidencePolicy, x: NDArray[np.float64], d2: NDArray[np.float64] | None
+    ) -> OptionClass | None:
+        """The actions to choose among at the novel state ``x``; ``None``: the classifier's."""
+        return None
+
+
+class ClassifierAction(NovelStateRule):
+    """The acting classifier's label, as near the data.
+
+    Parameters
+    ----------
+    options_in_novel_states : bool, default=True
+        Whether an option class also governs novel states. ``False``: an option class holds
+        only where there are data; in a novel state the robot takes the option-free
+        classifier's action.
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        "options_in_novel_states": ["boolean"],
+    }
+
+    def __init__(self, options_in_novel_states: bool = True) -> None:
+        self.options_in_novel_states = options_in_novel_states
+
+    def keeps_options(self) -> bool:
+        return bool(self.options_in_novel_states)
+
+
+class NearestDemonstrations(NovelStateRule):
+    """The actions of the nearest demonstrations, kernel-weighted as :class:`NeighbourShares`.
+
+    The commitment is honoured as in an option class. It changes only the unsupervised action:
+    the robot still asks.
+
+    Parameters
+    ----------
+    k : int, default=12
+        How many nearest demonstrations weigh in.
+    min_share : float, default=0.01
+        An action with a smaller share (demonstrated only beyond the nearest ones) is left out.
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        "k": [Number(Integral, 1, None, closed="left")],
+        "min_share": [Number(Real, 0, 1, closed="left")],
+    }
+
+    def __init__(self, k: int = 12, min_share: float = 0.01) -> None:
+        self.k = k
+        self.min_share = min_share
+
+    def choices(
+        self, policy: ConfidencePolicy, x: NDArray[np.float64], d2: NDArray[np.float64] | None
+    ) -> OptionClass:
+        share = policy.neighbourhood_.shares(x, self.k, d2)
+        keep = np.flatnonzero(share >= self.min_share)
+        acts = [policy.classes_[i] for i in keep]
+        weights = MappingProxyType(dict(zip(acts, share[keep] / share[keep].sum(), strict=True)))
+        name = (
+            str(getattr(acts[0], "name", acts[0]))
+            if len(acts) == 1
+            else option_name(acts, list(policy.classes_))
+        )
+        return OptionClass(frozenset(acts), np.empty(0, dtype=np.intp), weights, name)

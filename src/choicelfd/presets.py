@@ -1,0 +1,50 @@
+"""The paper's method as one named policy, the one ``choicelfd reproduce`` runs.
+
+The library's own default is ``ConfidencePolicy()``; this is what the paper describes.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+from choicelfd.choice import ClassifierAction, ClassShares
+from choicelfd.commitment import NoReverse
+from choicelfd.options import Algorithm1Options
+from choicelfd.policy import ConfidencePolicy
+
+__all__ = ["paper_policy"]
+
+
+def paper_policy(**overrides: Any) -> ConfidencePolicy:
+    """The paper's Confident Execution with option classes (CE-Opt), as Table I reproduces it.
+
+    Algorithm 1 on the low-confidence points (linking radius 1.5 mean nearest-neighbour
+    distances, more than 3 points, at least 2 actions), the choice inside an option by its
+    class-wide demonstration counts (paper, section V), the classifier's label in novel states,
+    and a commitment that never reverses a binding action.
+
+    Parameters
+    ----------
+    **overrides
+        :meth:`~choicelfd.ConfidencePolicy.set_params` arguments, nested ones included
+        (``options=None`` for plain CE, ``commitment__actions=("L", "R")``, ``random_state=0``).
+
+    Returns
+    -------
+    ConfidencePolicy
+
+    Examples
+    --------
+    >>> from choicelfd import paper_policy
+    >>> paper_policy(random_state=0).options
+    Algorithm1Options()
+    >>> paper_policy(options=None).options is None
+    True
+    """
+    policy = ConfidencePolicy(
+        options=Algorithm1Options(),
+        choice=ClassShares(),
+        novel=ClassifierAction(),
+        commitment=NoReverse(),
+    )
+    return policy.set_params(**overrides) if overrides else policy
