@@ -108,14 +108,11 @@ def update_times(X: np.ndarray, y: list[Any], n: int, updates: int) -> tuple[lis
     handed the fit cache the previous retrains filled.
     """
     cache = FitCache()
-    warm = policy()
-    warm._fit_cache = cache
-    warm.fit(X[: n - 1], y[: n - 1])
+    policy().fit(X[: n - 1], y[: n - 1], fit_cache=cache)
     times, fits = [], []
     for m in range(n, n + updates):
         p = policy()
-        p._fit_cache = cache
-        t, fitted = timed(lambda p=p, m=m: p.fit(X[:m], y[:m]))
+        t, fitted = timed(lambda p=p, m=m: p.fit(X[:m], y[:m], fit_cache=cache))
         times.append(t)
         fits.append(fitted)
     return times, fits[0]
@@ -192,7 +189,7 @@ def bench_batch(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     gm = GaussianMixture(4, random_state=0).fit(X)
     t_sk, _ = timed(lambda: gm.predict_proba(states))
     t_fast, res = timed(lambda: fitted.classify(states))
-    t_clf, _ = timed(lambda: fitted.classifier_._classify_codes(states))
+    t_clf, _ = timed(lambda: fitted.classifier_.classify_codes(states))
     with reference_path():
         t_ref, ref = timed(lambda: fitted.classify(states))
     same = np.array_equal(res.label, ref.label) and np.allclose(

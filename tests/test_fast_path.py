@@ -18,7 +18,13 @@ import pytest
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 
-from choicelfd import CBALearner, ConfidencePolicy, GMMClassifier
+from choicelfd import (
+    Algorithm1Options,
+    CBALearner,
+    ClassShares,
+    ConfidencePolicy,
+    GMMClassifier,
+)
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._em import fit_full_mixture
 from choicelfd.classifiers._fast import fast_enabled, reference_path
@@ -41,19 +47,32 @@ DATASETS = {
 }
 
 
-def _fit_both(X, y, **params):
-    fast = ConfidencePolicy(random_state=3, **params).fit(X, y)
+#: Policies by name: the library's default and variants that take other paths.
+POLICIES = {
+    "default": lambda: ConfidencePolicy(),
+    "component, both, 2 passes": lambda: ConfidencePolicy(
+        options=Algorithm1Options(members="both", passes=2),
+        classifier=GMMClassifier(confidence="component"),
+    ),
+    "no options": lambda: ConfidencePolicy(options=None),
+    "no distance test": lambda: ConfidencePolicy(distance_multiplier=None),
+    "class shares": lambda: ConfidencePolicy(choice=ClassShares()),
+}
+
+
+def _fit_both(X, y, variant):
+    fast = POLICIES[variant]().set_params(random_state=3).fit(X, y)
     with reference_path():
         assert not fast_enabled()
-        ref = ConfidencePolicy(random_state=3, **params).fit(X, y)
+        ref = POLICIES[variant]().set_params(random_state=3).fit(X, y)
     return fast, ref
 
 
 @functools.cache
-def _fitted(name: str, params: tuple = ()) -> tuple:
+def _fitted(name: str, variant: str = "default") -> tuple:
     """Data set ``name`` and its fast and reference policies, fitted once per test session."""
     X, y = DATASETS[name](np.random.default_rng(20081))
-    return (X, y, *_fit_both(X, y, **dict(params)))
+    return (X, y, *_fit_both(X, y, variant))
 
 
 def _assert_same_policy(fast: ConfidencePolicy, ref: ConfidencePolicy) -> None:
@@ -108,16 +127,16 @@ def test_vectorised_em_refuses_what_gaussian_mixture_refuses():
 
 
 @pytest.mark.parametrize(
-    ("name", "params"),
+    ("name", "variant"),
     [
-        ("band", {}),
-        ("band", {"confidence": "component", "option_members": "both", "option_passes": 2}),
-        ("separable", {"options": False}),
-        ("mixed", {"distance_multiplier": None}),
+        ("band", "default"),
+        ("band", "component, both, 2 passes"),
+        ("separable", "no options"),
+        ("mixed", "no distance test"),
     ],
 )
-def test_fast_and_straightforward_builds_give_the_same_policy(rng, name, params):
-    X, _, fast, ref = _fitted(name, tuple(sorted(params.items())))
+def test_fast_and_straightforward_builds_give_the_same_policy(rng, name, variant):
+    X, _, fast, ref = _fitted(name, variant)
     _assert_same_policy(fast, ref)
 
     states = np.column_stack(
@@ -152,9 +171,9 @@ def test_lean_decide_matches_the_batch_path(rng, name):
     previous = [None, "L", "R", "F"]
     for i, s in enumerate(states):
         prev = previous[i % 4]
-        da = fast.decide(s, previous_action=prev, rng=rng_a)
+        da = fast.decide(s, commitment=prev, rng=rng_a)
         with reference_path():
-            db = ref.decide(s, previous_action=prev, rng=rng_b)
+            db = ref.decide(s, commitment=prev, rng=rng_b)
         assert (da.action, da.boundary, da.label, da.reason, da.autonomous, da.choices) == (
             db.action,
             db.boundary,
@@ -171,7 +190,7 @@ def test_lean_decide_matches_the_batch_path(rng, name):
 
 
 def test_option_choice_draws_like_option_class_choose(rng):
-    X, _, policy, _ = _fitted("band", (("option_weights", "class"),))
+    X, _, policy, _ = _fitted("band", "class shares")
     assert policy.option_classes_, "the random band should give an option class"
     inside = X[policy.option_classes_[0].indices]
     option = policy.option_classes_[0]
@@ -209,11 +228,11 @@ def test_learner_with_cache_ends_with_the_reference_policy(rng):
 
 def test_refitting_a_policy_reuses_its_cache_and_gives_the_same_result(rng):
     X, y, _ = make_random_band(random_state=rng)
-    policy = ConfidencePolicy(random_state=2).fit(X, y)
+    cache = FitCache()
+    policy = ConfidencePolicy(random_state=2).fit(X, y, fit_cache=cache)
     first = policy.classifier_.mixtures_
-    cache = policy._fit_cache
     misses = cache.misses
-    policy.fit(X, y)
+    policy.fit(X, y, fit_cache=cache)
     assert cache.misses == misses  # nothing refitted
     for a, b in zip(first, policy.classifier_.mixtures_, strict=True):
         np.testing.assert_array_equal(a.means, b.means)
@@ -222,11 +241,10 @@ def test_refitting_a_policy_reuses_its_cache_and_gives_the_same_result(rng):
 def test_gmm_classifier_alone_is_unchanged_by_the_cache(rng):
     X, y = make_separable(90, random_state=rng)
     plain = GMMClassifier(random_state=0).fit(X, y)
-    cached = GMMClassifier(random_state=0)
-    cached._fit_cache = FitCache()
-    cached.fit(X, y)
-    cached.fit(X, y)  # the second fit comes from the cache
-    assert cached._fit_cache.hits > 0
+    cached, cache = GMMClassifier(random_state=0), FitCache()
+    cached.fit(X, y, fit_cache=cache)
+    cached.fit(X, y, fit_cache=cache)  # the second fit comes from the cache
+    assert cache.hits > 0
     np.testing.assert_allclose(cached.predict_proba(X), plain.predict_proba(X))
 
 

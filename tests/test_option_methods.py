@@ -1,4 +1,4 @@
-"""Option classes that cover the conflict and nothing else (issue 7): the "inseparable" method."""
+"""Option classes that cover the conflict and nothing else: the inseparable method."""
 
 from __future__ import annotations
 
@@ -7,7 +7,16 @@ from typing import Any
 import numpy as np
 import pytest
 
-from choicelfd import ConfidencePolicy, GMMClassifier
+from choicelfd import (
+    Algorithm1Options,
+    ClassifierAction,
+    ConfidencePolicy,
+    GMMClassifier,
+    InseparableOptions,
+    NearestDemonstrations,
+    NeighbourShares,
+    NoReverse,
+)
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.datasets import make_choice_band, make_random_band, make_separable
 from choicelfd.separability import (
@@ -32,7 +41,7 @@ def test_choice_band_covered_by_inseparable_method() -> None:
     heart, clean, complete = [], [], []
     for seed in range(8):
         X, y, _ = make_choice_band(random_state=seed)
-        policy = ConfidencePolicy(option_members="inseparable", random_state=seed).fit(X, y)
+        policy = ConfidencePolicy(random_state=seed).fit(X, y)
         both = _offers_both(policy, GRID)
         heart.append(both[HEART].mean())
         clean.append(1 - both[CLEAN].mean())
@@ -46,8 +55,8 @@ def test_choice_band_covered_by_inseparable_method() -> None:
 def test_literal_method_covers_little_of_the_band() -> None:
     """The reference: Algorithm 1's low-confidence set covers a small part of the same band."""
     X, y, _ = make_choice_band(random_state=0)
-    literal = ConfidencePolicy(option_members="low_confidence", random_state=0).fit(X, y)
-    new = ConfidencePolicy(option_members="inseparable", random_state=0).fit(X, y)
+    literal = ConfidencePolicy(options=Algorithm1Options(), random_state=0).fit(X, y)
+    new = ConfidencePolicy(options=InseparableOptions(), random_state=0).fit(X, y)
     assert _offers_both(literal, GRID)[HEART].mean() < 0.5 < _offers_both(new, GRID)[HEART].mean()
     assert literal.misclassified_.sum() > new.misclassified_.sum()
 
@@ -62,7 +71,7 @@ def test_random_band_points_are_inseparable_clean_points_are_not() -> None:
 
 def test_separable_blobs_form_no_option_class() -> None:
     X, y = make_separable(300, random_state=0)
-    policy = ConfidencePolicy(option_members="inseparable", random_state=0).fit(X, y)
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
     assert policy.option_classes_ == []
 
 
@@ -92,12 +101,12 @@ def test_throughout_drops_an_action_seen_only_at_the_edge() -> None:
 
 
 def test_literal_method_stays_selectable_and_unchanged() -> None:
-    """The paper's Algorithm 1 is one switch away and is what the Table I reproduction runs."""
+    """The paper's Algorithm 1 is one part away and is what the Table I reproduction runs."""
     from choicelfd.experiments.table1 import Table1Config
 
     X, y, _ = make_random_band(random_state=0)
-    a = ConfidencePolicy(random_state=0, option_members="low_confidence").fit(X, y)
-    b = Table1Config().policy("CE-Opt", 0).set_params(commit_actions=None).fit(X, y)
+    a = ConfidencePolicy(random_state=0, options=Algorithm1Options()).fit(X, y)
+    b = Table1Config().policy("CE-Opt", 0).set_params(commitment__actions=None).fit(X, y)
     assert [o.name for o in a.option_classes_] == [o.name for o in b.option_classes_]
     assert np.array_equal(a.train_labels_, b.train_labels_)
 
@@ -105,18 +114,21 @@ def test_literal_method_stays_selectable_and_unchanged() -> None:
 @pytest.mark.parametrize(
     ("name", "value"),
     [
-        ("option_neighbours", 2),
-        ("option_neighbours", 4.5),
-        ("option_alpha", 0.0),
-        ("option_alpha", 1.5),
-        ("option_throughout", 2.0),
-        ("option_members", "separable"),
+        ("k", 2),
+        ("k", 4.5),
+        ("k", True),
+        ("alpha", 0.0),
+        ("alpha", 1.5),
+        ("throughout", 2.0),
+        ("reach", 0.0),
+        ("split", "yes"),
+        ("ring", 1),
     ],
 )
 def test_bad_option_parameters_are_refused(name: str, value: Any) -> None:
     X, y, _ = make_random_band(30, 30, random_state=0)
-    with pytest.raises(ValueError, match=name):
-        ConfidencePolicy(**{name: value}).fit(X, y)
+    with pytest.raises(ValueError, match=f"'{name}' parameter of InseparableOptions"):
+        ConfidencePolicy(options=InseparableOptions(**{name: value})).fit(X, y)
 
 
 def test_adaptive_gmm_never_misclassifies_more_and_respects_its_cap() -> None:
@@ -142,8 +154,8 @@ def _two_conflicts(seed: int) -> tuple[np.ndarray, np.ndarray]:
 def test_split_gives_each_conflict_its_own_option(seed: int) -> None:
     """One connected region, two conflicts: split, no option offers an action never seen there."""
     X, y = _two_conflicts(seed)
-    whole = ConfidencePolicy(option_split=False, random_state=0).fit(X, y)
-    split = ConfidencePolicy(option_split=True, random_state=0).fit(X, y)
+    whole = ConfidencePolicy(options=InseparableOptions(split=False), random_state=0).fit(X, y)
+    split = ConfidencePolicy(options=InseparableOptions(split=True), random_state=0).fit(X, y)
     # Unsplit, the strip is one region, and its option offers on one side an action
     # demonstrated only on the other.
     far_left, far_right = X[:, 0] < 4, X[:, 0] > 6
@@ -164,8 +176,8 @@ def test_split_gives_each_conflict_its_own_option(seed: int) -> None:
 
 def test_split_leaves_a_single_conflict_as_it_was() -> None:
     X, y, _ = make_choice_band(random_state=0)
-    a = ConfidencePolicy(option_split=False, random_state=0).fit(X, y)
-    b = ConfidencePolicy(option_split=True, random_state=0).fit(X, y)
+    a = ConfidencePolicy(options=InseparableOptions(split=False), random_state=0).fit(X, y)
+    b = ConfidencePolicy(options=InseparableOptions(split=True), random_state=0).fit(X, y)
     assert [o.name for o in a.option_classes_] == [o.name for o in b.option_classes_] == ["O-FL"]
     assert abs(len(a.option_classes_[0].indices) - len(b.option_classes_[0].indices)) <= 3
 
@@ -187,7 +199,7 @@ def test_neighbour_weights_follow_the_nearest_demonstrations() -> None:
     X = np.column_stack([rng.uniform(0, 10, 400), rng.uniform(0, 2, 400)])
     p_left = np.clip(1 - X[:, 0] / 10, 0.15, 0.85)
     y = np.where(rng.random(400) < p_left, "L", "R").astype(object)
-    policy = ConfidencePolicy(option_weights="neighbours", commit=False, random_state=0).fit(X, y)
+    policy = ConfidencePolicy(choice=NeighbourShares(), commitment=None, random_state=0).fit(X, y)
     assert [o.name for o in policy.option_classes_] == ["O-LR"]
     draw = np.random.default_rng(1)
     assert policy.decide([2.5, 1.0]).label == policy.decide([7.5, 1.0]).label == "O-LR"
@@ -201,13 +213,13 @@ def test_novel_state_takes_the_action_of_the_nearest_demonstrations() -> None:
     X, y, _ = make_random_band(150, 300, random_state=0)
     X = np.vstack([X, [[20.0, 5.0], [20.2, 5.3], [20.1, 4.8]]])
     y = np.r_[y, ["F", "F", "F"]].astype(object)
-    nn = ConfidencePolicy(novel_action="neighbours", random_state=0).fit(X, y)
+    nn = ConfidencePolicy(novel=NearestDemonstrations(), random_state=0).fit(X, y)
     state = [22.5, 5.0]
     d = nn.decide(state)
     assert d.reason == "novel" and not d.autonomous
     assert d.action == "F" and d.choices == frozenset({"F"}) and d.label == "F"
     # The rule binds only novel states: near the data the option classes act as before.
-    clf = ConfidencePolicy(novel_action="classifier", random_state=0).fit(X, y)
+    clf = ConfidencePolicy(novel=ClassifierAction(), random_state=0).fit(X, y)
     np.testing.assert_array_equal(nn.classify(X).label, clf.classify(X).label)
 
 
@@ -219,24 +231,29 @@ def test_novel_neighbours_honour_the_commitment() -> None:
     y = np.array(["L"] * 40 + ["R"] * 40, dtype=object)
     X = np.vstack([X, rng.uniform(0, 10, (60, 2)) + np.array([5.0, 0.0])])
     y = np.r_[y, ["F"] * 60].astype(object)
-    policy = ConfidencePolicy(novel_action="neighbours", commit="no_reverse", random_state=0)
+    policy = ConfidencePolicy(novel=NearestDemonstrations(), commitment=NoReverse(), random_state=0)
     policy.fit(X, y)
     state = [0.5, -1.5]
     d = policy.decide(state)
     assert d.reason == "novel" and {"L", "R"} <= set(d.choices)
     draw = np.random.default_rng(2)
     assert all(
-        policy.decide(state, previous_action="L", rng=draw).action != "R" for _ in range(200)
+        policy.decide(state, commitment="L", rng=draw).action != "R" for _ in range(200)
     )
 
 
 @pytest.mark.parametrize(
     ("name", "value"),
-    [("option_weights", "nearest"), ("novel_action", "ask"), ("option_split", "yes")],
+    [
+        ("choice", NeighbourShares(k=0)),
+        ("choice", "neighbours"),
+        ("novel", NearestDemonstrations(min_share=1.5)),
+        ("novel", "ask"),
+    ],
 )
 def test_bad_choice_parameters_are_refused(name: str, value: Any) -> None:
     X, y, _ = make_random_band(30, 30, random_state=0)
-    with pytest.raises(ValueError, match=name):
+    with pytest.raises(ValueError, match="parameter of"):
         ConfidencePolicy(**{name: value}).fit(X, y)
 
 
@@ -310,9 +327,7 @@ def test_a_retrained_policy_equals_one_fitted_from_scratch() -> None:
     X, y, _ = make_choice_band(200, random_state=1)
     cache = FitCache()
     for m in (120, 121, 122, 150):
-        warm = ConfidencePolicy(random_state=0)
-        warm._fit_cache = cache
-        warm.fit(X[:m], y[:m])
+        warm = ConfidencePolicy(random_state=0).fit(X[:m], y[:m], fit_cache=cache)
         cold = ConfidencePolicy(random_state=0).fit(X[:m], y[:m])
         assert warm.label_names_ == cold.label_names_
         np.testing.assert_array_equal(warm.train_labels_, cold.train_labels_)

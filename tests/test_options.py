@@ -6,7 +6,7 @@ import numpy as np
 import pytest
 from scipy import stats
 
-from choicelfd import ConfidencePolicy
+from choicelfd import paper_policy
 from choicelfd.confidence import boundary_thresholds, mean_nearest_neighbor_distance
 from choicelfd.datasets import make_random_band, make_separable
 from choicelfd.options import (
@@ -19,7 +19,6 @@ from choicelfd.options import (
 )
 
 # The paper's Algorithm 1 as written; the library's default option classes are another method.
-LITERAL = {"option_members": "low_confidence", "option_weights": "class"}
 
 
 def test_algorithm_1_step_by_step_on_a_hand_made_dataset():
@@ -92,12 +91,12 @@ def test_biased_choice_follows_demonstration_counts():
 
 def test_option_class_forms_where_labels_were_random_and_not_in_separable_data(rng):
     X, y, _ = make_random_band(150, 300, random_state=rng)
-    policy = ConfidencePolicy(**LITERAL, random_state=0).fit(X, y)
+    policy = paper_policy(random_state=0).fit(X, y)
     assert [o.name for o in policy.option_classes_] == ["O-LR"]
     assert not policy.is_complete_
 
     Xs, ys = make_separable(random_state=rng)
-    clean = ConfidencePolicy(**LITERAL, random_state=0).fit(Xs, ys)
+    clean = paper_policy(random_state=0).fit(Xs, ys)
     assert clean.option_classes_ == []
     assert clean.label_names_ == ["F", "L", "R"]
 
@@ -120,9 +119,9 @@ def test_option_class_dissolves_when_new_data_separate_the_region():
     Xf = np.column_stack([rng.uniform(-4, 0, 20), rng.uniform(-1, 1, 20)])
     X0, y0 = _stripes(rng, 16)
     X, y = np.vstack([Xf, X0]), ["F"] * 20 + y0
-    early = ConfidencePolicy(**LITERAL, random_state=0).fit(X, y)
+    early = paper_policy(random_state=0).fit(X, y)
     assert [o.name for o in early.option_classes_] == ["O-LR"]
     X1, y1 = _stripes(rng, 900)
-    later = ConfidencePolicy(**LITERAL, random_state=0).fit(np.vstack([X, X1]), y + y1)
+    later = paper_policy(random_state=0).fit(np.vstack([X, X1]), y + y1)
     assert later.option_classes_ == []
     assert [m.n_components for m in later.classifier_.mixtures_][1:] == [3, 3]

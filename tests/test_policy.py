@@ -7,11 +7,20 @@ from sklearn.exceptions import NotFittedError
 from sklearn.neighbors import KNeighborsClassifier
 from sklearn.svm import SVC
 
-from choicelfd import ConfidencePolicy, Decision
+from choicelfd import (
+    Algorithm1Options,
+    ClassifierAction,
+    ClassShares,
+    ConfidencePolicy,
+    Decision,
+    GMMClassifier,
+    Hold,
+    Keep,
+    LocalPosterior,
+    NoReverse,
+    paper_policy,
+)
 from choicelfd.datasets import make_random_band, make_separable
-
-# The paper's Algorithm 1 as written (the library's default option classes are "inseparable").
-LITERAL = {"option_members": "low_confidence", "option_weights": "class"}
 
 
 @pytest.fixture
@@ -21,8 +30,8 @@ def band(rng):
 
 def test_option_classes_leave_fewer_misclassified_points_than_plain_ce(band):
     X, y, _ = band
-    ce = ConfidencePolicy(options=False, random_state=0).fit(X, y)
-    opt = ConfidencePolicy(options=True, **LITERAL, random_state=0).fit(X, y)
+    ce = ConfidencePolicy(options=None, random_state=0).fit(X, y)
+    opt = paper_policy(random_state=0).fit(X, y)
     assert not ce.is_complete_ and ce.option_classes_ == []
     assert opt.misclassified_.sum() < ce.misclassified_.sum()
     # The stored labels are what the teacher demonstrated; option labels are temporary.
@@ -34,7 +43,7 @@ def test_point_falling_into_its_own_option_class_is_correct(rng):
     X_clean = np.column_stack([rng.uniform(0, 4, 150), rng.uniform(0, 10, 150)])
     X_band = np.column_stack([rng.uniform(5, 10, 400), rng.uniform(0, 10, 400)])
     y = ["L"] * 150 + [str(a) for a in rng.choice(["F", "L"], 400)]
-    policy = ConfidencePolicy(**LITERAL, random_state=0).fit(np.vstack([X_clean, X_band]), y)
+    policy = paper_policy(random_state=0).fit(np.vstack([X_clean, X_band]), y)
     assert "O-FL" in policy.label_names_
     k = policy.label_names_.index("O-FL")
     res = policy.classify(np.vstack([X_clean, X_band]))
@@ -99,12 +108,14 @@ def test_commitment_keeps_the_previous_choice(band):
     inside = policy.classify(X[opt.indices]).label == policy.labels_.index(opt.actions)
     state = X[opt.indices][inside][0]
     for prev in ("L", "R"):
-        assert all(policy.decide(state, previous_action=prev).action == prev for _ in range(20))
-    bound_to_l = ConfidencePolicy(commit_actions={"L"}, random_state=0).fit(X, y)
-    draws = {bound_to_l.decide(state, previous_action="R").action for _ in range(50)}
+        assert all(policy.decide(state, commitment=prev).action == prev for _ in range(20))
+    bound_to_l = ConfidencePolicy(commitment=NoReverse({"L"}), random_state=0).fit(X, y)
+    draws = {bound_to_l.decide(state, commitment="R").action for _ in range(50)}
     assert draws == {"L", "R"}  # R does not bind, so the robot draws again
-    free = ConfidencePolicy(commit=False, random_state=0).fit(X, y)
-    assert {free.decide(state, previous_action="L").action for _ in range(50)} == {"L", "R"}
+    free = ConfidencePolicy(commitment=None, random_state=0).fit(X, y)
+    assert {free.decide(state, commitment="L").action for _ in range(50)} == {"L", "R"}
+    with pytest.raises(TypeError, match="previous_action"):
+        policy.decide(state, previous_action="L")
 
 
 @pytest.mark.parametrize(
@@ -115,7 +126,7 @@ def test_commitment_keeps_the_previous_choice(band):
 def test_classifier_independence(classifier, rng):
     """Any scikit-learn classifier with predict_proba can stand in for the GMM (section V)."""
     X, y, in_band = make_random_band(150, 300, random_state=rng)
-    ce = ConfidencePolicy(options=False, classifier=classifier, random_state=0).fit(X, y)
+    ce = ConfidencePolicy(options=None, classifier=classifier, random_state=0).fit(X, y)
     opt = ConfidencePolicy(classifier=classifier, random_state=0).fit(X, y)
     assert [o.name for o in opt.option_classes_] == ["O-LR"]
     assert in_band[opt.option_classes_[0].indices].all()
@@ -130,9 +141,10 @@ def test_classifier_independence(classifier, rng):
 
 def test_variants_cover_more_of_the_band(band):
     X, y, _ = band
-    literal = ConfidencePolicy(**LITERAL, random_state=0).fit(X, y)
-    wide = ConfidencePolicy(option_members="both", option_passes=5, random_state=0).fit(X, y)
-    grown = ConfidencePolicy(**LITERAL, option_growth=True, random_state=0).fit(X, y)
+    literal = paper_policy(random_state=0).fit(X, y)
+    wide = paper_policy(options=Algorithm1Options(members="both", passes=5), random_state=0)
+    wide.fit(X, y)
+    grown = paper_policy(options__growth=True, random_state=0).fit(X, y)
 
     def covered(p):
         return sum(len(o.indices) for o in p.option_classes_ if o.actions == frozenset("LR"))
@@ -163,16 +175,28 @@ def test_bad_actions_and_params_are_refused():
     with pytest.raises(TypeError, match=r"y\[0\]"):
         ConfidencePolicy().fit(X, [["F"], "L"])
     for params, name in [
-        ({"option_scale": 0}, "option_scale"),
-        ({"distance_multiplier": -1.0}, "distance_multiplier"),
-        ({"max_components": 0}, "max_components"),
-        ({"option_members": "all"}, "option_members"),
-        ({"option_passes": 0}, "option_passes"),
+        ({"options": Algorithm1Options(scale=0)}, "'scale' parameter of Algorithm1Options"),
+        ({"distance_multiplier": -1.0}, "'distance_multiplier' parameter of ConfidencePolicy"),
+        ({"distance_multiplier": True}, "'distance_multiplier'"),
+        ({"classifier": GMMClassifier(0)}, "max_components"),
+        ({"options": Algorithm1Options(members="all")}, "'members'"),
+        ({"options": Algorithm1Options(passes=0)}, "'passes'"),
+        ({"options": Algorithm1Options(passes=True)}, "'passes'"),
+        ({"options": Algorithm1Options(growth=1)}, "'growth'"),
+        ({"options": True}, "'options' parameter of ConfidencePolicy"),
+        ({"commitment": 1}, "'commitment' parameter of ConfidencePolicy"),
+        ({"commitment": "keep"}, "'commitment'"),
+        ({"commitment": NoReverse(actions="L")}, "'actions' parameter of NoReverse"),
+        ({"choice": "class"}, "'choice'"),
+        ({"novel": None}, "'novel'"),
+        ({"novel": ClassifierAction(options_in_novel_states="yes")}, "options_in_novel_states"),
     ]:
         with pytest.raises(ValueError, match=name):
             ConfidencePolicy(**params).fit(X, ["F", "L"])
     with pytest.raises(TypeError, match="predict_proba"):
         ConfidencePolicy(classifier=object()).fit(X, ["F", "L"])
+    with pytest.raises(TypeError, match="option_members"):
+        ConfidencePolicy(option_members="inseparable")  # type: ignore[call-arg]
 
 
 def test_bad_states_are_refused_and_unfitted_policy_says_so():
@@ -193,8 +217,8 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     X = rng.uniform(0, 10, (400, 2))
     y = [str(a) for a in rng.choice(["F", "L", "R"], 400)]
     # Class-wide weights: every action of the option has a share wherever the robot is.
-    weights = {"option_weights": "class", "commit_actions": {"L", "R"}, "random_state": 0}
-    keep = ConfidencePolicy(commit="keep", **weights).fit(X, y)
+    sides = {"L", "R"}
+    keep = ConfidencePolicy(choice=ClassShares(), commitment=Keep(sides), random_state=0).fit(X, y)
     opt = max(keep.option_classes_, key=lambda o: len(o.actions))
     assert opt.actions == frozenset("FLR")
     state = X[opt.indices][keep.classify(X[opt.indices]).label == keep.labels_.index(opt.actions)][
@@ -203,16 +227,22 @@ def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():
     # A forward step does not release a commitment to the left.
     committed = keep.next_commitment(keep.next_commitment(None, "L"), "F")
     assert committed == "L"
-    assert {keep.decide(state, previous_action=committed).action for _ in range(30)} == {"L"}
-    # "no_reverse": having gone left the robot may walk on or keep left, never turn right.
-    nr = ConfidencePolicy(commit="no_reverse", **weights).fit(X, y)
-    draws = {nr.decide(state, previous_action="L").action for _ in range(60)}
+    assert {keep.decide(state, commitment=committed).action for _ in range(30)} == {"L"}
+    # NoReverse: having gone left the robot may walk on or keep left, never turn right.
+    nr = ConfidencePolicy(choice=ClassShares(), commitment=NoReverse(sides), random_state=0)
+    nr.fit(X, y)
+    draws = {nr.decide(state, commitment="L").action for _ in range(60)}
     assert draws == {"F", "L"}
-    # "hold": while the option still offers the other side, keep the chosen one.
-    hold = ConfidencePolicy(commit="hold", commit_actions={"L", "R"}, random_state=0).fit(X, y)
-    assert {hold.decide(state, previous_action="L").action for _ in range(30)} == {"L"}
-    with pytest.raises(ValueError, match="commit"):
-        ConfidencePolicy(commit="always").fit(X, y)
+    # Hold: while the option still offers the other side, keep the chosen one.
+    hold = ConfidencePolicy(commitment=Hold(sides), random_state=0).fit(X, y)
+    assert {hold.decide(state, commitment="L").action for _ in range(30)} == {"L"}
+    # An episode carries the commitment from step to step.
+    episode = hold.episode()
+    episode.executed("L")
+    episode.executed("F")
+    assert episode.commitment == "L" and episode.decide(state).action == "L"
+    episode.reset()
+    assert episode.commitment is None
 
 
 def test_a_classifier_without_a_seed_is_seeded_by_the_policy(band):
@@ -232,7 +262,7 @@ def test_option_classes_can_be_kept_to_where_there_are_data(band):
     X, y, _ = band
     kept = ConfidencePolicy(random_state=0).fit(X, y)
     local = ConfidencePolicy(
-        options_in_novel_states=False, novel_action="classifier", random_state=0
+        novel=ClassifierAction(options_in_novel_states=False), random_state=0
     ).fit(X, y)
     grid = np.random.default_rng(0).uniform(-5, 15, (4000, 2))
     k_opt = kept.labels_.index(frozenset("LR"))
@@ -253,7 +283,7 @@ def test_local_option_weights_follow_the_action_posterior_where_the_robot_is(ban
     from scipy import stats
 
     X, y, _ = band
-    policy = ConfidencePolicy(option_weights="local", commit=False, random_state=0).fit(X, y)
+    policy = ConfidencePolicy(choice=LocalPosterior(), commitment=None, random_state=0).fit(X, y)
     opt = policy.option_classes_[0]
     inside = policy.classify(X[opt.indices]).label == policy.labels_.index(opt.actions)
     state = X[opt.indices][inside][0]

@@ -30,9 +30,16 @@ def test_seed_sets_are_kept_apart() -> None:
 def test_the_split_method_is_the_library_default() -> None:
     """'split' names exactly what ConfidencePolicy() does, so the study reports the default."""
     policy = Table1Config(policy_params=METHODS["split"]).policy("CE-Opt", 0)
-    defaults = ConfidencePolicy().get_params()
-    for name in ("option_members", "option_split", "option_weights", "novel_action"):
-        assert policy.get_params()[name] == defaults[name], name
+    defaults = ConfidencePolicy().get_params(deep=False)
+    for name in ("options", "choice", "novel"):
+        assert repr(getattr(policy, name)) == repr(defaults[name]), name
+    assert type(policy.commitment) is type(defaults["commitment"])
+
+
+def test_a_run_never_changes_a_method_object() -> None:
+    before = {m: repr(p) for m, p in METHODS.items()}
+    Table1Config(policy_params=METHODS["split"], option_scale=3.0).policy("CE-Opt", 0)
+    assert {m: repr(p) for m, p in METHODS.items()} == before
 
 
 def test_every_method_is_a_valid_configuration() -> None:

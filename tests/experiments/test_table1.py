@@ -142,7 +142,7 @@ def test_oscillation_is_reversing_a_committed_sidestep() -> None:
 
 def test_closed_loop_counts_a_policy_that_walks_into_the_post() -> None:
     X = np.column_stack([np.linspace(-300, 1700, 40), np.zeros(40)])
-    forward_only = ConfidencePolicy(options=False, random_state=0).fit(X, [Action.F] * 40)
+    forward_only = ConfidencePolicy(options=None, random_state=0).fit(X, [Action.F] * 40)
     res = run_closed_loop(forward_only, episodes=3, seed=1)
     assert res.episodes == 3 and res.successes == 0
     assert res.collisions == 3 and res.success_rate == 0.0
@@ -188,9 +188,17 @@ def test_sweep_writes_one_row_per_point_and_arm(tmp_path: Path) -> None:
         run_sweep(base, {"colour": (1,)})
 
 
-def test_reproduce_method_flags_name_the_policy_parameters() -> None:
+def test_reproduce_method_flags_name_the_policy_parts() -> None:
     import argparse
 
+    from choicelfd import (
+        Algorithm1Options,
+        ClassifierAction,
+        ClassShares,
+        InseparableOptions,
+        LocalPosterior,
+        paper_policy,
+    )
     from choicelfd.experiments.commands import _policy_params
 
     def ns(**kw: object) -> argparse.Namespace:
@@ -198,19 +206,26 @@ def test_reproduce_method_flags_name_the_policy_parameters() -> None:
         base |= {"option_split": None, "novel_action": None}
         return argparse.Namespace(**(base | kw))
 
-    assert _policy_params(ns()) == ()  # Table1Config's own pins: the paper's Algorithm 1
+    def policy(**kw: object) -> ConfidencePolicy:
+        config = Table1Config(policy_params=_policy_params(ns(**kw)))
+        return config.policy("CE-Opt", 0)
+
+    assert _policy_params(ns()) == ()  # Table1Config's own: the paper's method
     lib = dict(_policy_params(ns(method="library")))
-    defaults = ConfidencePolicy().get_params()
-    assert lib == {k: defaults[k] for k in lib} and len(lib) == 4
-    assert (
-        dict(_policy_params(ns(method="library", novel_action="classifier")))["novel_action"]
-        == "classifier"
-    )
-    assert _policy_params(ns(option_weights="local", option_split="no")) == (
-        ("option_weights", "local"),
-        ("option_split", False),
-    )
-    # The paper's run does not move when the library's defaults do.
+    defaults = ConfidencePolicy().get_params(deep=False)
+    assert {k: repr(v) for k, v in lib.items()} == {k: repr(defaults[k]) for k in lib}
+    assert set(lib) == {"options", "choice", "novel"}
+    assert isinstance(policy(method="library", novel_action="classifier").novel, ClassifierAction)
+    local = policy(option_weights="local", option_split="no")
+    assert isinstance(local.choice, LocalPosterior) and isinstance(local.options, Algorithm1Options)
+    insep = policy(option_members="inseparable")
+    assert isinstance(insep.options, InseparableOptions) and insep.options.split is False
+    assert policy(method="library", option_split="no").options.split is False
+    assert policy(method="library", option_members="inseparable").options.split is True
+    conflict = policy(option_members="conflict", option_weights="class")
+    assert conflict.options.members == "conflict" and isinstance(conflict.choice, ClassShares)
+    # The paper's run is the paper's preset, whatever the library's defaults are.
     paper = Table1Config().policy("CE-Opt", 0)
-    assert paper.option_members == "low_confidence" and paper.option_weights == "class"
-    assert paper.novel_action == "classifier" and paper.option_split is False
+    want = paper_policy(commitment__actions=paper.commitment.actions, random_state=0)
+    assert repr(paper) == repr(want)
+    assert Table1Config().policy("CE", 0).options is None

@@ -122,7 +122,7 @@ def test_switching_option_classes_is_stored_and_refits(session_path: Path) -> No
     console = TeachingConsole(SessionStore(session_path, seed=0))
     teach(console, 40)
     st = console.set_options(False)
-    assert st["options"] is False and console.learner.policy_.options is False
+    assert st["options"] is False and console.learner.policy_.options is None
     assert st["counts"]["demonstrations"] == console.learner.n_demonstrations
     console.store.close()
     again = TeachingConsole(SessionStore(session_path))
