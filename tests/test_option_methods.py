@@ -237,9 +237,7 @@ def test_novel_neighbours_honour_the_commitment() -> None:
     d = policy.decide(state)
     assert d.reason == "novel" and {"L", "R"} <= set(d.choices)
     draw = np.random.default_rng(2)
-    assert all(
-        policy.decide(state, commitment="L", rng=draw).action != "R" for _ in range(200)
-    )
+    assert all(policy.decide(state, commitment="L", rng=draw).action != "R" for _ in range(200))
 
 
 @pytest.mark.parametrize(

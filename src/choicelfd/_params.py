@@ -9,7 +9,15 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sklearn.utils._param_validation import Interval
 
-__all__ = ["Default", "Number", "check_float_matrix", "order_actions", "part"]
+__all__ = [
+    "Default",
+    "Number",
+    "check_float_matrix",
+    "check_state",
+    "order_actions",
+    "part",
+    "seed_of",
+]
 
 
 class Number(Interval):
@@ -73,3 +81,26 @@ def order_actions(y: Sequence[Hashable]) -> list[Hashable]:
         return sorted(distinct)  # type: ignore[type-var]
     except TypeError:
         return distinct
+
+
+def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
+    """One state of ``n_features`` finite coordinates, as a float vector."""
+    arr = np.asarray(state, dtype=np.float64) if not isinstance(state, np.ndarray) else state
+    if arr.ndim == 2 and arr.shape[0] == 1:
+        arr = arr[0]
+    if arr.ndim != 1 or arr.shape[0] != n_features:
+        raise ValueError(
+            f"state must be one state of {n_features} coordinates; got shape {np.shape(state)}"
+        )
+    if not np.isfinite(arr).all():
+        raise ValueError(f"state contains NaN or infinity: {arr}")
+    return arr.astype(np.float64, copy=False)
+
+
+def seed_of(random_state: int | np.random.Generator | None) -> int | None:
+    """An integer seed from ``random_state`` (a draw from it when it is a Generator)."""
+    if random_state is None:
+        return None
+    if isinstance(random_state, np.random.Generator):
+        return int(random_state.integers(np.iinfo(np.int32).max))
+    return int(random_state)

@@ -20,12 +20,20 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
-from sklearn.base import BaseEstimator, clone
+from sklearn.base import BaseEstimator
 from sklearn.exceptions import NotFittedError
 from sklearn.utils._param_validation import HasMethods
 from sklearn.utils.validation import check_is_fitted
 
-from choicelfd._params import Default, Number, check_float_matrix, order_actions, part
+from choicelfd._params import (
+    Default,
+    Number,
+    check_float_matrix,
+    check_state,
+    order_actions,
+    part,
+    seed_of,
+)
 from choicelfd.choice import (
     ChoiceRule,
     NearestDemonstrations,
@@ -35,7 +43,7 @@ from choicelfd.choice import (
 )
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import fast_enabled
-from choicelfd.classifiers.adapter import ProbabilisticClassifier
+from choicelfd.classifiers.adapter import classify_labels, policy_classifier
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.commitment import CommitmentRule, Episode, NoReverse
 from choicelfd.confidence import NoveltyTest, boundary_thresholds, compatibility_matrix
@@ -92,6 +100,8 @@ class ConfidencePolicy(BaseEstimator):
         The labels of the acting classifier: actions (sets of one) and option classes.
     label_names_ : list of str
     option_classes_ : list of OptionClass
+    novelty_ : NoveltyTest or None
+    n_features_in_ : int
     classifier_ : estimator
         The classifier that acts, fitted on the labels with option classes.
     base_classifier_ : estimator
@@ -106,12 +116,10 @@ class ConfidencePolicy(BaseEstimator):
         Training points the acting classifier misclassifies (compatibility rule).
     is_complete_ : bool
         Every threshold is 0: no training point is misclassified (paper, section IV-C).
-    novelty_ : NoveltyTest or None
     spacing_ : float
         The mean nearest-neighbour distance of the demonstrations.
     neighbourhood_ : Neighbourhood
         The demonstrations as the neighbour rules see them.
-    n_features_in_ : int
 
     Examples
     --------
@@ -166,42 +174,7 @@ class ConfidencePolicy(BaseEstimator):
             if each is not None:
                 each._validate_params()
 
-    def _check_state(self, state: ArrayLike) -> NDArray[np.float64]:
-        arr = np.asarray(state, dtype=np.float64) if not isinstance(state, np.ndarray) else state
-        if arr.ndim == 2 and arr.shape[0] == 1:
-            arr = arr[0]
-        if arr.ndim != 1 or arr.shape[0] != self.n_features_in_:
-            raise ValueError(
-                f"state must be one state of {self.n_features_in_} coordinates; got shape "
-                f"{np.shape(state)}"
-            )
-        if not np.isfinite(arr).all():
-            raise ValueError(f"state contains NaN or infinity: {arr}")
-        return arr.astype(np.float64, copy=False)
-
     # -- fitting -------------------------------------------------------------------------------
-
-    def _seed(self) -> int | None:
-        rs = self.random_state
-        if rs is None:
-            return None
-        if isinstance(rs, np.random.Generator):
-            return int(rs.integers(np.iinfo(np.int32).max))
-        return int(rs)
-
-    def _new_classifier(self, seed: int | None) -> Any:
-        given = GMMClassifier() if self.classifier is None else self.classifier
-        if hasattr(given, "classify") and hasattr(given, "fit"):
-            clf = clone(given)
-        else:
-            clf = ProbabilisticClassifier(clone(given))
-        # A classifier given without a seed of its own is seeded by the policy's, so the same
-        # random_state gives the same policy whatever classifier stands in.
-        inner = clf.estimator if isinstance(clf, ProbabilisticClassifier) else clf
-        params = inner.get_params(deep=False) if hasattr(inner, "get_params") else {}
-        if "random_state" in params and params["random_state"] is None and seed is not None:
-            inner.set_params(random_state=seed)
-        return clf
 
     def _fit_labels(
         self,
@@ -212,26 +185,15 @@ class ConfidencePolicy(BaseEstimator):
         cache: FitCache,
     ) -> LabelFit:
         """Fit the classifier on label indices ``train`` and score it on its training points."""
-        clf = self._new_classifier(seed)
+        clf = policy_classifier(self.classifier, seed)
         if isinstance(clf, GMMClassifier):
             clf.fit(X, train, fit_cache=cache)  # labels whose points did not change are reused
         else:
             clf.fit(X, train)
-        pred, conf, bnd = self._classify_with(clf, X)
+        pred, conf, bnd = classify_labels(clf, X)
         wrong = ~compatibility_matrix(labels)[train, pred]
         thresholds = boundary_thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
         return LabelFit(clf, conf, bnd, wrong, thresholds)
-
-    @staticmethod
-    def _classify_with(
-        clf: Any, X: NDArray[np.float64]
-    ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
-        """(label index, confidence, boundary), trusting ``X`` to be validated already."""
-        if isinstance(clf, GMMClassifier):
-            _, pred, conf, bnd = clf.classify_codes(X)
-            return clf.classes_[pred], conf, bnd
-        lab, conf, bnd = clf.classify(X)
-        return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
 
     def fit(
         self,
@@ -269,7 +231,7 @@ class ConfidencePolicy(BaseEstimator):
         actions = order_actions(y_list)
         code_of = {a: i for i, a in enumerate(actions)}
         y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
-        seed = self._seed()
+        seed = seed_of(self.random_state)
         cache = FitCache() if fit_cache is None else fit_cache
 
         self.n_features_in_ = X.shape[1]
@@ -357,11 +319,7 @@ class ConfidencePolicy(BaseEstimator):
             self._option_cdf[k] = (list(opt.weights), cdf)
 
     def _squared_distances(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Squared distances from ``x`` to every training point, as the KD-tree computes them.
-
-        Summed feature by feature (``sum_j (p_j - x_j)^2``, the KD-tree's own arithmetic, so the
-        nearest distance is the same to the bit; tested).
-        """
+        """Squared distances from ``x`` to every training point, in the KD-tree's arithmetic."""
         cols: NDArray[np.float64] = self._nearest_cols  # type: ignore[assignment]
         d2 = cols[0] - x[0]
         d2 *= d2
@@ -392,7 +350,7 @@ class ConfidencePolicy(BaseEstimator):
         """
         check_is_fitted(self)
         X = check_float_matrix(X, "X", self.n_features_in_)
-        pred, conf, bnd = self._classify_with(self.classifier_, X)
+        pred, conf, bnd = classify_labels(self.classifier_, X)
         thr = self.thresholds_[bnd]
         if self.novelty_ is None:
             dist = np.full(X.shape[0], np.inf)
@@ -408,11 +366,7 @@ class ConfidencePolicy(BaseEstimator):
         return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
 
     def predict(self, X: ArrayLike) -> NDArray:
-        """The most likely action of each state (an option class's most demonstrated action).
-
-        A batch summary: what the robot does, drawn as the choice and novel-state rules say, is
-        :meth:`decide`.
-        """
+        """Each state's most likely action (an option class's most demonstrated); see decide()."""
         res = self.classify(X)
         out = np.empty(len(res.label), dtype=object)
         acts = self._label_action
@@ -448,7 +402,7 @@ class ConfidencePolicy(BaseEstimator):
                 "This ConfidencePolicy is not fitted yet: call fit(X, y) with at least one "
                 "demonstration before decide()"
             )
-        x1 = self._check_state(state)
+        x1 = check_state(state, self.n_features_in_)
         x = x1[None, :]
         d2: NDArray[np.float64] | None = None
         # The single-state path: the classifier's one-state classification, a scan for the
@@ -459,7 +413,7 @@ class ConfidencePolicy(BaseEstimator):
             code, c, b = self.classifier_.classify_one(x1)
             k = self._label_of_code[code]  # type: ignore[index]
         else:
-            pred, conf, bnd = self._classify_with(self.classifier_, x)
+            pred, conf, bnd = classify_labels(self.classifier_, x)
             k, c, b = int(pred[0]), float(conf[0]), int(bnd[0])
         threshold = float(self.thresholds_[b])
         if self.novelty_ is None:
@@ -502,10 +456,7 @@ class ConfidencePolicy(BaseEstimator):
         )
 
     def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
-        """The action a trial is committed to after taking ``action`` (see ``commitment``).
-
-        ``None`` when the policy has no commitment rule.
-        """
+        """The trial's commitment after taking ``action`` (``None`` without a commitment rule)."""
         return None if self.commitment is None else self.commitment.next(commitment, action)
 
     def episode(self, rng: np.random.Generator | None = None) -> Episode:
@@ -539,5 +490,5 @@ class ConfidencePolicy(BaseEstimator):
 
     def _base_label(self, X: NDArray[np.float64]) -> NDArray[np.intp]:
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
-        codes, _, _ = self._classify_with(self.base_classifier_, X)
+        codes, _, _ = classify_labels(self.base_classifier_, X)
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)

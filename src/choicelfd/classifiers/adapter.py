@@ -15,7 +15,9 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-__all__ = ["ProbabilisticClassifier"]
+from choicelfd.classifiers.gmm import GMMClassifier
+
+__all__ = ["ProbabilisticClassifier", "classify_labels", "policy_classifier"]
 
 
 class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
@@ -76,3 +78,33 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
     def predict(self, X: ArrayLike) -> NDArray:
         """The most probable class of each state."""
         return self.classify(X)[0]
+
+
+def policy_classifier(given: Any, seed: int | None) -> Any:
+    """A fresh, unfitted policy classifier from ``given`` (``None``: a ``GMMClassifier``).
+
+    A policy classifier (with ``classify``) is cloned; any other classifier is wrapped in a
+    :class:`ProbabilisticClassifier`. One given without a seed of its own gets ``seed``, so the
+    same policy seed gives the same policy whatever classifier stands in.
+    """
+    given = GMMClassifier() if given is None else given
+    if hasattr(given, "classify") and hasattr(given, "fit"):
+        clf = clone(given)
+    else:
+        clf = ProbabilisticClassifier(clone(given))
+    inner = clf.estimator if isinstance(clf, ProbabilisticClassifier) else clf
+    params = inner.get_params(deep=False) if hasattr(inner, "get_params") else {}
+    if "random_state" in params and params["random_state"] is None and seed is not None:
+        inner.set_params(random_state=seed)
+    return clf
+
+
+def classify_labels(
+    clf: Any, X: NDArray[np.float64]
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+    """(label, confidence, boundary) of a classifier fitted on integer labels; ``X`` validated."""
+    if isinstance(clf, GMMClassifier):
+        _, pred, conf, bnd = clf.classify_codes(X)
+        return clf.classes_[pred], conf, bnd
+    lab, conf, bnd = clf.classify(X)
+    return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd

@@ -450,7 +450,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
     def classify_one(self, x: NDArray[np.float64]) -> tuple[int, float, int]:
         """(class index, confidence, boundary) of one validated state of shape (n_features,)."""
-        return self._table.classify_one(x)  # type: ignore[no-any-return]
+        return self._table.classify_one(x)
 
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
         """Classify states into (label, confidence, decision boundary).

@@ -36,7 +36,8 @@ def run_demo(seed: int = 0, n_per_region: int = 60) -> str:
         f"{'policy':<8} {'labels':<22} {'misclassified':>13} {'complete':>9}",
     ]
     for name, options in (("CE", False), ("CE-Opt", True)):
-        p = ConfidencePolicy(options=options, random_state=seed).fit(X, y)
+        p = ConfidencePolicy(random_state=seed)
+        p = (p if options else p.set_params(options=None)).fit(X, y)
         lines.append(
             f"{name:<8} {', '.join(p.label_names_):<22} {int(p.misclassified_.sum()):>13} "
             f"{'yes' if p.is_complete_ else 'no':>9}"

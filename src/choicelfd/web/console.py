@@ -23,7 +23,7 @@ from __future__ import annotations
 import copy
 import logging
 import threading
-from collections.abc import Callable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
@@ -169,7 +169,7 @@ class _LastStep:
     env_before: ObstacleAvoidanceEnv
     info_before: dict[str, Any]
     obs_before: NDArray[np.float64]
-    commitment: Action | None
+    commitment: Hashable | None
     sources_before: tuple[str, ...]
 
 
@@ -445,7 +445,7 @@ class TeachingConsole:
         source: str,
         state: NDArray[np.float64],
         decision: Decision | None,
-        before: tuple[ObstacleAvoidanceEnv, dict[str, Any], NDArray[np.float64], Action | None],
+        before: tuple[ObstacleAvoidanceEnv, dict[str, Any], NDArray[np.float64], Hashable | None],
     ) -> None:
         self._last = _LastStep(
             step_id,
