@@ -33,7 +33,10 @@ from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.options import OptionClass, option_name
 
 if TYPE_CHECKING:
-    from choicelfd.policy import ConfidencePolicy
+    from choicelfd.policy import ConfidencePolicy as Policy
+
+Vec = NDArray[np.float64]
+Pick = tuple[OptionClass, bool]
 
 __all__ = [
     "ChoiceRule",
@@ -99,7 +102,10 @@ def _reweighted(option: OptionClass, w: dict[Hashable, float]) -> OptionClass | 
     if not total > 0:
         return None
     return OptionClass(
-        option.actions, option.indices, {a: v / total for a, v in w.items()}, option.name
+        option.actions,
+        option.indices,
+        {a: v / total for a, v in w.items()},
+        option.name,
     )
 
 
@@ -108,13 +114,7 @@ class ChoiceRule(BaseEstimator):
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
 
-    def option_at(
-        self,
-        policy: ConfidencePolicy,
-        option: OptionClass,
-        x: NDArray[np.float64],
-        d2: NDArray[np.float64] | None,
-    ) -> tuple[OptionClass, bool]:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
         """``option`` with the weights to draw with at state ``x`` (shape ``(1, n_features)``).
 
         The flag says whether they are the class-wide shares (``option``'s own weights).
@@ -125,13 +125,7 @@ class ChoiceRule(BaseEstimator):
 class ClassShares(ChoiceRule):
     """By each action's share of the option class's demonstrated points (paper, section V)."""
 
-    def option_at(
-        self,
-        policy: ConfidencePolicy,
-        option: OptionClass,
-        x: NDArray[np.float64],
-        d2: NDArray[np.float64] | None,
-    ) -> tuple[OptionClass, bool]:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
         return option, True
 
 
@@ -151,13 +145,7 @@ class NeighbourShares(ChoiceRule):
     def __init__(self, k: int = 12) -> None:
         self.k = k
 
-    def option_at(
-        self,
-        policy: ConfidencePolicy,
-        option: OptionClass,
-        x: NDArray[np.float64],
-        d2: NDArray[np.float64] | None,
-    ) -> tuple[OptionClass, bool]:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
         near = policy.neighbourhood_
         share = near.shares(x[0], self.k, d2)
         w = {a: float(share[near.code_of[a]]) for a in option.weights}
@@ -167,13 +155,7 @@ class NeighbourShares(ChoiceRule):
 class LocalPosterior(ChoiceRule):
     """By the option-free classifier's posterior of each action at the robot's state."""
 
-    def option_at(
-        self,
-        policy: ConfidencePolicy,
-        option: OptionClass,
-        x: NDArray[np.float64],
-        d2: NDArray[np.float64] | None,
-    ) -> tuple[OptionClass, bool]:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
         clf = policy.base_classifier_
         if isinstance(clf, GMMClassifier):
             proba = clf.classify_codes(x)[0][0]
@@ -192,9 +174,7 @@ class NovelStateRule(BaseEstimator):
         """Whether an option class of the acting classifier also governs novel states."""
         return True
 
-    def choices(
-        self, policy: ConfidencePolicy, x: NDArray[np.float64], d2: NDArray[np.float64] | None
-    ) -> OptionClass | None:
+    def choices(self, policy: Policy, x: Vec, d2: Vec | None) -> OptionClass | None:
         """The actions to choose among at the novel state ``x``; ``None``: the classifier's."""
         return None
 
@@ -244,9 +224,7 @@ class NearestDemonstrations(NovelStateRule):
         self.k = k
         self.min_share = min_share
 
-    def choices(
-        self, policy: ConfidencePolicy, x: NDArray[np.float64], d2: NDArray[np.float64] | None
-    ) -> OptionClass:
+    def choices(self, policy: Policy, x: Vec, d2: Vec | None) -> OptionClass:
         share = policy.neighbourhood_.shares(x, self.k, d2)
         keep = np.flatnonzero(share >= self.min_share)
         acts = [policy.classes_[i] for i in keep]

@@ -36,7 +36,11 @@ from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
 from choicelfd.classifiers._cache import FitCache
-from choicelfd.separability import inseparable_groups, local_separability, neighbour_geometry
+from choicelfd.separability import (
+    inseparable_groups,
+    local_separability,
+    neighbour_geometry,
+)
 
 __all__ = [
     "Algorithm1Options",
@@ -53,6 +57,8 @@ __all__ = [
 ]
 
 Groups = list[tuple[NDArray[np.intp], frozenset[int]]]
+Codes = NDArray[np.intp]
+Points = NDArray[np.float64]
 
 
 def option_name(actions: Iterable[Hashable], order: Sequence[Hashable] | None = None) -> str:
@@ -114,7 +120,9 @@ class OptionClass:
         return cls(frozenset(counts), idx, weights, option_name(counts, order))
 
     def choose(
-        self, rng: np.random.Generator, among: frozenset[Hashable] | set[Hashable] | None = None
+        self,
+        rng: np.random.Generator,
+        among: frozenset[Hashable] | set[Hashable] | None = None,
     ) -> Hashable:
         """Draw one action, with probability proportional to how often it was demonstrated.
 
@@ -292,9 +300,12 @@ class LabelFit:
         return self.confidence <= self.thresholds[self.boundary]
 
 
+OnePass = Callable[[NDArray[np.bool_], "LabelFit"], Groups]
+
+
 def relabel(
-    codes: NDArray[np.intp], groups: Groups, actions: Sequence[Hashable]
-) -> tuple[NDArray[np.intp], list[frozenset[Hashable]]]:
+    codes: Codes, groups: Groups, actions: Sequence[Hashable]
+) -> tuple[Codes, list[frozenset[Hashable]]]:
     """Label indices with option classes (Algorithm 1, line 8), unused labels dropped.
 
     Returns each point's index into the labels, and the labels: the actions (sets of one)
@@ -367,14 +378,13 @@ class OptionFinder(BaseEstimator):
         fit, train, labels
             The final fit, each point's label index and the labels.
         """
-        radius = self.scale * spacing
-        context = self._prepare(X, codes, radius, cache)
+        one_pass = self._one_pass(X, codes, self.scale * spacing, cache)
         n_actions = len(actions)
         fit, train = base, codes
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
         previous: list[tuple[tuple[int, ...], frozenset[int]]] | None = None
         for _ in range(self.passes):
-            groups = self._groups(X, codes, train >= n_actions, fit, radius, context)
+            groups = one_pass(train >= n_actions, fit)
             key = sorted((tuple(g.tolist()), a) for g, a in groups)
             if key == previous or (not groups and previous is None):
                 break
@@ -383,20 +393,9 @@ class OptionFinder(BaseEstimator):
             fit = refit(train, labels)
         return fit, train, labels
 
-    def _prepare(
-        self, X: NDArray[np.float64], codes: NDArray[np.intp], radius: float, cache: FitCache | None
-    ) -> Any:
-        return None
-
-    def _groups(
-        self,
-        X: NDArray[np.float64],
-        codes: NDArray[np.intp],
-        earlier: NDArray[np.bool_],
-        fit: LabelFit,
-        radius: float,
-        context: Any,
-    ) -> Groups:
+    def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
+        """``one_pass(earlier, fit)``: the option groups of one pass, given the points of earlier
+        passes' option classes and the current fit."""
         raise NotImplementedError
 
 
@@ -440,30 +439,20 @@ class Algorithm1Options(OptionFinder):
         self.growth = growth
         self.min_size = min_size
 
-    def _prepare(
-        self, X: NDArray[np.float64], codes: NDArray[np.intp], radius: float, cache: FitCache | None
-    ) -> NDArray[np.bool_] | None:
-        return conflict_mask(X, codes, radius) if self.members != "low_confidence" else None
+    def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
+        conflict = conflict_mask(X, codes, radius) if self.members != "low_confidence" else None
 
-    def _groups(
-        self,
-        X: NDArray[np.float64],
-        codes: NDArray[np.intp],
-        earlier: NDArray[np.bool_],
-        fit: LabelFit,
-        radius: float,
-        context: Any,
-    ) -> Groups:
-        if self.members == "low_confidence":
-            members = fit.low_confidence
-        elif self.members == "conflict":
-            members = context
-        else:
-            members = fit.low_confidence | context
-        groups = find_option_groups(X, codes, members | earlier, radius, self.min_size)
-        if self.growth:
-            groups = grow_groups(X, codes, groups, radius)
-        return groups
+        def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
+            if conflict is None:
+                members = fit.low_confidence
+            elif self.members == "conflict":
+                members = conflict
+            else:
+                members = fit.low_confidence | conflict
+            groups = find_option_groups(X, codes, members | earlier, radius, self.min_size)
+            return grow_groups(X, codes, groups, radius) if self.growth else groups
+
+        return one_pass
 
 
 class InseparableOptions(OptionFinder):
@@ -536,36 +525,28 @@ class InseparableOptions(OptionFinder):
         self.passes = passes
         self.min_size = min_size
 
-    def _prepare(
-        self, X: NDArray[np.float64], codes: NDArray[np.intp], radius: float, cache: FitCache | None
-    ) -> Any:
+    def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
         # The neighbourhoods of the last retrain's demonstrations, updated for this one's.
         reach = self.reach * radius
         previous = None if cache is None else cache.geometry
         geometry = neighbour_geometry(X, self.k, reach, previous=previous)
         if cache is not None:
             cache.geometry = geometry
-        return local_separability(X, codes, self.k, reach, geometry=geometry)
+        separability = local_separability(X, codes, self.k, reach, geometry=geometry)
 
-    def _groups(
-        self,
-        X: NDArray[np.float64],
-        codes: NDArray[np.intp],
-        earlier: NDArray[np.bool_],
-        fit: LabelFit,
-        radius: float,
-        context: Any,
-    ) -> Groups:
-        return inseparable_groups(
-            X,
-            codes,
-            context,
-            alpha=float(self.alpha),
-            radius=radius,
-            ring=self.ring,
-            throughout=self.throughout,
-            min_size=self.min_size,
-            extra=earlier,
-            absorb=fit.misclassified if self.absorb else None,
-            split=bool(self.split),
-        )
+        def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
+            return inseparable_groups(
+                X,
+                codes,
+                separability,
+                alpha=float(self.alpha),
+                radius=radius,
+                ring=self.ring,
+                throughout=self.throughout,
+                min_size=self.min_size,
+                extra=earlier,
+                absorb=fit.misclassified if self.absorb else None,
+                split=bool(self.split),
+            )
+
+        return one_pass
