@@ -88,6 +88,8 @@ def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
     arr = np.asarray(state, dtype=np.float64) if not isinstance(state, np.ndarray) else state
     if arr.ndim == 2 and arr.shape[0] == 1:
         arr = arr[0]
+    elif arr.ndim == 0 and n_features == 1:  # a scalar observation of a one-feature policy
+        arr = arr.reshape(1)
     if arr.ndim != 1 or arr.shape[0] != n_features:
         raise ValueError(
             f"state must be one state of {n_features} coordinates; got shape {np.shape(state)}"

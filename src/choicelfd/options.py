@@ -148,9 +148,30 @@ class OptionClass:
         last = cdf[-1]
         return acts[sum(c / last <= u for c in cdf)]
 
+    def __reduce__(self) -> tuple[Any, ...]:
+        # A mappingproxy does not pickle: the weights travel as a dict and are wrapped again, so
+        # fitted policies pickle, deepcopy and joblib-dump.
+        proxy = isinstance(self.weights, MappingProxyType)
+        writeable = bool(self.indices.flags.writeable)
+        state = (self.actions, self.indices, writeable, dict(self.weights), self.name, proxy)
+        return (_restore_option, state)
+
     def __repr__(self) -> str:
         w = ", ".join(f"{getattr(a, 'name', a)}: {p:.2f}" for a, p in self.weights.items())
         return f"OptionClass({self.name}, {len(self.indices)} points, weights={{{w}}})"
+
+
+def _restore_option(
+    actions: frozenset[Hashable],
+    indices: NDArray[np.intp],
+    writeable: bool,
+    weights: dict[Hashable, float],
+    name: str,
+    proxy: bool,
+) -> OptionClass:
+    idx = np.array(indices, dtype=np.intp)
+    idx.setflags(write=writeable)
+    return OptionClass(actions, idx, MappingProxyType(weights) if proxy else weights, name)
 
 
 def _pairs_within(X: NDArray[np.float64], radius: float) -> NDArray[np.intp]:
