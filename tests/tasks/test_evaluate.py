@@ -62,7 +62,8 @@ def test_run_alone_same_seed_same_result():
         Action.F if abs(x[1]) > 200 or x[0] > 900 else (Action.L if x[1] > 0 else Action.R)
         for x in X
     ]
-    policy = ConfidencePolicy(commit_actions={Action.L, Action.R}, random_state=0).fit(X, y)
+    policy = ConfidencePolicy(random_state=0)
+    policy.set_params(commitment__actions={Action.L, Action.R}).fit(X, y)
     task = obstacle_task()
     a = run_alone(policy, task, episodes=4, seed=3)
     b = run_alone(policy, task, episodes=4, seed=3)

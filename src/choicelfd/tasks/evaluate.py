@@ -155,18 +155,14 @@ def _actor(policy: Any, task: Task) -> tuple[Actor, Callable[[Hashable], None], 
     """
     if isinstance(policy, ConfidencePolicy):
         check_is_fitted(policy)
-        memo: dict[str, Hashable | None] = {"commitment": None}
+        episode = policy.episode()
 
         def act(x: np.ndarray, rng: np.random.Generator) -> tuple[Hashable, frozenset, bool]:
-            d = policy.decide(x, previous_action=memo["commitment"], rng=rng)
+            episode.rng = rng
+            d = episode.decide(x)
             return d.action, d.choices, not d.autonomous
 
-        def executed(action: Hashable) -> None:
-            memo["commitment"] = policy.next_commitment(memo["commitment"], action)
-
-        def start() -> None:
-            memo["commitment"] = None
-
+        executed, start = episode.executed, episode.reset
         return act, executed, start
     if not hasattr(policy, "predict"):
         raise TypeError(

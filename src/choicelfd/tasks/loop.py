@@ -77,8 +77,8 @@ def run_cba(
     ----------
     task : Task
     policy : ConfidencePolicy, optional
-        The policy to train (cloned by the learner). Default: ``ConfidencePolicy`` with the
-        task's binding actions as ``commit_actions``.
+        The policy to train (cloned by the learner). Default: ``ConfidencePolicy`` whose
+        commitment binds the task's binding actions, seeded by ``seed``.
     episodes : int, default 20
     seed : int, default 0
         Seeds the episodes' starts, the teacher's choices and the robot's choices among an
@@ -99,14 +99,11 @@ def run_cba(
     env = task.make_env()
     teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
     if learner is None:
+        robot_seed = int(robot_ss.generate_state(1)[0])
         if policy is None:
-            policy = ConfidencePolicy(commit_actions=task.binding_actions)
-        learner = CBALearner(
-            policy,
-            teacher,
-            actions=task.actions,
-            random_state=int(robot_ss.generate_state(1)[0]),
-        )
+            policy = ConfidencePolicy(random_state=robot_seed)
+            policy.set_params(commitment__actions=task.binding_actions)
+        learner = CBALearner(policy, teacher, actions=task.actions, random_state=robot_seed)
     else:
         learner.teacher = teacher
     run = CBARun(learner)
