@@ -11,10 +11,28 @@ import argparse
 import logging
 import sys
 from collections.abc import Callable, Sequence
+from typing import Any
 
 __all__ = ["main"]
 
 _Runner = Callable[[argparse.Namespace], int]
+
+
+class _HelpFormatter(argparse.ArgumentDefaultsHelpFormatter):
+    """Show each option's default, except where there is none to show (flags, ``None``)."""
+
+    def _get_help_string(self, action: argparse.Action) -> str | None:
+        if action.default is None or isinstance(action.default, bool):
+            return action.help
+        return super()._get_help_string(action)
+
+
+class _Parser(argparse.ArgumentParser):
+    """An argument parser whose help shows the defaults; subcommands inherit it."""
+
+    def __init__(self, *args: Any, **kwargs: Any) -> None:
+        kwargs.setdefault("formatter_class", _HelpFormatter)
+        super().__init__(*args, **kwargs)
 
 
 def _add_demo(sub: argparse._SubParsersAction) -> _Runner:
@@ -22,8 +40,8 @@ def _add_demo(sub: argparse._SubParsersAction) -> _Runner:
         "demo",
         help="learn an option class from synthetic conflicting demonstrations and print it",
     )
-    p.add_argument("--seed", type=int, default=0, help="random seed (default 0)")
-    p.add_argument("--points", type=int, default=60, help="demonstrations per region (default 60)")
+    p.add_argument("--seed", type=int, default=0, help="random seed")
+    p.add_argument("--points", type=int, default=60, help="demonstrations per region")
     return _run_demo
 
 
@@ -39,29 +57,49 @@ def _add_record(sub: argparse._SubParsersAction) -> _Runner:
         "record",
         help="record a library of simulated-teacher trials in the obstacle domain (JSON Lines)",
     )
-    p.add_argument("--trials", type=int, default=50, help="number of trials (default 50)")
-    p.add_argument("--seed", type=int, default=0, help="root random seed (default 0)")
+    p.add_argument("--trials", type=int, default=50, help="number of trials")
+    p.add_argument("--seed", type=int, default=0, help="root random seed")
     p.add_argument("--out", required=True, help="file to write (choicelfd-trials JSON Lines)")
     p.add_argument(
         "--strictness",
         choices=("lenient", "strict"),
         default="lenient",
-        help="what the teacher corrects, stored for the replay (default lenient)",
+        help="what the teacher corrects, stored for the replay",
     )
     p.add_argument(
         "--inconsistency",
         type=float,
         default=1.0,
-        help="0 = a perfectly consistent teacher, 1 = the paper's (default 1)",
+        help="0 = a perfectly consistent teacher, 1 = the paper's",
     )
-    p.add_argument("--sensor-noise", type=float, default=None, help="robot vision noise per mm")
-    p.add_argument("--actuation-noise", type=float, default=None, help="step noise per step")
-    p.add_argument("--plot", default=None, help="also save a Fig. 5-like PNG to this file")
+    p.add_argument(
+        "--sensor-noise",
+        type=float,
+        default=None,
+        help="robot vision noise per unit of distance to the post (default: the domain's, 0.03)",
+    )
+    p.add_argument(
+        "--actuation-noise",
+        type=float,
+        default=None,
+        help="step noise as a fraction of the step (default: the domain's, 0.1)",
+    )
+    p.add_argument(
+        "--plot",
+        default=None,
+        metavar="FILE",
+        help="also save a Fig. 5-like PNG to FILE (needs matplotlib: the plot extra)",
+    )
     return _run_record
 
 
 def _run_record(args: argparse.Namespace) -> int:
     from choicelfd.data import record_library
+
+    if args.plot:
+        from choicelfd._extras import require
+
+        require("matplotlib", "--plot")  # before recording, so nothing is wasted
 
     library = record_library(
         n_trials=args.trials,
@@ -100,16 +138,19 @@ def _add_teach(sub: argparse._SubParsersAction) -> _Runner:
         "demonstration is stored in the session file before it is acknowledged; running the "
         "command again on the same file resumes the same policy.",
     )
-    p.add_argument(
-        "--port", type=int, default=8000, help="port on 127.0.0.1 (default 8000; 0: any)"
-    )
+    p.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (0: any free port)")
     p.add_argument(
         "--session",
         default="choicelfd-session.sqlite",
-        help="session file, created or resumed (default choicelfd-session.sqlite)",
+        help="session file, created or resumed",
     )
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
-    p.add_argument("--seed", type=int, default=None, help="root seed of a new session (default 0)")
+    p.add_argument(
+        "--seed",
+        type=int,
+        default=None,
+        help="root seed of a new session (default: 0; ignored when resuming one)",
+    )
     p.add_argument(
         "--export",
         metavar="FILE",
@@ -169,7 +210,7 @@ def _add_sweep(sub: argparse._SubParsersAction) -> _Runner:
 
 
 def _add_study_options(sub: argparse._SubParsersAction) -> _Runner:
-    from choicelfd.experiments.research import add_study_options  # issue 7's study
+    from choicelfd.experiments.research import add_study_options  # lives with the study
 
     return add_study_options(sub)
 
@@ -187,11 +228,18 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
 
 def build_parser() -> tuple[argparse.ArgumentParser, dict[str, _Runner]]:
     """Return the argument parser and the runner of each subcommand."""
-    parser = argparse.ArgumentParser(
+    from choicelfd import __version__
+
+    parser = _Parser(
         prog="choicelfd",
         description="Learning equivalent action choices from demonstration "
-        "(Chernova & Veloso 2008).",
+        "(Chernova & Veloso 2008). Run 'choicelfd COMMAND --help' for a command's options.",
+        epilog="The core install runs demo and record; reproduce, sweep and study-options "
+        "draw figures and progress bars with the experiments extra "
+        "(pip install 'choicelfd[experiments]') and run without it; teach needs the web extra "
+        "(pip install 'choicelfd[web]').",
     )
+    parser.add_argument("--version", action="version", version=f"choicelfd {__version__}")
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     runners: dict[str, _Runner] = {}
@@ -214,9 +262,11 @@ def main(argv: Sequence[str] | None = None) -> int:
     if args.command is None:
         parser.print_help()
         return 2
+    from choicelfd._extras import MissingExtraError
+
     try:
         return runners[args.command](args)
-    except (ValueError, TypeError, FileNotFoundError) as exc:
+    except (ValueError, TypeError, FileNotFoundError, MissingExtraError) as exc:
         print(f"choicelfd {args.command}: error: {exc}", file=sys.stderr)
         return 2
 

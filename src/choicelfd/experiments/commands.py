@@ -8,45 +8,61 @@ from __future__ import annotations
 
 import argparse
 import json
+import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
 
-__all__ = ["add_reproduce", "add_sweep", "run_reproduce", "run_sweep_command"]
+__all__ = [
+    "METHOD_DESCRIPTIONS",
+    "add_reproduce",
+    "add_sweep",
+    "default_out",
+    "method_name",
+    "run_reproduce",
+    "run_sweep_command",
+]
 
 _Runner = Callable[[argparse.Namespace], int]
 
 
 def _add_experiment_options(
-    p: argparse.ArgumentParser, evaluations: int, out: str, episodes: int
+    p: argparse.ArgumentParser, evaluations: int, out: str | None, episodes: int, out_help: str
 ) -> None:
-    p.add_argument("--seed", type=int, default=0, help="root seed (default 0)")
+    p.add_argument("--seed", type=int, default=0, help="root seed of the library and the orders")
     p.add_argument(
         "--closed-loop-episodes",
         type=int,
         default=episodes,
-        help=f"episodes each final policy walks alone (default {episodes}; 0 skips)",
+        help="episodes each final policy walks alone (0 skips)",
     )
     p.add_argument(
-        "--evaluations",
+        "--evaluations", type=int, default=evaluations, help="random trial orders per arm"
+    )
+    p.add_argument("--trials", type=int, default=50, help="trials in the library")
+    p.add_argument(
+        "--jobs",
         type=int,
-        default=evaluations,
-        help=f"random trial orders per arm (default {evaluations})",
-    )
-    p.add_argument("--trials", type=int, default=50, help="trials in the library (default 50)")
-    p.add_argument(
-        "--jobs", type=int, default=-1, help="worker processes, -1 for every core (default -1)"
+        default=-1,
+        help="worker processes, -1 for every core (one process without joblib)",
     )
     p.add_argument(
         "--backend",
         choices=("loky", "dask"),
         default="loky",
-        help="run evaluations in local processes (loky) or on a Dask cluster (default loky)",
+        help="run evaluations in local processes (loky) or on a Dask cluster (needs the dask "
+        "extra)",
     )
-    p.add_argument("--scheduler", default=None, help="Dask scheduler address, with --backend dask")
-    p.add_argument("--out", default=out, help=f"output directory (default {out})")
     p.add_argument(
-        "--no-progress", action="store_true", help="no progress bar (it is off without a TTY)"
+        "--scheduler",
+        default=None,
+        help="Dask scheduler address such as tcp://HOST:8786, with --backend dask",
+    )
+    p.add_argument("--out", default=out, help=out_help)
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress report (otherwise a bar on a terminal, a line every 20 s elsewhere)",
     )
 
 
@@ -60,27 +76,36 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         "Table I beside the paper's with paired tests, and write table1.json, table1.md and the "
         "figures into --out.",
     )
-    _add_experiment_options(p, 20, "results", episodes=20)
+    _add_experiment_options(
+        p,
+        20,
+        None,
+        episodes=20,
+        out_help="output directory (default: results for --method paper, results/library for "
+        "--method library, results/<method>-<flag>-<value>... when flags below override parts); "
+        "a directory holding another method's table1.json is refused",
+    )
     p.add_argument(
         "--distance-multiplier",
         type=float,
         default=1.0,
-        help="novelty test multiplier; 0 switches it off (default 1.0)",
+        help="novelty test multiplier; 0 switches it off",
     )
     p.add_argument(
         "--method",
         choices=("paper", "library"),
         default="paper",
-        help="option classes as the paper's Algorithm 1 (paper, the default) or as the "
-        "library's default ConfidencePolicy (library: inseparable regions, split by conflict, "
-        "choices by the nearest demonstrations); the flags below override single parts",
+        help="option classes as the paper's Algorithm 1 (paper) or as the library's default "
+        "ConfidencePolicy (library: inseparable regions, split by conflict, choices by the "
+        "nearest demonstrations); the flags below override single parts",
     )
     p.add_argument(
         "--option-members",
         choices=("low_confidence", "conflict", "both", "inseparable"),
         default=None,
         help="which points form option classes: the paper's Algorithm 1 (low_confidence) or a "
-        "variant (inseparable: where a local classifier cannot beat chance)",
+        "variant (inseparable: where a local classifier cannot beat chance); default: the "
+        "method's",
     )
     p.add_argument(
         "--option-weights",
@@ -88,31 +113,39 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         default=None,
         help="bias of the choice in an option class: its demonstration counts (class), the "
         "action posterior at the robot's state (local) or the nearest demonstrations "
-        "(neighbours)",
+        "(neighbours); default: the method's",
     )
     p.add_argument(
         "--option-split",
         choices=("yes", "no"),
         default=None,
-        help="split inseparable regions where their conflict is with actions an option lacks",
+        help="split inseparable regions where their conflict is with actions an option lacks; "
+        "default: the method's",
     )
     p.add_argument(
         "--novel-action",
         choices=("classifier", "neighbours"),
         default=None,
         help="the unsupervised action in a novel state: the classifier's or the nearest "
-        "demonstrations'",
+        "demonstrations'; default: the method's",
     )
     p.add_argument(
-        "--option-scale", type=float, default=1.5, help="Algorithm 1 radius scale (default 1.5)"
+        "--option-scale",
+        type=float,
+        default=1.5,
+        help="Algorithm 1's linking radius, in mean nearest-neighbour distances",
     )
     p.add_argument(
         "--strictness",
         choices=("lenient", "strict"),
         default="lenient",
-        help="what the replaying teacher corrects (default lenient)",
+        help="what the replaying teacher corrects",
     )
-    p.add_argument("--no-figures", action="store_true", help="skip the PNG figures")
+    p.add_argument(
+        "--no-figures",
+        action="store_true",
+        help="skip the PNG figures (skipped with a notice when matplotlib is not installed)",
+    )
     return run_reproduce
 
 
@@ -139,11 +172,85 @@ def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
     return tuple(params.items())
 
 
+#: What each ``--method`` runs, for the printed header and ``table1.md``.
+METHOD_DESCRIPTIONS: dict[str, str] = {
+    "paper": "the paper's Algorithm 1 (low-confidence option classes, class-wide choice weights)",
+    "library": "the library's default option classes (inseparable regions, split by conflict, "
+    "choices by the nearest demonstrations)",
+}
+
+_OVERRIDES = ("option_members", "option_weights", "option_split", "novel_action")
+
+
+def method_name(args: argparse.Namespace) -> str:
+    """The name of the method ``args`` run: ``--method``, then each overriding flag and value.
+
+    For instance ``"paper"``, ``"library"`` or ``"paper-option-weights-local"``. It names the
+    default output directory and is stored in ``table1.json``.
+    """
+    parts = [args.method]
+    for name in _OVERRIDES:
+        value = getattr(args, name)
+        if value is not None:
+            parts += [name.replace("_", "-"), str(value)]
+    return "-".join(parts)
+
+
+def default_out(method: str) -> Path:
+    """Where ``reproduce`` writes by default: ``results`` for the paper, else results/<method>."""
+    return Path("results") if method == "paper" else Path("results") / method
+
+
+def _stored_method(path: Path) -> str | None:
+    """The method of an existing ``table1.json``; files that predate the ``method`` key and
+    carry no policy parameters ran the paper's method."""
+    try:
+        doc = json.loads(path.read_text(encoding="utf-8"))
+    except (OSError, ValueError):
+        return None
+    if not isinstance(doc, dict):
+        return None
+    if isinstance(doc.get("method"), str):
+        return str(doc["method"])
+    config = doc.get("config")
+    if isinstance(config, dict) and not config.get("policy_params"):
+        return "paper"
+    return None
+
+
+def _check_out(out: Path, method: str) -> None:
+    """Refuse an output directory that holds another method's Table I."""
+    table = out / "table1.json"
+    if not table.exists():
+        return
+    stored = _stored_method(table)
+    if stored != method:
+        held = "an unreadable or unnamed run" if stored is None else f"method {stored!r}"
+        raise ValueError(
+            f"{table} holds {held}, not {method!r}; choose another --out (default for this "
+            f"method: {default_out(method)}) or remove it. Nothing was run or overwritten"
+        )
+
+
 def run_reproduce(args: argparse.Namespace) -> int:
     """Run ``choicelfd reproduce``."""
+    from choicelfd._extras import available, install_hint, require
     from choicelfd.experiments.table1 import Table1Config, run_table1
 
     start = time.perf_counter()
+    method = method_name(args)
+    out = Path(args.out) if args.out is not None else default_out(method)
+    _check_out(out, method)
+    if args.backend == "dask":
+        require("distributed", "--backend dask")
+    figures = not args.no_figures
+    if figures and not available("matplotlib"):
+        figures = False
+        print(
+            "choicelfd reproduce: figures skipped, matplotlib is not installed "
+            f"({install_hint('matplotlib')}); --no-figures silences this",
+            file=sys.stderr,
+        )
     config = Table1Config(
         seed=args.seed,
         evaluations=args.evaluations,
@@ -159,21 +266,36 @@ def run_reproduce(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         backend=args.backend,
         scheduler=args.scheduler,
-        progress=False if args.no_progress else None,
+        progress=not args.no_progress,
     )
-    out = Path(args.out)
+    header = _method_header(args, method)
     out.mkdir(parents=True, exist_ok=True)
-    (out / "table1.json").write_text(json.dumps(result.to_json(), indent=1) + "\n")
-    (out / "table1.md").write_text(result.to_markdown() + "\n")
+    doc = {"method": method, "method_description": header, **result.to_json()}
+    (out / "table1.json").write_text(json.dumps(doc, indent=1) + "\n")
+    (out / "table1.md").write_text(
+        f"Table I, method `{method}`: {header}. Seed {config.seed}, {config.evaluations} orders "
+        f"per arm.\n\n{result.to_markdown()}\n"
+    )
+    print(f"Method {method}: {header}.")
     print(result.format_table())
     written = [out / "table1.json", out / "table1.md"]
-    if not args.no_figures:
+    if figures:
         from choicelfd.experiments.figures import write_figures
 
         written += write_figures(result, out)
     print(f"\nwrote {', '.join(str(p) for p in written)}")
     print(f"evaluations {result.seconds:.1f} s, total {time.perf_counter() - start:.1f} s")
     return 0
+
+
+def _method_header(args: argparse.Namespace, method: str) -> str:
+    text = METHOD_DESCRIPTIONS[args.method]
+    changed = [
+        f"{name}={getattr(args, name)}" for name in _OVERRIDES if getattr(args, name) is not None
+    ]
+    if changed:
+        text += ", with " + ", ".join(changed)
+    return text
 
 
 def add_sweep(sub: argparse._SubParsersAction) -> _Runner:
@@ -184,29 +306,39 @@ def add_sweep(sub: argparse._SubParsersAction) -> _Runner:
         "sweep",
         help="rerun Table I varying option_scale, distance_multiplier, sensor noise and the "
         "teacher, one at a time; write a CSV and a plot",
+        description="Rerun the Table I protocol (the paper's method) at every point of a "
+        "one-at-a-time grid around the defaults: "
+        + "; ".join(f"{k} in {' '.join(map(str, v))}" for k, v in DEFAULT_GRID.items())
+        + ". Writes sweep.csv and, with matplotlib, sweep.png into --out.",
     )
-    _add_experiment_options(p, 6, "results/sweep", episodes=10)
+    _add_experiment_options(p, 6, "results/sweep", episodes=10, out_help="output directory")
     p.add_argument(
         "--parameters",
         nargs="+",
         default=None,
         choices=list(DEFAULT_GRID),
         metavar="NAME",
-        help=f"parameters to sweep (default all: {' '.join(DEFAULT_GRID)})",
+        help=f"parameters to sweep (default: all of {' '.join(DEFAULT_GRID)})",
     )
     return run_sweep_command
 
 
 def run_sweep_command(args: argparse.Namespace) -> int:
     """Run ``choicelfd sweep``."""
-    import matplotlib
-
-    matplotlib.use("Agg")
-    from choicelfd.experiments.figures import plot_sweep
+    from choicelfd._extras import available, install_hint, require
     from choicelfd.experiments.sweep import DEFAULT_GRID, run_sweep, write_csv
     from choicelfd.experiments.table1 import Table1Config
 
     start = time.perf_counter()
+    if args.backend == "dask":
+        require("distributed", "--backend dask")
+    plot = available("matplotlib")
+    if not plot:
+        print(
+            "choicelfd sweep: sweep.png skipped, matplotlib is not installed "
+            f"({install_hint('matplotlib')}); the CSV is written",
+            file=sys.stderr,
+        )
     names = args.parameters or list(DEFAULT_GRID)
     base = Table1Config(
         seed=args.seed,
@@ -220,12 +352,20 @@ def run_sweep_command(args: argparse.Namespace) -> int:
         jobs=args.jobs,
         backend=args.backend,
         scheduler=args.scheduler,
-        progress=False if args.no_progress else None,
+        progress=not args.no_progress,
     )
     out = Path(args.out)
     out.mkdir(parents=True, exist_ok=True)
-    csv_path = write_csv(rows, out / "sweep.csv")
-    plot_sweep(rows, out / "sweep.png")
+    written = [write_csv(rows, out / "sweep.csv")]
+    if plot:
+        import matplotlib
+
+        matplotlib.use("Agg")
+        from choicelfd.experiments.figures import plot_sweep
+
+        plot_sweep(rows, out / "sweep.png")
+        written.append(out / "sweep.png")
+    print(f"Sweep of Table I, method paper: {METHOD_DESCRIPTIONS['paper']}.")
     print(
         f"{'parameter':<20} {'value':>8} {'arm':<7} {'total':>6} {'OR':>5} {'strict':>6} "
         f"{'behav':>6} {'wrong':>6} {'closed':>6}"
@@ -237,5 +377,5 @@ def run_sweep_command(args: argparse.Namespace) -> int:
             f"{r['behavioural_complete_rate']:>6.0%} {r['final_wrong_mean']:>6.1%} "
             f"{r['closed_loop_success_mean']:>6.0%}"
         )
-    print(f"\nwrote {csv_path} and {out / 'sweep.png'} in {time.perf_counter() - start:.1f} s")
+    print(f"\nwrote {' and '.join(str(p) for p in written)} in {time.perf_counter() - start:.1f} s")
     return 0

@@ -10,9 +10,9 @@ from __future__ import annotations
 
 import numpy as np
 
-from choicelfd.policy import ConfidencePolicy
+from choicelfd.policy import ConfidencePolicy, Decision
 
-__all__ = ["conflicting_band", "run_demo"]
+__all__ = ["conflicting_band", "describe_decision", "run_demo"]
 
 
 def conflicting_band(n_per_region: int = 60, seed: int = 0) -> tuple[np.ndarray, list[str]]:
@@ -25,6 +25,27 @@ def conflicting_band(n_per_region: int = 60, seed: int = 0) -> tuple[np.ndarray,
     X_b = np.column_stack([rng.uniform(1.2, 3.0, n_band), rng.uniform(0.0, 1.0, n_band)])
     y = ["F"] * n_per_region + [str(a) for a in rng.choice(["L", "R"], size=n_band)]
     return np.vstack([X_f, X_b]), y
+
+
+def describe_decision(decision: Decision, policy: ConfidencePolicy) -> str:
+    """What the robot does with ``decision`` and why, in one phrase.
+
+    For instance ``"acts alone: confidence 0.98 > threshold 0.00"`` or ``"asks the teacher: the
+    state is novel (distance 0.31 to the nearest demonstration > threshold 0.05)"``.
+    """
+    d = decision
+    if d.reason == "novel":
+        limit = policy.novelty_.threshold if policy.novelty_ is not None else float("nan")
+        return (
+            f"asks the teacher: the state is novel (distance {d.distance:.2f} to the nearest "
+            f"demonstration > threshold {limit:.2f})"
+        )
+    if d.reason == "low_confidence":
+        return (
+            f"asks the teacher: confidence {d.confidence:.2f} is not above the threshold "
+            f"{d.threshold:.2f} of its decision boundary"
+        )
+    return f"acts alone: confidence {d.confidence:.2f} > threshold {d.threshold:.2f}"
 
 
 def run_demo(seed: int = 0, n_per_region: int = 60) -> str:
@@ -44,13 +65,24 @@ def run_demo(seed: int = 0, n_per_region: int = 60) -> str:
         for opt in p.option_classes_:
             w = ", ".join(f"{a} {v:.0%}" for a, v in opt.weights.items())
             lines.append(f"{'':<8} option class {opt.name}: {len(opt.indices)} points ({w})")
-    band = np.array([2.1, 0.5])
     p = ConfidencePolicy(random_state=seed).fit(X, y)
-    d = p.decide(band)
     lines += [
         "",
-        f"CE-Opt at {band.tolist()}: label {d.label}, choices {sorted(map(str, d.choices))}, "
-        f"action {d.action}, confidence {d.confidence:.2f} (threshold {d.threshold:.2f}), "
-        f"{'acts alone' if d.autonomous else 'asks the teacher'}",
+        "complete: every confidence threshold is 0. A complete policy still asks in a novel",
+        "state: one farther from every demonstration than "
+        f"{p.novelty_.threshold if p.novelty_ is not None else float('inf'):.2f} "
+        f"({p.distance_multiplier} x the mean nearest-neighbour distance).",
+        "",
     ]
+    band = X[n_per_region]  # a demonstrated state in the band
+    for where, state in (
+        ("a demonstrated state in the band", band),
+        ("between the regions", np.array([1.1, 0.5])),
+        ("far from every demonstration", np.array([2.0, 3.0])),
+    ):
+        d = p.decide(state)
+        lines.append(
+            f"CE-Opt at {np.round(state, 2).tolist()} ({where}): label {d.label}, choices "
+            f"{sorted(map(str, d.choices))}, action {d.action}; {describe_decision(d, p)}"
+        )
     return "\n".join(lines)

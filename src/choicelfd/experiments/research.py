@@ -1,4 +1,4 @@
-"""Issue 7: which option-class method covers the conflict and nothing else, on the Table I protocol.
+"""Which option-class method covers the conflict and nothing else, on the Table I protocol.
 
 Every method is a set of :class:`~choicelfd.ConfidencePolicy` parameters passed to *both* arms
 through :attr:`~choicelfd.experiments.Table1Config.policy_params` (so a classifier switch such as
@@ -25,6 +25,7 @@ from typing import Any
 import numpy as np
 
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
+from choicelfd.experiments.runner import progress_bar
 from choicelfd.experiments.table1 import Table1Config, run_table1
 
 __all__ = [
@@ -149,6 +150,7 @@ def run_study(
     strictness: str = "lenient",
     closed_loop_episodes: int = 20,
     jobs: int = 2,
+    progress: bool | None = None,
 ) -> list[MethodResult]:
     """Run the Table I protocol for each method and library seed.
 
@@ -162,6 +164,9 @@ def run_study(
     strictness : {"lenient", "strict"}
     closed_loop_episodes : int, default 20
     jobs : int, default 2
+    progress : bool or None, default None
+        Report the runs done on standard error (see
+        :func:`~choicelfd.experiments.runner.progress_bar`).
 
     Returns
     -------
@@ -172,6 +177,7 @@ def run_study(
         if m not in METHODS:
             raise ValueError(f"method {m!r} is unknown; expected one of {list(METHODS)}")
     out = []
+    bar = progress_bar(len(seeds) * len(names), "study-options (method x seed)", progress)
     for seed in seeds:
         library = None
         for m in names:
@@ -186,6 +192,8 @@ def run_study(
             res = run_table1(cfg, library=library, jobs=jobs, progress=False)
             out.append(MethodResult(m, int(seed), strictness, _summ(res)))
             logger.info("%s seed %d: %s", m, seed, out[-1].row())
+            bar.update()
+    bar.close()
     return out
 
 
@@ -340,21 +348,42 @@ def add_study_options(sub: Any) -> Any:
     """The ``choicelfd study-options`` subcommand: this study, from the command line."""
     p = sub.add_parser(
         "study-options",
-        help="compare option-class methods on the Table I protocol (issue 7) and plot the "
+        help="compare option-class methods on the Table I protocol and plot the "
         "completeness/safety frontier",
+        description="Run the Table I protocol for each option-class method (both arms get the "
+        "method's policy parameters) on each library seed, print the aggregated rows as "
+        "Markdown, and optionally save the per-seed rows and the frontier plot. With --from, "
+        "aggregate and plot saved rows instead of running.",
     )
-    p.add_argument("--methods", default=None, help="';'-separated keys of METHODS (default all)")
+    p.add_argument(
+        "--methods",
+        default=None,
+        help="';'-separated method names (default: all of " + "; ".join(METHODS) + ")",
+    )
     p.add_argument(
         "--seeds",
         default=",".join(map(str, DEV_SEEDS)),
-        help="comma-separated library seeds (default the development seeds 1,2,3; the "
-        "confirmation seeds are 0,10,11,12,13,14 and 20,21,22,23,24,25)",
+        help="comma-separated library seeds: the development seeds; the confirmation seeds are "
+        f"{','.join(map(str, CONFIRM_SEEDS))} and {','.join(map(str, FRESH_SEEDS))}",
     )
-    p.add_argument("--evaluations", type=int, default=10, help="orders per seed (default 10)")
-    p.add_argument("--strictness", choices=("lenient", "strict"), default="lenient")
-    p.add_argument("--jobs", type=int, default=2)
+    p.add_argument("--evaluations", type=int, default=10, help="random trial orders per seed")
+    p.add_argument(
+        "--closed-loop-episodes",
+        type=int,
+        default=20,
+        help="episodes each final policy walks alone (0 skips)",
+    )
+    p.add_argument(
+        "--strictness",
+        choices=("lenient", "strict"),
+        default="lenient",
+        help="what the replaying teacher corrects",
+    )
+    p.add_argument("--jobs", type=int, default=2, help="worker processes, -1 for every core")
     p.add_argument("--out", default=None, help="write the per-seed rows to this JSON file")
-    p.add_argument("--plot", default=None, help="save the frontier plot to this PNG")
+    p.add_argument(
+        "--plot", default=None, help="save the frontier plot to this PNG (needs matplotlib)"
+    )
     p.add_argument(
         "--from",
         dest="from_json",
@@ -363,23 +392,43 @@ def add_study_options(sub: Any) -> Any:
         metavar="LABEL=FILE",
         help="no new runs: aggregate and plot saved rows (repeat for several seed sets)",
     )
+    p.add_argument(
+        "--no-progress",
+        action="store_true",
+        help="no progress report (otherwise a bar on a terminal, a line every 20 s elsewhere)",
+    )
     return _run_study_options
 
 
 def _run_study_options(args: Any) -> int:
+    if args.plot:
+        from choicelfd._extras import require
+
+        require("matplotlib", "--plot")  # before the runs, not after them
     if args.from_json:
         sets = {}
         for item in args.from_json:
             label, _, file = item.partition("=")
+            if not file:
+                raise ValueError(f"--from expects LABEL=FILE; got {item!r}")
             sets[label] = load_rows(file)
             print(f"## {label}\n\n{markdown(sets[label])}\n")
         if args.plot:
             print(f"wrote {plot_frontier(sets, args.plot)}")
         return 0
     methods = None if args.methods is None else [m.strip() for m in args.methods.split(";")]
-    seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    try:
+        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
+    except ValueError:
+        raise ValueError(f"--seeds expects comma-separated integers; got {args.seeds!r}") from None
     results = run_study(
-        methods, seeds, evaluations=args.evaluations, strictness=args.strictness, jobs=args.jobs
+        methods,
+        seeds,
+        evaluations=args.evaluations,
+        strictness=args.strictness,
+        closed_loop_episodes=args.closed_loop_episodes,
+        jobs=args.jobs,
+        progress=not args.no_progress,
     )
     rows = aggregate(results)
     print(markdown(rows))

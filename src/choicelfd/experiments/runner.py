@@ -9,10 +9,13 @@ from __future__ import annotations
 import logging
 import os
 import sys
+import time
 from collections.abc import Callable, Iterator, Sequence
 from typing import Any, TypeVar
 
-__all__ = ["BACKENDS", "resolve_jobs", "run_tasks"]
+from choicelfd._extras import available, install_hint, require
+
+__all__ = ["BACKENDS", "PROGRESS_INTERVAL", "progress_bar", "resolve_jobs", "run_tasks"]
 
 logger = logging.getLogger(__name__)
 
@@ -21,6 +24,9 @@ R = TypeVar("R")
 
 #: The accepted values of ``backend``.
 BACKENDS: tuple[str, ...] = ("loky", "dask")
+
+#: Seconds between two progress lines when no bar can be drawn.
+PROGRESS_INTERVAL: float = 20.0
 
 
 def resolve_jobs(jobs: int | None) -> int:
@@ -45,11 +51,90 @@ def _single_threaded(fn: Callable[[T], R], task: T) -> R:
         return fn(task)
 
 
-def _progress(total: int, desc: str, progress: bool | None) -> Any:
-    from tqdm.auto import tqdm
+class _NoProgress:
+    """A progress report that says nothing."""
 
-    enabled = sys.stderr.isatty() if progress is None else progress
-    return tqdm(total=total, desc=desc, disable=not enabled, leave=False, unit="task")
+    def update(self, n: int = 1) -> None:
+        """Count ``n`` more tasks done."""
+
+    def close(self) -> None:
+        """End the report."""
+
+    def __enter__(self) -> _NoProgress:
+        return self
+
+    def __exit__(self, *exc: object) -> None:
+        self.close()
+
+
+class _LineProgress(_NoProgress):
+    """Progress as a plain line on standard error, at most every ``interval`` seconds.
+
+    Used where a bar cannot be drawn: without tqdm, or when standard error is not a terminal
+    (a log file, a CI job).
+    """
+
+    def __init__(self, total: int, desc: str, interval: float | None = None) -> None:
+        self.total, self.desc = total, desc or "progress"
+        self.interval = PROGRESS_INTERVAL if interval is None else interval
+        self.done = 0
+        self._start = self._last = time.monotonic()
+        self._emit(self._start)
+
+    def update(self, n: int = 1) -> None:
+        """Count ``n`` more tasks done; write a line when ``interval`` has passed or at the end."""
+        self.done += n
+        now = time.monotonic()
+        if now - self._last >= self.interval or self.done >= self.total:
+            self._emit(now)
+
+    def _emit(self, now: float) -> None:
+        self._last = now
+        elapsed = now - self._start
+        line = f"{self.desc}: {self.done}/{self.total} done, {_duration(elapsed)} elapsed"
+        if 0 < self.done < self.total:
+            line += f", about {_duration(elapsed * (self.total - self.done) / self.done)} left"
+        print(line, file=sys.stderr, flush=True)
+
+
+def _duration(seconds: float) -> str:
+    seconds = round(seconds)
+    if seconds < 60:
+        return f"{seconds} s"
+    minutes, seconds = divmod(seconds, 60)
+    if minutes < 60:
+        return f"{minutes} min {seconds:02d} s"
+    hours, minutes = divmod(minutes, 60)
+    return f"{hours} h {minutes:02d} min"
+
+
+def progress_bar(total: int, desc: str = "", progress: bool | None = None) -> Any:
+    """A progress report over ``total`` tasks: ``update()`` per task, usable as a context manager.
+
+    Parameters
+    ----------
+    total : int
+        Tasks to be done.
+    desc : str
+        What is running, the start of every line.
+    progress : bool or None, default None
+        ``False``: none. ``True``: a tqdm bar when tqdm is installed and standard error is a
+        terminal, else a line on standard error every :data:`PROGRESS_INTERVAL` seconds.
+        ``None``: the same, but only when standard error is a terminal.
+    """
+    if progress is False:
+        return _NoProgress()
+    tty = sys.stderr.isatty()
+    if progress is None and not tty:
+        return _NoProgress()
+    if tty:
+        try:
+            from tqdm.auto import tqdm
+        except ImportError:
+            pass
+        else:
+            return tqdm(total=total, desc=desc, leave=False, unit="task")
+    return _LineProgress(total, desc)
 
 
 def run_tasks(
@@ -79,9 +164,10 @@ def run_tasks(
     scheduler : str, optional
         Address of a Dask scheduler (``"tcp://host:8786"``); required with ``backend="dask"``.
     progress : bool or None, default None
-        Show a progress bar; ``None`` shows it when standard error is a terminal.
+        Report progress on standard error (see :func:`progress_bar`); ``None`` reports only
+        when standard error is a terminal.
     desc : str
-        Label of the progress bar.
+        Label of the progress report.
 
     Returns
     -------
@@ -94,7 +180,14 @@ def run_tasks(
         raise ValueError("backend='dask' needs scheduler=ADDRESS (e.g. 'tcp://127.0.0.1:8786')")
     n_jobs = resolve_jobs(jobs)
     tasks = list(tasks)
-    with _progress(len(tasks), desc, progress) as bar:
+    if backend == "loky" and n_jobs > 1 and len(tasks) > 1 and not available("joblib"):
+        logger.warning(
+            "joblib is not installed (%s): running the %d tasks in this process",
+            install_hint("joblib"),
+            len(tasks),
+        )
+        n_jobs = 1
+    with progress_bar(len(tasks), desc, progress) as bar:
         if backend == "dask":
             return _run_dask(fn, tasks, str(scheduler), bar)
         if n_jobs == 1 or len(tasks) <= 1:
@@ -115,10 +208,9 @@ def run_tasks(
 
 
 def _run_dask(fn: Callable[[T], R], tasks: list[T], scheduler: str, bar: Any) -> list[R]:
-    try:
-        from distributed import Client
-    except ImportError as exc:  # pragma: no cover - only without the extra
-        raise ImportError("backend='dask' needs dask: pip install 'choicelfd[dask]'") from exc
+    require("distributed", "backend='dask'")
+    from distributed import Client
+
     logger.info("submitting %d tasks to the Dask scheduler at %s", len(tasks), scheduler)
     with Client(scheduler, set_as_default=False) as client:
         futures = [client.submit(_single_threaded, fn, t, pure=False) for t in tasks]

@@ -1,0 +1,58 @@
+"""Optional dependencies: which extra installs each, and one clear error when one is missing.
+
+The core install (numpy, scipy, scikit-learn, gymnasium) runs every algorithm; figures, progress
+bars, process pools, the teaching console and the Dask backend come with extras. A command that
+needs an extra for what the user asked says which one; a command that only benefits from it
+(a progress bar, parallel workers) runs without it.
+"""
+
+from __future__ import annotations
+
+import importlib
+
+__all__ = ["EXTRA_OF", "MissingExtraError", "available", "install_hint", "require"]
+
+#: The extra of ``pyproject.toml`` that installs each optional module.
+EXTRA_OF: dict[str, str] = {
+    "matplotlib": "plot",
+    "tqdm": "experiments",
+    "joblib": "experiments",
+    "distributed": "dask",
+    "fastapi": "web",
+    "uvicorn": "web",
+    "minari": "minari",
+}
+
+
+class MissingExtraError(ImportError):
+    """An optional dependency that the requested work needs is not installed."""
+
+
+def available(module: str) -> bool:
+    """Whether ``module`` can be imported."""
+    try:
+        importlib.import_module(module)
+    except ImportError:
+        return False
+    return True
+
+
+def install_hint(module: str) -> str:
+    """The command that installs ``module``, such as ``pip install 'choicelfd[plot]'``."""
+    return f"pip install 'choicelfd[{EXTRA_OF.get(module, 'experiments')}]'"
+
+
+def require(module: str, purpose: str) -> None:
+    """Raise :class:`MissingExtraError` naming the extra when ``module`` is not installed.
+
+    Parameters
+    ----------
+    module : str
+        The module to import, e.g. ``"matplotlib"``.
+    purpose : str
+        What needs it, the start of the message (e.g. ``"--plot"``).
+    """
+    if not available(module):
+        raise MissingExtraError(
+            f"{purpose} needs {module}, which is not installed: {install_hint(module)}"
+        )
