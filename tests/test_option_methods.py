@@ -1,4 +1,4 @@
-"""Option classes that cover the conflict and nothing else (issue 7): the "inseparable" method."""
+"""Option classes that cover the conflict and nothing else: the "inseparable" method."""
 
 from __future__ import annotations
 

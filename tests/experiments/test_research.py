@@ -1,4 +1,4 @@
-"""The option-class study (issue 7): its methods, its rows and the frontier plot."""
+"""The option-class study: its methods, its rows and the frontier plot."""
 
 from __future__ import annotations
 

@@ -57,7 +57,11 @@ def test_reproduce_command_writes_a_consistent_table(tmp_path: Path, capsys) -> 
     assert "| CE | paper | 20%" in printed and "| CE-Opt | ours |" in printed
 
     doc = json.loads((out / "table1.json").read_text())
-    assert set(doc) == {"config", "paper", "arms", "evaluations", "tests"}
+    assert set(doc) == {"method", "method_description", "config", "paper", "arms"} | {
+        "evaluations",
+        "tests",
+    }
+    assert doc["method"] == "paper"
     assert doc["config"]["evaluations"] == 3 and doc["config"]["trials"] == 6
     assert doc["paper"]["CE-Opt"]["complete_rate"] == pytest.approx(0.9)
     for arm in ("CE", "CE-Opt"):
@@ -90,7 +94,7 @@ def test_reproduce_command_writes_a_consistent_table(tmp_path: Path, capsys) -> 
     for name in ("complete", "total", "or"):
         assert 0.0 <= doc["tests"][name]["p_value"] <= 1.0
 
-    assert (out / "table1.md").read_text().startswith("| arm | source |")
+    assert (out / "table1.md").read_text().splitlines()[2].startswith("| arm | source |")
     for name in (
         "fig3_policy_maps.png",
         "fig4_option_map.png",

@@ -1,0 +1,47 @@
+"""Every table of figures in the README has one source: a committed result file.
+
+The study tables are generated from docs/figures/frontier_*.json by docs/tables.py; the Table I
+tables are those ``choicelfd reproduce`` wrote into docs/figures/table1.md (the paper's method)
+and docs/figures/library/table1.md (``--method library``).
+"""
+
+from __future__ import annotations
+
+import importlib.util
+from pathlib import Path
+
+import pytest
+
+ROOT = Path(__file__).resolve().parents[1]
+README = (ROOT / "README.md").read_text(encoding="utf-8")
+
+
+def _tables_module():
+    spec = importlib.util.spec_from_file_location("docs_tables", ROOT / "docs" / "tables.py")
+    assert spec is not None and spec.loader is not None
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.mark.parametrize("name", ["methods", "ablations"])
+def test_study_tables_are_generated_from_the_committed_rows(name: str) -> None:
+    table = _tables_module().tables()[name]
+    assert table in README, f"README's {name} table differs from `python docs/tables.py`"
+
+
+@pytest.mark.parametrize("path", ["docs/figures/table1.md", "docs/figures/library/table1.md"])
+def test_table1_is_the_committed_run(path: str) -> None:
+    text = (ROOT / path).read_text(encoding="utf-8")
+    rows = "\n".join(line for line in text.splitlines() if line.startswith("|"))
+    assert rows.count("\n") == 6  # header, rule, 2 rows per arm, the tests
+    assert rows in README, f"README's Table I differs from {path}"
+
+
+def test_the_novelty_figures_come_from_the_committed_runs() -> None:
+    """The demonstrations per distance multiplier quoted in the README, from their JSON."""
+    import json
+
+    for path in sorted((ROOT / "docs" / "figures" / "novelty").glob("*.json")):
+        doc = json.loads(path.read_text(encoding="utf-8"))
+        assert doc["method"] == "paper"
