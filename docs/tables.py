@@ -96,8 +96,7 @@ def ablation_table(sets: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> str:
                 cells.append("–")
                 continue
             cell = ", ".join(
-                f"{_pct(rows[m]['opt_complete'])} / {_pct(rows[m]['opt_success'])}"
-                for m in methods
+                f"{_pct(rows[m]['opt_complete'])} / {_pct(rows[m]['opt_success'])}" for m in methods
             )
             cells.append(f"**{cell}**" if bold else cell)
         if label.startswith("default, novelty"):

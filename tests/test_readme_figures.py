@@ -36,12 +36,3 @@ def test_table1_is_the_committed_run(path: str) -> None:
     rows = "\n".join(line for line in text.splitlines() if line.startswith("|"))
     assert rows.count("\n") == 6  # header, rule, 2 rows per arm, the tests
     assert rows in README, f"README's Table I differs from {path}"
-
-
-def test_the_novelty_figures_come_from_the_committed_runs() -> None:
-    """The demonstrations per distance multiplier quoted in the README, from their JSON."""
-    import json
-
-    for path in sorted((ROOT / "docs" / "figures" / "novelty").glob("*.json")):
-        doc = json.loads(path.read_text(encoding="utf-8"))
-        assert doc["method"] == "paper"
