@@ -64,7 +64,7 @@ def test_methods_write_apart_and_name_themselves(
     library = json.loads(Path("results/library/table1.json").read_text())
     assert paper["method"] == "paper" and library["method"] == "library"
     assert paper["config"]["policy_params"] == {}
-    assert library["config"]["policy_params"]["option_members"] == "inseparable"
+    assert library["config"]["policy_params"]["options"].startswith("InseparableOptions(")
     assert Path("results/table1.md").read_text().startswith("Table I, method `paper`:")
     assert Path("results/library/table1.md").read_text().startswith("Table I, method `library`:")
 
