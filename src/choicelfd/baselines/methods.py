@@ -27,6 +27,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 from scipy.spatial import cKDTree
+from sklearn.base import clone
 
 from choicelfd.baselines.effort import Effort, count_effort, total_effort
 from choicelfd.baselines.gate import QuantileGate
@@ -591,6 +592,10 @@ class ConfidentExecution(Method):
     classifier : estimator, optional
     policy : ConfidencePolicy, optional
         Use this policy as given (``options``, ``threshold`` and ``classifier`` ignored).
+
+    A policy without ``random_state`` gets the robot's seed: unseeded, its mixtures are fitted
+    differently in every run (two identical unseeded 20-episode runs on the obstacle domain
+    asked 48 and 62 demonstrations).
     """
 
     def __init__(
@@ -622,6 +627,9 @@ class ConfidentExecution(Method):
                 policy = ConfidencePolicy(**kw)
             else:
                 policy = SingleThresholdPolicy(threshold=self.threshold, **kw)
+        if policy.random_state is None:
+            # an unseeded policy fits its mixtures differently every run: seed it by the robot
+            policy = clone(policy).set_params(random_state=self.seed)
         self.learner = CBALearner(policy, teacher, actions=task.actions, random_state=self.seed)
 
     def start_episode(self, episode: int) -> None:
