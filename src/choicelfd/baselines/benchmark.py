@@ -109,6 +109,12 @@ def _run_job(job: _Job) -> dict[str, Any]:
     final = run.checkpoints[-1]
     target = sum(reference) / len(reference)
     reach = next((c for c in run.checkpoints if c.success_rate >= target), None)
+    # the first checkpoint from which every later one matches the teacher too
+    stay = None
+    for c in reversed(run.checkpoints):
+        if c.success_rate < target:
+            break
+        stay = c
     effort = run.effort
     return {
         "domain": job.domain,
@@ -128,6 +134,9 @@ def _run_job(job: _Job) -> dict[str, Any]:
         "labels_to_reach": None if reach is None else reach.effort.labels,
         "context_switches_to_reach": None if reach is None else reach.effort.context_switches,
         "episodes_to_reach": None if reach is None else reach.episode,
+        "stayed": stay is not None,
+        "labels_to_stay": None if stay is None else stay.effort.labels,
+        "context_switches_to_stay": None if stay is None else stay.effort.context_switches,
         "curve": [c.to_dict() for c in run.checkpoints],
         "extra": _jsonable(run.extra),
     }
@@ -164,14 +173,20 @@ def _summary(runs: list[dict[str, Any]]) -> dict[str, Any]:
     out["labels_to_reach_median"] = float(np.median(reached)) if reached else None
     switches = [r["context_switches_to_reach"] for r in runs if r["reached"]]
     out["context_switches_to_reach_median"] = float(np.median(switches)) if switches else None
+    stayed = [r["labels_to_stay"] for r in runs if r["stayed"]]
+    out["stayed"] = len(stayed)
+    out["labels_to_stay_median"] = float(np.median(stayed)) if stayed else None
+    switches = [r["context_switches_to_stay"] for r in runs if r["stayed"]]
+    out["context_switches_to_stay_median"] = float(np.median(switches)) if switches else None
     if runs and "interventions" in runs[0]["extra"]:
         out["interventions"], _ = _mean_sd([r["extra"]["interventions"] for r in runs])
     return out
 
 
-def _censored_reach(r: dict[str, Any]) -> float:
-    # a run that never reached the teacher's rate needed more labels than it gave
-    return float(r["labels_to_reach"]) if r["reached"] else r["labels"] + 0.5
+def _censored(r: dict[str, Any], goal: str) -> float:
+    # a run that never reached (or kept) the teacher's rate needed more labels than it gave
+    flag = "reached" if goal == "reach" else "stayed"
+    return float(r[f"labels_to_{goal}"]) if r[flag] else r["labels"] + 0.5
 
 
 def _wilcoxon(a: Sequence[float], b: Sequence[float]) -> float | None:
@@ -183,44 +198,50 @@ def _wilcoxon(a: Sequence[float], b: Sequence[float]) -> float | None:
     return float(stats.wilcoxon(a, b, zero_method="wilcox").pvalue)
 
 
-def _paired_tests(
-    reference: list[dict[str, Any]], other: list[dict[str, Any]]
-) -> dict[str, Any]:
+def _sign(pairs: list[tuple[dict[str, Any], dict[str, Any]]], goal: str) -> dict[str, Any]:
+    """Who reached the goal with fewer labels: reference wins, other wins, sign-test p."""
+    wins = losses = 0
+    for r, o in pairs:
+        a, b = _censored(r, goal), _censored(o, goal)
+        both_failed = a > r["labels"] and b > o["labels"]
+        if not both_failed and a != b:
+            wins += a < b
+            losses += b < a
+    p = float(stats.binomtest(wins, wins + losses, 0.5).pvalue) if wins + losses else None
+    return {"reference": wins, "other": losses, "p": p}
+
+
+def _paired_tests(reference: list[dict[str, Any]], other: list[dict[str, Any]]) -> dict[str, Any]:
     """Paired tests of ``other`` against ``reference``, run by run on the same seeds."""
     by_seed = {r["seed"]: r for r in other}
     pairs = [(r, by_seed[r["seed"]]) for r in reference if r["seed"] in by_seed]
-    wins = losses = 0
-    for r, o in pairs:
-        if r["reached"] and (not o["reached"] or r["labels_to_reach"] < o["labels_to_reach"]):
-            wins += 1
-        elif o["reached"] and (not r["reached"] or o["labels_to_reach"] < r["labels_to_reach"]):
-            losses += 1
     b = c = 0  # held-out episodes the reference passed and the other failed, and vice versa
     for r, o in pairs:
         for sr, so in zip(r["successes"], o["successes"], strict=True):
             b += sr and not so
             c += so and not sr
-    return {
+    out: dict[str, Any] = {
         "pairs": len(pairs),
-        "labels_wilcoxon_p": _wilcoxon([r["labels"] for r, _ in pairs], [o["labels"] for _, o in pairs]),
-        "labels_to_reach_wilcoxon_p": _wilcoxon(
-            [_censored_reach(r) for r, _ in pairs], [_censored_reach(o) for _, o in pairs]
+        "labels_wilcoxon_p": _wilcoxon(
+            [r["labels"] for r, _ in pairs], [o["labels"] for _, o in pairs]
         ),
-        "reach_fewer_labels": {"reference": wins, "other": losses},
-        "reach_sign_test_p": (
-            float(stats.binomtest(wins, wins + losses, 0.5).pvalue) if wins + losses else None
-        ),
-        "mcnemar": {"reference_only": int(b), "other_only": int(c)},
-        "mcnemar_exact_p": float(stats.binomtest(b, b + c, 0.5).pvalue) if b + c else None,
     }
+    for goal in ("reach", "stay"):
+        out[f"labels_to_{goal}_wilcoxon_p"] = _wilcoxon(
+            [_censored(r, goal) for r, _ in pairs], [_censored(o, goal) for _, o in pairs]
+        )
+        out[f"{goal}_fewer_labels"] = _sign(pairs, goal)
+    out["mcnemar"] = {"reference_only": int(b), "other_only": int(c)}
+    out["mcnemar_exact_p"] = float(stats.binomtest(b, b + c, 0.5).pvalue) if b + c else None
+    return out
 
 
-def _least_effort(summaries: dict[str, dict[str, Any]]) -> dict[str, Any] | None:
-    """The method that reaches the teacher's success most often, then with fewest labels."""
+def _least_effort(summaries: dict[str, dict[str, Any]], goal: str) -> dict[str, Any] | None:
+    """The method that reaches (or keeps) the teacher's success most often, then with fewest
+    labels (median over the runs that did)."""
+    done = "reached" if goal == "reach" else "stayed"
     ranked = [
-        (-s["reached"], s["labels_to_reach_median"], m)
-        for m, s in summaries.items()
-        if s["reached"] > 0
+        (-s[done], s[f"labels_to_{goal}_median"], m) for m, s in summaries.items() if s[done] > 0
     ]
     if not ranked:
         return None
@@ -228,10 +249,10 @@ def _least_effort(summaries: dict[str, dict[str, Any]]) -> dict[str, Any] | None
     s = summaries[best]
     return {
         "method": best,
-        "reached": s["reached"],
+        done: s[done],
         "seeds": s["seeds"],
-        "labels_to_reach_median": labels,
-        "context_switches_to_reach_median": s["context_switches_to_reach_median"],
+        f"labels_to_{goal}_median": labels,
+        f"context_switches_to_{goal}_median": s[f"context_switches_to_{goal}_median"],
     }
 
 
@@ -249,18 +270,24 @@ def _p(p: float | None) -> str:
     return "-" if p is None else f"{p:.3g}"
 
 
+def _median(v: float | None) -> str:
+    return "-" if v is None else f"{v:g}"
+
+
 def _markdown(result: dict[str, Any]) -> str:
     cfg = result["config"]
     lines = [
         "# Teacher effort and success alone",
         "",
-        f"Seeds {cfg['seeds']}; {cfg['episodes']} training episodes; final policy judged alone "
-        f"on {cfg['eval_episodes']} held-out starts per seed. Mean ± sd over seeds. "
-        "*Labels* are states the teacher labelled (requests + corrections + unasked labels); "
-        "*context switches* count each run of consecutive teacher-involved steps once; "
-        "*monitored* are the steps the teacher had to watch. *To reach*: median cumulative "
-        "labels at the first checkpoint whose success alone matched the teacher's own on the "
-        "same starts (runs that reached it / seeds).",
+        f"Seeds {cfg['seeds']}; {cfg['episodes']} training episodes; policies judged alone on "
+        f"{cfg['eval_episodes']} held-out starts per seed after episodes {cfg['checkpoints']}. "
+        "Mean ± sd over seeds. *Labels*: states the teacher labelled (requests + corrections "
+        "+ unasked labels); *context switches*: runs of consecutive teacher-involved steps; "
+        "*monitored*: steps the teacher had to watch. *Reach*: median cumulative labels at the "
+        "first checkpoint whose success alone matched the teacher's own on the same starts; "
+        "*keep*: at the first checkpoint from which every later one matched it (runs that did "
+        "/ seeds; context switches after the slash). ROHE: Fleet-DAgger's return on human "
+        "effort, training successes / (1 + labels).",
         "",
     ]
     for name, dom in result["domains"].items():
@@ -270,14 +297,12 @@ def _markdown(result: dict[str, Any]) -> str:
             f"Teacher's own success rate: {100 * dom['teacher_success_rate']:.1f}%.",
             "",
             "| method | labels | requests | corrections | context switches | monitored "
-            "| success alone % | wrong actions % | labels to reach (reached) "
-            "| switches to reach | ROHE |",
+            "| success alone % | wrong actions % | reach: labels / switches (runs) "
+            "| keep: labels / switches (runs) | ROHE |",
             "|---|---|---|---|---|---|---|---|---|---|---|",
         ]
-        for m, s in dom["methods"].items():
-            s = s["summary"]
-            reach = s["labels_to_reach_median"]
-            sw = s["context_switches_to_reach_median"]
+        for m, entry in dom["methods"].items():
+            s = entry["summary"]
             lines.append(
                 f"| {m} | {_fmt(s['labels'], s['labels_sd'])} "
                 f"| {_fmt(s['requests'], s['requests_sd'])} "
@@ -286,37 +311,45 @@ def _markdown(result: dict[str, Any]) -> str:
                 f"| {_fmt(s['monitored'], s['monitored_sd'])} "
                 f"| {_fmt(s['success_rate'], s['success_rate_sd'], 1, True)} "
                 f"| {_fmt(s['wrong_share'], s['wrong_share_sd'], 1, True)} "
-                f"| {'-' if reach is None else f'{reach:g}'} ({s['reached']}/{s['seeds']}) "
-                f"| {'-' if sw is None else f'{sw:g}'} "
+                f"| {_median(s['labels_to_reach_median'])} / "
+                f"{_median(s['context_switches_to_reach_median'])} ({s['reached']}/{s['seeds']}) "
+                f"| {_median(s['labels_to_stay_median'])} / "
+                f"{_median(s['context_switches_to_stay_median'])} ({s['stayed']}/{s['seeds']}) "
                 f"| {_fmt(s['rohe'], s['rohe_sd'], 3)} |"
             )
-        best = dom["least_effort"]
-        lines += [""]
-        if best is None:
-            lines.append("No method reached the teacher's own success rate.")
-        else:
+        lines.append("")
+        for goal, verb, done in (("stay", "keep", "stayed"), ("reach", "reach", "reached")):
+            best = dom["least_effort"][goal]
+            if best is None:
+                lines.append(f"No method came to {verb} the teacher's own success rate.")
+                continue
             lines.append(
-                f"Least teacher effort to reach the teacher's success rate: **{best['method']}** "
-                f"({best['reached']}/{best['seeds']} seeds, median "
-                f"{best['labels_to_reach_median']:g} labels, "
-                f"{best['context_switches_to_reach_median']:g} context switches)."
+                f"Least teacher effort to {verb} the teacher's success rate: "
+                f"**{best['method']}** ({best[done]}/{best['seeds']} seeds, median "
+                f"{_median(best[f'labels_to_{goal}_median'])} labels, "
+                f"{_median(best[f'context_switches_to_{goal}_median'])} context switches)."
             )
+            lines.append("")
         ref = dom["reference"]
         lines += [
+            f"Paired tests against {ref} (same seeds, same starts): Wilcoxon signed-rank on the "
+            "labels given and on the labels to reach / keep the teacher's rate (a run that never "
+            "did counts as needing more than it gave); sign test on which did so with fewer "
+            f"labels ({ref} wins / other wins); McNemar's exact test on the final policies' "
+            f"held-out successes ({ref} only / other only). With 5 seeds no two-sided Wilcoxon "
+            "p can be below 0.0625.",
             "",
-            f"Paired tests against {ref} (same seeds): Wilcoxon signed-rank on labels given "
-            "and on labels to reach (unreached: more than given); sign test on which reached "
-            f"with fewer labels ({ref} wins / other wins); McNemar's exact test on held-out "
-            f"successes ({ref} only / other only).",
-            "",
-            "| method | labels p | to reach p | fewer to reach | sign p | McNemar | McNemar p |",
-            "|---|---|---|---|---|---|---|",
+            "| method | labels p | reach p | reach fewer (sign p) | keep p "
+            "| keep fewer (sign p) | McNemar | McNemar p |",
+            "|---|---|---|---|---|---|---|---|",
         ]
         for m, t in dom["tests"].items():
-            fr, mc = t["reach_fewer_labels"], t["mcnemar"]
+            fr, fs, mc = t["reach_fewer_labels"], t["stay_fewer_labels"], t["mcnemar"]
             lines.append(
                 f"| {m} | {_p(t['labels_wilcoxon_p'])} | {_p(t['labels_to_reach_wilcoxon_p'])} "
-                f"| {fr['reference']} / {fr['other']} | {_p(t['reach_sign_test_p'])} "
+                f"| {fr['reference']} / {fr['other']} ({_p(fr['p'])}) "
+                f"| {_p(t['labels_to_stay_wilcoxon_p'])} "
+                f"| {fs['reference']} / {fs['other']} ({_p(fs['p'])}) "
                 f"| {mc['reference_only']} / {mc['other_only']} | {_p(t['mcnemar_exact_p'])} |"
             )
         lines.append("")
@@ -508,7 +541,7 @@ def run_benchmark(
         table["domains"][d] = {
             "teacher_success_rate": float(np.mean(teacher)),
             "methods": {m: {"summary": summaries[m], "runs": runs[m]} for m in methods},
-            "least_effort": _least_effort(summaries),
+            "least_effort": {g: _least_effort(summaries, g) for g in ("reach", "stay")},
             "reference": ref,
             "tests": {m: _paired_tests(runs[ref], runs[m]) for m in methods if m != ref},
         }

@@ -45,6 +45,11 @@ class QuantileGate:
     (True, False)
     """
 
+    target_rate: float
+    min_count: int
+    threshold: float
+    values: list[float]
+
     def __init__(
         self, target_rate: float, *, initial: float = math.inf, min_count: int = 25
     ) -> None:

@@ -771,4 +771,3 @@ def make_method(name: str, classifier: Any = None, **options: Any) -> Method:
     if name not in METHODS:
         raise ValueError(f"unknown method {name!r}; choose from {sorted(METHODS)}")
     return METHODS[name](classifier, **options)
-

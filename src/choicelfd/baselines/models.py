@@ -59,7 +59,9 @@ class ActionClassifier:
     seed : int or None
     """
 
-    def __init__(self, actions: Sequence[Hashable], classifier: Any = None, seed: int | None = None):
+    def __init__(
+        self, actions: Sequence[Hashable], classifier: Any = None, seed: int | None = None
+    ):
         self.actions = list(actions)
         self.classifier = classifier
         self.seed = seed

@@ -1,0 +1,114 @@
+"""``choicelfd benchmark``: its arguments and what it runs (wired in by :mod:`choicelfd.cli`)."""
+
+from __future__ import annotations
+
+import argparse
+from collections.abc import Callable
+
+__all__ = ["add_benchmark", "run_benchmark_command"]
+
+_Runner = Callable[[argparse.Namespace], int]
+
+
+def _int_list(text: str) -> list[int]:
+    try:
+        return [int(v) for v in text.split(",") if v.strip()]
+    except ValueError:
+        raise argparse.ArgumentTypeError(
+            f"expected comma-separated integers, e.g. 0,1,2; got {text!r}"
+        ) from None
+
+
+def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
+    """Declare ``choicelfd benchmark``."""
+    from choicelfd.baselines.benchmark import DOMAINS
+    from choicelfd.baselines.methods import METHODS
+
+    p = sub.add_parser(
+        "benchmark",
+        help="compare teaching methods (BC, DAgger, HG-DAgger, ThriftyDAgger, CE variants) by "
+        "teacher effort and success alone",
+        description="Teach each domain by each method for each seed in one harness, count the "
+        "teacher's effort the same way for all, judge the policies alone on held-out starts, "
+        "and write benchmark.json, benchmark.md and one plot per domain into --out.",
+    )
+    p.add_argument(
+        "--domains",
+        default="obstacle",
+        help=f"comma-separated domains (default obstacle; known: {','.join(DOMAINS)})",
+    )
+    p.add_argument(
+        "--methods",
+        default=",".join(METHODS),
+        help=f"comma-separated methods (default all: {','.join(METHODS)})",
+    )
+    p.add_argument(
+        "--seeds", type=_int_list, default=[0, 1, 2, 3, 4], help="seeds (default 0,1,2,3,4)"
+    )
+    p.add_argument("--episodes", type=int, default=20, help="training episodes (default 20)")
+    p.add_argument(
+        "--eval-episodes",
+        type=int,
+        default=20,
+        help="held-out starts each policy is judged on (default 20)",
+    )
+    p.add_argument(
+        "--checkpoints",
+        type=_int_list,
+        default=None,
+        help="episodes after which the policy is judged (default 1,2,3,5,8,12,16,20,...)",
+    )
+    p.add_argument(
+        "--threshold",
+        type=float,
+        default=0.9,
+        help="the single fixed confidence threshold of ce-single[-opt] (default 0.9)",
+    )
+    p.add_argument(
+        "--target-rate",
+        type=float,
+        default=0.05,
+        help="ThriftyDAgger's target rate of requests per gate (default 0.05)",
+    )
+    p.add_argument(
+        "--jobs", type=int, default=1, help="worker processes, -1 for every core (default 1)"
+    )
+    p.add_argument("--backend", choices=("loky", "dask"), default="loky")
+    p.add_argument("--scheduler", default=None, help="Dask scheduler address, with --backend dask")
+    p.add_argument("--out", default="results/benchmark", help="output directory")
+    p.add_argument("--no-plots", action="store_true", help="write no PNG")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
+    return run_benchmark_command
+
+
+def run_benchmark_command(args: argparse.Namespace) -> int:
+    """Run ``choicelfd benchmark``: print the Markdown table, write the files."""
+    from pathlib import Path
+
+    from choicelfd.baselines.benchmark import run_benchmark
+
+    options = {
+        "ce-single": {"threshold": args.threshold},
+        "ce-single-opt": {"threshold": args.threshold},
+        "thrifty": {"target_rate": args.target_rate},
+    }
+    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    run_benchmark(
+        args.domains,
+        methods,
+        args.seeds,
+        args.out,
+        args.jobs,
+        episodes=args.episodes,
+        eval_episodes=args.eval_episodes,
+        checkpoints=args.checkpoints,
+        method_options={k: v for k, v in options.items() if k in methods},
+        backend=args.backend,
+        scheduler=args.scheduler,
+        plots=not args.no_plots,
+        progress=False if args.no_progress else None,
+    )
+    out = Path(args.out)
+    print((out / "benchmark.md").read_text())
+    print(f"wrote {out / 'benchmark.json'}, {out / 'benchmark.md'}")
+    return 0
