@@ -132,3 +132,11 @@ def test_bad_arguments_are_refused() -> None:
         make_method("dagger2")
     with pytest.raises(TypeError, match="Method"):
         teach(task, "bc")  # type: ignore[arg-type]
+
+
+def test_baselines_can_act_with_confident_executions_policy() -> None:
+    task = obstacle_task()
+    run = teach(task, make_method("hg-dagger", model="policy"), episodes=2, seed=0)
+    assert isinstance(run.policy, ConfidencePolicy) and run.policy.options is False
+    with pytest.raises(ValueError, match="model"):
+        make_method("bc", model="forest")

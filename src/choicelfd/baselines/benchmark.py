@@ -372,7 +372,7 @@ def _plot(name: str, dom: dict[str, Any], path: Path) -> None:
             ax.plot(x, y, marker="o", ms=3, label=m)
     for ax, xlabel in zip(axes, ("cumulative labels", "cumulative context switches"), strict=True):
         ax.axhline(100 * dom["teacher_success_rate"], color="k", ls="--", lw=1, label="teacher")
-        ax.set_xscale("symlog", linthresh=10)
+        ax.set_xscale("log")
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("success alone (%)")

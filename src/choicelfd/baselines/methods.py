@@ -16,6 +16,12 @@ The methods (each a :class:`Method`; :data:`METHODS` names them):
 - :class:`ConfidentExecution`: Confidence-Based Autonomy (the paper's loop,
   :class:`~choicelfd.CBALearner`), with one threshold per decision boundary or a single fixed
   one, with or without option classes.
+
+The first four fit the same classifier as Confident Execution. By default
+(``model="classifier"``) they act with its most probable action, as the published methods do;
+with ``model="policy"`` they act with Confident Execution's own policy without its gate (a
+:class:`~choicelfd.ConfidencePolicy` without option classes, which in a state far from every
+label takes the nearest labels' action), so that only the gating and labelling differ.
 """
 
 from __future__ import annotations
@@ -157,6 +163,9 @@ class Method:
         """The action executed at state ``x`` and the kind of the step."""
         raise NotImplementedError
 
+    def executed(self, action: Hashable) -> None:
+        """``action`` was executed (after :meth:`act`)."""
+
     def end_episode(self, success: bool) -> None:
         """The episode ended (``success`` as the task judges it)."""
 
@@ -174,24 +183,58 @@ class Method:
 
 
 class _Aggregating(Method):
-    """A method that aggregates labelled states and refits a classifier after every episode."""
+    """A method that aggregates labelled states and refits its policy after every episode.
 
-    def __init__(self, classifier: Any = None) -> None:
+    ``model="classifier"``: the policy is the classifier's most probable action
+    (:class:`~choicelfd.baselines.models.ActionClassifier`), as the published methods act.
+    ``model="policy"``: it is Confident Execution's own acting policy without its gate, a
+    :class:`~choicelfd.ConfidencePolicy` without option classes fitted on the same labels,
+    whose action in a state far from every label is that of the nearest labels
+    (``novel_action="neighbours"``); the comparison with Confident Execution is then of the
+    gating and labelling alone.
+    """
+
+    def __init__(self, classifier: Any = None, *, model: str = "classifier") -> None:
+        if model not in ("classifier", "policy"):
+            raise ValueError(f"model must be 'classifier' or 'policy'; got {model!r}")
         self.classifier = classifier
+        self.model_kind = model
 
     def begin(self, task: Task, teacher: Any, robot: np.random.SeedSequence) -> None:
         super().begin(task, teacher, robot)
         self.model: Any = None
+        self.commitment: Hashable | None = None
+        self.choice_rng = np.random.default_rng(np.random.SeedSequence([self.seed, 1]))
 
     def fit(self) -> None:
-        if self.y:
-            model = ActionClassifier(self.task.actions, self.classifier, seed=self.seed)
-            self.model = model.fit(np.vstack(self.X), self.y)
+        if not self.y:
+            return
+        X = np.vstack(self.X)
+        if self.model_kind == "policy":
+            self.model = ConfidencePolicy(
+                options=False,
+                classifier=self.classifier,
+                commit_actions=self.task.binding_actions,
+                random_state=self.seed,
+            ).fit(X, self.y)
+        else:
+            self.model = ActionClassifier(self.task.actions, self.classifier, seed=self.seed)
+            self.model.fit(X, self.y)
+
+    def start_episode(self, episode: int) -> None:
+        super().start_episode(episode)
+        self.commitment = None
+
+    def executed(self, action: Hashable) -> None:
+        if isinstance(self.model, ConfidencePolicy):
+            self.commitment = self.model.next_commitment(self.commitment, action)
 
     def end_episode(self, success: bool) -> None:
         self.fit()
 
     def propose(self, x: NDArray[np.float64]) -> Hashable:
+        if isinstance(self.model, ConfidencePolicy):
+            return self.model.decide(x, previous_action=self.commitment, rng=self.choice_rng).action
         a = self.model.predict(x[None, :])[0]
         return a.item() if isinstance(a, np.generic) else a
 
@@ -242,6 +285,9 @@ class DAgger(_Aggregating):
     p : float, default 0.5
     rampdown_rounds : int, default 15
         The ``imitation`` library's default.
+    model : {"classifier", "policy"}, default "classifier"
+        The robot's policy (module docstring): the classifier's most probable action, or
+        Confident Execution's acting policy without its gate.
     """
 
     name = "dagger"
@@ -253,8 +299,9 @@ class DAgger(_Aggregating):
         beta: str = "exponential",
         p: float = 0.5,
         rampdown_rounds: int = 15,
+        model: str = "classifier",
     ) -> None:
-        super().__init__(classifier)
+        super().__init__(classifier, model=model)
         if beta not in ("exponential", "linear"):
             raise ValueError(f"beta must be 'exponential' or 'linear'; got {beta!r}")
         if not 0.0 <= float(p) <= 1.0:
@@ -294,8 +341,10 @@ class DAgger(_Aggregating):
 class _Warmed(_Aggregating):
     """An aggregating method that starts from ``warmup`` trials the teacher performs (as BC)."""
 
-    def __init__(self, classifier: Any = None, *, warmup: int = 1) -> None:
-        super().__init__(classifier)
+    def __init__(
+        self, classifier: Any = None, *, warmup: int = 1, model: str = "classifier"
+    ) -> None:
+        super().__init__(classifier, model=model)
         if isinstance(warmup, bool) or not isinstance(warmup, int) or warmup < 0:
             raise ValueError(f"warmup must be an int >= 0; got {warmup!r}")
         self.warmup = warmup
@@ -329,8 +378,15 @@ class HGDAgger(_Warmed):
 
     name = "hg-dagger"
 
-    def __init__(self, classifier: Any = None, *, warmup: int = 1, handback: int = 1) -> None:
-        super().__init__(classifier, warmup=warmup)
+    def __init__(
+        self,
+        classifier: Any = None,
+        *,
+        warmup: int = 1,
+        handback: int = 1,
+        model: str = "classifier",
+    ) -> None:
+        super().__init__(classifier, warmup=warmup, model=model)
         if isinstance(handback, bool) or not isinstance(handback, int) or handback < 1:
             raise ValueError(f"handback must be an int >= 1; got {handback!r}")
         self.handback = handback
@@ -464,8 +520,9 @@ class ThriftyDAgger(_Warmed):
         neighbours: int = 5,
         act_with: str = "single",
         warmup: int = 1,
+        model: str = "classifier",
     ) -> None:
-        super().__init__(classifier, warmup=warmup)
+        super().__init__(classifier, warmup=warmup, model=model)
         if novelty not in ("ensemble", "distance"):
             raise ValueError(f"novelty must be 'ensemble' or 'distance'; got {novelty!r}")
         if act_with not in ("single", "ensemble"):
@@ -727,6 +784,7 @@ def teach(
         terminated = truncated = False
         while not (terminated or truncated) and len(kinds) < task.max_steps:
             action, kind = method.act(task.features(obs))
+            method.executed(action)
             kinds.append(kind)
             obs, _, terminated, truncated, info = env.step(task.to_env(action))
         success = bool(task.success(info, terminated, truncated))
