@@ -336,8 +336,8 @@ def _markdown(result: dict[str, Any]) -> str:
             "labels given and on the labels to reach / keep the teacher's rate (a run that never "
             "did counts as needing more than it gave); sign test on which did so with fewer "
             f"labels ({ref} wins / other wins); McNemar's exact test on the final policies' "
-            f"held-out successes ({ref} only / other only). With 5 seeds no two-sided Wilcoxon "
-            "p can be below 0.0625.",
+            f"held-out successes ({ref} only / other only). With {len(cfg['seeds'])} seeds no "
+            f"two-sided Wilcoxon or sign-test p can be below {2 / 2 ** len(cfg['seeds']):.3g}.",
             "",
             "| method | labels p | reach p | reach fewer (sign p) | keep p "
             "| keep fewer (sign p) | McNemar | McNemar p |",
