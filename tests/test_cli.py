@@ -57,7 +57,15 @@ def test_subcommands_have_help_lines(capsys) -> None:
     parser, _ = build_parser()
     action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
     listed = {a.dest: a.help for a in action._choices_actions}
-    assert set(listed) == {"demo", "record", "teach", "reproduce", "sweep", "study-options"}
+    assert set(listed) == {
+        "demo",
+        "record",
+        "teach",
+        "reproduce",
+        "sweep",
+        "benchmark",
+        "study-options",
+    }
     for name, text in listed.items():
         assert text and name in out and text.split()[0] in out, name
     assert "choicelfd[experiments]" in out and "choicelfd[web]" in out

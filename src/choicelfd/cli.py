@@ -218,6 +218,12 @@ def _add_sweep(sub: argparse._SubParsersAction) -> _Runner:
     return add_sweep(sub)
 
 
+def _add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
+    from choicelfd.baselines.command import add_benchmark
+
+    return add_benchmark(sub)
+
+
 def _add_study_options(sub: argparse._SubParsersAction) -> _Runner:
     from choicelfd.experiments.research import add_study_options  # lives with the study
 
@@ -231,6 +237,7 @@ _COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
     _add_teach,
     _add_reproduce,
     _add_sweep,
+    _add_benchmark,
     _add_study_options,
 ]
 

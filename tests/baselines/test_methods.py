@@ -107,7 +107,8 @@ def test_thrifty_asks_and_the_teacher_attends_only_then() -> None:
 
 def test_confident_execution_is_run_cba() -> None:
     task = obstacle_task()
-    policy = ConfidencePolicy(commit_actions=task.binding_actions, random_state=4)
+    policy = ConfidencePolicy(random_state=4)
+    policy.set_params(commitment__actions=task.binding_actions)
     run = teach(task, ConfidentExecution(policy=policy), episodes=4, seed=5)
     ref = run_cba(task, policy, episodes=4, seed=5)
     assert [e.effort.requests for e in run.episodes] == [e.ce for e in ref.episodes]
@@ -137,6 +138,6 @@ def test_bad_arguments_are_refused() -> None:
 def test_baselines_can_act_with_confident_executions_policy() -> None:
     task = obstacle_task()
     run = teach(task, make_method("hg-dagger", model="policy"), episodes=2, seed=0)
-    assert isinstance(run.policy, ConfidencePolicy) and run.policy.options is False
+    assert isinstance(run.policy, ConfidencePolicy) and run.policy.options is None
     with pytest.raises(ValueError, match="model"):
         make_method("bc", model="forest")

@@ -41,10 +41,10 @@ def test_ensemble_disagrees_more_off_the_data(rng: np.random.Generator) -> None:
 
 def test_single_threshold_policy_sets_one_threshold_and_clones(rng: np.random.Generator) -> None:
     X, y = _data(rng)
-    p = SingleThresholdPolicy(threshold=0.7, options=False, random_state=0)
-    assert p.get_params()["threshold"] == 0.7 and p.get_params()["options"] is False
+    p = SingleThresholdPolicy(threshold=0.7, options=None, random_state=0)
+    assert p.get_params()["threshold"] == 0.7 and p.get_params()["options"] is None
     q = clone(p)
-    assert (q.threshold, q.options, q.random_state) == (0.7, False, 0)
+    assert (q.threshold, q.options, q.random_state) == (0.7, None, 0)
     q.fit(X, y)
     assert np.all(q.thresholds_ == 0.7)
     assert q.decide([1.0, 5.0]).threshold == 0.7

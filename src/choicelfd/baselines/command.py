@@ -35,45 +35,47 @@ def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
     p.add_argument(
         "--domains",
         default="obstacle",
-        help=f"comma-separated domains (default obstacle; known: {','.join(DOMAINS)})",
+        help=f"comma-separated domains (known: {','.join(DOMAINS)})",
     )
     p.add_argument(
         "--methods",
         default=",".join(METHODS),
-        help=f"comma-separated methods (default all: {','.join(METHODS)})",
+        help="comma-separated methods (known: " + ",".join(METHODS) + ")",
     )
-    p.add_argument(
-        "--seeds", type=_int_list, default=[0, 1, 2, 3, 4], help="seeds (default 0,1,2,3,4)"
-    )
-    p.add_argument("--episodes", type=int, default=20, help="training episodes (default 20)")
+    p.add_argument("--seeds", type=_int_list, default=[0, 1, 2, 3, 4], help="comma-separated seeds")
+    p.add_argument("--episodes", type=int, default=20, help="training episodes")
     p.add_argument(
         "--eval-episodes",
         type=int,
         default=20,
-        help="held-out starts each policy is judged on (default 20)",
+        help="held-out starts each policy is judged on",
     )
     p.add_argument(
         "--checkpoints",
         type=_int_list,
         default=None,
-        help="episodes after which the policy is judged (default 1,2,3,5,8,12,16,20,...)",
+        help="comma-separated episodes after which the policy is judged "
+        "(1,2,3,5,8,12,16,20,... when not given)",
     )
     p.add_argument(
         "--threshold",
         type=float,
         default=0.9,
-        help="the single fixed confidence threshold of ce-single[-opt] (default 0.9)",
+        help="the single fixed confidence threshold of ce-single[-opt]",
     )
     p.add_argument(
         "--target-rate",
         type=float,
         default=0.05,
-        help="ThriftyDAgger's target rate of requests per gate (default 0.05)",
+        help="ThriftyDAgger's target rate of requests per gate",
     )
+    p.add_argument("--jobs", type=int, default=1, help="worker processes, -1 for every core")
     p.add_argument(
-        "--jobs", type=int, default=1, help="worker processes, -1 for every core (default 1)"
+        "--backend",
+        choices=("loky", "dask"),
+        default="loky",
+        help="run in local processes (loky) or on a Dask cluster",
     )
-    p.add_argument("--backend", choices=("loky", "dask"), default="loky")
     p.add_argument("--scheduler", default=None, help="Dask scheduler address, with --backend dask")
     p.add_argument("--out", default="results/benchmark", help="output directory")
     p.add_argument("--no-plots", action="store_true", help="write no PNG")

@@ -212,11 +212,10 @@ class _Aggregating(Method):
         X = np.vstack(self.X)
         if self.model_kind == "policy":
             self.model = ConfidencePolicy(
-                options=False,
-                classifier=self.classifier,
-                commit_actions=self.task.binding_actions,
-                random_state=self.seed,
-            ).fit(X, self.y)
+                options=None, classifier=self.classifier, random_state=self.seed
+            )
+            self.model.set_params(commitment__actions=self.task.binding_actions)
+            self.model.fit(X, self.y)
         else:
             self.model = ActionClassifier(self.task.actions, self.classifier, seed=self.seed)
             self.model.fit(X, self.y)
@@ -234,7 +233,7 @@ class _Aggregating(Method):
 
     def propose(self, x: NDArray[np.float64]) -> Hashable:
         if isinstance(self.model, ConfidencePolicy):
-            return self.model.decide(x, previous_action=self.commitment, rng=self.choice_rng).action
+            return self.model.decide(x, commitment=self.commitment, rng=self.choice_rng).action
         a = self.model.predict(x[None, :])[0]
         return a.item() if isinstance(a, np.generic) else a
 
@@ -675,15 +674,14 @@ class ConfidentExecution(Method):
         super().begin(task, teacher, robot)
         policy = self.given_policy
         if policy is None:
-            kw: dict[str, Any] = {
-                "options": self.options,
-                "classifier": self.classifier,
-                "commit_actions": task.binding_actions,
-            }
+            kw: dict[str, Any] = {"classifier": self.classifier}
+            if not self.options:
+                kw["options"] = None
             if self.threshold is None:
                 policy = ConfidencePolicy(**kw)
             else:
                 policy = SingleThresholdPolicy(threshold=self.threshold, **kw)
+            policy.set_params(commitment__actions=task.binding_actions)
         if policy.random_state is None:
             # an unseeded policy fits its mixtures differently every run: seed it by the robot
             policy = clone(policy).set_params(random_state=self.seed)

@@ -94,7 +94,7 @@ class ActionClassifier:
         if isinstance(est, GMMClassifier) and X.shape[1] == self.n_features_in_:
             # the states come from the task's own feature function: skip scikit-learn's
             # validation (4 ms a call against 40 us for the posterior), as ConfidencePolicy does
-            proba = est._classify_codes(np.ascontiguousarray(X))[0]
+            proba = est.classify_codes(np.ascontiguousarray(X))[0]
         else:
             proba = np.asarray(est.predict_proba(X), dtype=np.float64)
         out[:, np.asarray(est.classes_, dtype=np.intp)] = proba
@@ -197,12 +197,14 @@ class SingleThresholdPolicy(ConfidencePolicy):
         super().__init__(**params)
         self.threshold = threshold
 
-    def fit(self, X: ArrayLike, y: ArrayLike | Sequence[Hashable]) -> SingleThresholdPolicy:
+    def fit(
+        self, X: ArrayLike, y: ArrayLike | Sequence[Hashable], **fit_params: Any
+    ) -> SingleThresholdPolicy:
         """Fit as :class:`~choicelfd.ConfidencePolicy` does, then set every threshold to one."""
         t = self.threshold
         if isinstance(t, bool) or not isinstance(t, Real) or not 0.0 <= float(t) < 1.0:
             raise ValueError(f"threshold must be a number in [0, 1); got {t!r}")
-        super().fit(X, y)
+        super().fit(X, y, **fit_params)
         self.thresholds_ = np.full_like(self.thresholds_, float(t))
         self.is_complete_ = bool(self.is_complete_ and float(t) == 0.0)
         return self
