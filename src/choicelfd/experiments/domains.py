@@ -45,7 +45,7 @@ __all__ = [
 ]
 
 #: Training episodes per domain, chosen where CE's demonstrations per episode level off.
-DEFAULT_EPISODES: dict[str, int] = {"highway": 40, "minigrid": 60, "minigrid-empty": 40}
+DEFAULT_EPISODES: dict[str, int] = {"highway": 25, "minigrid": 60, "minigrid-empty": 40}
 
 
 def domain_task(name: str) -> Task:
@@ -64,18 +64,18 @@ def domain_task(name: str) -> Task:
 def default_arms(task: Task, forest: bool = True) -> dict[str, ConfidencePolicy]:
     """CE and CE-Opt with the library's defaults, and (``forest``) the same on a random forest."""
     arms = {
-        "CE": ConfidencePolicy(options=False, commit_actions=task.binding_actions),
-        "CE-Opt": ConfidencePolicy(commit_actions=task.binding_actions),
+        "CE": ConfidencePolicy(options=False, commit_actions=task.commit_actions),
+        "CE-Opt": ConfidencePolicy(commit_actions=task.commit_actions),
     }
     if forest:
         from sklearn.ensemble import RandomForestClassifier
 
         rf = RandomForestClassifier(n_estimators=50, min_samples_leaf=1, random_state=0)
         arms["CE (forest)"] = ConfidencePolicy(
-            options=False, commit_actions=task.binding_actions, classifier=rf
+            options=False, commit_actions=task.commit_actions, classifier=rf
         )
         arms["CE-Opt (forest)"] = ConfidencePolicy(
-            commit_actions=task.binding_actions, classifier=rf
+            commit_actions=task.commit_actions, classifier=rf
         )
     return arms
 
@@ -98,7 +98,9 @@ def _one_run(
     records = run.learner.records_
     trials = sorted({r.trial for r in records})
     tail_trials = set(trials[first_tail_trial:])
-    reasons = Counter(r.reason for r in records if r.trial in tail_trials and r.source.value == "ce")
+    reasons = Counter(
+        r.reason for r in records if r.trial in tail_trials and r.source.value == "ce"
+    )
     out: dict[str, Any] = {
         "seed": seed,
         "demonstrations": run.demonstrations,
@@ -272,12 +274,15 @@ def to_markdown(result: Mapping[str, Any]) -> str:
     return "\n".join(lines) + "\n"
 
 
-def write_report(result: Mapping[str, Any], out_dir: str | Path) -> list[Path]:
-    """Write ``<task>.json`` and ``<task>.md`` into ``out_dir``; return the paths."""
+def write_report(
+    result: Mapping[str, Any], out_dir: str | Path, stem: str | None = None
+) -> list[Path]:
+    """Write ``<stem>.json`` and ``<stem>.md`` (default stem: the task) into ``out_dir``."""
     out = Path(out_dir)
     out.mkdir(parents=True, exist_ok=True)
-    js = out / f"{result['task']}.json"
-    md = out / f"{result['task']}.md"
+    stem = str(result["task"]) if stem is None else stem
+    js = out / f"{stem}.json"
+    md = out / f"{stem}.md"
     js.write_text(json.dumps(result, indent=1, default=str))
     md.write_text(to_markdown(result))
     return [js, md]
@@ -354,10 +359,24 @@ def _minigrid_map(plt: Any, task: Task, policy: ConfidencePolicy, seed: int) -> 
                 else:
                     kind = "agree"
                 ax.add_patch(plt.Rectangle((x, y), 1, 1, color=colours[kind], ec="white"))
-                ax.text(x + 0.5, y + 0.38, _short(_sorted_names(task, offered)), ha="center",
-                        va="center", fontsize=8, weight="bold")
-                ax.text(x + 0.5, y + 0.72, _short(_sorted_names(task, valid)), ha="center",
-                        va="center", fontsize=6, color="#444444")
+                ax.text(
+                    x + 0.5,
+                    y + 0.38,
+                    _short(_sorted_names(task, offered)),
+                    ha="center",
+                    va="center",
+                    fontsize=8,
+                    weight="bold",
+                )
+                ax.text(
+                    x + 0.5,
+                    y + 0.72,
+                    _short(_sorted_names(task, valid)),
+                    ha="center",
+                    va="center",
+                    fontsize=6,
+                    color="#444444",
+                )
         ax.set_xlim(0, w)
         ax.set_ylim(h, 0)
         ax.set_aspect("equal")
@@ -367,18 +386,22 @@ def _minigrid_map(plt: Any, task: Task, policy: ConfidencePolicy, seed: int) -> 
     handles = [plt.Rectangle((0, 0), 1, 1, color=c) for k, c in colours.items() if k != "wall"]
     fig.legend(
         handles,
-        ["one valid action, offered alone", "several valid, several offered",
-         "several valid, one offered", "offers an invalid action"],
-        loc="lower center", ncol=4, frameon=False,
+        [
+            "one valid action, offered alone",
+            "several valid, several offered",
+            "several valid, one offered",
+            "offers an invalid action",
+        ],
+        loc="lower center",
+        ncol=4,
+        frameon=False,
     )
     fig.suptitle(f"{task.name}: offered set (bold; l/r/f) over the oracle's valid set (below)")
     env.close()
     return fig
 
 
-def _highway_map(
-    plt: Any, task: Task, policy: ConfidencePolicy, episodes: int, seed: int
-) -> Any:
+def _highway_map(plt: Any, task: Task, policy: ConfidencePolicy, episodes: int, seed: int) -> Any:
     env = task.make_env()
     teacher = task.make_teacher(env, np.random.default_rng(seed))
     rng = np.random.default_rng(seed + 1)
@@ -403,12 +426,23 @@ def _highway_map(
     palette = ["#CC79A7", "#E69F00", "#0072B2", "#009E73", "#D55E00", "#F0E442"]
     for i, name in enumerate(names):
         idx = [j for j, p in enumerate(points) if "|".join(_sorted_names(task, p[2])) == name]
-        ax.scatter(X[idx, 2], X[idx, 0] + jitter[idx], s=14, color=palette[i % len(palette)],
-                   label=f"offers O-{name}")
+        ax.scatter(
+            X[idx, 2],
+            X[idx, 0] + jitter[idx],
+            s=14,
+            color=palette[i % len(palette)],
+            label=f"offers O-{name}",
+        )
     multi = [j for j, p in enumerate(points) if len(p[1]) > 1]
     if multi:
-        ax.scatter(X[multi, 2], X[multi, 0] + jitter[multi], s=80, facecolors="none",
-                   edgecolors="black", label="oracle: several valid")
+        ax.scatter(
+            X[multi, 2],
+            X[multi, 0] + jitter[multi],
+            s=80,
+            facecolors="none",
+            edgecolors="black",
+            label="oracle: several valid",
+        )
     ax.set_xlabel("gap ahead in own lane (m)")
     ax.set_ylabel("lateral position y (m; lanes at 0, 4, 8)")
     ax.invert_yaxis()
@@ -421,11 +455,19 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
     """The options of ``reproduce --domain`` (also used by this module's own command line)."""
     parser.add_argument("--domain", choices=["highway", "minigrid", "minigrid-empty"])
     parser.add_argument("--seeds", type=int, default=5, help="runs per arm (seeds 0..n-1)")
-    parser.add_argument("--episodes", type=int, default=None,
-                        help="training episodes per run (default: per domain)")
+    parser.add_argument(
+        "--episodes", type=int, default=None, help="training episodes per run (default: per domain)"
+    )
     parser.add_argument("--alone", type=int, default=20, help="episodes alone per final policy")
-    parser.add_argument("--no-forest", action="store_true",
-                        help="skip the random-forest arms")
+    parser.add_argument(
+        "--heldout", type=int, default=10, help="held-out teacher trials per final policy"
+    )
+    parser.add_argument(
+        "--arms",
+        choices=["all", "default", "forest"],
+        default="all",
+        help="CE and CE-Opt with the default classifier, with a random forest, or both",
+    )
     parser.add_argument("--out", default="results/domains", help="output directory")
 
 
@@ -433,16 +475,23 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     """Run :func:`compare_on_task` for ``args.domain`` and write the report and the figure."""
     task = domain_task(args.domain)
     episodes = args.episodes or DEFAULT_EPISODES[task.name]
+    arms = default_arms(task, forest=args.arms != "default")
+    if args.arms == "forest":
+        arms = {k: v for k, v in arms.items() if "forest" in k}
     result = compare_on_task(
         task,
         seeds=range(args.seeds),
         episodes=episodes,
-        arms=default_arms(task, forest=not args.no_forest),
+        arms=arms,
         alone_episodes=args.alone,
+        heldout_episodes=args.heldout,
         log=lambda line: print(line, flush=True),
     )
-    paths = write_report(result, args.out)
-    final = run_cba(task, default_arms(task, False)["CE-Opt"], episodes=episodes, seed=0).policy
+    stem = task.name if args.arms == "all" else f"{task.name}-{args.arms}"
+    paths = write_report(result, args.out, stem=stem)
+    final = None
+    if args.arms != "forest":
+        final = run_cba(task, default_arms(task, False)["CE-Opt"], episodes=episodes, seed=0).policy
     if final is not None:
         try:
             paths.append(plot_choice_map(task, final, Path(args.out) / f"{task.name}_choices.png"))

@@ -114,6 +114,15 @@ class Task:
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1; got {self.max_steps}")
 
+    @property
+    def commit_actions(self) -> frozenset[Hashable]:
+        """``binding_actions`` as a policy's ``commit_actions`` (an empty set when none bind).
+
+        ``ConfidencePolicy(commit_actions=None)`` makes *every* action bind; a task without
+        binding actions needs the empty set instead.
+        """
+        return frozenset() if self.binding_actions is None else frozenset(self.binding_actions)
+
     def name_of(self, action: Hashable) -> str:
         """The readable name of ``action``."""
         if self.action_names is None:

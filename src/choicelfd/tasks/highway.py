@@ -110,9 +110,9 @@ def _lane_view(
 ) -> NDArray[np.float64]:
     """Gaps and speed differences per lane (features 2-9) from ``(x, lane, speed)`` of others."""
     out = np.empty(8)
-    slots = ((0, True, False), (-1, True, True), (1, True, True))
+    slots = ((0, False), (-1, True), (1, True))  # (lane offset, report the gap behind)
     col = 0
-    for offset, want_ahead, want_behind in slots:
+    for offset, want_behind in slots:
         lane = ego_lane + offset
         exists = 0 <= lane < lanes
         ahead, dv, behind = sensing_range, 0.0, sensing_range
@@ -168,7 +168,7 @@ def _env_classes() -> tuple[type, type]:
     from highway_env.envs.highway_env import HighwayEnvFast
     from highway_env.vehicle.kinematics import Vehicle
 
-    class FastKinematics(KinematicObservation):  # type: ignore[misc]
+    class FastKinematics(KinematicObservation):
         """highway-env's Kinematics rows (presence, x, y, vx, vy), computed without pandas."""
 
         def observe(self) -> np.ndarray:
@@ -188,12 +188,16 @@ def _env_classes() -> tuple[type, type]:
                 vehicles_only=True,
             )
             for i, v in enumerate(close[: self.vehicles_count - 1], start=1):
-                rows[i] = 1.0, v.position[0] - ex, v.position[1] - ey, v.velocity[0] - evx, (
-                    v.velocity[1] - evy
+                rows[i] = (
+                    1.0,
+                    v.position[0] - ex,
+                    v.position[1] - ey,
+                    v.velocity[0] - evx,
+                    (v.velocity[1] - evy),
                 )
             return rows.astype(self.space().dtype)
 
-    class SlowTrafficHighway(HighwayEnvFast):  # type: ignore[misc]
+    class SlowTrafficHighway(HighwayEnvFast):
         """highway-fast-v0 with constant-speed traffic that keeps its lane."""
 
         def define_spaces(self) -> None:
@@ -219,7 +223,9 @@ def _env_classes() -> tuple[type, type]:
             for v in self.road.vehicles:
                 if v is ego:
                     continue
-                car = Vehicle(self.road, v.position, v.heading, float(self.np_random.uniform(low, high)))
+                car = Vehicle(
+                    self.road, v.position, v.heading, float(self.np_random.uniform(low, high))
+                )
                 car.check_collisions = False
                 traffic.append(car)
             self.road.vehicles = traffic
@@ -298,8 +304,8 @@ class DriveTeacher:
 
     def demonstrate(self, state: Any) -> DriveAction:
         """One of the right actions, uniformly at random."""
-        best = sorted(valid_drive_actions(self.env, **self.rule))  # type: ignore[type-var]
-        return DriveAction(best[int(self.rng.integers(len(best)))])
+        best = sorted(DriveAction(int(a)) for a in valid_drive_actions(self.env, **self.rule))  # type: ignore[call-overload]
+        return best[int(self.rng.integers(len(best)))]
 
     def correct(self, state: Any, action: Hashable) -> DriveAction | None:
         """``None`` if ``action`` is right here, else one of the right actions."""
@@ -355,7 +361,9 @@ def highway_task(
             raise ValueError(f"{name} must be a positive int; got {value!r}")
     low, high = (float(v) for v in traffic_speed)
     if not 0 <= low <= high:
-        raise ValueError(f"traffic_speed must be (low, high) with 0 <= low <= high; got {traffic_speed!r}")
+        raise ValueError(
+            f"traffic_speed must be (low, high) with 0 <= low <= high; got {traffic_speed!r}"
+        )
     if not density > 0:
         raise ValueError(f"density must be > 0; got {density!r}")
     unknown = set(rule) - {"block_gap", "clear_gap", "rear_gap", "free_gap"}

@@ -78,7 +78,7 @@ def run_cba(
     task : Task
     policy : ConfidencePolicy, optional
         The policy to train (cloned by the learner). Default: ``ConfidencePolicy`` with the
-        task's binding actions as ``commit_actions``.
+        task's binding actions as ``commit_actions`` (:attr:`Task.commit_actions`).
     episodes : int, default 20
     seed : int, default 0
         Seeds the episodes' starts, the teacher's choices and the robot's choices among an
@@ -100,7 +100,7 @@ def run_cba(
     teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
     if learner is None:
         if policy is None:
-            policy = ConfidencePolicy(commit_actions=task.binding_actions)
+            policy = ConfidencePolicy(commit_actions=task.commit_actions)
         learner = CBALearner(
             policy,
             teacher,

@@ -66,7 +66,7 @@ def _wall_env_class() -> type:
     from minigrid.core.world_object import Goal, Wall
     from minigrid.minigrid_env import MiniGridEnv
 
-    class WallRoomEnv(MiniGridEnv):  # type: ignore[misc]
+    class WallRoomEnv(MiniGridEnv):
         """A square room: start in the bottom row, goal top centre, a wall block between."""
 
         def __init__(self, size: int = 9, wall_width: int = 3, **kwargs: Any) -> None:
@@ -93,7 +93,7 @@ def _wall_env_class() -> type:
     return WallRoomEnv
 
 
-class _PositionObservation(gym.ObservationWrapper):  # type: ignore[type-arg]
+class _PositionObservation(gym.ObservationWrapper):
     """Observation ``[x, y, direction]`` and ``info["success"]`` (the goal reached)."""
 
     def __init__(self, env: gym.Env) -> None:
@@ -111,7 +111,7 @@ class _PositionObservation(gym.ObservationWrapper):  # type: ignore[type-arg]
     def step(self, action: Any) -> tuple[Any, float, bool, bool, dict[str, Any]]:
         obs, reward, terminated, truncated, info = super().step(action)
         info = dict(info)
-        info["success"] = bool(terminated and reward > 0)
+        info["success"] = bool(terminated and float(reward) > 0)
         return obs, float(reward), terminated, truncated, info
 
 
@@ -197,7 +197,7 @@ class GridTeacher:
         """Nothing to forget between episodes."""
 
     def _best(self) -> list[GridAction]:
-        return sorted(self._oracle.optimal(self.env))  # type: ignore[type-var]
+        return sorted(GridAction(int(a)) for a in self._oracle.optimal(self.env))  # type: ignore[call-overload]
 
     def demonstrate(self, state: Any) -> GridAction:
         """One of the optimal actions, uniformly at random."""
