@@ -451,9 +451,17 @@ def _highway_map(plt: Any, task: Task, policy: ConfidencePolicy, episodes: int, 
     return fig
 
 
-def add_arguments(parser: argparse.ArgumentParser) -> None:
-    """The options of ``reproduce --domain`` (also used by this module's own command line)."""
-    parser.add_argument("--domain", choices=["highway", "minigrid", "minigrid-empty"])
+def add_arguments(parser: argparse.ArgumentParser, *, out: bool = True) -> None:
+    """The options of ``reproduce --domain`` (also this module's own command line).
+
+    ``out=False`` leaves out ``--out`` for a parser that has its own.
+    """
+    parser.add_argument(
+        "--domain",
+        choices=["highway", "minigrid", "minigrid-empty"],
+        default=None,
+        help="compare CE and CE-Opt on a third-party domain (needs the domains extra)",
+    )
     parser.add_argument("--seeds", type=int, default=5, help="runs per arm (seeds 0..n-1)")
     parser.add_argument(
         "--episodes", type=int, default=None, help="training episodes per run (default: per domain)"
@@ -468,7 +476,8 @@ def add_arguments(parser: argparse.ArgumentParser) -> None:
         default="all",
         help="CE and CE-Opt with the default classifier, with a random forest, or both",
     )
-    parser.add_argument("--out", default="results/domains", help="output directory")
+    if out:
+        parser.add_argument("--out", default="results/domains", help="output directory")
 
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
@@ -490,7 +499,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
     stem = task.name if args.arms == "all" else f"{task.name}-{args.arms}"
     paths = write_report(result, args.out, stem=stem)
     final = None
-    if args.arms != "forest":
+    if args.arms != "forest" and not getattr(args, "no_figures", False):
         final = run_cba(task, default_arms(task, False)["CE-Opt"], episodes=episodes, seed=0).policy
     if final is not None:
         try:
