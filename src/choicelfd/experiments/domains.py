@@ -143,6 +143,7 @@ def compare_on_task(
     alone_episodes: int = 20,
     heldout_episodes: int = 10,
     log: Callable[[str], None] | None = None,
+    progress: str | Path | None = None,
 ) -> dict[str, Any]:
     """Teach ``task`` with every arm over ``seeds`` and judge the final policies (module doc).
 
@@ -159,6 +160,9 @@ def compare_on_task(
         Episodes run alone and held-out teacher trials per final policy.
     log : callable, optional
         Called with a line of progress per run.
+    progress : path, optional
+        A JSON Lines file that every finished run is appended to (``{"arm", ...run}``), so
+        that a long comparison can be read before it ends.
 
     Returns
     -------
@@ -188,6 +192,9 @@ def compare_on_task(
         for seed in seeds:
             r = _one_run(task, policy, seed, episodes, alone_episodes, heldout_episodes)
             runs.append(r)
+            if progress is not None:
+                with Path(progress).open("a") as fh:
+                    fh.write(json.dumps({"arm": arm, **r}, default=str) + "\n")
             if log is not None:
                 log(
                     f"{task.name} {arm} seed {seed}: {r['demonstrations']} demonstrations, "
@@ -482,24 +489,40 @@ def add_arguments(parser: argparse.ArgumentParser, *, out: bool = True) -> None:
 
 def main(args: argparse.Namespace) -> dict[str, Any]:
     """Run :func:`compare_on_task` for ``args.domain`` and write the report and the figure."""
+    if args.domain is None:
+        raise ValueError("--domain is required: highway, minigrid or minigrid-empty")
     task = domain_task(args.domain)
     episodes = args.episodes or DEFAULT_EPISODES[task.name]
+    Path(args.out).mkdir(parents=True, exist_ok=True)
     arms = default_arms(task, forest=args.arms != "default")
     if args.arms == "forest":
         arms = {k: v for k, v in arms.items() if "forest" in k}
+    if getattr(args, "arm", None):
+        if args.arm not in arms:
+            raise ValueError(f"unknown arm {args.arm!r}; expected one of {sorted(arms)}")
+        arms = {args.arm: arms[args.arm]}
+    seeds = args.seed_list if getattr(args, "seed_list", None) else range(args.seeds)
     result = compare_on_task(
         task,
-        seeds=range(args.seeds),
+        seeds=seeds,
         episodes=episodes,
         arms=arms,
         alone_episodes=args.alone,
         heldout_episodes=args.heldout,
         log=lambda line: print(line, flush=True),
+        progress=Path(args.out) / f"{task.name}-runs.jsonl",
     )
     stem = task.name if args.arms == "all" else f"{task.name}-{args.arms}"
+    if getattr(args, "arm", None):
+        stem += "-" + "".join(c if c.isalnum() else "_" for c in args.arm)
+        stem += "-" + "_".join(str(s) for s in seeds)
     paths = write_report(result, args.out, stem=stem)
     final = None
-    if args.arms != "forest" and not getattr(args, "no_figures", False):
+    if (
+        args.arms != "forest"
+        and not getattr(args, "arm", None)
+        and not getattr(args, "no_figures", False)
+    ):
         final = run_cba(task, default_arms(task, False)["CE-Opt"], episodes=episodes, seed=0).policy
     if final is not None:
         try:
