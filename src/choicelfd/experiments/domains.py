@@ -39,6 +39,7 @@ __all__ = [
     "compare_on_task",
     "default_arms",
     "domain_task",
+    "load_runs",
     "main",
     "plot_choice_map",
     "write_report",
@@ -204,6 +205,29 @@ def compare_on_task(
     return result
 
 
+def load_runs(path: str | Path, base: Mapping[str, Any]) -> dict[str, Any]:
+    """A comparison rebuilt from a progress file (``progress=``) of one or several processes.
+
+    ``base`` gives the fields the runs do not carry (``task``, ``description``, ``episodes``,
+    ``alone_episodes``, ``heldout_episodes``, ``teacher_success``), e.g. one process's result.
+    Runs of the same arm and seed are kept once (the first).
+    """
+    by_arm: dict[str, dict[int, dict[str, Any]]] = {}
+    for line in Path(path).read_text().splitlines():
+        if line.strip():
+            row = json.loads(line)
+            by_arm.setdefault(row.pop("arm"), {}).setdefault(int(row["seed"]), row)
+    keys = ("task", "description", "episodes", "alone_episodes", "heldout_episodes")
+    result: dict[str, Any] = {k: base[k] for k in keys}
+    result["teacher_success"] = base.get("teacher_success", float("nan"))
+    result["seeds"] = sorted({s for runs in by_arm.values() for s in runs})
+    result["arms"] = {}
+    for arm, runs in by_arm.items():
+        ordered = [runs[s] for s in sorted(runs)]
+        result["arms"][arm] = {"runs": ordered, "summary": _summary(ordered)}
+    return result
+
+
 def _summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     def col(key: str) -> list[float]:
         return [float(r[key]) for r in runs if r.get(key) is not None]
@@ -233,6 +257,13 @@ def _summary(runs: Sequence[dict[str, Any]]) -> dict[str, Any]:
     }
 
 
+def _seed_counts(result: Mapping[str, Any]) -> str:
+    counts = {len(e["runs"]) for e in result["arms"].values()}
+    if len(counts) == 1:
+        return f"{counts.pop()} seeds per arm"
+    return "seeds per arm: " + ", ".join(f"{k} {len(e['runs'])}" for k, e in result["arms"].items())
+
+
 def _fmt(value: float, pct: bool = False) -> str:
     if value is None or (isinstance(value, float) and math.isnan(value)):
         return "-"
@@ -250,7 +281,7 @@ def to_markdown(result: Mapping[str, Any]) -> str:
         f"# {result['task']}: CE against CE-Opt",
         "",
         f"{result['description']}  ",
-        f"{len(result['seeds'])} seeds, {result['episodes']} training episodes, "
+        f"{_seed_counts(result)}, {result['episodes']} training episodes, "
         f"{result['alone_episodes']} episodes alone, {result['heldout_episodes']} held-out teacher "
         f"trials per final policy. Teacher's own success: {_fmt(result['teacher_success'], True)}.",
         "",
