@@ -509,6 +509,18 @@ def add_arguments(parser: argparse.ArgumentParser, *, out: bool = True) -> None:
         "--heldout", type=int, default=10, help="held-out teacher trials per final policy"
     )
     parser.add_argument(
+        "--seed-list",
+        type=int,
+        nargs="+",
+        default=None,
+        help="these seeds instead of 0..SEEDS-1",
+    )
+    parser.add_argument(
+        "--arm",
+        default=None,
+        help="only this arm (e.g. CE-Opt), to split a comparison over processes",
+    )
+    parser.add_argument(
         "--arms",
         choices=["all", "default", "forest"],
         default="all",
