@@ -461,7 +461,20 @@ def _highway_map(plt: Any, task: Task, policy: ConfidencePolicy, episodes: int, 
     fig, ax = plt.subplots(figsize=(9, 4.5))
     ax.scatter(X[:, 2], X[:, 0] + jitter, s=6, color="#BBBBBB", label="one action offered")
     names = sorted({"|".join(_sorted_names(task, p[2])) for p in points if len(p[2]) > 1})
-    palette = ["#CC79A7", "#E69F00", "#0072B2", "#009E73", "#D55E00", "#F0E442"]
+    palette = [
+        "#CC79A7",
+        "#E69F00",
+        "#0072B2",
+        "#009E73",
+        "#D55E00",
+        "#F0E442",
+        "#56B4E9",
+        "#882255",
+        "#117733",
+        "#332288",
+        "#AA4499",
+        "#999933",
+    ]
     for i, name in enumerate(names):
         idx = [j for j, p in enumerate(points) if "|".join(_sorted_names(task, p[2])) == name]
         ax.scatter(
