@@ -114,6 +114,30 @@ class Task:
         if self.max_steps < 1:
             raise ValueError(f"max_steps must be >= 1; got {self.max_steps}")
 
+    @property
+    def commit_actions(self) -> frozenset[Hashable]:
+        """``binding_actions`` as a commitment rule's ``actions`` (an empty set when none bind).
+
+        A commitment rule with ``actions=None`` makes *every* action bind; a task without
+        binding actions needs the empty set instead.
+        """
+        return frozenset() if self.binding_actions is None else frozenset(self.binding_actions)
+
+    def with_commitment(self, policy: Any) -> Any:
+        """``policy`` with its commitment rule binding this task's binding actions; returned.
+
+        Examples
+        --------
+        >>> from choicelfd import ConfidencePolicy
+        >>> from choicelfd.tasks import obstacle_task
+        >>> policy = obstacle_task().with_commitment(ConfidencePolicy())
+        >>> sorted(a.name for a in policy.commitment.actions)
+        ['L', 'R']
+        """
+        if getattr(policy, "commitment", None) is not None:
+            policy.set_params(commitment__actions=self.commit_actions)
+        return policy
+
     def name_of(self, action: Hashable) -> str:
         """The readable name of ``action``."""
         if self.action_names is None:

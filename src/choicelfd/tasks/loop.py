@@ -13,6 +13,7 @@ from __future__ import annotations
 from dataclasses import dataclass, field
 
 import numpy as np
+from sklearn.base import clone
 
 from choicelfd.data.records import Source
 from choicelfd.learner import CBALearner
@@ -77,8 +78,9 @@ def run_cba(
     ----------
     task : Task
     policy : ConfidencePolicy, optional
-        The policy to train (cloned by the learner). Default: ``ConfidencePolicy`` whose
-        commitment binds the task's binding actions, seeded by ``seed``.
+        The policy to train (cloned by the learner). Default: ``ConfidencePolicy`` seeded by
+        ``seed``. A commitment rule that names no binding actions (``actions=None``) is given
+        the task's (:meth:`Task.with_commitment`).
     episodes : int, default 20
     seed : int, default 0
         Seeds the episodes' starts, the teacher's choices and the robot's choices among an
@@ -102,8 +104,15 @@ def run_cba(
         robot_seed = int(robot_ss.generate_state(1)[0])
         if policy is None:
             policy = ConfidencePolicy(random_state=robot_seed)
-            policy.set_params(commitment__actions=task.binding_actions)
-        learner = CBALearner(policy, teacher, actions=task.actions, random_state=robot_seed)
+        rule = getattr(policy, "commitment", None)
+        if rule is not None and rule.actions is None:
+            policy = task.with_commitment(clone(policy))
+        learner = CBALearner(
+            policy,
+            teacher,
+            actions=task.actions,
+            random_state=robot_seed,
+        )
     else:
         learner.teacher = teacher
     run = CBARun(learner)
