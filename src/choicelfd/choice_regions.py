@@ -1,0 +1,270 @@
+"""Option classes where the teacher really chose: conflicts whose action shares do not change.
+
+Two things make demonstrations conflict. Where the teacher chooses among equivalent actions
+(paper, section V), the same state gets different actions in different trials, and the actions'
+shares stay the same across the region of the choice. Where the teacher follows a sharp rule,
+sensor noise blurs its boundary: neighbouring states also carry different actions, but one
+action gives way to the other across the strip, so a classifier fitted to the conflicting points
+finds a gradient. The local k-NN test of :mod:`choicelfd.separability` reads both as choice;
+:func:`choice_groups` tests the conflict at the scale of the whole region instead:
+
+1. *Conflict points*: points whose near neighbourhood holds another action.
+2. *Regions*: connected components of the conflict points, linked through those neighbourhoods.
+3. For each pair of actions in a region: *undecidable* when the region holds too few of them for
+   even a perfect classifier to beat the majority share (``majority ** n > alpha``; no option,
+   the robot keeps asking, which brings the data that decide); *separable* when a
+   likelihood-ratio test finds the shares changing across the points (:func:`gradient_pvalue`
+   at most ``alpha``: a rule's boundary); *inseparable*, a choice, otherwise.
+4. Each maximal set of pairwise inseparable actions is an option class over the region's points
+   of those actions.
+
+:func:`confirm_choices` applies steps 3-4 to candidate options found by any other method.
+"""
+
+from __future__ import annotations
+
+from itertools import combinations
+
+import numpy as np
+from numpy.typing import ArrayLike, NDArray
+from scipy.sparse import coo_matrix
+from scipy.sparse.csgraph import connected_components
+from scipy.spatial import cKDTree
+from scipy.stats import chi2
+
+__all__ = ["choice_groups", "confirm_choices", "gradient_pvalue"]
+
+Group = tuple[NDArray[np.intp], frozenset[int]]
+
+
+def _components(neighbours: NDArray[np.intp], idx: NDArray[np.intp]) -> list[NDArray[np.intp]]:
+    """Connected components of the points ``idx``, linked when one is the other's neighbour."""
+    if idx.size == 0:
+        return []
+    pos = np.full(neighbours.shape[0], -1, dtype=np.intp)
+    pos[idx] = np.arange(idx.size)
+    rows = np.repeat(np.arange(idx.size), neighbours.shape[1])
+    cols = pos[neighbours[idx]].ravel()
+    keep = (cols >= 0) & (cols != rows)
+    graph = coo_matrix(
+        (np.ones(int(keep.sum()), dtype=np.int8), (rows[keep], cols[keep])),
+        shape=(idx.size, idx.size),
+    )
+    _, comp = connected_components(graph, directed=False)
+    groups = [idx[comp == c] for c in np.unique(comp)]
+    groups.sort(key=lambda g: int(g.min()))
+    return groups
+
+
+def _features(X: NDArray[np.float64], mean: NDArray, scale: NDArray, degree: int) -> NDArray:
+    Z = (X - mean) / scale
+    cols = [Z]
+    if degree >= 2:
+        d = Z.shape[1]
+        cols.append(np.column_stack([Z[:, i] * Z[:, j] for i in range(d) for j in range(i, d)]))
+    return np.hstack(cols)
+
+
+def gradient_pvalue(X: ArrayLike, codes: ArrayLike, degree: int = 1, C: float = 1e4) -> float:
+    """p-value of a likelihood-ratio test that the actions' shares change across the points.
+
+    A logistic regression on the standardised states (``degree`` 1: linear; 2: with the
+    quadratic terms too; ``C``: its inverse regularisation, large for a plain maximum-likelihood
+    fit) against the constant shares, chi-squared with (number of features) x
+    ``(n_actions - 1)`` degrees of freedom. Small where one
+    action gives way to another across the points (a rule's boundary, blurred by noise); large
+    where the shares are the same throughout (a choice).
+    """
+    from sklearn.linear_model import LogisticRegression
+
+    X = np.asarray(X, dtype=np.float64)
+    y = np.asarray(codes, dtype=np.intp)
+    acts, cnt = np.unique(y, return_counts=True)
+    if acts.size < 2:
+        return 1.0
+    sd = X.std(axis=0)
+    Z = _features(X, X.mean(axis=0), np.where(sd > 0, sd, 1.0), degree)
+    l0 = float((cnt * np.log(cnt / cnt.sum())).sum())
+    clf = LogisticRegression(C=C, max_iter=1000).fit(Z, y)
+    pr = clf.predict_proba(Z)[np.arange(y.size), np.searchsorted(clf.classes_, y)]
+    l1 = float(np.log(np.clip(pr, 1e-12, 1.0)).sum())
+    return float(chi2.sf(max(0.0, 2.0 * (l1 - l0)), Z.shape[1] * (acts.size - 1)))
+
+
+def choice_groups(
+    X: ArrayLike,
+    codes: ArrayLike,
+    *,
+    k: int = 12,
+    near: int | None = None,
+    alpha: float = 0.05,
+    degree: int = 1,
+    min_size: int = 3,
+    max_distance: float | None = None,
+    link_scale: float | None = None,
+    local_pairs: bool = False,
+) -> list[Group]:
+    """Option classes of the demonstrations ``(X, codes)``: conflicts with no gradient.
+
+    1. Conflict points: one of the ``near`` nearest demonstrations carries another action.
+    2. Regions: connected components of the conflict points through those neighbours.
+    3. For each pair of actions in a region, on the region's points of the two:
+
+       - *undecidable* when even a perfect classifier could not beat the majority share at
+         level ``alpha`` (``majority ** n > alpha``): too few points to tell a rule from a
+         choice, so no option (the robot keeps asking, which brings the data to decide);
+       - *separable* when their shares change across the region (:func:`gradient_pvalue` at
+         most ``alpha``): one gives way to the other, a rule's boundary blurred by noise;
+       - *inseparable* otherwise: the teacher chose between them.
+
+    4. Every maximal set of pairwise inseparable actions is an option (largest first), over the
+       region's points of those actions not already in an earlier option.
+
+    Parameters
+    ----------
+    X : array-like of shape (n_samples, n_features)
+    codes : array-like of int, shape (n_samples,)
+        The demonstrated action of each point, as an integer code.
+    k : int, default=12
+        Neighbourhood size (only ``near`` of them define conflict and regions).
+    near : int or None, default=None
+        ``None`` uses ``max(3, k // 3)``.
+    alpha : float, default=0.05
+        Level of both the undecidable rule and the gradient test.
+    degree : {1, 2}, default=1
+        Features of :func:`gradient_pvalue`.
+    min_size : int, default=3
+        An option needs more than this many points.
+    max_distance : float or None, default=None
+        Neighbours farther than this do not count (sparse data stay local).
+    link_scale : float or None, default=None
+        If given, ``max_distance`` is at most this many mean nearest-neighbour distances.
+    local_pairs : bool, default=False
+        Test each pair only on its own conflict (points of one with the other among their near
+        neighbours): one region with two conflicts (F or L on one side, F or R on the other)
+        becomes two options instead of none.
+
+    Returns
+    -------
+    list of (indices, frozenset of action codes)
+        The points of each option class and the actions it offers, in the form of
+        :func:`~choicelfd.separability.inseparable_groups`.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    n = X.shape[0]
+    if X.ndim != 2 or codes.shape != (n,):
+        raise ValueError(f"X must be (n, d) and codes (n,); got {X.shape} and {codes.shape}")
+    if not 0 < float(alpha) < 1:
+        raise ValueError(f"alpha must be in (0, 1); got {alpha!r}")
+    if n <= min_size or np.unique(codes).size < 2:
+        return []
+    m = min(n, (max(3, int(k) // 3) if near is None else int(near)) + 1)
+    dist, nb = cKDTree(X).query(X, k=m)
+    nb = np.asarray(nb, dtype=np.intp).reshape(n, m)
+    dist = np.asarray(dist).reshape(n, m)
+    if link_scale is not None:
+        bound = float(link_scale) * float(dist[:, 1].mean())
+        max_distance = bound if max_distance is None else min(max_distance, bound)
+    if max_distance is not None:
+        far = dist > max_distance
+        far[:, 0] = False
+        nb = np.where(far, nb[:, :1], nb)
+    lab = codes[nb]
+    conflict = (lab != lab[:, :1]).any(axis=1)
+    groups: list[Group] = []
+    for region in _components(nb, np.flatnonzero(conflict)):
+        groups.extend(_region_choices(X, codes, region, nb, alpha, degree, min_size, local_pairs))
+    return groups
+
+
+def _region_choices(
+    X: NDArray[np.float64],
+    codes: NDArray[np.intp],
+    region: NDArray[np.intp],
+    nb: NDArray[np.intp],
+    alpha: float,
+    degree: int,
+    min_size: int,
+    local_pairs: bool,
+) -> list[Group]:
+    """The options of one region: its pairwise inseparable sets of actions and their points.
+
+    A pair ``(a, b)`` is tested on the region's points of ``a`` and ``b``; with ``local_pairs``
+    only on its own conflict: the points of ``a`` with a ``b`` among their near neighbours
+    ``nb``, and those of ``b`` with an ``a``. Every maximal set of
+    pairwise inseparable actions is an option (largest first), holding the points of its pairs'
+    conflicts not already in an earlier option.
+    """
+    acts = np.unique(codes[region])
+    if region.size <= min_size or acts.size < 2:
+        return []
+    nb_codes = codes[nb[region]]
+    own = codes[region]
+    pair_points: dict[tuple[int, ...], NDArray[np.intp]] = {}
+    for a, b in combinations(acts.tolist(), 2):
+        sel = np.isin(own, (a, b))
+        if local_pairs:
+            sel &= ((own == a) & (nb_codes == b).any(axis=1)) | (
+                (own == b) & (nb_codes == a).any(axis=1)
+            )
+        test = region[sel]
+        if test.size <= min_size or np.unique(codes[test]).size < 2:
+            continue
+        majority = np.bincount(codes[test]).max() / test.size
+        if majority**test.size > alpha:
+            continue  # too few to tell a rule from a choice
+        if gradient_pvalue(X[test], codes[test], degree) > alpha:
+            pair_points[(a, b)] = test
+    cliques: list[tuple[int, ...]] = []
+    for size in range(acts.size, 1, -1):
+        for subset in combinations(acts.tolist(), size):
+            if all(p in pair_points for p in combinations(subset, 2)) and not any(
+                set(subset) <= set(c) for c in cliques
+            ):
+                cliques.append(subset)
+    out: list[Group] = []
+    used = np.zeros(codes.size, dtype=bool)
+    for subset in cliques:
+        pts = np.unique(np.concatenate([pair_points[p] for p in combinations(subset, 2)]))
+        pts = pts[~used[pts]]
+        present = frozenset(int(a) for a in np.unique(codes[pts]))
+        if pts.size > min_size and len(present) > 1:
+            out.append((pts, present))
+            used[pts] = True
+    return out
+
+
+def confirm_choices(
+    X: ArrayLike,
+    codes: ArrayLike,
+    groups: list[Group],
+    *,
+    k: int = 12,
+    alpha: float = 0.05,
+    degree: int = 1,
+    min_size: int = 3,
+    local_pairs: bool = False,
+) -> list[Group]:
+    """Keep of each candidate option only the actions the data show to be a choice there.
+
+    Each candidate (from any option finder, e.g.
+    :func:`~choicelfd.separability.inseparable_groups`) is tested pair by pair on its own points
+    as :func:`choice_groups` tests a region: a pair is a choice when there are enough points to
+    have seen a rule (``majority ** n <= alpha``) and their shares do not change across the
+    points (:func:`gradient_pvalue` above ``alpha``). The option keeps the largest set of
+    pairwise inseparable actions and the points of those actions; a candidate with none is
+    dropped.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    n = X.shape[0]
+    m = min(n, max(3, int(k) // 3) + 1)
+    _, nb = cKDTree(X).query(X, k=m)
+    nb = np.asarray(nb, dtype=np.intp).reshape(n, m)
+    out: list[Group] = []
+    for idx, acts_set in groups:
+        idx = np.asarray(idx, dtype=np.intp)
+        idx = idx[np.isin(codes[idx], sorted(acts_set))]
+        out.extend(_region_choices(X, codes, idx, nb, alpha, degree, min_size, local_pairs))
+    return out

@@ -1,0 +1,121 @@
+"""Option classes that mark real choices: a deterministic teacher gets none."""
+
+from __future__ import annotations
+
+from functools import cache
+
+import numpy as np
+import pytest
+
+from choicelfd import ConfidencePolicy
+from choicelfd.choice_regions import choice_groups, confirm_choices, gradient_pvalue
+from choicelfd.data import TrialLibrary, record_library
+from choicelfd.datasets import make_random_band
+from choicelfd.separability import inseparable_groups, local_separability
+
+
+@cache
+def _consistent_library(seed: int) -> TrialLibrary:
+    return record_library(50, seed, inconsistency=0.0)
+
+
+def _share(groups: list, n: int) -> float:
+    return sum(len(idx) for idx, _ in groups) / n
+
+
+def _rule_3d(seed: int, n: int = 400, noise: float = 0.3) -> tuple[np.ndarray, np.ndarray]:
+    """A fixed rule on [0, 10)^3 (F left of x=4, else L above y=5, else R), sensed with noise."""
+    rng = np.random.default_rng(seed)
+    true = rng.uniform(0, 10, (n, 3))
+    codes = np.where(true[:, 0] < 4, 0, np.where(true[:, 1] > 5, 1, 2))
+    return true + rng.normal(0, noise, true.shape), codes
+
+
+@pytest.mark.parametrize("seed", [1, 2, 3])
+def test_consistent_obstacle_teacher_gets_no_option_classes(seed: int) -> None:
+    """50 trials of the consistent teacher: options hold at most 2% of the demonstrations."""
+    lib = _consistent_library(seed)
+    groups = choice_groups(lib.states, lib.actions)
+    assert _share(groups, len(lib.actions)) <= 0.02
+
+
+def test_library_method_invents_choices_for_the_consistent_teacher() -> None:
+    """The reference the test above must beat: the k-NN test reads noise as choice."""
+    lib = _consistent_library(2)
+    policy = ConfidencePolicy(random_state=0).fit(lib.states, lib.actions)
+    assert sum(len(o.indices) for o in policy.option_classes_) / len(lib.actions) > 0.05
+    assert choice_groups(lib.states, lib.actions) == []
+
+
+@pytest.mark.parametrize("seed", range(4))
+def test_fixed_rule_teacher_gets_no_option_classes(seed: int) -> None:
+    X, codes = _rule_3d(seed)
+    assert _share(choice_groups(X, codes), len(codes)) <= 0.05
+
+
+def test_random_band_forms_one_option() -> None:
+    X, y, band = make_random_band(random_state=3)
+    codes = np.select([y == "F", y == "L"], [0, 1], 2)
+    groups = choice_groups(X, codes)
+    assert [acts for _, acts in groups] == [frozenset({1, 2})]
+    idx = groups[0][0]
+    assert band[idx].all()
+    assert idx.size >= 0.85 * band.sum()
+
+
+@pytest.mark.parametrize("seed", [0, 2, 3])
+def test_local_pairs_split_two_conflicts(seed: int) -> None:
+    """F or L at random on the left of a strip, F or R on its right: one option each."""
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.uniform(0, 10, 240), rng.uniform(0, 2, 240)])
+    coin = rng.integers(0, 2, 240).astype(bool)
+    codes = np.where(coin, 0, np.where(X[:, 0] < 5, 1, 2))
+    groups = choice_groups(X, codes, local_pairs=True)
+    idx = np.concatenate([g for g, _ in groups])
+    assert len(np.unique(idx)) == len(idx)
+    acts = [a for _, a in groups]
+    assert (
+        {frozenset({0, 1}), frozenset({0, 2})}
+        <= set(acts)
+        <= {
+            frozenset({0, 1}),
+            frozenset({0, 2}),
+        }
+    )
+    for g, a in groups:
+        if a == frozenset({0, 1}):
+            assert (X[g, 0] < 5.5).all()
+        else:
+            assert (X[g, 0] > 4.5).all()
+    covered = np.isin(np.arange(len(codes)), idx)
+    assert covered.mean() > 0.8
+
+
+def test_confirm_choices_drops_a_false_option_and_keeps_a_real_one() -> None:
+    X, codes = _rule_3d(0)
+    sep = local_separability(X, codes, 12)
+    candidates = inseparable_groups(X, codes, sep, radius=None)
+    assert _share(confirm_choices(X, codes, candidates), len(codes)) <= 0.05
+    Xb, y, band = make_random_band(random_state=3)
+    cb = np.select([y == "F", y == "L"], [0, 1], 2)
+    kept = confirm_choices(Xb, cb, [(np.flatnonzero(band), frozenset({1, 2}))])
+    assert [a for _, a in kept] == [frozenset({1, 2})]
+
+
+def test_gradient_pvalue_tells_a_boundary_from_a_coin() -> None:
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 1, (200, 2))
+    boundary = (X[:, 0] + rng.normal(0, 0.1, 200) > 0.5).astype(int)
+    coin = rng.integers(0, 2, 200)
+    assert gradient_pvalue(X, boundary) < 1e-6
+    assert gradient_pvalue(X, coin) > 0.01
+
+
+def test_bad_input_is_refused() -> None:
+    X, y, _ = make_random_band(30, 30, random_state=0)
+    codes = (y != "F").astype(int)
+    with pytest.raises(ValueError, match="codes"):
+        choice_groups(X, codes[:-1])
+    with pytest.raises(ValueError, match="alpha"):
+        choice_groups(X, codes, alpha=1.5)
+    assert choice_groups(X, np.zeros(len(codes), dtype=int)) == []
