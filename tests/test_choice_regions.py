@@ -9,9 +9,10 @@ import pytest
 
 from choicelfd import ConfidencePolicy
 from choicelfd.choice_regions import choice_groups, confirm_choices, gradient_pvalue
-from choicelfd.data import TrialLibrary, record_library
+from choicelfd.data import TrialLibrary
 from choicelfd.datasets import make_random_band
 from choicelfd.separability import inseparable_groups, local_separability
+from choicelfd.teachers import record_library
 
 
 @cache
