@@ -300,3 +300,16 @@ def test_local_option_weights_follow_the_action_posterior_where_the_robot_is(ban
     observed = [draws.count("L"), draws.count("R")]
     expected = np.array([p["L"], p["R"]]) / (p["L"] + p["R"]) * 3000
     assert stats.chisquare(observed, f_exp=expected).pvalue > 0.01
+
+
+def test_choices_name_what_the_commitment_leaves_open():
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 10, size=(400, 2))
+    y = np.where(X[:, 0] < 4, "F", rng.choice(["L", "R"], size=400))
+    policy = ConfidencePolicy(random_state=0)
+    policy.set_params(commitment__actions={"L", "R"}).fit(X, y)
+    free = policy.decide([8.0, 5.0])
+    committed = policy.decide([8.0, 5.0], commitment="L")
+    assert free.label == committed.label == "O-LR"
+    assert free.choices == {"L", "R"}
+    assert committed.choices == {"L"} and committed.action == "L"

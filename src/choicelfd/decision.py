@@ -29,7 +29,9 @@ class Decision:
         Whether the robot may act without asking: confident (``confidence > threshold``) and,
         when the distance test is on, not novel.
     choices : frozenset
-        The actions the robot may take here: one action, or an option class's actions.
+        The actions the robot may take here: one action, or an option class's actions less
+        those its commitment rules out (committed left, a no-reverse robot offers Forward or
+        Left, never Right; ``label`` still names the whole option class).
     reason : str
         ``"confident"``, ``"low_confidence"`` or ``"novel"`` (far from every demonstration).
     label : str

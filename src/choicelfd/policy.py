@@ -430,8 +430,10 @@ class ConfidencePolicy(BaseEstimator):
         label = self.label_names_[k]
         nearest = self.novel.choices(self, x1, d2) if novel else None
         if nearest is not None:
-            choices, label = nearest.actions, nearest.name
-            action = self._choose(k, nearest, choices, commitment, rng, x, d2, fast=False)
+            label = nearest.name
+            action, choices = self._choose(
+                k, nearest, nearest.actions, commitment, rng, x, d2, fast=False
+            )
         else:
             choices = self.labels_[k]
             option = self._option_of_label.get(k)
@@ -440,7 +442,9 @@ class ConfidencePolicy(BaseEstimator):
             else:
                 option, class_wide = self.choice.option_at(self, option, x, d2)
                 fast = fast and class_wide
-                action = self._choose(k, option, choices, commitment, rng, x, d2, fast=fast)
+                action, choices = self._choose(
+                    k, option, choices, commitment, rng, x, d2, fast=fast
+                )
         confident = c > threshold
         reason = "novel" if novel else ("confident" if confident else "low_confidence")
         return Decision(
@@ -474,19 +478,20 @@ class ConfidencePolicy(BaseEstimator):
         d2: NDArray[np.float64] | None,
         *,
         fast: bool,
-    ) -> Hashable:
-        """The action taken among ``option``'s, honouring the commitment."""
+    ) -> tuple[Hashable, frozenset[Hashable]]:
+        """The action taken among ``option``'s, and the actions the commitment leaves open."""
         rng = self.choice_rng_ if rng is None else rng
         if self.commitment is not None:
             keep, among = self.commitment.honour(committed, choices)
             if keep is not None:
-                return keep
+                return keep, frozenset([keep])
             if among is not None:
-                return option.choose(rng, among)
+                # a rule that leaves none of the option's actions leaves the draw all of them
+                return option.choose(rng, among), (choices & frozenset(among)) or choices
         if fast:
             acts, cdf = self._option_cdf[k]
-            return acts[int(cdf.searchsorted(rng.random(), side="right"))]
-        return option.choose(rng)
+            return acts[int(cdf.searchsorted(rng.random(), side="right"))], choices
+        return option.choose(rng), choices
 
     def _base_label(self, X: NDArray[np.float64]) -> NDArray[np.intp]:
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
