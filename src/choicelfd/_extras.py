@@ -21,6 +21,8 @@ EXTRA_OF: dict[str, str] = {
     "fastapi": "web",
     "uvicorn": "web",
     "minari": "minari",
+    "highway_env": "domains",
+    "minigrid": "domains",
 }
 
 

@@ -119,3 +119,19 @@ def test_study_options_plot_without_matplotlib_fails_first(core_install, capsys)
 def test_study_options_bad_seeds_are_named(capsys) -> None:
     assert main(["study-options", "--seeds", "1,two"]) == 2
     assert "--seeds expects comma-separated integers" in capsys.readouterr().err
+
+
+def test_reproduce_on_a_third_party_domain(tmp_path: Path, monkeypatch, capsys) -> None:
+    pytest.importorskip("minigrid")
+    monkeypatch.chdir(tmp_path)
+    args = ["reproduce", "--domain", "minigrid", "--seeds", "1", "--episodes", "2"]
+    assert main([*args, "--alone", "1", "--heldout", "1", "--arms", "default", "--no-figures"]) == 0
+    report = json.loads(Path("results/minigrid/minigrid-default.json").read_text())
+    assert "minigrid CE-Opt seed 0" in capsys.readouterr().out
+    assert report and not list(Path("results/minigrid").glob("*.png"))
+
+
+def test_reproduce_domain_names_its_extra(monkeypatch, capsys) -> None:
+    monkeypatch.setitem(sys.modules, "minigrid", None)
+    assert main(["reproduce", "--domain", "minigrid"]) != 0
+    assert "choicelfd[domains]" in capsys.readouterr().err

@@ -146,6 +146,15 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         action="store_true",
         help="skip the PNG figures (skipped with a notice when matplotlib is not installed)",
     )
+    from choicelfd.experiments import domains
+
+    group = p.add_argument_group(
+        "third-party domains",
+        "--domain runs CE and CE-Opt live (the simulated teacher answers) on a Gymnasium task "
+        "instead of the paper's replayed Table I; the flags above but --out, --no-figures and "
+        "--no-progress do not apply",
+    )
+    domains.add_arguments(group, out=False)  # type: ignore[arg-type]
     return run_reproduce
 
 
@@ -245,11 +254,25 @@ def _check_out(out: Path, method: str) -> None:
         )
 
 
+def _run_domain(args: argparse.Namespace) -> int:
+    """``choicelfd reproduce --domain NAME``: CE against CE-Opt on a third-party task."""
+    from choicelfd._extras import require
+    from choicelfd.experiments import domains
+
+    require("highway_env" if args.domain == "highway" else "minigrid", "--domain")
+    if args.out is None:
+        args.out = str(Path("results") / args.domain)
+    domains.main(args)
+    return 0
+
+
 def run_reproduce(args: argparse.Namespace) -> int:
     """Run ``choicelfd reproduce``."""
     from choicelfd._extras import available, install_hint, require
     from choicelfd.experiments.table1 import Table1Config, run_table1
 
+    if getattr(args, "domain", None) is not None:
+        return _run_domain(args)
     start = time.perf_counter()
     method = method_name(args)
     out = Path(args.out) if args.out is not None else default_out(method)
