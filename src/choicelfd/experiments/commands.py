@@ -154,7 +154,7 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         "instead of the paper's replayed Table I; the flags above but --out, --no-figures and "
         "--no-progress do not apply",
     )
-    domains.add_arguments(group, out=False)  # type: ignore[arg-type]
+    domains.add_arguments(group, out=False)
     return run_reproduce
 
 
