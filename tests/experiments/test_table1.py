@@ -233,3 +233,30 @@ def test_reproduce_method_flags_name_the_policy_parts() -> None:
     want = paper_policy(commitment__actions=paper.commitment.actions, random_state=0)
     assert repr(paper) == repr(want)
     assert Table1Config().policy("CE", 0).options is None
+
+
+def test_final_policies_are_judged_on_heldout_trials() -> None:
+    from dataclasses import replace
+
+    library = SMALL.record()
+    judged = run_table1(replace(SMALL, heldout_episodes=3), library=library, progress=False)
+    skipped = run_table1(replace(SMALL, heldout_episodes=0), library=library, progress=False)
+    for e in judged.evaluations:
+        assert set(e.fidelity) == {
+            "precision",
+            "precision_tolerated",
+            "recall",
+            "invalid_offer_share",
+            "wrong_share",
+            "wrong_share_tolerated",
+        }
+        assert all(v is None or 0.0 <= v <= 1.0 for v in e.fidelity.values())
+    # a plain CE policy never offers a choice: precision undefined, recall 0
+    assert all(e.fidelity["recall"] == 0.0 for e in judged.arm("CE"))
+    assert "precision vs tolerated" in judged.fidelity_markdown()
+    assert skipped.fidelity_markdown() == "" and not skipped.evaluations[0].fidelity
+    # judging changes nothing else
+    strip = [{k: v for k, v in e.row().items() if k != "fidelity"} for e in judged.evaluations]
+    assert strip == [
+        {k: v for k, v in e.row().items() if k != "fidelity"} for e in skipped.evaluations
+    ]

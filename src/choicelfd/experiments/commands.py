@@ -142,6 +142,13 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         help="what the replaying teacher corrects",
     )
     p.add_argument(
+        "--heldout-episodes",
+        type=int,
+        default=20,
+        help="held-out teacher trials judging each final policy's offered choices against the "
+        "oracle's valid actions; 0 skips them",
+    )
+    p.add_argument(
         "--no-figures",
         action="store_true",
         help="skip the PNG figures (skipped with a notice when matplotlib is not installed)",
@@ -295,6 +302,7 @@ def run_reproduce(args: argparse.Namespace) -> int:
         option_scale=args.option_scale,
         strictness=args.strictness,
         closed_loop_episodes=args.closed_loop_episodes,
+        heldout_episodes=args.heldout_episodes,
         policy_params=_policy_params(args),
     )
     result = run_table1(
@@ -311,6 +319,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
     (out / "table1.md").write_text(
         f"Table I, method `{method}`: {header}. Seed {config.seed}, {config.evaluations} orders "
         f"per arm.\n\n{result.to_markdown()}\n"
+        + (
+            f"\nChoice-set fidelity, held-out trials:\n\n{fid}\n"
+            if (fid := result.fidelity_markdown())
+            else ""
+        )
     )
     print(f"Method {method}: {header}.")
     print(result.format_table())

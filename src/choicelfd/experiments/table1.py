@@ -45,6 +45,7 @@ from choicelfd.experiments.runner import run_tasks
 from choicelfd.learner import CBALearner
 from choicelfd.policy import ConfidencePolicy
 from choicelfd.presets import paper_policy
+from choicelfd.tasks import Task, obstacle_task, run_on_teacher
 from choicelfd.teachers.recording import record_library
 from choicelfd.teachers.replay import ReplayTeacher
 
@@ -69,6 +70,16 @@ ARMS: tuple[str, ...] = ("CE", "CE-Opt")
 #: The demonstration counts of Table I.
 COUNTS: tuple[str, ...] = ("total", "ce", "cd", "or")
 
+#: The choice-set fidelity figures of every final policy (:class:`~choicelfd.tasks.ChoiceFidelity`).
+FIDELITY: tuple[str, ...] = (
+    "precision",
+    "precision_tolerated",
+    "recall",
+    "invalid_offer_share",
+    "wrong_share",
+    "wrong_share_tolerated",
+)
+
 #: Table I of the paper (mean and standard deviation over 20 evaluations).
 PAPER: dict[str, dict[str, Any]] = {
     "CE": {
@@ -90,6 +101,8 @@ PAPER: dict[str, dict[str, Any]] = {
 # Entropy mixed into the root seed of the evaluations, so that they never share a stream with
 # the library's trials (which use ``SeedSequence(seed, spawn_key=(i,))``).
 _EVAL_ENTROPY = 0x7AB1E1
+# The held-out trials' seed stream, apart from the library's and the evaluations'.
+_HELDOUT_ENTROPY = 0x4E1D0
 
 _MEASURES = ("final_autonomy", "final_wrong", "closed_loop_success")
 
@@ -128,6 +141,10 @@ class Table1Config:
         How arbitrary the recording teacher's choices are (1: the paper's teacher).
     closed_loop_episodes : int, default 20
         Episodes each final policy walks alone; 0 skips the closed-loop check.
+    heldout_episodes : int, default 20
+        Held-out teacher trials (recorded live, with a seed of their own, never trained on) on
+        which every final policy's offered choices are judged against the oracle's valid
+        actions (:func:`~choicelfd.tasks.run_on_teacher`); 0 skips it.
     policy_params : tuple of (str, value) pairs, default ()
         :meth:`~choicelfd.ConfidencePolicy.set_params` arguments applied to
         :func:`~choicelfd.paper_policy`, the same for both arms (for instance
@@ -143,6 +160,7 @@ class Table1Config:
     sensor_noise: float | None = None
     inconsistency: float = 1.0
     closed_loop_episodes: int = 20
+    heldout_episodes: int = 20
     policy_params: tuple[tuple[str, Any], ...] = ()
 
     def __post_init__(self) -> None:
@@ -150,6 +168,7 @@ class Table1Config:
         _check_int(self.evaluations, "evaluations", 1)
         _check_int(self.trials, "trials", 1)
         _check_int(self.closed_loop_episodes, "closed_loop_episodes", 0)
+        _check_int(self.heldout_episodes, "heldout_episodes", 0)
         scale = self.option_scale
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
             raise ValueError(f"option_scale must be a positive number; got {scale!r}")
@@ -180,6 +199,18 @@ class Table1Config:
         if arm == "CE":
             policy.set_params(options=None)
         return policy.set_params(random_state=random_state)
+
+    def heldout_task(self, library: TrialLibrary) -> Task:
+        """The obstacle task whose live teacher gives the held-out trials."""
+        return obstacle_task(
+            env_kwargs=dict(library.config.get("env_kwargs", {})),
+            strictness=self.strictness,
+            inconsistency=self.inconsistency,
+        )
+
+    def heldout_seed(self) -> int:
+        """The held-out trials' seed: the same for every evaluation and both arms (paired)."""
+        return int(np.random.SeedSequence([self.seed, _HELDOUT_ENTROPY]).generate_state(1)[0])
 
     def record(self) -> TrialLibrary:
         """Record the library this configuration replays."""
@@ -242,6 +273,10 @@ class Evaluation:
         Names of the final policy's option classes.
     misclassified : int
         Training points the final policy misclassifies.
+    fidelity : dict
+        Choice-set fidelity of the final policy on the held-out trials
+        (:class:`~choicelfd.tasks.ChoiceFidelity`, ``None`` where undefined); empty when
+        skipped.
     policy : ConfidencePolicy
         The final policy (not part of the JSON rows).
     states, actions : ndarray, tuple
@@ -268,7 +303,8 @@ class Evaluation:
     autonomy_per_trial: tuple[float, ...]
     option_classes: tuple[str, ...]
     misclassified: int
-    policy: ConfidencePolicy = field(repr=False, compare=False)
+    fidelity: Mapping[str, float | None] = field(default_factory=dict)
+    policy: ConfidencePolicy = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
     states: np.ndarray = field(repr=False, compare=False, default_factory=lambda: np.empty((0, 2)))
     actions: tuple[Action, ...] = field(repr=False, compare=False, default=())
 
@@ -293,6 +329,7 @@ class Evaluation:
             "closed_loop": dict(self.closed_loop),
             "option_classes": list(self.option_classes),
             "misclassified": self.misclassified,
+            "fidelity": dict(self.fidelity),
             "demos_per_trial": list(self.demos_per_trial),
             "autonomy_per_trial": list(self.autonomy_per_trial),
         }
@@ -404,6 +441,16 @@ def evaluate_order(
             "unconfident_steps": res.unconfident_steps,
             "steps": res.steps,
         }
+    fidelity: dict[str, float | None] = {}
+    if config.heldout_episodes:
+        _, judged = run_on_teacher(
+            policy, config.heldout_task(library), config.heldout_episodes, config.heldout_seed()
+        )
+        assert judged is not None
+        # None where undefined (no choice offered: precision has no denominator)
+        fidelity = {
+            k: None if math.isnan(v) else v for k, v in ((k, judged.to_dict()[k]) for k in FIDELITY)
+        }
     return Evaluation(
         arm=arm,
         evaluation=evaluation,
@@ -425,6 +472,7 @@ def evaluate_order(
         autonomy_per_trial=tuple(autonomy_per_trial),
         option_classes=tuple(o.name for o in policy.option_classes_),
         misclassified=int(policy.misclassified_.sum()),
+        fidelity=fidelity,
         policy=policy,
         states=learner.X_,
         actions=tuple(Action(a) for a in learner.y_),  # type: ignore[arg-type]
@@ -490,6 +538,12 @@ def summarize(evaluations: Sequence[Evaluation]) -> dict[str, dict[str, Any]]:
             vals = [getattr(e, name) for e in rows if getattr(e, name) is not None]
             out[name] = _mean_std(vals)
         out["option_class_rate"] = float(np.mean([bool(e.option_classes) for e in rows]))
+        if all(e.fidelity for e in rows):
+            # None where a policy offered no choice at all (precision undefined): left out
+            out["fidelity"] = {
+                k: _mean_std([v for e in rows if (v := e.fidelity[k]) is not None])
+                for k in FIDELITY
+            }
         arms[arm] = out
     return arms
 
@@ -645,6 +699,31 @@ class Table1Result:
         )
         return "\n".join(lines)
 
+    def fidelity_markdown(self) -> str:
+        """Choice-set fidelity of the final policies on the held-out trials ("" if skipped)."""
+        arms = self.arms
+        if not all("fidelity" in a for a in arms.values()):
+            return ""
+        lines = [
+            "| arm | precision vs valid | precision vs tolerated | recall | steps offering an "
+            "invalid action | held-out wrong, strict / lenient |",
+            "|" + "---|" * 6,
+        ]
+
+        def m(f: Mapping[str, Mapping[str, float]], k: str, pct: bool = False) -> str:
+            v = f[k]["mean"]
+            return "–" if math.isnan(v) else (f"{100 * v:.1f}%" if pct else f"{v:.2f}")
+
+        for arm, a in arms.items():
+            f = a["fidelity"]
+
+            lines.append(
+                f"| {arm} | {m(f, 'precision')} | {m(f, 'precision_tolerated')} | "
+                f"{m(f, 'recall')} | {m(f, 'invalid_offer_share', True)} | "
+                f"{m(f, 'wrong_share', True)} / {m(f, 'wrong_share_tolerated', True)} |"
+            )
+        return "\n".join(lines)
+
     def format_table(self) -> str:
         """A plain-text report for the terminal: the table and how it was made."""
         cfg, lib = self.config, self.library
@@ -663,6 +742,17 @@ class Table1Result:
             "teacher rejects. p-values: McNemar exact for completeness, Wilcoxon signed-rank for "
             "the rest, paired by order.",
         ]
+        fidelity = self.fidelity_markdown()
+        if fidelity:
+            lines += [
+                "",
+                f"Choice-set fidelity on {cfg.heldout_episodes} held-out teacher trials (a seed of "
+                "their own, never trained on): at every step the final policy's offered choices "
+                "at the noisy state against the oracle's valid actions at the true state (means "
+                "over evaluations).",
+                "",
+                fidelity,
+            ]
         return "\n".join(lines)
 
 
