@@ -333,6 +333,12 @@ def _sorted_names(task: Task, actions: frozenset[Hashable]) -> list[str]:
     return [task.name_of(a) for a in sorted(actions, key=lambda a: order.get(a, 99))]
 
 
+def _oracle(task: Task) -> Callable[[Any], frozenset[Hashable]]:
+    if task.valid_actions is None:
+        raise ValueError(f"task {task.name!r} has no oracle of valid actions to draw against")
+    return task.valid_actions
+
+
 def plot_choice_map(
     task: Task, policy: ConfidencePolicy, path: str | Path, *, episodes: int = 20, seed: int = 0
 ) -> Path:
@@ -383,7 +389,7 @@ def _minigrid_map(plt: Any, task: Task, policy: ConfidencePolicy, seed: int) -> 
                     ax.text(x + 0.5, y + 0.5, "goal", ha="center", va="center", fontsize=7)
                     continue
                 base.agent_pos, base.agent_dir = (x, y), d  # type: ignore[attr-defined]
-                valid = task.valid_actions(env)
+                valid = _oracle(task)(env)
                 dec = policy.decide(np.array([x, y, d], dtype=float))
                 offered = dec.choices
                 if not offered <= valid:
@@ -446,7 +452,7 @@ def _highway_map(plt: Any, task: Task, policy: ConfidencePolicy, episodes: int, 
         done, n = False, 0
         while not done and n < task.max_steps:
             x = task.features(obs)
-            valid = task.valid_actions(env)
+            valid = _oracle(task)(env)
             dec = policy.decide(x)
             points.append((x, valid, dec.choices))
             obs, _, te, tr, _ = env.step(task.to_env(teacher.demonstrate(x)))

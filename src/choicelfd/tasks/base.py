@@ -20,7 +20,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Task", "flatten_observation"]
+__all__ = ["Task", "default_success", "flatten_observation"]
 
 
 def flatten_observation(observation: Any) -> NDArray[np.float64]:
@@ -41,6 +41,13 @@ def flatten_observation(observation: Any) -> NDArray[np.float64]:
     return arr
 
 
+def default_success(info: dict[str, Any], terminated: bool, truncated: bool) -> bool:
+    """``info["is_success"]`` where the environment reports it, else ``terminated``."""
+    if "is_success" in info:
+        return bool(info["is_success"])
+    return bool(terminated)
+
+
 @dataclass(frozen=True)
 class Task:
     """One domain to teach: its environment, features, teacher and oracle.
@@ -57,14 +64,17 @@ class Task:
         from it): an object with ``demonstrate(state)``, ``correct(state, action)`` and
         ``reset()`` (the :class:`~choicelfd.Teacher` protocol). ``rng`` is a
         ``numpy.random.Generator`` for the teacher's own choices.
-    valid_actions : callable
-        ``valid_actions(env)``: the actions that are right at the environment's current true
-        state (the oracle; evaluation only).
-    success : callable
-        ``success(info, terminated, truncated)``: whether an ended episode succeeded.
     actions : sequence of hashable
         The actions, in the environment's order (``actions[i]`` is sent as ``env.step(i)``
         unless ``to_env`` says otherwise). Policies learn these values as labels.
+    valid_actions : callable, optional
+        ``valid_actions(env)``: the actions that are right at the environment's current true
+        state (the oracle; evaluation only). Without it a policy is judged by success alone
+        (choice-set fidelity and wrong actions are not defined).
+    success : callable, optional
+        ``success(info, terminated, truncated)``: whether an ended episode succeeded. Default:
+        ``info["is_success"]`` where the environment reports it, else ``terminated`` (the
+        episode reached its end state, not its time limit).
     action_names : sequence of str, optional
         Readable names of ``actions`` (default: ``str`` of each).
     features : callable, optional
@@ -86,9 +96,9 @@ class Task:
     name: str
     make_env: Callable[[], gym.Env]
     make_teacher: Callable[[gym.Env, np.random.Generator], Any]
-    valid_actions: Callable[[gym.Env], frozenset[Hashable]]
-    success: Callable[[dict[str, Any], bool, bool], bool]
     actions: Sequence[Hashable]
+    valid_actions: Callable[[gym.Env], frozenset[Hashable]] | None = None
+    success: Callable[[dict[str, Any], bool, bool], bool] = default_success
     action_names: Sequence[str] | None = None
     features: Callable[[Any], NDArray[np.float64]] = flatten_observation
     tolerated_actions: Callable[[gym.Env], frozenset[Hashable]] | None = None
@@ -101,6 +111,8 @@ class Task:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string; got {self.name!r}")
         for attr in ("make_env", "make_teacher", "valid_actions", "success", "features"):
+            if attr == "valid_actions" and self.valid_actions is None:
+                continue
             if not callable(getattr(self, attr)):
                 raise TypeError(f"{attr} must be callable; got {getattr(self, attr)!r}")
         if len(self.actions) < 1 or len(set(self.actions)) != len(self.actions):
@@ -144,8 +156,12 @@ class Task:
             return str(getattr(action, "name", action))
         return str(self.action_names[list(self.actions).index(action)])
 
-    def tolerated(self, env: gym.Env) -> frozenset[Hashable]:
-        """The actions a lenient teacher accepts at ``env``'s true state."""
+    def valid(self, env: gym.Env) -> frozenset[Hashable] | None:
+        """The oracle's valid actions at ``env``'s true state (``None`` without an oracle)."""
+        return None if self.valid_actions is None else self.valid_actions(env)
+
+    def tolerated(self, env: gym.Env) -> frozenset[Hashable] | None:
+        """The actions a lenient teacher accepts at ``env``'s true state (``None``: no oracle)."""
         if self.tolerated_actions is None:
-            return self.valid_actions(env)
+            return self.valid(env)
         return self.tolerated_actions(env)

@@ -39,6 +39,7 @@ __all__ = ["ChoiceFidelity", "EpisodeResult", "run_alone", "run_on_teacher", "ru
 @dataclass
 class _Tally:
     steps: int = 0
+    judged: int = 0
     offered: int = 0
     offered_within_valid: int = 0
     offered_within_tolerated: int = 0
@@ -53,12 +54,15 @@ class _Tally:
         self,
         action: Hashable,
         choices: frozenset[Hashable],
-        valid: frozenset[Hashable],
-        tolerated: frozenset[Hashable],
+        valid: frozenset[Hashable] | None,
+        tolerated: frozenset[Hashable] | None,
         asked: bool,
     ) -> None:
         self.steps += 1
         self.asked += bool(asked)
+        if valid is None or tolerated is None:  # no oracle: nothing to judge against
+            return
+        self.judged += 1
         if len(choices) > 1:
             self.offered += 1
             self.offered_within_valid += choices <= valid
@@ -97,9 +101,9 @@ class ChoiceFidelity:
             precision=_share(t.offered_within_valid, t.offered),
             precision_tolerated=_share(t.offered_within_tolerated, t.offered),
             recall=_share(t.several_valid_offered, t.several_valid),
-            invalid_offer_share=_share(t.invalid_offers, t.steps),
-            wrong_share=_share(t.wrong, t.steps),
-            wrong_share_tolerated=_share(t.wrong_tolerated, t.steps),
+            invalid_offer_share=_share(t.invalid_offers, t.judged),
+            wrong_share=_share(t.wrong, t.judged),
+            wrong_share_tolerated=_share(t.wrong_tolerated, t.judged),
             asked_share=_share(t.asked, t.steps),
             choice_steps=t.offered,
             several_valid_steps=t.several_valid,
@@ -211,7 +215,7 @@ def run_alone(policy: Any, task: Task, episodes: int = 20, seed: int = 0) -> Epi
         while not (terminated or truncated) and n < task.max_steps:
             x = task.features(obs)
             action, choices, asked = act(x, rng)
-            tally.add(action, choices, task.valid_actions(env), task.tolerated(env), asked)
+            tally.add(action, choices, task.valid(env), task.tolerated(env), asked)
             obs, _, terminated, truncated, info = env.step(task.to_env(action))
             executed(action)
             n += 1
@@ -251,7 +255,7 @@ def run_on_teacher(
         n = 0
         while not (terminated or truncated) and n < task.max_steps:
             x = task.features(obs)
-            valid, tolerated = task.valid_actions(env), task.tolerated(env)
+            valid, tolerated = task.valid(env), task.tolerated(env)
             action = teacher.demonstrate(x)
             own.add(action, frozenset([action]), valid, tolerated, False)
             if probe is not None:
