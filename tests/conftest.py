@@ -12,6 +12,30 @@ matplotlib.use("Agg")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
 
+def _joblib_round_trip(obj: object) -> object:
+    import io
+
+    import joblib
+
+    buf = io.BytesIO()
+    joblib.dump(obj, buf)
+    buf.seek(0)
+    return joblib.load(buf)
+
+
+@pytest.fixture(params=["pickle", "deepcopy", "joblib"])
+def round_trip(request: pytest.FixtureRequest):
+    """Save and load an object through pickle, copy.deepcopy or joblib."""
+    import copy
+    import pickle
+
+    return {
+        "pickle": lambda obj: pickle.loads(pickle.dumps(obj)),
+        "deepcopy": copy.deepcopy,
+        "joblib": _joblib_round_trip,
+    }[request.param]
+
+
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20081)

@@ -2,32 +2,13 @@
 
 from __future__ import annotations
 
-import copy
-import io
-import pickle
-from collections.abc import Callable
 from typing import Any
 
-import joblib
 import numpy as np
 import pytest
 
 from choicelfd import CBALearner, ConfidencePolicy, paper_policy
 from choicelfd.datasets import make_random_band
-
-
-def _joblib(obj: Any) -> Any:
-    buf = io.BytesIO()
-    joblib.dump(obj, buf)
-    buf.seek(0)
-    return joblib.load(buf)
-
-
-ROUND_TRIPS: dict[str, Callable[[Any], Any]] = {
-    "pickle": lambda obj: pickle.loads(pickle.dumps(obj)),
-    "deepcopy": copy.deepcopy,
-    "joblib": _joblib,
-}
 
 
 def _decisions(policy: ConfidencePolicy, states: np.ndarray) -> list[tuple[Any, ...]]:
@@ -40,13 +21,12 @@ def _decisions(policy: ConfidencePolicy, states: np.ndarray) -> list[tuple[Any, 
     return out
 
 
-@pytest.mark.parametrize("how", list(ROUND_TRIPS))
 @pytest.mark.parametrize("make", [ConfidencePolicy, paper_policy], ids=["default", "paper"])
-def test_fitted_policy_round_trips_with_identical_decisions(how: str, make: Any) -> None:
+def test_fitted_policy_round_trips_with_identical_decisions(round_trip: Any, make: Any) -> None:
     X, y, _ = make_random_band(60, 90, random_state=0)
     policy = make(random_state=0).fit(X, y)
     assert policy.option_classes_
-    again = ROUND_TRIPS[how](policy)
+    again = round_trip(policy)
     states = np.random.default_rng(1).uniform(-2, 12, (60, 2))
     assert _decisions(again, states) == _decisions(policy, states)
     assert [repr(o) for o in again.option_classes_] == [repr(o) for o in policy.option_classes_]
@@ -56,8 +36,7 @@ def test_fitted_policy_round_trips_with_identical_decisions(how: str, make: Any)
     assert again.decide(inside).action == policy.decide(inside).action
 
 
-@pytest.mark.parametrize("how", list(ROUND_TRIPS))
-def test_learner_and_records_round_trip(how: str) -> None:
+def test_learner_and_records_round_trip(round_trip: Any) -> None:
     X, y, _ = make_random_band(40, 60, random_state=2)
 
     class Teacher:
@@ -73,7 +52,7 @@ def test_learner_and_records_round_trip(how: str) -> None:
     for s in X[50:70]:
         learner.step(s)
     learner.teacher = None
-    again = ROUND_TRIPS[how](learner)
+    again = round_trip(learner)
     assert [r.action for r in again.records_] == [r.action for r in learner.records_]
     assert again.commitment_ == learner.commitment_
     states = X[70:]

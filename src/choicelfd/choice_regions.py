@@ -27,10 +27,10 @@ from itertools import combinations
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.sparse import coo_matrix
-from scipy.sparse.csgraph import connected_components
 from scipy.spatial import cKDTree
 from scipy.stats import chi2
+
+from choicelfd.separability import _components_within
 
 __all__ = ["choice_groups", "confirm_choices", "gradient_pvalue"]
 
@@ -39,21 +39,7 @@ Group = tuple[NDArray[np.intp], frozenset[int]]
 
 def _components(neighbours: NDArray[np.intp], idx: NDArray[np.intp]) -> list[NDArray[np.intp]]:
     """Connected components of the points ``idx``, linked when one is the other's neighbour."""
-    if idx.size == 0:
-        return []
-    pos = np.full(neighbours.shape[0], -1, dtype=np.intp)
-    pos[idx] = np.arange(idx.size)
-    rows = np.repeat(np.arange(idx.size), neighbours.shape[1])
-    cols = pos[neighbours[idx]].ravel()
-    keep = (cols >= 0) & (cols != rows)
-    graph = coo_matrix(
-        (np.ones(int(keep.sum()), dtype=np.int8), (rows[keep], cols[keep])),
-        shape=(idx.size, idx.size),
-    )
-    _, comp = connected_components(graph, directed=False)
-    groups = [idx[comp == c] for c in np.unique(comp)]
-    groups.sort(key=lambda g: int(g.min()))
-    return groups
+    return _components_within(neighbours, idx) if idx.size else []
 
 
 def _features(X: NDArray[np.float64], mean: NDArray, scale: NDArray, degree: int) -> NDArray:

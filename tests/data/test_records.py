@@ -2,13 +2,8 @@
 
 from __future__ import annotations
 
-import copy
-import io
-import pickle
-from collections.abc import Callable
 from typing import Any
 
-import joblib
 import numpy as np
 import pytest
 
@@ -16,20 +11,6 @@ from choicelfd import CBALearner, ConfidencePolicy
 from choicelfd.data import Source, StepRecord
 from choicelfd.envs import Action
 from choicelfd.teachers import ReplayTeacher, record_library
-
-
-def _joblib(obj: Any) -> Any:
-    buf = io.BytesIO()
-    joblib.dump(obj, buf)
-    buf.seek(0)
-    return joblib.load(buf)
-
-
-ROUND_TRIPS: dict[str, Callable[[Any], Any]] = {
-    "pickle": lambda obj: pickle.loads(pickle.dumps(obj)),
-    "deepcopy": copy.deepcopy,
-    "joblib": _joblib,
-}
 
 
 def _record(**changes: Any) -> StepRecord:
@@ -73,11 +54,10 @@ def test_records_compare_by_value() -> None:
         hash(_record())
 
 
-@pytest.mark.parametrize("how", sorted(ROUND_TRIPS))
-def test_records_round_trip(how: str, fitted_records: list[StepRecord]) -> None:
+def test_records_round_trip(round_trip: Any, fitted_records: list[StepRecord]) -> None:
     records = [_record(), *fitted_records]
     assert {r.source for r in fitted_records} >= {Source.CE}
-    again = ROUND_TRIPS[how](records)
+    again = round_trip(records)
     assert again == records
     for a, b in zip(again, records, strict=True):
         assert a.source is b.source and a.demonstrated == b.demonstrated

@@ -52,6 +52,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from choicelfd._extras import require
 from choicelfd.tasks.base import Task
 
 __all__ = [
@@ -88,16 +89,6 @@ class DriveAction(IntEnum):
     LANE_RIGHT = 2
     FASTER = 3
     SLOWER = 4
-
-
-def _require_highway() -> Any:
-    try:
-        import highway_env
-    except ImportError as exc:  # pragma: no cover - only without the extra
-        raise ImportError(
-            "the highway task needs highway-env: pip install 'choicelfd[domains]'"
-        ) from exc
-    return highway_env
 
 
 def _lane_view(
@@ -163,7 +154,7 @@ def drive_features(
 
 def _env_classes() -> tuple[type, type]:
     """The environment and its observation (built on first use: importing stays cheap)."""
-    _require_highway()
+    require("highway_env", "the highway task")
     from highway_env.envs.common.observation import KinematicObservation
     from highway_env.envs.highway_env import HighwayEnvFast
     from highway_env.vehicle.kinematics import Vehicle
@@ -354,7 +345,7 @@ def highway_task(
     -------
     Task
     """
-    _require_highway()
+    require("highway_env", "the highway task")
     for name in ("duration", "vehicles", "simulation_frequency"):
         value = locals()[name]
         if isinstance(value, bool) or not isinstance(value, int) or value < 1:

@@ -32,6 +32,7 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+from choicelfd._extras import require
 from choicelfd.tasks.base import Task
 
 __all__ = ["GridAction", "minigrid_task"]
@@ -48,19 +49,9 @@ class GridAction(IntEnum):
     FORWARD = 2
 
 
-def _require_minigrid() -> Any:
-    try:
-        import minigrid
-    except ImportError as exc:  # pragma: no cover - only without the extra
-        raise ImportError(
-            "the MiniGrid task needs minigrid: pip install 'choicelfd[domains]'"
-        ) from exc
-    return minigrid
-
-
 def _wall_env_class() -> type:
     """The class of the wall room (built on first use, so importing this module is cheap)."""
-    _require_minigrid()
+    require("minigrid", "the MiniGrid task")
     from minigrid.core.grid import Grid
     from minigrid.core.mission import MissionSpace
     from minigrid.core.world_object import Goal, Wall
@@ -239,7 +230,7 @@ def minigrid_task(
     """
     if layout not in ("wall", "empty"):
         raise ValueError(f"layout must be 'wall' or 'empty'; got {layout!r}")
-    _require_minigrid()
+    require("minigrid", "the MiniGrid task")
     side = (9 if layout == "wall" else 6) if size is None else size
     if isinstance(side, bool) or not isinstance(side, int) or side < 5:
         raise ValueError(f"size must be an int >= 5; got {size!r}")
