@@ -14,10 +14,16 @@ Pure functions over any policy classifier's output ``(label, confidence, boundar
 from __future__ import annotations
 
 from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
+
+from choicelfd._distances import squared_distances_cols
+
+if TYPE_CHECKING:
+    from choicelfd.separability import NeighbourTable
 
 __all__ = [
     "NoveltyTest",
@@ -114,6 +120,15 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
     return float(dist[:, 1].mean())
 
 
+# NoveltyTest.nearest scans the points for one state while n_samples * (n_features + 4) is at
+# most this, and asks the KD-tree beyond. See NoveltyTest.nearest for the measurements.
+_SCAN_BUDGET = 40_000
+
+# Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay
+# near 4 MiB whatever the batch, and only the distances are kept.
+_QUERY_ROWS = 1 << 18
+
+
 class NoveltyTest:
     """Request a demonstration for states far from all data: ``distance > multiplier * d_mean``.
 
@@ -125,6 +140,10 @@ class NoveltyTest:
         Scale of the threshold in units of the mean nearest-neighbour distance.
     tree : cKDTree, optional
         A tree already built over ``X``.
+    neighbours : NeighbourTable, optional
+        The nearest-neighbour table of ``X``
+        (:func:`~choicelfd.separability.nearest_neighbours`): the mean nearest-neighbour
+        distance is read from it instead of queried for every point.
 
     Attributes
     ----------
@@ -133,12 +152,30 @@ class NoveltyTest:
         novel (the first states always ask).
     """
 
-    def __init__(self, X: ArrayLike, multiplier: float, tree: cKDTree | None = None) -> None:
+    def __init__(
+        self,
+        X: ArrayLike,
+        multiplier: float,
+        tree: cKDTree | None = None,
+        *,
+        neighbours: NeighbourTable | None = None,
+    ) -> None:
         X = np.asarray(X, dtype=np.float64)
+        if neighbours is not None and not neighbours.matches(X):
+            raise ValueError("neighbours must be the nearest-neighbour table of X")
+        if tree is None and neighbours is not None:
+            tree = neighbours.tree
         self._tree = cKDTree(X) if tree is None and X.shape[0] else tree
-        self.mean_distance = mean_nearest_neighbor_distance(X, self._tree)
+        self.mean_distance = (
+            neighbours.mean_distance
+            if neighbours is not None
+            else mean_nearest_neighbor_distance(X, self._tree)
+        )
         self.threshold = multiplier * self.mean_distance
         self.n_samples = X.shape[0]
+        scan = X.shape[0] > 0 and X.shape[0] * (X.shape[1] + 4) <= _SCAN_BUDGET
+        # The points feature by feature, for the scan of nearest().
+        self._cols = np.array(X.T, dtype=np.float64, order="C") if scan else None
 
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:
         """Distance from each row of ``X`` to its nearest demonstrated state.
@@ -150,12 +187,61 @@ class NoveltyTest:
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         if self._tree is None:
             return np.full(X.shape[0], np.inf)
-        if exact:
-            return self._tree.query(X, k=1)[0]
         # cKDTree keeps neighbours strictly closer than the bound: nudge it past the threshold
         # so a distance equal to the threshold (not novel) is still returned exactly.
-        bound = np.nextafter(self.threshold, np.inf)
-        return self._tree.query(X, k=1, distance_upper_bound=bound)[0]
+        bound = np.inf if exact else np.nextafter(self.threshold, np.inf)
+        if X.shape[0] <= _QUERY_ROWS:
+            return self._tree.query(X, k=1, distance_upper_bound=bound)[0]
+        out = np.empty(X.shape[0])
+        for i in range(0, X.shape[0], _QUERY_ROWS):
+            block = X[i : i + _QUERY_ROWS]
+            out[i : i + block.shape[0]] = self._tree.query(block, k=1, distance_upper_bound=bound)[
+                0
+            ]
+        return out
+
+    def nearest(
+        self, x: NDArray[np.float64], k: int = 1
+    ) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """The ``k`` nearest demonstrated states to one state ``x``: distances and indices.
+
+        Distances come sorted and are the KD-tree's to the bit (the scan computes them in the
+        tree's order of operations, :mod:`choicelfd._distances`); the indices are the tree's
+        set. Where the ``k``-th nearest ties with the next one, which of them is returned is
+        the tree's choice, so the tree is asked. Among equally distant neighbours inside the
+        ``k`` the order may differ from the tree's.
+
+        For few points one ``cKDTree.query`` is mostly call overhead, so up to
+        ``n_samples * (n_features + 4) <= 40,000`` the points are scanned (feature by feature)
+        and beyond the tree is asked. Measured for one state, k = 12, one BLAS thread, the
+        obstacle demonstrations (embedded in more features with noise for d > 2): scan / tree
+        µs at d = 2: 1k 18 / 60, 4k 35 / 70, 10k 90 / 65; d = 8: 1k 30 / 75, 4k 100 / 90;
+        d = 32: 1k 85 / 170 (a loaded 2-core machine; benchmarks/run.py).
+        """
+        n = self.n_samples
+        k = min(int(k), n)
+        if self._cols is None or k < 1:
+            if self._tree is None:
+                return np.full(1, np.inf), np.zeros(1, dtype=np.intp)
+            dist, idx = self._tree.query(x, k=k)
+            return np.atleast_1d(dist), np.atleast_1d(np.asarray(idx, dtype=np.intp))
+        d2 = squared_distances_cols(self._cols, x)
+        if k == 1:
+            i = int(d2.argmin())
+            if (d2 == d2[i]).sum() == 1:
+                return np.sqrt(d2[i : i + 1]), np.array([i], dtype=np.intp)
+        elif k < n:
+            part = np.argpartition(d2, k)
+            idx = part[:k]
+            if d2[part[k]] != d2[idx].max():
+                idx = idx[np.argsort(d2[idx], kind="stable")]
+                return np.sqrt(d2[idx]), idx
+        else:
+            idx = np.argsort(d2, kind="stable")
+            return np.sqrt(d2[idx]), idx
+        # A tie at the k-th neighbour: the tree decides which one is returned.
+        dist, idx = self._tree.query(x, k=k)  # type: ignore[union-attr]
+        return np.atleast_1d(dist), np.atleast_1d(np.asarray(idx, dtype=np.intp))
 
     def is_novel(self, distance: ArrayLike) -> NDArray[np.bool_]:
         """Whether each distance exceeds the threshold."""

@@ -40,7 +40,12 @@ from choicelfd.options import (
     grow_groups,
     option_name,
 )
-from choicelfd.separability import inseparable_groups, local_separability, neighbour_geometry
+from choicelfd.separability import (
+    inseparable_groups,
+    local_separability,
+    nearest_neighbours,
+    neighbour_geometry,
+)
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
@@ -50,6 +55,9 @@ logger = logging.getLogger(__name__)
 # KD-tree beyond. Measured for one state: 954 points 18 µs, 4,096 points 27 µs, 8,000 points
 # 37 µs, against 60-70 µs for one cKDTree.query at any of these sizes (a loaded 2-core machine).
 _BRUTE_FORCE_NEAREST = 8192
+
+# The nearest demonstrations of one state, (sorted distances, indices): NoveltyTest.nearest.
+_Nearest = tuple[NDArray[np.float64], NDArray[np.intp]]
 
 
 @dataclass(frozen=True)
@@ -539,14 +547,19 @@ default="inseparable"
         self.n_features_in_ = X.shape[1]
         self.classes_ = np.empty(len(actions), dtype=object)
         self.classes_[:] = actions
+        # Each point's nearest neighbours, updated from the last retrain's: the mean
+        # nearest-neighbour distance, the inseparable test's neighbourhoods and the ring's pairs.
+        inseparable = self.options and self.option_members == "inseparable"
+        table = nearest_neighbours(
+            X, self.option_neighbours if inseparable else 1, self._fit_cache.neighbours
+        )
+        self._fit_cache.neighbours = table
         self.novelty_ = (
-            None if self.distance_multiplier is None else NoveltyTest(X, self.distance_multiplier)
+            None
+            if self.distance_multiplier is None
+            else NoveltyTest(X, self.distance_multiplier, neighbours=table)
         )
-        mean_nn = (
-            self.novelty_.mean_distance
-            if self.novelty_ is not None
-            else NoveltyTest(X, 1.0).mean_distance
-        )
+        mean_nn = table.mean_distance
         self.spacing_ = float(mean_nn)
         self.option_radius_ = self.option_scale * mean_nn
         known = self.novelty_._tree if self.novelty_ is not None else None
@@ -676,7 +689,7 @@ default="inseparable"
             # The neighbourhoods of the last retrain's demonstrations, updated for this one's.
             cache = self._fit_cache
             geometry = neighbour_geometry(
-                X, self.option_neighbours, 3.0 * radius, previous=cache.geometry
+                X, self.option_neighbours, 3.0 * radius, cache.geometry, table=cache.neighbours
             )
             cache.geometry = geometry
             separability = local_separability(
@@ -817,7 +830,7 @@ default="inseparable"
             )
         x1 = self._check_state(state)
         x = x1[None, :]
-        d2: NDArray[np.float64] | None = None
+        d2: _Nearest | None = None
         # The single-state path: the classifier's ComponentTable, a scan for the nearest point
         # (reused for the neighbour weights) and the option draw done inline give decide() in
         # ~23 µs where the batch code on one row takes ~560 µs (benchmarks/run.py);
@@ -833,9 +846,10 @@ default="inseparable"
         if self.novelty_ is None:
             distance, novel = float("inf"), False
         else:
-            if fast and self._nearest_cols is not None:
-                d2 = self._squared_distances(x1)
-                distance = float(np.sqrt(d2.min()))
+            if fast:  # one query for the novelty test and the neighbour weights
+                weights = "neighbours" in (self.novel_action, self.option_weights)
+                d2 = self.novelty_.nearest(x1, int(self.option_neighbours) if weights else 1)
+                distance = float(d2[0][0])
             else:
                 distance = float(self.novelty_.distance(x)[0])
             novel = distance > self.novelty_.threshold
@@ -907,7 +921,7 @@ default="inseparable"
         fast: bool,
         x: NDArray[np.float64],
         weighted: bool = False,
-        d2: NDArray[np.float64] | None = None,
+        d2: _Nearest | None = None,
     ) -> Hashable:
         """The action taken in option class ``k``, honouring the commitment (see ``commit``).
 
@@ -938,7 +952,7 @@ default="inseparable"
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
 
     def _neighbour_weights(
-        self, x: NDArray[np.float64], d2: NDArray[np.float64] | None = None
+        self, x: NDArray[np.float64], d2: _Nearest | None = None
     ) -> NDArray[np.float64]:
         """Kernel-weighted share of each action (``classes_`` order) near the state ``x``.
 
@@ -954,9 +968,8 @@ default="inseparable"
         about 4 µs where one ``cKDTree.query`` takes 12 (954 demonstrations, benchmarks/run.py).
         """
         k = min(int(self.option_neighbours), self.n_samples_)
-        if d2 is not None:
-            idx = np.argpartition(d2, k - 1)[:k] if k < d2.size else np.arange(d2.size)
-            sq = d2[idx]
+        if d2 is not None and d2[1].size >= k:
+            idx, sq = d2[1][:k], d2[0][:k] ** 2
         else:
             dist, idx = self._tree.query(x, k=k)
             idx = np.atleast_1d(idx)
@@ -966,9 +979,7 @@ default="inseparable"
         sums = np.bincount(self._y_codes[idx], weights=w, minlength=len(self.classes_))
         return sums / sums.sum()
 
-    def _neighbour_choice(
-        self, x: NDArray[np.float64], d2: NDArray[np.float64] | None = None
-    ) -> OptionClass:
+    def _neighbour_choice(self, x: NDArray[np.float64], d2: _Nearest | None = None) -> OptionClass:
         """The actions of the nearest demonstrations to ``x``, with their kernel weights.
 
         An action whose share is under 1% (demonstrated only far beyond the nearest ones) is
@@ -986,7 +997,7 @@ default="inseparable"
         return OptionClass(frozenset(acts), np.empty(0, dtype=np.intp), weights, name)
 
     def _neighbour_option(
-        self, option: OptionClass, x: NDArray[np.float64], d2: NDArray[np.float64] | None = None
+        self, option: OptionClass, x: NDArray[np.float64], d2: _Nearest | None = None
     ) -> OptionClass:
         """``option`` with weights from the actions of the nearest demonstrations to ``x``."""
         share = self._neighbour_weights(x, d2)

@@ -68,6 +68,9 @@ class FitCache:
         #: a retrain after one more demonstration updates them; see
         #: :func:`choicelfd.separability.neighbour_geometry`).
         self.geometry: Any = None
+        #: The nearest-neighbour table of the last fit's demonstrations (one slot, updated the
+        #: same way; see :func:`choicelfd.separability.nearest_neighbours`).
+        self.neighbours: Any = None
 
     def __len__(self) -> int:
         return len(self._entries)
