@@ -11,7 +11,16 @@ Every comparison runs both arms in this one process, on the same data, one after
   same fitted policy;
 - *batch*: ``ConfidencePolicy.classify`` on 10^6 states (target: under a second);
 - *scaling*: update, cold fit and decide for N = 50 ... 20,000 demonstrations; the update's cost
-  should grow no faster than N log N.
+  should grow no faster than N log N;
+- *grid*: update, straightforward build and decide at d = 2, 8, 16, 32 features and N = 1,000,
+  10,000, 20,000 demonstrations (the obstacle states embedded in d features, :func:`embed`).
+  Targets: update at least 5x faster than the straightforward build at every point, with the
+  same policy, and growing as N^1.2 or slower at every d (the log-log slope from 1,000 to
+  20,000); decide at least 8x faster than ``predict_proba`` at d = 2 (also at N = 100,000) and
+  4x at d = 32, and within 2.5x of the numpy floor (the same components' log-densities and the
+  nearest demonstration's distance, hand-written, :func:`floor_decide`) everywhere;
+- *memory*: ``classify`` on 10^7 states with under 600 MiB of peak traced memory (tracemalloc),
+  and its outputs identical to the path that forms the posterior per block and concatenates.
 
 The straightforward build is the package's own reference path (``reference_path()``): the same
 algorithm with scikit-learn's ``GaussianMixture`` for every candidate with two or more components,
@@ -24,8 +33,8 @@ trials in a seeded random order, their noisy states and actions. BLAS and OpenMP
 one thread for both arms (``--threads``): on a shared 2-core machine scikit-learn's ``KMeans``
 otherwise loses 10-20x to thread contention, which would measure the machine, not the code.
 
-Run: ``python benchmarks/run.py`` or ``make bench`` (about 30 s here; ``--quick`` for a smoke
-run). Exits 1 when a target is missed.
+Run: ``python benchmarks/run.py`` or ``make bench`` (several minutes here; ``--quick`` for a
+smoke run). Exits 1 when a target is missed.
 """
 
 from __future__ import annotations
@@ -37,12 +46,14 @@ import platform
 import statistics
 import sys
 import time
+import tracemalloc
 import warnings
 from collections.abc import Callable
 from typing import Any
 
 import numpy as np
 import sklearn
+from scipy.spatial import cKDTree
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
@@ -53,6 +64,9 @@ from choicelfd.classifiers._fast import reference_path
 from choicelfd.data.library import record_library
 
 SCALING_N = (50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000)
+GRID_D = (2, 8, 16, 32)
+GRID_N = (1000, 10000, 20000)
+DECIDE_LARGE_N = 100_000
 
 
 def demonstrations(n: int, seed: int = 0) -> tuple[np.ndarray, list[Any]]:
@@ -65,6 +79,37 @@ def demonstrations(n: int, seed: int = 0) -> tuple[np.ndarray, list[Any]]:
     if X.shape[0] < n:
         raise RuntimeError(f"the library gave {X.shape[0]} steps, fewer than {n}")
     return X[:n], y[:n]
+
+
+def embed(X: np.ndarray, d: int, seed: int = 0) -> np.ndarray:
+    """The 2-D states ``X`` in ``d`` features: a seeded random rotation of the states with
+    ``d - 2`` more coordinates of Gaussian noise (standard deviation 5% of the states' spread).
+
+    The actions still depend on the plane the states span; the extra features carry noise only,
+    as irrelevant sensor readings would.
+    """
+    if d == X.shape[1]:
+        return X
+    rng = np.random.default_rng(seed)
+    spread = float(X.std(axis=0).mean())
+    noise = rng.normal(scale=0.05 * spread, size=(X.shape[0], d - X.shape[1]))
+    rotation, _ = np.linalg.qr(rng.normal(size=(d, d)))
+    return np.hstack([X, noise]) @ rotation.T
+
+
+def tiled(X: np.ndarray, y: list[Any], n: int, seed: int = 5) -> tuple[np.ndarray, list[Any]]:
+    """``n`` demonstrations from the recorded ones: copies of them jittered by Gaussian noise of
+    a quarter of their mean nearest-neighbour distance (recording 10^5 steps takes minutes).
+    """
+    if n <= X.shape[0]:
+        return X[:n], y[:n]
+    copies = math.ceil(n / X.shape[0])
+    spacing = float(cKDTree(X).query(X, k=2)[0][:, 1].mean())
+    rng = np.random.default_rng(seed)
+    big = np.vstack(
+        [X] + [X + rng.normal(scale=0.25 * spacing, size=X.shape) for _ in range(copies - 1)]
+    )
+    return big[:n], (y * copies)[:n]
 
 
 def per_call(fn: Callable[[], Any], calls: int, repeats: int = 5) -> float:
@@ -251,6 +296,153 @@ def bench_scaling(
     return ok
 
 
+def floor_decide(fitted: ConfidencePolicy, X: np.ndarray) -> Callable[[np.ndarray], Any]:
+    """The numpy floor of one decision: the acting classifier's component log-densities and
+    arg-max, and the nearest demonstration's distance, by the faster of a scan of the points
+    (feature by feature) and one ``cKDTree.query`` (chosen here by timing both).
+    """
+    clf = fitted.classifier_
+    k, d = clf.means_.shape
+    whiten = np.ascontiguousarray(clf.precisions_cholesky_.transpose(1, 0, 2).reshape(d, k * d))
+    shift = np.einsum("kd,kde->ke", clf.means_, clf.precisions_cholesky_).reshape(k * d)
+    offset = clf.log_component_offset_
+    cols = np.ascontiguousarray(X.T)
+    tree = cKDTree(X)
+
+    def densities(x: np.ndarray) -> int:
+        z = x @ whiten - shift
+        return int((offset - 0.5 * (z * z).reshape(k, d).sum(axis=1)).argmax())
+
+    def scan(x: np.ndarray) -> float:
+        d2 = (cols[0] - x[0]) ** 2
+        for j in range(1, d):
+            d2 += (cols[j] - x[j]) ** 2
+        return float(d2.min())
+
+    x0 = X[0]
+    t_scan = per_call(lambda: scan(x0), 100, repeats=3)
+    t_tree = per_call(lambda: tree.query(x0, k=1), 100, repeats=3)
+    if t_scan < t_tree:
+        return lambda x: (densities(x), scan(x))
+    return lambda x: (densities(x), tree.query(x, k=1))
+
+
+def decide_times(fitted: ConfidencePolicy, X: np.ndarray, calls: int) -> tuple[float, float, float]:
+    """µs per state of decide(), of GaussianMixture(4).predict_proba on one sample, of the floor.
+
+    The mixture is fitted on at most 2,000 of the states: the cost of ``predict_proba`` on one
+    sample does not depend on how many points fitted it.
+    """
+    states = X[np.random.default_rng(3).integers(0, X.shape[0], calls)]
+    gm = GaussianMixture(4, random_state=0).fit(X[:2000])
+    floor = floor_decide(fitted, X)
+    it = itertools.cycle(states)
+    t_sk = per_call(lambda: gm.predict_proba(next(it)[None, :]), calls, repeats=3)
+    t_dec = per_call(lambda: fitted.decide(next(it)), calls, repeats=3)
+    t_floor = per_call(lambda: floor(next(it)), calls, repeats=3)
+    return t_dec * 1e6, t_sk * 1e6, t_floor * 1e6
+
+
+def bench_grid(
+    X2: np.ndarray, y: list[Any], dims: tuple[int, ...], sizes: tuple[int, ...], quick: bool
+) -> bool:
+    line("## Grid over features d and demonstrations N (both arms in this process)")
+    line(
+        "| d | N | straightforward build s | fast update s (median) | speed-up | same policy | "
+        "decide µs | predict_proba µs | floor µs | decide vs predict_proba | decide / floor |"
+    )
+    line("|---:|---:|---:|---:|---:|:---:|---:|---:|---:|---:|---:|")
+    ok_update = ok_decide = True
+    slopes = {}
+    for d in dims:
+        X = embed(X2, d)
+        rows = []
+        for n in sizes:
+            updates = 3 if n >= 10000 or quick else 5
+            with reference_path():
+                t_ref, ref = timed(lambda n=n, X=X: policy().fit(X[:n], y[:n]))
+            times, looped = update_times(X, y, n, updates)
+            t_upd = statistics.median(times)
+            same = same_policy(looped, ref)
+            t_dec, t_sk, t_floor = decide_times(looped, X[:n], 300 if quick else 1000)
+            speed = t_ref / t_upd
+            need = 8.0 if d == 2 else 4.0 if d == 32 else 0.0
+            ok_update &= speed >= 5.0 and same
+            ok_decide &= t_sk / t_dec >= need and t_dec / t_floor <= 2.5
+            rows.append((n, t_upd))
+            line(
+                f"| {d} | {n} | {t_ref:.3f} | {t_upd:.4f} | {speed:.1f}x | "
+                f"{'yes' if same else 'NO'} | {t_dec:.1f} | {t_sk:.1f} | {t_floor:.1f} | "
+                f"{t_sk / t_dec:.1f}x | {t_dec / t_floor:.2f} |"
+            )
+        slopes[d] = math.log(rows[-1][1] / rows[0][1]) / math.log(rows[-1][0] / rows[0][0])
+    for d, slope in slopes.items():
+        line(f"d = {d}: update grows as N^{slope:.2f} from N={sizes[0]} to N={sizes[-1]}")
+    ok_growth = all(s <= 1.2 for s in slopes.values())
+    line(
+        "target: update at least 5x the straightforward build, same policy, at every point -> "
+        f"{verdict(ok_update)}"
+    )
+    line(f"target: update growth exponent <= 1.2 at every d -> {verdict(ok_growth)}")
+    line(
+        "target: decide >= 8x predict_proba at d = 2, >= 4x at d = 32, within 2.5x of the "
+        f"floor everywhere -> {verdict(ok_decide)}"
+    )
+    line()
+    return ok_update and ok_growth and ok_decide
+
+
+def bench_decide_large(X: np.ndarray, y: list[Any], n: int) -> bool:
+    line(
+        f"## One decision with {n:,} demonstrations (d = {X.shape[1]}; the recorded ones and "
+        "jittered copies)"
+    )
+    t_fit, fitted = timed(lambda: policy().fit(X[:n], y[:n]))
+    t_dec, t_sk, t_floor = decide_times(fitted, X[:n], 1000)
+    line(
+        f"fit {t_fit:.1f} s; decide {t_dec:.1f} µs, predict_proba {t_sk:.1f} µs, floor "
+        f"{t_floor:.1f} µs"
+    )
+    ok = t_sk / t_dec >= 8.0 and t_dec / t_floor <= 2.5
+    line(
+        f"target: decide >= 8x predict_proba ({t_sk / t_dec:.1f}x) and within 2.5x of the "
+        f"floor ({t_dec / t_floor:.2f}) -> {verdict(ok)}"
+    )
+    line()
+    return ok
+
+
+def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
+    line(f"## Memory of classifying {n_states:,} states")
+    fitted = policy().fit(X, y)
+    rng = np.random.default_rng(4)
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    check = rng.uniform(lo, hi, size=(10**6, X.shape[1]))
+    res = fitted.classify(check)
+    _, pred, conf, bnd = fitted.classifier_._classify_codes(check)  # posterior per block
+    same = (
+        np.array_equal(res.label, fitted.classifier_.classes_[pred])
+        and np.array_equal(res.confidence, conf)
+        and np.array_equal(res.boundary, bnd)
+    )
+    del check, res, pred, conf, bnd
+    states = rng.uniform(lo, hi, size=(n_states, X.shape[1]))
+    tracemalloc.start()
+    t, out = timed(lambda: fitted.classify(states))
+    peak = tracemalloc.get_traced_memory()[1] / 2**20
+    tracemalloc.stop()
+    outputs = sum(getattr(out, f).nbytes for f in out.__dataclass_fields__) / 2**20
+    line(
+        f"input {states.nbytes / 2**20:.0f} MiB, outputs {outputs:.0f} MiB, peak traced "
+        f"{peak:.0f} MiB, {t:.1f} s (traced)"
+    )
+    line(f"same outputs as the per-block posterior path (10^6 states): {'yes' if same else 'NO'}")
+    ok = peak < 600 and same
+    line(f"target: peak traced memory under 600 MiB -> {peak:.0f} MiB {verdict(ok)}")
+    line()
+    return ok
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, N up to 2,000")
@@ -271,7 +463,10 @@ def main(argv: list[str] | None = None) -> int:
         f"{sklearn.__version__}, {platform.machine()}, threads={args.threads}"
     )
     t0 = time.perf_counter()
-    X, y = demonstrations(max(sizes) + updates + 1)
+    grid_n = GRID_N if not args.quick else (1000, 2000)
+    grid_d = GRID_D if not args.quick else (2, 32)
+    n_large = DECIDE_LARGE_N if not args.quick else 10000
+    X, y = demonstrations(max(max(sizes), max(grid_n)) + updates + 1)
     line(
         f"data: {X.shape[0]} obstacle-domain demonstrations ({time.perf_counter() - t0:.1f} s "
         "to record)"
@@ -283,6 +478,9 @@ def main(argv: list[str] | None = None) -> int:
             bench_update(X, y, (200, 2000), updates),
             bench_batch(X[:954], y[:954], 10**5 if args.quick else 10**6),
             bench_scaling(X, y, sizes, updates, min(args.reference_max_n, max(sizes))),
+            bench_grid(X, y, grid_d, grid_n, args.quick),
+            bench_decide_large(*tiled(X, y, n_large), n_large),
+            bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
         ]
     line(
         f"all targets met: {'yes' if all(results) else 'NO'} "

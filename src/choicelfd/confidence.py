@@ -26,6 +26,7 @@ if TYPE_CHECKING:
     from choicelfd.separability import NeighbourTable
 
 __all__ = [
+    "NearestQuery",
     "NoveltyTest",
     "boundary_thresholds",
     "compatibility_matrix",
@@ -210,39 +211,75 @@ class NoveltyTest:
         set. Where the ``k``-th nearest ties with the next one, which of them is returned is
         the tree's choice, so the tree is asked. Among equally distant neighbours inside the
         ``k`` the order may differ from the tree's.
-
-        For few points one ``cKDTree.query`` is mostly call overhead, so up to
-        ``n_samples * (n_features + 4) <= 40,000`` the points are scanned (feature by feature)
-        and beyond the tree is asked. Measured for one state, k = 12, one BLAS thread, the
-        obstacle demonstrations (embedded in more features with noise for d > 2): scan / tree
-        µs at d = 2: 1k 18 / 60, 4k 35 / 70, 10k 90 / 65; d = 8: 1k 30 / 75, 4k 100 / 90;
-        d = 32: 1k 85 / 170 (a loaded 2-core machine; benchmarks/run.py).
         """
-        n = self.n_samples
-        k = min(int(k), n)
-        if self._cols is None or k < 1:
-            if self._tree is None:
-                return np.full(1, np.inf), np.zeros(1, dtype=np.intp)
-            dist, idx = self._tree.query(x, k=k)
-            return np.atleast_1d(dist), np.atleast_1d(np.asarray(idx, dtype=np.intp))
-        d2 = squared_distances_cols(self._cols, x)
+        return self.query(x, k).nearest()
+
+    def query(self, x: NDArray[np.float64], k: int = 1) -> NearestQuery:
+        """One state's nearest demonstrations, for the distance and up to ``k`` neighbours.
+
+        For few points one ``cKDTree.query`` is mostly call overhead, so while
+        ``n_samples * (n_features + 4) <= 40,000`` the points are scanned (feature by feature,
+        once: :attr:`NearestQuery.distance` is the scan's minimum and
+        :meth:`NearestQuery.nearest` partitions the same distances), and beyond the tree is
+        asked once for ``k`` neighbours. Measurements: ``benchmarks/run.py``.
+        """
+        return NearestQuery(self, x, min(int(k), self.n_samples))
+
+    def is_novel(self, distance: ArrayLike) -> NDArray[np.bool_]:
+        """Whether each distance exceeds the threshold."""
+        return np.asarray(distance, dtype=np.float64) > self.threshold
+
+
+class NearestQuery:
+    """The nearest demonstrations of one state, from one scan or one tree query.
+
+    Made by :meth:`NoveltyTest.query`. :attr:`distance` is the nearest one's distance;
+    :meth:`nearest` the ``k`` nearest, sorted, partitioned from the same scan.
+    """
+
+    __slots__ = ("_d2", "_k", "_result", "_test", "_x", "distance")
+
+    def __init__(self, test: NoveltyTest, x: NDArray[np.float64], k: int) -> None:
+        self._test, self._x, self._k = test, x, k
+        self._result: tuple[NDArray[np.float64], NDArray[np.intp]] | None = None
+        self._d2: NDArray[np.float64] | None = None
+        if test._cols is not None and k >= 1:
+            self._d2 = squared_distances_cols(test._cols, x)
+            self.distance = float(np.sqrt(self._d2.min()))
+        elif test._tree is None:
+            self.distance = float("inf")
+            self._result = (np.full(1, np.inf), np.zeros(1, dtype=np.intp))
+        else:
+            self._result = self._tree_query()
+            self.distance = float(self._result[0][0])
+
+    def _tree_query(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        dist, idx = self._test._tree.query(self._x, k=self._k)  # type: ignore[union-attr]
+        return np.atleast_1d(dist), np.atleast_1d(np.asarray(idx, dtype=np.intp))
+
+    def nearest(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """The ``k`` nearest demonstrations: sorted distances and indices (see
+        :meth:`NoveltyTest.nearest`)."""
+        if self._result is None:
+            self._result = self._from_scan()
+        return self._result
+
+    def _from_scan(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        d2: NDArray[np.float64] = self._d2  # type: ignore[assignment]
+        k, n = self._k, d2.shape[0]
         if k == 1:
             i = int(d2.argmin())
             if (d2 == d2[i]).sum() == 1:
                 return np.sqrt(d2[i : i + 1]), np.array([i], dtype=np.intp)
         elif k < n:
-            part = np.argpartition(d2, k)
+            part = d2.argpartition(k)
             idx = part[:k]
-            if d2[part[k]] != d2[idx].max():
-                idx = idx[np.argsort(d2[idx], kind="stable")]
-                return np.sqrt(d2[idx]), idx
+            top = d2[idx]
+            if d2[part[k]] != top.max():
+                order = top.argsort(kind="stable")
+                return np.sqrt(top[order]), idx[order]
         else:
-            idx = np.argsort(d2, kind="stable")
+            idx = d2.argsort(kind="stable")
             return np.sqrt(d2[idx]), idx
         # A tie at the k-th neighbour: the tree decides which one is returned.
-        dist, idx = self._tree.query(x, k=k)  # type: ignore[union-attr]
-        return np.atleast_1d(dist), np.atleast_1d(np.asarray(idx, dtype=np.intp))
-
-    def is_novel(self, distance: ArrayLike) -> NDArray[np.bool_]:
-        """Whether each distance exceeds the threshold."""
-        return np.asarray(distance, dtype=np.float64) > self.threshold
+        return self._tree_query()

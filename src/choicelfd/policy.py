@@ -28,6 +28,7 @@ from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import ProbabilisticClassifier
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.confidence import (
+    NearestQuery,
     NoveltyTest,
     boundary_thresholds,
     compatibility_matrix,
@@ -56,8 +57,8 @@ logger = logging.getLogger(__name__)
 # 37 µs, against 60-70 µs for one cKDTree.query at any of these sizes (a loaded 2-core machine).
 _BRUTE_FORCE_NEAREST = 8192
 
-# The nearest demonstrations of one state, (sorted distances, indices): NoveltyTest.nearest.
-_Nearest = tuple[NDArray[np.float64], NDArray[np.intp]]
+# The nearest demonstrations of one state: NoveltyTest.query.
+_Nearest = NearestQuery
 
 
 @dataclass(frozen=True)
@@ -507,8 +508,7 @@ default="inseparable"
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
         """(label index, confidence, boundary), trusting ``X`` to be validated already."""
         if isinstance(clf, GMMClassifier):
-            _, pred, conf, bnd = clf._classify_codes(X)
-            return clf.classes_[pred], conf, bnd
+            return clf._classify_labels(X)  # type: ignore[return-value]
         lab, conf, bnd = clf.classify(X)
         return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
 
@@ -847,9 +847,8 @@ default="inseparable"
             distance, novel = float("inf"), False
         else:
             if fast:  # one query for the novelty test and the neighbour weights
-                weights = "neighbours" in (self.novel_action, self.option_weights)
-                d2 = self.novelty_.nearest(x1, int(self.option_neighbours) if weights else 1)
-                distance = float(d2[0][0])
+                d2 = self.novelty_.query(x1, int(self.option_neighbours))
+                distance = d2.distance
             else:
                 distance = float(self.novelty_.distance(x)[0])
             novel = distance > self.novelty_.threshold
@@ -968,8 +967,9 @@ default="inseparable"
         about 4 µs where one ``cKDTree.query`` takes 12 (954 demonstrations, benchmarks/run.py).
         """
         k = min(int(self.option_neighbours), self.n_samples_)
-        if d2 is not None and d2[1].size >= k:
-            idx, sq = d2[1][:k], d2[0][:k] ** 2
+        if d2 is not None:
+            dist, idx = d2.nearest()
+            sq = dist**2
         else:
             dist, idx = self._tree.query(x, k=k)
             idx = np.atleast_1d(idx)

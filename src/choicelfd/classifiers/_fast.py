@@ -148,9 +148,11 @@ class ComponentTable:
         return pred, float(top / per_class.sum()), boundary
 
     def classify(
-        self, X: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        self, X: NDArray[np.float64], *, posterior: bool = True
+    ) -> tuple[NDArray[np.float64] | None, NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
         """Posterior (n, C), class index, confidence and boundary of a block of states.
+
+        With ``posterior=False`` the posterior is not formed (None in its place).
 
         Works component-major, on (K, n) arrays: numpy reduces over a leading axis of a few
         rows about 10x faster than over a trailing axis of a few columns, and the per-row
@@ -193,6 +195,5 @@ class ComponentTable:
             better = (pred == cls[j]) & (log_dens[j] > top)
             boundary[better] = j
             top[better] = log_dens[j][better]
-        posterior = (per_class / total).T
         confidence = best / total if self.posterior else dens[boundary, np.arange(n)] / total
-        return posterior, pred, confidence, boundary
+        return (per_class / total).T if posterior else None, pred, confidence, boundary

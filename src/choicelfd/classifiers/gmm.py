@@ -442,6 +442,32 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         parts = [block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore[return-value]
 
+    def _classify_labels(
+        self, X: NDArray[np.float64]
+    ) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
+        """(label from ``classes_``, confidence, boundary) of validated rows, block by block.
+
+        The outputs are allocated once and filled a block of rows at a time, and the
+        posterior, which only ``predict_proba`` returns, is never formed: the working memory
+        stays near ``_BLOCK_ROWS`` rows whatever the batch (10^7 states: 1.5 GiB traced
+        when the blocks' posteriors were concatenated and discarded).
+        """
+        n = X.shape[0]
+        fast = fast_enabled()
+        labels = np.empty(n, dtype=self.classes_.dtype)
+        confidence = np.empty(n)
+        boundary = np.empty(n, dtype=np.intp)
+        for i in range(0, n, _BLOCK_ROWS):
+            rows = slice(i, min(i + _BLOCK_ROWS, n))
+            if fast:
+                _, pred, conf, bnd = self._table.classify(X[rows], posterior=False)
+            else:
+                _, pred, conf, bnd = self._classify_block(X[rows])
+            labels[rows] = self.classes_[pred]
+            confidence[rows] = conf
+            boundary[rows] = bnd
+        return labels, confidence, boundary
+
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
         """Classify states into (label, confidence, decision boundary).
 
@@ -458,9 +484,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         boundary : ndarray of shape (n_samples,)
             Index of the predicted label's component with the largest weighted density.
         """
-        X = self._check_X(X)
-        _, pred, confidence, boundary = self._classify_codes(X)
-        return self.classes_[pred], confidence, boundary
+        return self._classify_labels(self._check_X(X))
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Posterior probability of each class, shape (n_samples, n_classes)."""
@@ -469,5 +493,4 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X: ArrayLike) -> NDArray:
         """The most probable class of each state."""
-        X = self._check_X(X)
-        return self.classes_[self._classify_codes(X)[1]]
+        return self._classify_labels(self._check_X(X))[0]
