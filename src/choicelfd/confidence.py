@@ -121,8 +121,12 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
     return float(dist[:, 1].mean())
 
 
-# NoveltyTest.nearest scans the points for one state while n_samples * (n_features + 4) is at
-# most this, and asks the KD-tree beyond. See NoveltyTest.nearest for the measurements.
+# NoveltyTest.query scans the points for one state while n_samples * (n_features + 4) is at
+# most this, and asks the KD-tree beyond. Measured for one state, k = 12, one BLAS thread, random
+# normal points, on the shared 2-core machine (load 4-8, so noisy), scan / tree µs: d = 2: 1k
+# 31 / 55-134, 4k 60 / 72, 10k 142 / 62; d = 8: 1k 111 / 67-134, 4k 104 / 117, 10k 486 / 365;
+# d = 32: 1k 394 / 168-225, 4k 528 / 461. The budget puts the cut near 6.7k points at d = 2,
+# 3.3k at d = 8, 2k at d = 16 and 1.1k at d = 32.
 _SCAN_BUDGET = 40_000
 
 # Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay

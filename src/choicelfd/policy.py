@@ -52,11 +52,6 @@ __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
 logger = logging.getLogger(__name__)
 
-# decide() finds the nearest demonstration by a scan up to this many points and asks the
-# KD-tree beyond. Measured for one state: 954 points 18 µs, 4,096 points 27 µs, 8,000 points
-# 37 µs, against 60-70 µs for one cKDTree.query at any of these sizes (a loaded 2-core machine).
-_BRUTE_FORCE_NEAREST = 8192
-
 # The nearest demonstrations of one state: NoveltyTest.query.
 _Nearest = NearestQuery
 
@@ -508,7 +503,7 @@ default="inseparable"
     ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
         """(label index, confidence, boundary), trusting ``X`` to be validated already."""
         if isinstance(clf, GMMClassifier):
-            return clf._classify_labels(X)  # type: ignore[return-value]
+            return clf._classify_labels(X)
         lab, conf, bnd = clf.classify(X)
         return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
 
@@ -628,8 +623,6 @@ default="inseparable"
         self._label_of_code = (
             [int(k) for k in clf.classes_] if isinstance(clf, GMMClassifier) else None
         )
-        few = self.novelty_ is not None and X.shape[0] <= _BRUTE_FORCE_NEAREST
-        self._nearest_cols = np.array(X.T, dtype=np.float64, order="C") if few else None
         # OptionClass.choose draws with Generator.choice(n, p=p), which is cumsum, normalise,
         # one random() and searchsorted(side="right"); doing those steps here draws the same
         # action from the same stream in ~2 µs instead of ~25 µs of argument checking.
@@ -639,27 +632,6 @@ default="inseparable"
             cdf = p.cumsum()
             cdf /= cdf[-1]
             self._option_cdf[k] = (list(opt.weights), cdf)
-
-    def _nearest_distance(self, x: NDArray[np.float64]) -> float:
-        """Distance from ``x`` to the nearest training point, as the KD-tree computes it.
-
-        A scan over the points stored feature by feature (``sum_j (p_j - x_j)^2``, the KD-tree's
-        own arithmetic, so the result is the same to the bit; tested). One ``cKDTree.query``
-        is mostly call overhead for a single state, so the scan wins up to
-        ``_BRUTE_FORCE_NEAREST`` points (figures there); beyond, the tree is used.
-        """
-        return float(np.sqrt(self._squared_distances(x).min()))
-
-    def _squared_distances(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Squared distances from ``x`` to every training point (see ``_nearest_distance``)."""
-        cols: NDArray[np.float64] = self._nearest_cols  # type: ignore[assignment]
-        d2 = cols[0] - x[0]
-        d2 *= d2
-        for j in range(1, len(cols)):
-            diff = cols[j] - x[j]
-            diff *= diff
-            d2 += diff
-        return d2
 
     def _representative(self, k: int) -> Hashable:
         if k in self._option_of_label:
@@ -831,8 +803,9 @@ default="inseparable"
         x1 = self._check_state(state)
         x = x1[None, :]
         d2: _Nearest | None = None
-        # The single-state path: the classifier's ComponentTable, a scan for the nearest point
-        # (reused for the neighbour weights) and the option draw done inline give decide() in
+        # The single-state path: the classifier's ComponentTable, one query for the nearest
+        # points (NoveltyTest.query, reused for the neighbour weights) and the option draw
+        # done inline give decide() in
         # ~23 µs where the batch code on one row takes ~560 µs (benchmarks/run.py);
         # tests/test_fast_path.py checks that both give the same decisions.
         fast = fast_enabled() and self._label_of_code is not None
@@ -962,9 +935,8 @@ default="inseparable"
         The weights are taken relative to the nearest demonstration's, which keeps them finite
         however far ``x`` lies.
 
-        ``d2``, the squared distances to every training point (decide()'s scan for the novelty
-        test), saves the KD-tree query: a partial sort of them finds the same neighbours in
-        about 4 µs where one ``cKDTree.query`` takes 12 (954 demonstrations, benchmarks/run.py).
+        ``d2``, decide()'s query for the novelty test (:meth:`NoveltyTest.query`), gives the
+        same neighbours from the same scan or tree query, so there is no second one.
         """
         k = min(int(self.option_neighbours), self.n_samples_)
         if d2 is not None:

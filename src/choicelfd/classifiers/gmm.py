@@ -438,7 +438,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         # The table computes what _classify_block computes, ~2.6x faster (measured in _fast.py).
         block = self._table.classify if fast_enabled() else self._classify_block
         if X.shape[0] <= _BLOCK_ROWS:
-            return block(X)
+            return block(X)  # type: ignore[return-value]
         parts = [block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore[return-value]
 

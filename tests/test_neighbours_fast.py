@@ -1,0 +1,184 @@
+"""The nearest-neighbour fast paths equal the KD-tree computations they replace.
+
+The scan's distances are cKDTree's to the bit; the incremental table, the geometry read from it
+and the kept pairs equal a whole computation after every appended point, with ties and
+duplicated points included; one decision's query gives the tree's neighbours.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import pytest
+from scipy.spatial import cKDTree
+
+from choicelfd import ConfidencePolicy
+from choicelfd._distances import squared_distances, squared_distances_cols
+from choicelfd.classifiers._fast import reference_path
+from choicelfd.confidence import NoveltyTest, mean_nearest_neighbor_distance
+from choicelfd.separability import (
+    extend_ring,
+    nearest_neighbours,
+    neighbour_geometry,
+)
+
+
+def _points(rng: np.random.Generator, n: int, d: int, ties: bool) -> np.ndarray:
+    """Random points, or (``ties``) points on a small integer grid: equal distances, duplicates."""
+    if ties:
+        return rng.integers(0, 4, size=(n, d)).astype(np.float64)
+    return rng.normal(size=(n, d)) * rng.uniform(0.5, 50, d)
+
+
+@pytest.mark.parametrize("d", [1, 2, 3, 4, 5, 8, 13, 32])
+def test_scan_distances_are_the_trees_to_the_bit(rng, d):
+    X = _points(rng, 500, d, ties=False)
+    queries = rng.normal(size=(20, d)) * 30
+    dist, _ = cKDTree(X).query(queries, k=8)
+    cols = np.ascontiguousarray(X.T)
+    for q, expected in zip(queries, dist, strict=True):
+        np.testing.assert_array_equal(np.sort(np.sqrt(squared_distances(X, q)))[:8], expected)
+        np.testing.assert_array_equal(
+            np.sort(np.sqrt(squared_distances_cols(cols, q)))[:8], expected
+        )
+
+
+@pytest.mark.parametrize(("d", "ties"), [(2, False), (8, False), (32, False), (2, True), (3, True)])
+def test_incremental_table_equals_the_whole_after_every_point(rng, d, ties):
+    X = _points(rng, 120, d, ties)
+    k = 5
+    table = None
+    for n in range(1, X.shape[0] + 1):
+        table = nearest_neighbours(X[:n], k, previous=table)
+        whole = nearest_neighbours(X[:n], k)
+        np.testing.assert_array_equal(table.distances, whole.distances)
+        if not whole.ties:
+            np.testing.assert_array_equal(table.neighbours, whole.neighbours)
+            _, nb = cKDTree(X[:n]).query(X[:n], k=min(k + 1, n))
+            np.testing.assert_array_equal(table.neighbours, np.reshape(nb, (n, -1)))
+        assert table.mean_distance == mean_nearest_neighbor_distance(X[:n])
+
+
+@pytest.mark.parametrize(("d", "ties"), [(2, False), (8, False), (2, True)])
+def test_geometry_from_the_table_equals_the_whole(rng, d, ties):
+    X = _points(rng, 150, d, ties)
+    k, geometry, table = 6, None, None
+    for n in range(20, X.shape[0] + 1):
+        bound = 3.0 * mean_nearest_neighbor_distance(X[:n])
+        table = nearest_neighbours(X[:n], k, previous=table)
+        geometry = neighbour_geometry(X[:n], k, bound, geometry, table=table)
+        whole = neighbour_geometry(X[:n], k, bound)
+        for name in ("neighbours", "distances", "valid", "nearest"):
+            np.testing.assert_array_equal(getattr(geometry, name), getattr(whole, name))
+
+
+@pytest.mark.parametrize(("d", "ties"), [(2, False), (16, False), (2, True)])
+def test_kept_pairs_equal_query_pairs_as_points_arrive(rng, d, ties):
+    X = _points(rng, 200, d, ties)
+    spacing = 1.0 if ties else mean_nearest_neighbor_distance(X)
+    table = None
+    for n in range(100, X.shape[0] + 1, 7):
+        table = nearest_neighbours(X[:n], 3, previous=table)
+        # Radii that shrink, grow a little, and grow beyond the kept slack.
+        for radius in (spacing, 0.97 * spacing, 1.04 * spacing, 1.6 * spacing):
+            i, j = table.pairs_within(radius)
+            got = set(zip(i.tolist(), j.tolist(), strict=True))
+            pairs = cKDTree(X[:n]).query_pairs(radius, output_type="ndarray")
+            want = {(int(a), int(b)) for a, b in pairs} | {(int(b), int(a)) for a, b in pairs}
+            assert got == want
+
+
+def test_extend_ring_with_the_table_equals_the_query(rng):
+    X = _points(rng, 300, 2, ties=False)
+    codes = (X[:, 0] > 0).astype(int) + (rng.random(300) < 0.3)
+    members = rng.random(300) < 0.2
+    radius = 1.5 * mean_nearest_neighbor_distance(X)
+    table = nearest_neighbours(X, 4)
+    np.testing.assert_array_equal(
+        extend_ring(X, codes, members, radius, table=table),
+        extend_ring(X, codes, members, radius),
+    )
+
+
+@pytest.mark.parametrize(
+    ("n", "d", "ties"),
+    [(300, 2, False), (300, 2, True), (300, 32, False), (20_000, 2, False), (200, 5, True)],
+)
+def test_one_query_gives_the_trees_neighbours(rng, n, d, ties):
+    X = _points(rng, n, d, ties)
+    test = NoveltyTest(X, 1.0)
+    tree = cKDTree(X)
+    for q in np.vstack([X[:10], rng.normal(size=(10, d)) * 2]):
+        query = test.query(q, 12)
+        dist, idx = query.nearest()
+        want_d, want_i = tree.query(q, k=12)
+        np.testing.assert_array_equal(dist, want_d)
+        assert query.distance == want_d[0] == test.distance(q[None])[0]
+        assert set(idx.tolist()) == set(np.atleast_1d(want_i).tolist())
+        np.testing.assert_array_equal(np.sqrt(squared_distances(X[idx], q)), dist)
+
+
+def test_novelty_test_reads_the_mean_from_the_table(rng):
+    X = _points(rng, 400, 8, ties=False)
+    table = nearest_neighbours(X, 1)
+    assert NoveltyTest(X, 2.0, neighbours=table).threshold == NoveltyTest(X, 2.0).threshold
+    with pytest.raises(ValueError, match="table of X"):
+        NoveltyTest(X[:-1], 2.0, neighbours=table)
+
+
+def _embedded(rng: np.random.Generator, n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two actions separated in the plane, a band of random choice, in ``d`` features."""
+    P = rng.uniform(0, 10, size=(n, 2))
+    y = np.where(P[:, 0] < 4, "F", rng.choice(["L", "R"], size=n)).astype(object)
+    rotation, _ = np.linalg.qr(rng.normal(size=(d, d)))
+    X = np.hstack([P, rng.normal(scale=0.3, size=(n, d - 2))]) @ rotation.T
+    return X, y
+
+
+def test_retrains_in_eight_features_equal_the_reference(rng):
+    X, y = _embedded(rng, 260, 8)
+    policy = ConfidencePolicy(random_state=1).fit(X[:245], y[:245])
+    cache = policy._fit_cache
+    for n in range(246, 261):  # one more demonstration at a time, as CBALearner retrains
+        policy = ConfidencePolicy(random_state=1)
+        policy._fit_cache = cache
+        policy.fit(X[:n], y[:n])
+    with reference_path():
+        ref = ConfidencePolicy(random_state=1).fit(X, y)
+    assert policy.labels_ == ref.labels_
+    np.testing.assert_array_equal(policy.train_labels_, ref.train_labels_)
+    np.testing.assert_allclose(policy.thresholds_, ref.thresholds_, rtol=1e-9, atol=1e-12)
+    assert policy.novelty_.threshold == ref.novelty_.threshold
+    states = X[rng.integers(0, 260, 60)] + rng.normal(scale=0.2, size=(60, 8))
+    a, b = np.random.default_rng(3), np.random.default_rng(3)
+    for s in states:
+        da = policy.decide(s, rng=a)
+        with reference_path():
+            db = ref.decide(s, rng=b)
+        assert (da.action, da.label, da.reason, da.boundary) == (
+            db.action,
+            db.label,
+            db.reason,
+            db.boundary,
+        )
+        assert da.distance == db.distance  # the scan's distance is the tree's to the bit
+
+
+def test_streamed_classification_equals_the_posterior_path(rng):
+    X, y = _embedded(rng, 300, 4)
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    states = rng.normal(size=(70_000, 4)) * 4 + 5  # more than two blocks of rows
+    res = policy.classify(states)
+    clf = policy.classifier_
+    _, pred, conf, bnd = clf._classify_codes(states)
+    np.testing.assert_array_equal(res.label, clf.classes_[pred])
+    np.testing.assert_array_equal(res.confidence, conf)
+    np.testing.assert_array_equal(res.boundary, bnd)
+    labels, confidence, boundary = clf.classify(states)
+    np.testing.assert_array_equal(labels, clf.classes_[pred])
+    np.testing.assert_array_equal(confidence, conf)
+    np.testing.assert_array_equal(boundary, bnd)
+    np.testing.assert_array_equal(clf.predict(states), clf.classes_[pred])
+    with reference_path():
+        ref = policy.classify(states)
+    np.testing.assert_array_equal(res.label, ref.label)
+    np.testing.assert_allclose(res.confidence, ref.confidence, rtol=1e-9, atol=1e-12)
