@@ -122,12 +122,18 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
 
 
 # NoveltyTest.query scans the points for one state while n_samples * (n_features + 4) is at
-# most this, and asks the KD-tree beyond. Measured for one state, k = 12, one BLAS thread, random
-# normal points, on the shared 2-core machine (load 4-8, so noisy), scan / tree µs: d = 2: 1k
-# 31 / 55-134, 4k 60 / 72, 10k 142 / 62; d = 8: 1k 111 / 67-134, 4k 104 / 117, 10k 486 / 365;
-# d = 32: 1k 394 / 168-225, 4k 528 / 461. The budget puts the cut near 6.7k points at d = 2,
-# 3.3k at d = 8, 2k at d = 16 and 1.1k at d = 32.
+# most _SCAN_BUDGET, or from _SCAN_DIMS features on while n_samples * n_features is at most
+# _SCAN_BUDGET_HIGH, and asks the KD-tree beyond. Measured for one state, k = 12, one BLAS
+# thread, random normal points, on the shared 2-core machine (load 4-8, so noisy), scan / tree
+# µs: d = 2: 1k 31 / 55-134, 4k 60 / 72, 10k 142 / 62; d = 8: 1k 111 / 67-134, 4k 104 / 117,
+# 10k 486 / 365; d = 16: 10k 548 / 578, 20k 1,361 / 2,688, 100k 6,074 / 10,028; d = 32: 10k
+# 1,142 / 1,669, 20k 1,911 / 4,514, 100k 14,477 / 31,334. In many dimensions a k = 12 search
+# prunes little (the 12th distance is not much smaller than most), so the scan wins well
+# beyond where it does in 2-D: the cut is near 6.7k points at d = 2, 3.3k at d = 8, 250k at
+# d = 16 and 125k at d = 32.
 _SCAN_BUDGET = 40_000
+_SCAN_DIMS = 12
+_SCAN_BUDGET_HIGH = 4_000_000
 
 # Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay
 # near 4 MiB whatever the batch, and only the distances are kept.
@@ -178,7 +184,10 @@ class NoveltyTest:
         )
         self.threshold = multiplier * self.mean_distance
         self.n_samples = X.shape[0]
-        scan = X.shape[0] > 0 and X.shape[0] * (X.shape[1] + 4) <= _SCAN_BUDGET
+        n, d = X.shape
+        scan = n > 0 and (
+            n * (d + 4) <= _SCAN_BUDGET or (d >= _SCAN_DIMS and n * d <= _SCAN_BUDGET_HIGH)
+        )
         # The points feature by feature, for the scan of nearest().
         self._cols = np.array(X.T, dtype=np.float64, order="C") if scan else None
 
@@ -221,11 +230,12 @@ class NoveltyTest:
     def query(self, x: NDArray[np.float64], k: int = 1) -> NearestQuery:
         """One state's nearest demonstrations, for the distance and up to ``k`` neighbours.
 
-        For few points one ``cKDTree.query`` is mostly call overhead, so while
-        ``n_samples * (n_features + 4) <= 40,000`` the points are scanned (feature by feature,
-        once: :attr:`NearestQuery.distance` is the scan's minimum and
+        For few points one ``cKDTree.query`` is mostly call overhead, and in many dimensions a
+        search prunes little, so while ``n_samples * (n_features + 4) <= 40,000``, or
+        ``n_samples * n_features <= 4,000,000`` from 12 features on, the points are scanned
+        (feature by feature, once: :attr:`NearestQuery.distance` is the scan's minimum and
         :meth:`NearestQuery.nearest` partitions the same distances), and beyond the tree is
-        asked once for ``k`` neighbours. Measurements: ``benchmarks/run.py``.
+        asked once for ``k`` neighbours (measurements at ``_SCAN_BUDGET``; ``make bench``).
         """
         return NearestQuery(self, x, min(int(k), self.n_samples))
 
