@@ -7,6 +7,8 @@ duplicated points included; one decision's query gives the tree's neighbours.
 
 from __future__ import annotations
 
+import itertools
+
 import numpy as np
 import pytest
 from scipy.spatial import cKDTree
@@ -105,9 +107,14 @@ def test_extend_ring_with_the_table_equals_the_query(rng):
 )
 def test_one_query_gives_the_trees_neighbours(rng, n, d, ties):
     X = _points(rng, n, d, ties)
-    test = NoveltyTest(X, 1.0)
+    scan = NoveltyTest(X, 1.0)
+    scan._cols = np.ascontiguousarray(X.T)  # whichever the test chose, both paths
+    tree_only = NoveltyTest(X, 1.0)
+    tree_only._cols = None
     tree = cKDTree(X)
-    for q in np.vstack([X[:10], rng.normal(size=(10, d)) * 2]):
+    for q, test in itertools.product(
+        np.vstack([X[:10], rng.normal(size=(10, d)) * 2]), (scan, tree_only)
+    ):
         query = test.query(q, 12)
         dist, idx = query.nearest()
         want_d, want_i = tree.query(q, k=12)

@@ -13,6 +13,7 @@ Pure functions over any policy classifier's output ``(label, confidence, boundar
 
 from __future__ import annotations
 
+import time
 from collections.abc import Hashable, Sequence
 from typing import TYPE_CHECKING
 
@@ -122,18 +123,18 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
 
 
 # NoveltyTest.query scans the points for one state while n_samples * (n_features + 4) is at
-# most _SCAN_BUDGET, or from _SCAN_DIMS features on while n_samples * n_features is at most
-# _SCAN_BUDGET_HIGH, and asks the KD-tree beyond. Measured for one state, k = 12, one BLAS
-# thread, random normal points, on the shared 2-core machine (load 4-8, so noisy), scan / tree
-# µs: d = 2: 1k 31 / 55-134, 4k 60 / 72, 10k 142 / 62; d = 8: 1k 111 / 67-134, 4k 104 / 117,
-# 10k 486 / 365; d = 16: 10k 548 / 578, 20k 1,361 / 2,688, 100k 6,074 / 10,028; d = 32: 10k
-# 1,142 / 1,669, 20k 1,911 / 4,514, 100k 14,477 / 31,334. In many dimensions a k = 12 search
-# prunes little (the 12th distance is not much smaller than most), so the scan wins well
-# beyond where it does in 2-D: the cut is near 6.7k points at d = 2, 3.3k at d = 8, 250k at
-# d = 16 and 125k at d = 32.
+# most _SCAN_BUDGET, asks the KD-tree beyond n_samples * n_features = _TREE_BEYOND, and in
+# between times both on a few of the demonstrations at fit and keeps the faster: which one wins
+# there depends on how the data fill their dimensions, not on d alone. Measured for one state,
+# k = 12, one BLAS thread, on the shared 2-core machine (load 4-18, so noisy), scan / tree µs:
+# random normal points, d = 2: 1k 31 / 55-134, 4k 60 / 72, 10k 142 / 62; d = 8: 1k 111 /
+# 67-134, 4k 104 / 117, 10k 486 / 365; d = 16: 10k 548 / 578, 100k 6,074 / 10,028; d = 32:
+# 10k 1,142 / 1,669, 100k 14,477 / 31,334 (a search prunes little in many dimensions); but on
+# the obstacle states embedded in 16 features with 5% noise (benchmarks/run.py) the tree won
+# at 10k and 20k points by 4-9x. Both give the same answer (the scan's distances are the
+# tree's; ties go to the tree), so the choice changes only the time.
 _SCAN_BUDGET = 40_000
-_SCAN_DIMS = 12
-_SCAN_BUDGET_HIGH = 4_000_000
+_TREE_BEYOND = 4_000_000
 
 # Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay
 # near 4 MiB whatever the batch, and only the distances are kept.
@@ -185,11 +186,38 @@ class NoveltyTest:
         self.threshold = multiplier * self.mean_distance
         self.n_samples = X.shape[0]
         n, d = X.shape
-        scan = n > 0 and (
-            n * (d + 4) <= _SCAN_BUDGET or (d >= _SCAN_DIMS and n * d <= _SCAN_BUDGET_HIGH)
-        )
-        # The points feature by feature, for the scan of nearest().
-        self._cols = np.array(X.T, dtype=np.float64, order="C") if scan else None
+        # The points feature by feature, for the scan of query().
+        self._cols: NDArray[np.float64] | None = None
+        if n > 0 and n * d <= _TREE_BEYOND:
+            self._cols = np.array(X.T, dtype=np.float64, order="C")
+            if n * (d + 4) > _SCAN_BUDGET and not self._scan_is_faster(X):
+                self._cols = None
+
+    def _scan_is_faster(self, X: NDArray[np.float64], k: int = 12) -> bool:
+        """Time a scan and a tree query for a few demonstrations (best of two rounds each)."""
+        probes = X[np.linspace(0, X.shape[0] - 1, 4).astype(np.intp)]
+        cols, tree = self._cols, self._tree
+        assert cols is not None and tree is not None
+        kk = min(k, X.shape[0] - 1)
+
+        def scan() -> None:
+            for p in probes:
+                squared_distances_cols(cols, p).argpartition(kk)
+
+        def search() -> None:
+            for p in probes:
+                tree.query(p, k=kk + 1)
+
+        best = {}
+        for name, fn in (("scan", scan), ("tree", search)):
+            fn()
+            rounds = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                fn()
+                rounds.append(time.perf_counter() - t0)
+            best[name] = min(rounds)
+        return best["scan"] < best["tree"]
 
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:
         """Distance from each row of ``X`` to its nearest demonstrated state.
@@ -230,12 +258,13 @@ class NoveltyTest:
     def query(self, x: NDArray[np.float64], k: int = 1) -> NearestQuery:
         """One state's nearest demonstrations, for the distance and up to ``k`` neighbours.
 
-        For few points one ``cKDTree.query`` is mostly call overhead, and in many dimensions a
-        search prunes little, so while ``n_samples * (n_features + 4) <= 40,000``, or
-        ``n_samples * n_features <= 4,000,000`` from 12 features on, the points are scanned
-        (feature by feature, once: :attr:`NearestQuery.distance` is the scan's minimum and
-        :meth:`NearestQuery.nearest` partitions the same distances), and beyond the tree is
-        asked once for ``k`` neighbours (measurements at ``_SCAN_BUDGET``; ``make bench``).
+        For few points one ``cKDTree.query`` is mostly call overhead, so while
+        ``n_samples * (n_features + 4) <= 40,000`` the points are scanned (feature by feature,
+        once: :attr:`NearestQuery.distance` is the scan's minimum and
+        :meth:`NearestQuery.nearest` partitions the same distances); beyond
+        ``n_samples * n_features = 4,000,000`` the tree is asked once for ``k`` neighbours; in
+        between, whichever of the two was faster on a few demonstrations when the test was
+        built (measurements at ``_SCAN_BUDGET``; ``make bench``). The answer is the same.
         """
         return NearestQuery(self, x, min(int(k), self.n_samples))
 
