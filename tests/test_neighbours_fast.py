@@ -111,9 +111,11 @@ def test_one_query_gives_the_trees_neighbours(rng, n, d, ties):
     scan._cols = np.ascontiguousarray(X.T)  # whichever the test chose, both paths
     tree_only = NoveltyTest(X, 1.0)
     tree_only._cols = None
+    nearest_first = NoveltyTest(X, 1.0)
+    nearest_first._cols, nearest_first._nearest_first = None, True
     tree = cKDTree(X)
     for q, test in itertools.product(
-        np.vstack([X[:10], rng.normal(size=(10, d)) * 2]), (scan, tree_only)
+        np.vstack([X[:10], rng.normal(size=(10, d)) * 2]), (scan, tree_only, nearest_first)
     ):
         query = test.query(q, 12)
         dist, idx = query.nearest()

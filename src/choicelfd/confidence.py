@@ -188,6 +188,9 @@ class NoveltyTest:
         n, d = X.shape
         # The points feature by feature, for the scan of query().
         self._cols: NDArray[np.float64] | None = None
+        # Whether a tree query for one neighbour is much cheaper than for twelve (many
+        # dimensions): then a query asks for one first and for k only when they are needed.
+        self._nearest_first = False
         if n > 0 and n * d <= _TREE_BEYOND:
             self._cols = np.array(X.T, dtype=np.float64, order="C")
             if n * (d + 4) > _SCAN_BUDGET and not self._scan_is_faster(X):
@@ -208,8 +211,12 @@ class NoveltyTest:
             for p in probes:
                 tree.query(p, k=kk + 1)
 
+        def search_one() -> None:
+            for p in probes:
+                tree.query(p, k=1)
+
         best = {}
-        for name, fn in (("scan", scan), ("tree", search)):
+        for name, fn in (("scan", scan), ("tree", search), ("one", search_one)):
             fn()
             rounds = []
             for _ in range(2):
@@ -217,6 +224,7 @@ class NoveltyTest:
                 fn()
                 rounds.append(time.perf_counter() - t0)
             best[name] = min(rounds)
+        self._nearest_first = best["tree"] > 2.0 * best["one"]
         return best["scan"] < best["tree"]
 
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:
@@ -277,7 +285,11 @@ class NearestQuery:
     """The nearest demonstrations of one state, from one scan or one tree query.
 
     Made by :meth:`NoveltyTest.query`. :attr:`distance` is the nearest one's distance;
-    :meth:`nearest` the ``k`` nearest, sorted, partitioned from the same scan.
+    :meth:`nearest` the ``k`` nearest, sorted, partitioned from the same scan or read from the
+    same tree query. Where a tree search for ``k`` costs more than twice one for a single
+    neighbour (measured when the test is built; in 16-32 features on the obstacle states it
+    cost 3-6x), the tree is asked for the nearest first and for ``k`` only if :meth:`nearest`
+    is called (an option class or a novel state), so most decisions pay for one neighbour.
     """
 
     __slots__ = ("_d2", "_k", "_result", "_test", "_x", "distance")
@@ -292,6 +304,8 @@ class NearestQuery:
         elif test._tree is None:
             self.distance = float("inf")
             self._result = (np.full(1, np.inf), np.zeros(1, dtype=np.intp))
+        elif test._nearest_first and k > 1:  # the k neighbours only when asked for
+            self.distance = float(test._tree.query(x, k=1)[0])
         else:
             self._result = self._tree_query()
             self.distance = float(self._result[0][0])
@@ -304,7 +318,7 @@ class NearestQuery:
         """The ``k`` nearest demonstrations: sorted distances and indices (see
         :meth:`NoveltyTest.nearest`)."""
         if self._result is None:
-            self._result = self._from_scan()
+            self._result = self._from_scan() if self._d2 is not None else self._tree_query()
         return self._result
 
     def _from_scan(self) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
