@@ -132,8 +132,9 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
 # 10k 1,142 / 1,669, 100k 14,477 / 31,334 (a search prunes little in many dimensions); but on
 # the obstacle states embedded in 16 features with 5% noise (benchmarks/run.py) the tree won
 # at 10k and 20k points by 4-9x. Both give the same answer (the scan's distances are the
-# tree's; ties go to the tree), so the choice changes only the time.
-_SCAN_BUDGET = 40_000
+# tree's; ties go to the tree), so the choice changes only the time. Below _SCAN_BUDGET (1,666
+# points in 2-D) the scan won everywhere measured, and timing would cost more than it saves.
+_SCAN_BUDGET = 10_000
 _TREE_BEYOND = 4_000_000
 
 # Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay
@@ -267,7 +268,7 @@ class NoveltyTest:
         """One state's nearest demonstrations, for the distance and up to ``k`` neighbours.
 
         For few points one ``cKDTree.query`` is mostly call overhead, so while
-        ``n_samples * (n_features + 4) <= 40,000`` the points are scanned (feature by feature,
+        ``n_samples * (n_features + 4) <= 10,000`` the points are scanned (feature by feature,
         once: :attr:`NearestQuery.distance` is the scan's minimum and
         :meth:`NearestQuery.nearest` partitions the same distances); beyond
         ``n_samples * n_features = 4,000,000`` the tree is asked once for ``k`` neighbours; in
