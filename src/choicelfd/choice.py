@@ -30,6 +30,7 @@ from sklearn.base import BaseEstimator
 
 from choicelfd._params import Number
 from choicelfd.classifiers.gmm import GMMClassifier
+from choicelfd.confidence import NearestQuery
 from choicelfd.options import OptionClass, option_name
 
 if TYPE_CHECKING:
@@ -37,6 +38,7 @@ if TYPE_CHECKING:
 
 Vec = NDArray[np.float64]
 Pick = tuple[OptionClass, bool]
+Query = NearestQuery | None
 
 __all__ = [
     "ChoiceRule",
@@ -75,18 +77,19 @@ class Neighbourhood:
     code_of: Mapping[Hashable, int]
 
     def shares(
-        self, x: NDArray[np.float64], k: int, d2: NDArray[np.float64] | None = None
+        self, x: NDArray[np.float64], k: int, query: NearestQuery | None = None
     ) -> NDArray[np.float64]:
         """Kernel-weighted share of each action among the ``k`` nearest demonstrations to ``x``.
 
         The weights are taken relative to the nearest demonstration's, so they stay finite
-        however far ``x`` lies. ``d2``, the squared distances from ``x`` to every demonstration
-        when the caller has them, saves the KD-tree query (a partial sort finds the same ones).
+        however far ``x`` lies. ``query``, decide()'s nearest-demonstration query of ``x`` for
+        the novelty test (:meth:`~choicelfd.confidence.NoveltyTest.query`), gives the same
+        neighbours from the same scan or tree search, so there is no second one.
         """
         k = min(int(k), self.codes.size)
-        if d2 is not None:
-            idx = np.argpartition(d2, k - 1)[:k] if k < d2.size else np.arange(d2.size)
-            sq = d2[idx]
+        if query is not None:
+            dist, idx = query.nearest(k)
+            sq = dist**2
         else:
             dist, idx = self.tree.query(x, k=k)
             idx = np.atleast_1d(idx)
@@ -114,18 +117,25 @@ class ChoiceRule(BaseEstimator):
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
         """``option`` with the weights to draw with at state ``x`` (shape ``(1, n_features)``).
 
         The flag says whether they are the class-wide shares (``option``'s own weights).
+        ``query``, when decide() has one, holds ``x``'s nearest demonstrations
+        (:class:`~choicelfd.confidence.NearestQuery`).
         """
         raise NotImplementedError
+
+    def neighbours(self) -> int:
+        """How many nearest demonstrations the rule reads at a state (0: none); decide() fetches
+        them with the novelty test's query."""
+        return 0
 
 
 class ClassShares(ChoiceRule):
     """By each action's share of the option class's demonstrated points (paper, section V)."""
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
         return option, True
 
 
@@ -145,9 +155,12 @@ class NeighbourShares(ChoiceRule):
     def __init__(self, k: int = 12) -> None:
         self.k = k
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
+    def neighbours(self) -> int:
+        return int(self.k)
+
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
         near = policy.neighbourhood_
-        share = near.shares(x[0], self.k, d2)
+        share = near.shares(x[0], self.k, query)
         w = {a: float(share[near.code_of[a]]) for a in option.weights}
         return _reweighted(option, w) or option, False
 
@@ -155,7 +168,7 @@ class NeighbourShares(ChoiceRule):
 class LocalPosterior(ChoiceRule):
     """By the option-free classifier's posterior of each action at the robot's state."""
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, d2: Vec | None) -> Pick:
+    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
         clf = policy.base_classifier_
         if isinstance(clf, GMMClassifier):
             proba = clf.classify_codes(x)[0][0]
@@ -174,9 +187,13 @@ class NovelStateRule(BaseEstimator):
         """Whether an option class of the acting classifier also governs novel states."""
         return True
 
-    def choices(self, policy: Policy, x: Vec, d2: Vec | None) -> OptionClass | None:
+    def choices(self, policy: Policy, x: Vec, query: Query) -> OptionClass | None:
         """The actions to choose among at the novel state ``x``; ``None``: the classifier's."""
         return None
+
+    def neighbours(self) -> int:
+        """How many nearest demonstrations the rule reads at a state (0: none)."""
+        return 0
 
 
 class ClassifierAction(NovelStateRule):
@@ -224,8 +241,11 @@ class NearestDemonstrations(NovelStateRule):
         self.k = k
         self.min_share = min_share
 
-    def choices(self, policy: Policy, x: Vec, d2: Vec | None) -> OptionClass:
-        share = policy.neighbourhood_.shares(x, self.k, d2)
+    def neighbours(self) -> int:
+        return int(self.k)
+
+    def choices(self, policy: Policy, x: Vec, query: Query) -> OptionClass:
+        share = policy.neighbourhood_.shares(x, self.k, query)
         keep = np.flatnonzero(share >= self.min_share)
         acts = [policy.classes_[i] for i in keep]
         weights = MappingProxyType(dict(zip(acts, share[keep] / share[keep].sum(), strict=True)))

@@ -46,17 +46,20 @@ from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import classify_labels, policy_classifier
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.commitment import CommitmentRule, Episode, NoReverse
-from choicelfd.confidence import NoveltyTest, boundary_thresholds, compatibility_matrix
+from choicelfd.confidence import (
+    NearestQuery,
+    NoveltyTest,
+    boundary_thresholds,
+    compatibility_matrix,
+)
 from choicelfd.decision import Classification, Decision
 from choicelfd.options import InseparableOptions, LabelFit, OptionClass, OptionFinder, option_name
+from choicelfd.separability import nearest_neighbours
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
 logger = logging.getLogger(__name__)
 
-# decide() finds the nearest demonstration by a scan up to this many points and asks the
-# KD-tree beyond (the scan wins while one cKDTree.query is mostly call overhead; docs/results.md).
-_BRUTE_FORCE_NEAREST = 8192
 
 # The default parts: each policy gets fresh ones (see Default).
 _OPTIONS: Any = Default(InseparableOptions)
@@ -237,12 +240,18 @@ class ConfidencePolicy(BaseEstimator):
         self.n_features_in_ = X.shape[1]
         self.classes_ = np.empty(len(actions), dtype=object)
         self.classes_[:] = actions
+        # One nearest-neighbour table of the demonstrations, updated from the last retrain's
+        # (one more demonstration: one scan): the mean spacing, the novelty test's, and the
+        # neighbourhoods the option finder reads.
+        wanted = 1 if self.options is None else int(self.options.neighbours())
+        table = nearest_neighbours(X, wanted, cache.neighbours)
+        cache.neighbours = table
         dm = self.distance_multiplier
-        self.novelty_ = None if dm is None else NoveltyTest(X, dm)
-        spacing = NoveltyTest(X, 1.0) if self.novelty_ is None else self.novelty_
-        self.spacing_ = float(spacing.mean_distance)
-        known = getattr(self.novelty_, "_tree", None)
-        tree: cKDTree = known if known is not None else cKDTree(X)
+        self.novelty_ = None if dm is None else NoveltyTest(X, dm, neighbours=table)
+        self.spacing_ = float(table.mean_distance)
+        tree: cKDTree = self.novelty_.tree if self.novelty_ is not None else None
+        if tree is None:
+            tree = table.tree if table.tree is not None else cKDTree(X)
         self.neighbourhood_ = Neighbourhood(
             tree, y_codes, list(self.classes_), self.spacing_, dict(code_of)
         )
@@ -292,7 +301,7 @@ class ConfidencePolicy(BaseEstimator):
         self._label_action = [self._representative(k) for k in range(len(labels))]
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
-        self._prepare_decide(X)
+        self._prepare_decide()
         logger.debug(
             "fitted %d points: labels %s, complete=%s",
             X.shape[0],
@@ -301,14 +310,14 @@ class ConfidencePolicy(BaseEstimator):
         )
         return self
 
-    def _prepare_decide(self, X: NDArray[np.float64]) -> None:
+    def _prepare_decide(self) -> None:
         """Precompute what the single-state path of decide() looks up (see decide)."""
         clf = self.classifier_
         self._label_of_code = (
             [int(k) for k in clf.classes_] if isinstance(clf, GMMClassifier) else None
         )
-        few = self.novelty_ is not None and X.shape[0] <= _BRUTE_FORCE_NEAREST
-        self._nearest_cols = np.array(X.T, dtype=np.float64, order="C") if few else None
+        # How many nearest demonstrations decide()'s one query fetches: what the rules read.
+        self._query_k = max(1, int(self.choice.neighbours()), int(self.novel.neighbours()))
         # OptionClass.choose's draw done with numpy on precomputed cumulative weights: the same
         # action from the same stream, without its per-call bookkeeping.
         self._option_cdf = {}
@@ -317,17 +326,6 @@ class ConfidencePolicy(BaseEstimator):
             cdf = p.cumsum()
             cdf /= cdf[-1]
             self._option_cdf[k] = (list(opt.weights), cdf)
-
-    def _squared_distances(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Squared distances from ``x`` to every training point, in the KD-tree's arithmetic."""
-        cols: NDArray[np.float64] = self._nearest_cols  # type: ignore[assignment]
-        d2 = cols[0] - x[0]
-        d2 *= d2
-        for j in range(1, len(cols)):
-            diff = cols[j] - x[j]
-            diff *= diff
-            d2 += diff
-        return d2
 
     def _representative(self, k: int) -> Hashable:
         if k in self._option_of_label:
@@ -404,10 +402,11 @@ class ConfidencePolicy(BaseEstimator):
             )
         x1 = check_state(state, self.n_features_in_)
         x = x1[None, :]
-        d2: NDArray[np.float64] | None = None
-        # The single-state path: the classifier's one-state classification, a scan for the
-        # nearest point (reused for the neighbour weights) and the option draw done inline;
-        # tests/test_fast_path.py checks that it decides as the batch code does.
+        query: NearestQuery | None = None
+        # The single-state path: the classifier's one-state classification, one query for the
+        # nearest demonstrations (NoveltyTest.query: the novelty test's distance, reused by the
+        # neighbour rules) and the option draw done inline; tests/test_fast_path.py checks that
+        # it decides as the batch code does.
         fast = fast_enabled() and self._label_of_code is not None
         if fast:
             code, c, b = self.classifier_.classify_one(x1)
@@ -419,28 +418,28 @@ class ConfidencePolicy(BaseEstimator):
         if self.novelty_ is None:
             distance, novel = float("inf"), False
         else:
-            if fast and self._nearest_cols is not None:
-                d2 = self._squared_distances(x1)
-                distance = float(np.sqrt(d2.min()))
+            if fast:  # one query for the novelty test and the neighbour weights
+                query = self.novelty_.query(x1, self._query_k)
+                distance = query.distance
             else:
                 distance = float(self.novelty_.distance(x)[0])
             novel = distance > self.novelty_.threshold
         if novel and k in self._option_of_label and not self.novel.keeps_options():
             k = self._base_label(x)[0]
         label = self.label_names_[k]
-        nearest = self.novel.choices(self, x1, d2) if novel else None
+        nearest = self.novel.choices(self, x1, query) if novel else None
         if nearest is not None:
             choices, label = nearest.actions, nearest.name
-            action = self._choose(k, nearest, choices, commitment, rng, x, d2, fast=False)
+            action = self._choose(k, nearest, choices, commitment, rng, x, query, fast=False)
         else:
             choices = self.labels_[k]
             option = self._option_of_label.get(k)
             if option is None:
                 action = next(iter(choices))
             else:
-                option, class_wide = self.choice.option_at(self, option, x, d2)
+                option, class_wide = self.choice.option_at(self, option, x, query)
                 fast = fast and class_wide
-                action = self._choose(k, option, choices, commitment, rng, x, d2, fast=fast)
+                action = self._choose(k, option, choices, commitment, rng, x, query, fast=fast)
         confident = c > threshold
         reason = "novel" if novel else ("confident" if confident else "low_confidence")
         return Decision(
@@ -471,7 +470,7 @@ class ConfidencePolicy(BaseEstimator):
         committed: Hashable | None,
         rng: np.random.Generator | None,
         x: NDArray[np.float64],
-        d2: NDArray[np.float64] | None,
+        query: NearestQuery | None,
         *,
         fast: bool,
     ) -> Hashable:

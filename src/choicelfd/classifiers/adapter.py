@@ -103,8 +103,7 @@ def classify_labels(
     clf: Any, X: NDArray[np.float64]
 ) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
     """(label, confidence, boundary) of a classifier fitted on integer labels; ``X`` validated."""
-    if isinstance(clf, GMMClassifier):
-        _, pred, conf, bnd = clf.classify_codes(X)
-        return clf.classes_[pred], conf, bnd
+    if isinstance(clf, GMMClassifier):  # streamed, without the posterior
+        return clf.classify_labels(X)
     lab, conf, bnd = clf.classify(X)
     return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd

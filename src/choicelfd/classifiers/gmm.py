@@ -444,13 +444,40 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         # The table computes what _classify_block computes, ~2.6x faster (measured in _fast.py).
         block = self._table.classify if fast_enabled() else self._classify_block
         if X.shape[0] <= _BLOCK_ROWS:
-            return block(X)
+            return block(X)  # type: ignore[return-value]
         parts = [block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)]
         return tuple(np.concatenate(p) for p in zip(*parts, strict=True))  # type: ignore[return-value]
 
     def classify_one(self, x: NDArray[np.float64]) -> tuple[int, float, int]:
         """(class index, confidence, boundary) of one validated state of shape (n_features,)."""
         return self._table.classify_one(x)
+
+    def classify_labels(
+        self, X: NDArray[np.float64]
+    ) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
+        """(label from ``classes_``, confidence, boundary) of rows already validated, in blocks.
+
+        The outputs are allocated once and filled a block of rows at a time, and the
+        posterior, which only ``predict_proba`` returns, is never formed: the working memory
+        stays near ``_BLOCK_ROWS`` rows whatever the batch (10^7 states: 1.5 GiB traced
+        when the blocks' posteriors were concatenated and discarded). No checks: ``X`` must be
+        a float64 array of shape (n_samples, ``n_features_in_``).
+        """
+        n = X.shape[0]
+        fast = fast_enabled()
+        labels = np.empty(n, dtype=self.classes_.dtype)
+        confidence = np.empty(n)
+        boundary = np.empty(n, dtype=np.intp)
+        for i in range(0, n, _BLOCK_ROWS):
+            rows = slice(i, min(i + _BLOCK_ROWS, n))
+            if fast:
+                _, pred, conf, bnd = self._table.classify(X[rows], posterior=False)
+            else:
+                _, pred, conf, bnd = self._classify_block(X[rows])
+            labels[rows] = self.classes_[pred]
+            confidence[rows] = conf
+            boundary[rows] = bnd
+        return labels, confidence, boundary
 
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
         """Classify states into (label, confidence, decision boundary).
@@ -468,9 +495,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         boundary : ndarray of shape (n_samples,)
             Index of the predicted label's component with the largest weighted density.
         """
-        X = self._check_X(X)
-        _, pred, confidence, boundary = self.classify_codes(X)
-        return self.classes_[pred], confidence, boundary
+        return self.classify_labels(self._check_X(X))
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Posterior probability of each class, shape (n_samples, n_classes)."""
@@ -479,5 +504,4 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
     def predict(self, X: ArrayLike) -> NDArray:
         """The most probable class of each state."""
-        X = self._check_X(X)
-        return self.classes_[self.classify_codes(X)[1]]
+        return self.classify_labels(self._check_X(X))[0]
