@@ -8,6 +8,7 @@ from choicelfd.confidence import (
     boundary_thresholds,
     compatibility_matrix,
     compatible,
+    distinct_spacing,
     is_confident,
     mean_nearest_neighbor_distance,
 )
@@ -69,3 +70,23 @@ def test_bounded_distance_is_exact_up_to_the_threshold():
     np.testing.assert_array_equal(bounded[near], exact[near])
     assert np.isinf(bounded[~near]).all() and (~near).any()
     np.testing.assert_array_equal(test.is_novel(bounded), test.is_novel(exact))
+
+
+def test_duplicated_states_do_not_pull_the_spacing_to_zero():
+    cells = np.array([[i, j] for i in range(4) for j in range(3)], dtype=float)
+    X = np.repeat(cells, 3, axis=0)  # every cell demonstrated three times
+    assert mean_nearest_neighbor_distance(X) == 0.0
+    assert distinct_spacing(X) == 1.0 == mean_nearest_neighbor_distance(cells)
+    assert distinct_spacing(X[:3]) == 0.0  # one distinct state: no scale
+    test = NoveltyTest(X, multiplier=1.0)
+    assert test.threshold == 1.0
+    queries = np.array([[0.0, 0.0], [1.0, 0.5], [0.0, 3.0], [0.0, 3.5], [9.0, 9.0]])
+    bounded = test.distance(queries, exact=False)
+    np.testing.assert_array_equal(bounded[:3], [0.0, 0.5, 1.0])  # 0 too: not cut off
+    assert np.isinf(bounded[3:]).all()
+    assert test.is_novel(bounded).tolist() == [False, False, False, True, True]
+    # One distinct state: a threshold of 0, and the state itself is still not novel.
+    single = NoveltyTest(X[:3], multiplier=1.0)
+    d = single.distance(np.array([[0.0, 0.0], [0.0, 1e-3]]), exact=False)
+    assert d[0] == 0.0 and np.isinf(d[1])
+    assert single.is_novel(d).tolist() == [False, True]

@@ -300,3 +300,24 @@ def test_local_option_weights_follow_the_action_posterior_where_the_robot_is(ban
     observed = [draws.count("L"), draws.count("R")]
     expected = np.array([p["L"], p["R"]]) / (p["L"] + p["R"]) * 3000
     assert stats.chisquare(observed, f_exp=expected).pvalue > 0.01
+
+
+def test_duplicated_grid_states_classify_and_decide_agree_on_novelty():
+    # Grid cells demonstrated several times each (a discrete domain), one cell never visited.
+    cells = [(i, j) for i in range(6) for j in range(6) if (i, j) != (2, 3)]
+    X = np.repeat(np.array(cells, dtype=float), 3, axis=0)
+    y = np.where(X[:, 0] < 3, "F", "L")
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    assert policy.novelty_.threshold == 1.0  # one grid step, not 0
+    states = np.vstack(
+        [np.array(cells, dtype=float), [[2.0, 3.0], [2.5, 3.0], [7.5, 7.5], [-3.0, 0.0]]]
+    )
+    res = policy.classify(states)
+    decisions = [policy.decide(s) for s in states]
+    assert res.novel.tolist() == [d.reason == "novel" for d in decisions]
+    np.testing.assert_array_equal(
+        res.distance[~res.novel], [d.distance for d in decisions if d.reason != "novel"]
+    )
+    assert not res.novel[: len(cells)].any()  # a demonstrated cell is never novel
+    assert not res.novel[len(cells)]  # the unvisited cell one step from its neighbours
+    assert res.novel[-2:].all()  # far off the grid it still asks

@@ -7,7 +7,7 @@ Pure functions over any policy classifier's output ``(label, confidence, boundar
   ALGORITHM.md, section 2).
 - :func:`compatible`: labels are sets of actions; a point is not misclassified by a label that
   contains its own, or that its own contains (paper, section V, the option-class rule).
-- :func:`mean_nearest_neighbor_distance` and :class:`NoveltyTest`: a state far from every
+- :func:`distinct_spacing` and :class:`NoveltyTest`: a state far from every
   demonstration asks for help however confident the classifier is (ALGORITHM.md, section 3).
 """
 
@@ -32,6 +32,7 @@ __all__ = [
     "boundary_thresholds",
     "compatibility_matrix",
     "compatible",
+    "distinct_spacing",
     "is_confident",
     "mean_nearest_neighbor_distance",
 ]
@@ -122,6 +123,32 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
     return float(dist[:, 1].mean())
 
 
+def distinct_spacing(
+    X: ArrayLike, nearest: ArrayLike | None = None, tree: cKDTree | None = None
+) -> float:
+    """Mean distance from each *distinct* state of ``X`` to its nearest other distinct state.
+
+    A repeated state (a grid cell or one-hot state demonstrated many times) counts once, so
+    duplicates do not pull the scale to 0; without duplicates it is
+    :func:`mean_nearest_neighbor_distance`, to the bit. ``nearest``, each point's distance to
+    its nearest other point when known, saves the query. One distinct state gives 0.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if X.shape[0] < 2:
+        return 0.0
+    if nearest is None:
+        tree = cKDTree(X) if tree is None else tree
+        nearest = tree.query(X, k=2)[0][:, 1]
+    nearest = np.asarray(nearest, dtype=np.float64)
+    if not (nearest == 0).any():
+        return float(nearest.mean())
+    return mean_nearest_neighbor_distance(np.unique(X, axis=0))
+
+
+# The smallest bound whose square cKDTree does not flush to 0: a bounded search keeps distances
+# strictly below its bound, compared squared, so a bound of nextafter(0) would drop distance 0.
+_MIN_BOUND = float(np.sqrt(np.finfo(np.float64).tiny))
+
 # NoveltyTest.query scans the points for one state while n_samples * (n_features + 4) is at
 # most _SCAN_BUDGET, asks the KD-tree beyond n_samples * n_features = _TREE_BEYOND, and in
 # between times both on a few of the demonstrations at fit and keeps the faster: which one wins
@@ -150,7 +177,8 @@ class NoveltyTest:
     X : array-like of shape (n_samples, n_features)
         The demonstrated states.
     multiplier : float
-        Scale of the threshold in units of the mean nearest-neighbour distance.
+        Scale of the threshold in units of the mean nearest-neighbour distance between
+        distinct states (:func:`distinct_spacing`: a state demonstrated many times counts once).
     tree : cKDTree, optional
         A tree already built over ``X``.
     neighbours : NeighbourTable, optional
@@ -160,9 +188,11 @@ class NoveltyTest:
 
     Attributes
     ----------
+    mean_distance : float
+        The mean nearest-neighbour distance between distinct states.
     threshold : float
-        ``multiplier`` times the mean nearest-neighbour distance; with no data, every state is
-        novel (the first states always ask).
+        ``multiplier`` times ``mean_distance``; with no data, every state is novel (the first
+        states always ask). A demonstrated state (distance 0) is never novel.
     """
 
     def __init__(
@@ -179,11 +209,10 @@ class NoveltyTest:
         if tree is None and neighbours is not None:
             tree = neighbours.tree
         self._tree = cKDTree(X) if tree is None and X.shape[0] else tree
-        self.mean_distance = (
-            neighbours.mean_distance
-            if neighbours is not None
-            else mean_nearest_neighbor_distance(X, self._tree)
-        )
+        nearest = None
+        if neighbours is not None and X.shape[0] >= 2:
+            nearest = neighbours.distances[:, 1]
+        self.mean_distance = distinct_spacing(X, nearest, self._tree)
         self.threshold = multiplier * self.mean_distance
         self.n_samples = X.shape[0]
         n, d = X.shape
@@ -236,7 +265,8 @@ class NoveltyTest:
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:
         """Distance from each row of ``X`` to its nearest demonstrated state.
 
-        With ``exact=False`` a distance beyond the threshold comes back as ``inf``: all the
+        With ``exact=False`` a distance beyond the threshold comes back as ``inf`` (those up to
+        it exactly, 0 included, as ``decide`` computes them): all the
         novelty test needs, and a bounded KD-tree search prunes most of the tree (0.69 s ->
         0.39 s for 10^6 states against the 954-point obstacle library, measured here).
         """
@@ -244,16 +274,20 @@ class NoveltyTest:
         if self._tree is None:
             return np.full(X.shape[0], np.inf)
         # cKDTree keeps neighbours strictly closer than the bound: nudge it past the threshold
-        # so a distance equal to the threshold (not novel) is still returned exactly.
-        bound = np.inf if exact else np.nextafter(self.threshold, np.inf)
+        # so a distance equal to the threshold (not novel) is still returned exactly, and keep
+        # it where its square is not 0 (a threshold of 0: duplicated states only).
+        bound = np.inf if exact else np.nextafter(max(self.threshold, _MIN_BOUND), np.inf)
         if X.shape[0] <= _QUERY_ROWS:
-            return self._tree.query(X, k=1, distance_upper_bound=bound)[0]
-        out = np.empty(X.shape[0])
-        for i in range(0, X.shape[0], _QUERY_ROWS):
-            block = X[i : i + _QUERY_ROWS]
-            out[i : i + block.shape[0]] = self._tree.query(block, k=1, distance_upper_bound=bound)[
-                0
-            ]
+            out = self._tree.query(X, k=1, distance_upper_bound=bound)[0]
+        else:
+            out = np.empty(X.shape[0])
+            for i in range(0, X.shape[0], _QUERY_ROWS):
+                block = X[i : i + _QUERY_ROWS]
+                out[i : i + block.shape[0]] = self._tree.query(
+                    block, k=1, distance_upper_bound=bound
+                )[0]
+        if not exact:
+            out[out > self.threshold] = np.inf
         return out
 
     def nearest(
