@@ -249,9 +249,9 @@ class ConfidencePolicy(BaseEstimator):
         dm = self.distance_multiplier
         self.novelty_ = None if dm is None else NoveltyTest(X, dm, neighbours=table)
         self.spacing_ = float(table.mean_distance)
-        tree: cKDTree = self.novelty_.tree if self.novelty_ is not None else None
-        if tree is None:
-            tree = table.tree if table.tree is not None else cKDTree(X)
+        tree = table.tree if self.novelty_ is None else self.novelty_.tree
+        if tree is None:  # a table updated point by point holds none
+            tree = cKDTree(X)
         self.neighbourhood_ = Neighbourhood(
             tree, y_codes, list(self.classes_), self.spacing_, dict(code_of)
         )
