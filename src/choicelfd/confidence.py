@@ -7,23 +7,32 @@ Pure functions over any policy classifier's output ``(label, confidence, boundar
   ALGORITHM.md, section 2).
 - :func:`compatible`: labels are sets of actions; a point is not misclassified by a label that
   contains its own, or that its own contains (paper, section V, the option-class rule).
-- :func:`mean_nearest_neighbor_distance` and :class:`NoveltyTest`: a state far from every
+- :func:`distinct_spacing` and :class:`NoveltyTest`: a state far from every
   demonstration asks for help however confident the classifier is (ALGORITHM.md, section 3).
 """
 
 from __future__ import annotations
 
+import time
 from collections.abc import Hashable, Sequence
+from typing import TYPE_CHECKING
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from choicelfd._distances import squared_distances_cols
+
+if TYPE_CHECKING:
+    from choicelfd.separability import NeighbourTable
+
 __all__ = [
+    "NearestQuery",
     "NoveltyTest",
     "boundary_thresholds",
     "compatibility_matrix",
     "compatible",
+    "distinct_spacing",
     "is_confident",
     "mean_nearest_neighbor_distance",
 ]
@@ -114,6 +123,52 @@ def mean_nearest_neighbor_distance(X: ArrayLike, tree: cKDTree | None = None) ->
     return float(dist[:, 1].mean())
 
 
+def distinct_spacing(
+    X: ArrayLike, nearest: ArrayLike | None = None, tree: cKDTree | None = None
+) -> float:
+    """Mean distance from each *distinct* state of ``X`` to its nearest other distinct state.
+
+    A repeated state (a grid cell or one-hot state demonstrated many times) counts once, so
+    duplicates do not pull the scale to 0; without duplicates it is
+    :func:`mean_nearest_neighbor_distance`, to the bit. ``nearest``, each point's distance to
+    its nearest other point when known, saves the query. One distinct state gives 0.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    if X.shape[0] < 2:
+        return 0.0
+    if nearest is None:
+        tree = cKDTree(X) if tree is None else tree
+        nearest = tree.query(X, k=2)[0][:, 1]
+    nearest = np.asarray(nearest, dtype=np.float64)
+    if not (nearest == 0).any():
+        return float(nearest.mean())
+    return mean_nearest_neighbor_distance(np.unique(X, axis=0))
+
+
+# The smallest bound whose square cKDTree does not flush to 0: a bounded search keeps distances
+# strictly below its bound, compared squared, so a bound of nextafter(0) would drop distance 0.
+_MIN_BOUND = float(np.sqrt(np.finfo(np.float64).tiny))
+
+# NoveltyTest.query scans the points for one state while n_samples * (n_features + 4) is at
+# most _SCAN_BUDGET, asks the KD-tree beyond n_samples * n_features = _TREE_BEYOND, and in
+# between times both on a few of the demonstrations at fit and keeps the faster: which one wins
+# there depends on how the data fill their dimensions, not on d alone. Measured for one state,
+# k = 12, one BLAS thread, on the shared 2-core machine (load 4-18, so noisy), scan / tree µs:
+# random normal points, d = 2: 1k 31 / 55-134, 4k 60 / 72, 10k 142 / 62; d = 8: 1k 111 /
+# 67-134, 4k 104 / 117, 10k 486 / 365; d = 16: 10k 548 / 578, 100k 6,074 / 10,028; d = 32:
+# 10k 1,142 / 1,669, 100k 14,477 / 31,334 (a search prunes little in many dimensions); but on
+# the obstacle states embedded in 16 features with 5% noise (benchmarks/run.py) the tree won
+# at 10k and 20k points by 4-9x. Both give the same answer (the scan's distances are the
+# tree's; ties go to the tree), so the choice changes only the time. Below _SCAN_BUDGET (1,666
+# points in 2-D) the scan won everywhere measured, and timing would cost more than it saves.
+_SCAN_BUDGET = 10_000
+_TREE_BEYOND = 4_000_000
+
+# Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay
+# near 4 MiB whatever the batch, and only the distances are kept.
+_QUERY_ROWS = 1 << 18
+
+
 class NoveltyTest:
     """Request a demonstration for states far from all data: ``distance > multiplier * d_mean``.
 
@@ -122,41 +177,216 @@ class NoveltyTest:
     X : array-like of shape (n_samples, n_features)
         The demonstrated states.
     multiplier : float
-        Scale of the threshold in units of the mean nearest-neighbour distance.
+        Scale of the threshold in units of the mean nearest-neighbour distance between
+        distinct states (:func:`distinct_spacing`: a state demonstrated many times counts once).
     tree : cKDTree, optional
         A tree already built over ``X``.
+    neighbours : NeighbourTable, optional
+        The nearest-neighbour table of ``X``
+        (:func:`~choicelfd.separability.nearest_neighbours`): the mean nearest-neighbour
+        distance is read from it instead of queried for every point.
 
     Attributes
     ----------
+    mean_distance : float
+        The mean nearest-neighbour distance between distinct states.
     threshold : float
-        ``multiplier`` times the mean nearest-neighbour distance; with no data, every state is
-        novel (the first states always ask).
+        ``multiplier`` times ``mean_distance``; with no data, every state is novel (the first
+        states always ask). A demonstrated state (distance 0) is never novel.
     """
 
-    def __init__(self, X: ArrayLike, multiplier: float, tree: cKDTree | None = None) -> None:
+    def __init__(
+        self,
+        X: ArrayLike,
+        multiplier: float,
+        tree: cKDTree | None = None,
+        *,
+        neighbours: NeighbourTable | None = None,
+    ) -> None:
         X = np.asarray(X, dtype=np.float64)
+        if neighbours is not None and not neighbours.matches(X):
+            raise ValueError("neighbours must be the nearest-neighbour table of X")
+        if tree is None and neighbours is not None:
+            tree = neighbours.tree
         self._tree = cKDTree(X) if tree is None and X.shape[0] else tree
-        self.mean_distance = mean_nearest_neighbor_distance(X, self._tree)
+        nearest = None
+        if neighbours is not None and X.shape[0] >= 2:
+            nearest = neighbours.distances[:, 1]
+        self.mean_distance = distinct_spacing(X, nearest, self._tree)
         self.threshold = multiplier * self.mean_distance
         self.n_samples = X.shape[0]
+        n, d = X.shape
+        # The points feature by feature, for the scan of query().
+        self._cols: NDArray[np.float64] | None = None
+        # Whether a tree query for one neighbour is much cheaper than for twelve (many
+        # dimensions): then a query asks for one first and for k only when they are needed.
+        self._nearest_first = False
+        if n > 0 and n * d <= _TREE_BEYOND:
+            self._cols = np.array(X.T, dtype=np.float64, order="C")
+            if n * (d + 4) > _SCAN_BUDGET and not self._scan_is_faster(X):
+                self._cols = None
+
+    @property
+    def tree(self) -> cKDTree | None:
+        """The KD-tree over the demonstrated states (``None`` without any)."""
+        return self._tree
+
+    def _scan_is_faster(self, X: NDArray[np.float64], k: int = 12) -> bool:
+        """Time a scan and a tree query for a few demonstrations (best of two rounds each)."""
+        probes = X[np.linspace(0, X.shape[0] - 1, 4).astype(np.intp)]
+        cols, tree = self._cols, self._tree
+        assert cols is not None and tree is not None
+        kk = min(k, X.shape[0] - 1)
+
+        def scan() -> None:
+            for p in probes:
+                squared_distances_cols(cols, p).argpartition(kk)
+
+        def search() -> None:
+            for p in probes:
+                tree.query(p, k=kk + 1)
+
+        def search_one() -> None:
+            for p in probes:
+                tree.query(p, k=1)
+
+        best = {}
+        for name, fn in (("scan", scan), ("tree", search), ("one", search_one)):
+            fn()
+            rounds = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                fn()
+                rounds.append(time.perf_counter() - t0)
+            best[name] = min(rounds)
+        self._nearest_first = best["tree"] > 2.0 * best["one"]
+        return best["scan"] < best["tree"]
 
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:
         """Distance from each row of ``X`` to its nearest demonstrated state.
 
-        With ``exact=False`` a distance beyond the threshold comes back as ``inf``: all the
+        With ``exact=False`` a distance beyond the threshold comes back as ``inf`` (those up to
+        it exactly, 0 included, as ``decide`` computes them): all the
         novelty test needs, and a bounded KD-tree search prunes most of the tree (0.69 s ->
         0.39 s for 10^6 states against the 954-point obstacle library, measured here).
         """
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         if self._tree is None:
             return np.full(X.shape[0], np.inf)
-        if exact:
-            return self._tree.query(X, k=1)[0]
         # cKDTree keeps neighbours strictly closer than the bound: nudge it past the threshold
-        # so a distance equal to the threshold (not novel) is still returned exactly.
-        bound = np.nextafter(self.threshold, np.inf)
-        return self._tree.query(X, k=1, distance_upper_bound=bound)[0]
+        # so a distance equal to the threshold (not novel) is still returned exactly, and keep
+        # it where its square is not 0 (a threshold of 0: duplicated states only).
+        bound = np.inf if exact else np.nextafter(max(self.threshold, _MIN_BOUND), np.inf)
+        if X.shape[0] <= _QUERY_ROWS:
+            out = self._tree.query(X, k=1, distance_upper_bound=bound)[0]
+        else:
+            out = np.empty(X.shape[0])
+            for i in range(0, X.shape[0], _QUERY_ROWS):
+                block = X[i : i + _QUERY_ROWS]
+                out[i : i + block.shape[0]] = self._tree.query(
+                    block, k=1, distance_upper_bound=bound
+                )[0]
+        if not exact:
+            out[out > self.threshold] = np.inf
+        return out
+
+    def nearest(
+        self, x: NDArray[np.float64], k: int = 1
+    ) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """The ``k`` nearest demonstrated states to one state ``x``: distances and indices.
+
+        Distances come sorted and are the KD-tree's to the bit (the scan computes them in the
+        tree's order of operations, :mod:`choicelfd._distances`); the indices are the tree's
+        set. Where the ``k``-th nearest ties with the next one, which of them is returned is
+        the tree's choice, so the tree is asked. Among equally distant neighbours inside the
+        ``k`` the order may differ from the tree's.
+        """
+        return self.query(x, k).nearest()
+
+    def query(self, x: NDArray[np.float64], k: int = 1) -> NearestQuery:
+        """One state's nearest demonstrations, for the distance and up to ``k`` neighbours.
+
+        For few points one ``cKDTree.query`` is mostly call overhead, so while
+        ``n_samples * (n_features + 4) <= 10,000`` the points are scanned (feature by feature,
+        once: :attr:`NearestQuery.distance` is the scan's minimum and
+        :meth:`NearestQuery.nearest` partitions the same distances); beyond
+        ``n_samples * n_features = 4,000,000`` the tree is asked once for ``k`` neighbours; in
+        between, whichever of the two was faster on a few demonstrations when the test was
+        built (measurements at ``_SCAN_BUDGET``; ``make bench``). The answer is the same.
+        """
+        return NearestQuery(self, x, min(int(k), self.n_samples))
 
     def is_novel(self, distance: ArrayLike) -> NDArray[np.bool_]:
         """Whether each distance exceeds the threshold."""
         return np.asarray(distance, dtype=np.float64) > self.threshold
+
+
+class NearestQuery:
+    """The nearest demonstrations of one state, from one scan or one tree query.
+
+    Made by :meth:`NoveltyTest.query`. :attr:`distance` is the nearest one's distance;
+    :meth:`nearest` the ``k`` nearest, sorted, partitioned from the same scan or read from the
+    same tree query. Where a tree search for ``k`` costs more than twice one for a single
+    neighbour (measured when the test is built; in 16-32 features on the obstacle states it
+    cost 3-6x), the tree is asked for the nearest first and for ``k`` only if :meth:`nearest`
+    is called (an option class or a novel state), so most decisions pay for one neighbour.
+    """
+
+    __slots__ = ("_d2", "_k", "_result", "_test", "_x", "distance")
+
+    def __init__(self, test: NoveltyTest, x: NDArray[np.float64], k: int) -> None:
+        self._test, self._x, self._k = test, x, k
+        self._result: tuple[NDArray[np.float64], NDArray[np.intp]] | None = None
+        self._d2: NDArray[np.float64] | None = None
+        if test._cols is not None and k >= 1:
+            self._d2 = squared_distances_cols(test._cols, x)
+            self.distance = float(np.sqrt(self._d2.min()))
+        elif test._tree is None:
+            self.distance = float("inf")
+            self._result = (np.full(1, np.inf), np.zeros(1, dtype=np.intp))
+        elif test._nearest_first and k > 1:  # the k neighbours only when asked for
+            self.distance = float(test._tree.query(x, k=1)[0])
+        else:
+            self._result = self._tree_query(k)
+            self.distance = float(self._result[0][0])
+
+    def _tree_query(self, k: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        dist, idx = self._test._tree.query(self._x, k=k)  # type: ignore[union-attr]
+        return np.atleast_1d(dist), np.atleast_1d(np.asarray(idx, dtype=np.intp))
+
+    def nearest(self, k: int | None = None) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        """The ``k`` nearest demonstrations (default: the ``k`` of the query), sorted distances
+        and indices (see :meth:`NoveltyTest.nearest`).
+
+        Another ``k`` than the query's is answered from the same scan where there is one, else
+        by one more tree search.
+        """
+        if k is not None and min(int(k), self._test.n_samples) != self._k:
+            k = min(int(k), self._test.n_samples)
+            if self._test._tree is None or k < 1:
+                return np.full(1, np.inf), np.zeros(1, dtype=np.intp)
+            return self._from_scan(k) if self._d2 is not None else self._tree_query(k)
+        if self._result is None:
+            k = self._k
+            self._result = self._from_scan(k) if self._d2 is not None else self._tree_query(k)
+        return self._result
+
+    def _from_scan(self, k: int) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+        d2: NDArray[np.float64] = self._d2  # type: ignore[assignment]
+        n = d2.shape[0]
+        if k == 1:
+            i = int(d2.argmin())
+            if (d2 == d2[i]).sum() == 1:
+                return np.sqrt(d2[i : i + 1]), np.array([i], dtype=np.intp)
+        elif k < n:
+            part = d2.argpartition(k)
+            idx = part[:k]
+            top = d2[idx]
+            if d2[part[k]] != top.max():
+                order = top.argsort(kind="stable")
+                return np.sqrt(top[order]), idx[order]
+        else:
+            idx = d2.argsort(kind="stable")
+            return np.sqrt(d2[idx]), idx
+        # A tie at the k-th neighbour: the tree decides which one is returned.
+        return self._tree_query(k)

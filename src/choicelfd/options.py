@@ -414,6 +414,12 @@ class OptionFinder(BaseEstimator):
             fit = refit(train, labels)
         return fit, train, labels
 
+    def neighbours(self) -> int:
+        """How many nearest demonstrations of each demonstration the finder reads (itself
+        included): the policy keeps a nearest-neighbour table of that size in the fit cache
+        (:func:`~choicelfd.separability.nearest_neighbours`)."""
+        return 1
+
     def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
         """``one_pass(earlier, fit)``: the option groups of one pass, given the points of earlier
         passes' option classes and the current fit."""
@@ -546,11 +552,16 @@ class InseparableOptions(OptionFinder):
         self.passes = passes
         self.min_size = min_size
 
+    def neighbours(self) -> int:
+        return int(self.k)
+
     def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
-        # The neighbourhoods of the last retrain's demonstrations, updated for this one's.
+        # The neighbourhoods of the last retrain's demonstrations, updated for this one's, read
+        # from the cache's nearest-neighbour table when the policy keeps one for this k.
         reach = self.reach * radius
         previous = None if cache is None else cache.geometry
-        geometry = neighbour_geometry(X, self.k, reach, previous=previous)
+        table = None if cache is None else cache.neighbours
+        geometry = neighbour_geometry(X, self.k, reach, previous, table=table)
         if cache is not None:
             cache.geometry = geometry
         separability = local_separability(X, codes, self.k, reach, geometry=geometry)
