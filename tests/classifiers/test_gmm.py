@@ -91,3 +91,21 @@ def test_unfitted_raises_not_fitted():
 def test_bad_parameters_are_named(params):
     with pytest.raises(ValueError, match=next(iter(params))):
         GMMClassifier(**params).fit([[0.0, 0.0], [1.0, 1.0]], ["F", "L"])
+
+
+def test_a_feature_without_spread_in_a_label_is_flagged_and_logged(caplog) -> None:
+    import logging
+
+    import choicelfd.classifiers.gmm as gmm
+
+    rng = np.random.default_rng(0)
+    onehot = np.eye(3)[rng.integers(0, 3, 300)]
+    X = np.c_[onehot, rng.normal(size=300)]
+    y = np.where(X[:, 0] == 1, "a", "b")
+    gmm._WARNED_DEGENERATE = False
+    with caplog.at_level(logging.WARNING, logger="choicelfd.classifiers.gmm"):
+        clf = GMMClassifier(random_state=0).fit(X, y)
+    assert clf.degenerate_
+    assert any("no spread along some feature" in r.getMessage() for r in caplog.records)
+    clean = GMMClassifier(random_state=0).fit(rng.normal(size=(100, 2)), ["a", "b"] * 50)
+    assert not clean.degenerate_

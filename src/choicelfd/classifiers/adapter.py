@@ -27,7 +27,9 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
     ----------
     estimator : classifier
         Any scikit-learn classifier with ``predict_proba`` (for instance
-        ``SVC(probability=True)`` or ``KNeighborsClassifier``). It is cloned at every fit.
+        ``SVC(probability=True)`` or ``KNeighborsClassifier``). It is cloned at every fit. A
+        classifier with an ``n_neighbors`` larger than the demonstrations so far uses them all
+        (``n_neighbors`` is capped at the number of samples), so CBA can start from a few.
 
     Attributes
     ----------
@@ -56,7 +58,11 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         if len(self.classes_) == 1:
             self.estimator_ = None
         else:
-            self.estimator_ = clone(self.estimator).fit(X, codes)
+            est = clone(self.estimator)
+            k = est.get_params().get("n_neighbors") if hasattr(est, "get_params") else None
+            if isinstance(k, int) and k > len(codes):
+                est.set_params(n_neighbors=len(codes))
+            self.estimator_ = est.fit(X, codes)
         return self
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:

@@ -143,7 +143,7 @@ class AdaptiveGMMClassifier(GMMClassifier):
         gm = GaussianMixture(
             n_components=k,
             covariance_type="full",
-            reg_covar=max(self.reg_covar, 1e-6 * float(np.var(X))),
+            reg_covar=max(self.reg_covar_, 1e-6 * float(np.var(X))),
             n_init=2,
             max_iter=self.max_iter,
             tol=self.tol,

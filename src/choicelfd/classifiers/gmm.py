@@ -7,6 +7,7 @@ ALGORITHM.md, section 1, settles the details this module implements.
 
 from __future__ import annotations
 
+import logging
 import warnings
 from dataclasses import dataclass
 from numbers import Integral, Real
@@ -28,6 +29,11 @@ from choicelfd.classifiers._em import fit_full_mixture
 from choicelfd.classifiers._fast import ComponentTable, fast_enabled
 
 __all__ = ["GMMClassifier", "LabelMixture", "fit_label_mixture"]
+
+logger = logging.getLogger(__name__)
+
+# The degenerate-fit warning is logged once per process at WARNING, then at DEBUG.
+_WARNED_DEGENERATE = False
 
 _LOG_2PI = np.log(2.0 * np.pi)
 # Rows per block in batch classification: keeps the (rows x components) work arrays near 8 MiB
@@ -198,6 +204,12 @@ def _fast_candidate(
     return candidate
 
 
+def data_scale(X: NDArray[np.float64]) -> float:
+    """The mean per-feature variance of ``X`` (1 when it has no spread)."""
+    var = float(X.var(axis=0).mean()) if X.shape[0] > 1 else 0.0
+    return var if var > 0 else 1.0
+
+
 def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: float) -> NDArray:
     """The covariance a label with one point gets: ``prior_scale`` times the data's variance.
 
@@ -237,7 +249,10 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         A label with ``n`` points tries at most ``n // min_points_per_component`` components.
         ``None`` means ``n_features + 1``, the points a full covariance needs.
     reg_covar : float, default=1e-6
-        Added to the diagonal of every covariance, as in ``GaussianMixture``.
+        Added to the diagonal of every covariance, as in ``GaussianMixture``, in the data's units,
+        but never more than ``reg_covar`` times the mean per-feature variance of the training
+        points: on data of small scale (variance below 1) it is relative, so it cannot swamp
+        the data's spread (``reg_covar_`` is the value used).
     n_init, max_iter, tol
         Passed to ``GaussianMixture`` for the candidates with two or more components.
     random_state : int, RandomState instance or None, default=None
@@ -258,6 +273,12 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     class_prior_ : ndarray of shape (n_classes,)
     n_iter_ : int
         Most EM iterations any label's chosen mixture took.
+    reg_covar_ : float
+        The regularisation added to the covariances in this fit, in the data's units.
+    degenerate_ : bool
+        Some label with several points has no spread along a feature the data spreads along
+        (one-hot or discrete states): its covariances collapse to the regularisation, so its
+        confidence is not meaningful; a ``logging`` warning says so (once per process).
 
     Examples
     --------
@@ -343,6 +364,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         self.classes_, y_codes = np.unique(y, return_inverse=True)
         rng = check_random_state(self.random_state)
         seed = int(rng.randint(np.iinfo(np.int32).max))
+        self.reg_covar_ = self.reg_covar * min(1.0, data_scale(Xv))
         settings = self._label_settings(Xv)
         mixtures = [
             fit_label_mixture(Xv[y_codes == c], seed=seed, cache=fit_cache, **settings)
@@ -350,19 +372,44 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         ]
         counts = np.bincount(y_codes, minlength=len(self.classes_))
         self._set_mixtures(mixtures, counts / counts.sum())
+        self._check_degenerate(Xv, y_codes)
         return self
+
+    def _check_degenerate(self, X: NDArray[np.float64], y_codes: NDArray[np.intp]) -> None:
+        """Flag (and log) a fit in which a label has no spread along some feature."""
+        spread = X.var(axis=0) > self.reg_covar_
+        flat = [
+            str(self.classes_[c])
+            for c in range(len(self.classes_))
+            if (y_codes == c).sum() > 1
+            and (X[y_codes == c].var(axis=0)[spread] <= self.reg_covar_).any()
+        ]
+        self.degenerate_ = bool(flat)
+        if flat:
+            global _WARNED_DEGENERATE
+            level = logging.DEBUG if _WARNED_DEGENERATE else logging.WARNING
+            _WARNED_DEGENERATE = True
+            logger.log(
+                level,
+                "GMMClassifier: labels %s have no spread along some feature (one-hot or discrete "
+                "states?): their covariances collapse to the regularisation (reg_covar_=%.3g) "
+                "and their confidences near 1 are not meaningful; scale such features or pass a "
+                "larger reg_covar",
+                ", ".join(flat[:5]),
+                self.reg_covar_,
+            )
 
     def _label_settings(self, X: NDArray[np.float64]) -> dict[str, Any]:
         """Arguments of :func:`fit_label_mixture` shared by every label of this fit."""
         d = X.shape[1]
         return {
             "max_components": self.max_components,
-            "prior_cov": prior_covariance(X, self.prior_scale, self.reg_covar),
+            "prior_cov": prior_covariance(X, self.prior_scale, self.reg_covar_),
             "prior_strength": float(d + 1 if self.prior_strength is None else self.prior_strength),
             "min_points_per_component": (
                 d + 1 if self.min_points_per_component is None else self.min_points_per_component
             ),
-            "reg_covar": self.reg_covar,
+            "reg_covar": self.reg_covar_,
             "n_init": self.n_init,
             "max_iter": self.max_iter,
             "tol": self.tol,
