@@ -124,3 +124,45 @@ def test_bad_arguments():
         learner.add_demonstrations([[0.0, 0.0]], ["F", "L"])
     learner.add_demonstrations([[0.0, 0.0], [1.0, 0.0]], ["F", "L"])
     assert learner.policy_version_ == 1 and learner.n_demonstrations == 2
+
+
+def test_counts_include_demonstrations_given_directly() -> None:
+    learner = CBALearner(ConfidencePolicy(random_state=0))
+    learner.demonstrate([0.0, 0.0], "F")
+    learner.demonstrate([1.0, 0.0], "L", Source.CD)
+    learner.add_demonstrations([[2.0, 1.0], [3.0, 1.0]], ["F", "L"])
+    assert learner.counts() == {"ce": 3, "cd": 1, "autonomous": 0, "total": 4}
+
+
+def test_knn_classifier_from_the_readme_learns_from_the_first_demonstrations() -> None:
+    from sklearn.neighbors import KNeighborsClassifier
+
+    learner = CBALearner(ConfidencePolicy(classifier=KNeighborsClassifier(15), random_state=0))
+    for i, a in enumerate(["F", "L", "L"]):
+        learner.demonstrate([float(i), 0.0], a)  # crashed at the second: n_neighbors > n_samples
+    assert learner.decide([1.2, 0.0]).action == "L"
+    assert learner.policy_.classifier_.estimator_.n_neighbors == 3
+
+
+def test_a_run_that_keeps_asking_logs_a_warning_once(caplog) -> None:
+    import logging
+
+    class Stubborn:
+        """Demonstrates a different action at every state: the policy never becomes confident."""
+
+        def __init__(self) -> None:
+            self.n = 0
+
+        def demonstrate(self, state):
+            self.n += 1
+            return "LR"[self.n % 2]
+
+        def correct(self, state, action):
+            return None
+
+    learner = CBALearner(ConfidencePolicy(options=None, random_state=0), teacher=Stubborn())
+    with caplog.at_level(logging.WARNING, logger="choicelfd.learner"):
+        for i in range(230):
+            learner.step([float(i) ** 2, 0.0])  # each farther from the rest: novel, asks
+    asked = [r for r in caplog.records if "asked the teacher" in r.getMessage()]
+    assert len(asked) == 1

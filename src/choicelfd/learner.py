@@ -13,6 +13,7 @@ browser all come in through the :class:`~choicelfd.Teacher` protocol, or through
 from __future__ import annotations
 
 import logging
+from collections import deque
 from collections.abc import Hashable, Iterable
 from typing import Any
 
@@ -29,6 +30,12 @@ from choicelfd.teachers.base import Teacher
 __all__ = ["CBALearner"]
 
 logger = logging.getLogger(__name__)
+
+# step() warns once when more than this share of the last _ASK_WINDOW steps asked the teacher,
+# after at least _ASK_WARN_AFTER steps.
+_ASK_WINDOW = 50
+_ASK_WARN_SHARE = 0.9
+_ASK_WARN_AFTER = 200
 
 _NO_DATA = Decision(
     action=None,
@@ -69,7 +76,9 @@ class CBALearner:
     policy_version_ : int
         Number of retrains so far.
     n_ce_, n_cd_, n_autonomous_ : int
-        Counters of the steps by source.
+        Counters by source: demonstrations asked for (CE, including those given through
+        :meth:`demonstrate` and :meth:`add_demonstrations`), corrections (CD), and steps the
+        robot took alone. A run that asks on over 90% of 50 steps after 200 steps logs a warning.
     episode_ : Episode
         The current trial's :class:`~choicelfd.commitment.Episode`: it carries the commitment.
     commitment_ : hashable or None
@@ -127,6 +136,8 @@ class CBALearner:
         # Shared by every policy this learner fits: a retrain refits only the labels whose
         # points changed since the previous one (classifiers/_cache.py).
         self._fit_cache = FitCache()
+        self._recent_asks: deque[bool] = deque(maxlen=_ASK_WINDOW)
+        self._warned_asking = False
 
     # -- data ----------------------------------------------------------------------------------
 
@@ -227,6 +238,10 @@ class CBALearner:
             self._sources.pop()
             raise
         self._n_features = x.size
+        if source is Source.CE:
+            self.n_ce_ += 1
+        else:
+            self.n_cd_ += 1
 
     def add_demonstrations(self, X: ArrayLike, y: Iterable[Hashable]) -> None:
         """Store many demonstrations at once (CE) and retrain once, e.g. to resume a session."""
@@ -250,6 +265,7 @@ class CBALearner:
             raise
         if states:
             self._n_features = states[0].size
+        self.n_ce_ += len(states)
 
     def _retrain(self) -> None:
         policy = clone(self.policy)
@@ -276,14 +292,12 @@ class CBALearner:
             self._check_action(action, "the teacher's demonstration")
             self.demonstrate(x, action, Source.CE)
             source = Source.CE
-            self.n_ce_ += 1
         else:
             correction = self.teacher.correct(x, decision.action)
             if correction is not None and correction != decision.action:
                 self._check_action(correction, "the teacher's correction")
                 self.demonstrate(x, correction, Source.CD)
                 action, source = correction, Source.CD
-                self.n_cd_ += 1
             else:
                 action, source = decision.action, Source.AUTONOMOUS
                 self.n_autonomous_ += 1
@@ -302,8 +316,27 @@ class CBALearner:
             policy_version=version,
         )
         self.records_.append(record)
+        self._watch_asking(source is Source.CE)
         self.executed(action if executed is None else executed)
         return record
+
+    def _watch_asking(self, asked: bool) -> None:
+        """Log a warning, once, when the robot asks on almost every step of a long run."""
+        self._recent_asks.append(asked)
+        if (
+            not self._warned_asking
+            and len(self.records_) >= _ASK_WARN_AFTER
+            and sum(self._recent_asks) > _ASK_WARN_SHARE * len(self._recent_asks)
+        ):
+            self._warned_asking = True
+            logger.warning(
+                "CBALearner: the robot asked the teacher on %d of the last %d steps after %d "
+                "steps: the policy is not becoming confident (features on very different "
+                "scales, discrete or one-hot states, or a distance_multiplier too small?)",
+                sum(self._recent_asks),
+                len(self._recent_asks),
+                len(self.records_),
+            )
 
     def executed(self, action: Hashable) -> None:
         """Tell the learner which action the robot took, to keep the trial's commitment."""
