@@ -12,6 +12,8 @@ from sklearn.utils._param_validation import Interval
 __all__ = [
     "Default",
     "Number",
+    "action_kind",
+    "check_actions",
     "check_float_matrix",
     "check_state",
     "order_actions",
@@ -49,7 +51,59 @@ def part(value: Any) -> Any:
     return value.factory() if isinstance(value, Default) else value
 
 
+def _refuse_text(X: Any, name: str) -> None:
+    """A TypeError for strings or bytes given as coordinates (numpy would parse "1.5")."""
+    kind = getattr(getattr(X, "dtype", None), "kind", None)
+    if kind is None and not isinstance(X, np.ndarray):
+        try:
+            kind = np.asarray(X).dtype.kind
+        except (TypeError, ValueError):
+            return
+    if kind in ("U", "S"):
+        raise TypeError(
+            f"{name} must be an array of numbers; got an array of strings ({name}.dtype kind "
+            f"{kind!r}): convert the coordinates to numbers first"
+        )
+
+
+def action_kind(a: Any) -> Any:
+    """What kind of action ``a`` is, for telling apart actions that compare equal."""
+    if isinstance(a, (bool, np.bool_)):
+        return bool
+    if isinstance(a, (int, np.integer)):
+        return int
+    if isinstance(a, (float, np.floating)):
+        return float
+    return type(a)
+
+
+def check_actions(y: Sequence[Any], name: str) -> None:
+    """Refuse actions that are None, NaN, unhashable, or equal though of different kinds."""
+    seen: dict[Any, tuple[int, Any]] = {}
+    has_bool = has_number = False
+    for i, a in enumerate(y):
+        if a is None or not isinstance(a, Hashable):
+            raise TypeError(f"{name}[{i}] = {a!r} is not a valid action (a hashable, not None)")
+        if isinstance(a, (float, np.floating)) and a != a:
+            raise ValueError(f"{name}[{i}] is NaN, not an action: remove or label that state")
+        kind = action_kind(a)
+        has_bool |= kind is bool
+        has_number |= kind in (int, float) or isinstance(a, complex)
+        if has_bool and has_number:
+            raise TypeError(
+                f"{name} mixes booleans and numbers ({name}[{i}] = {a!r}); True == 1 to Python, "
+                "so they would merge into one action: use one type"
+            )
+        first = seen.setdefault(a, (i, kind))
+        if first[1] is not kind:
+            raise TypeError(
+                f"{name}[{first[0]}] = {y[first[0]]!r} and {name}[{i}] = {a!r} are equal but of "
+                "different types, so they would merge into one action: use one type"
+            )
+
+
 def check_float_matrix(X: ArrayLike, name: str, n_features: int | None = None) -> NDArray:
+    _refuse_text(X, name)
     try:
         arr = np.asarray(X, dtype=np.float64)
     except (TypeError, ValueError) as exc:
@@ -85,7 +139,15 @@ def order_actions(y: Sequence[Hashable]) -> list[Hashable]:
 
 def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
     """One state of ``n_features`` finite coordinates, as a float vector."""
-    arr = np.asarray(state, dtype=np.float64) if not isinstance(state, np.ndarray) else state
+    if isinstance(state, np.ndarray) and state.dtype.kind not in "fiub":
+        _refuse_text(state, "state")
+        state = np.asarray(state, dtype=np.float64)
+    try:
+        arr = np.asarray(state, dtype=np.float64) if not isinstance(state, np.ndarray) else state
+    except (TypeError, ValueError) as exc:
+        raise TypeError(
+            f"state must be {n_features} numbers; got {type(state).__name__}: {state!r:.80}"
+        ) from exc
     if arr.ndim == 2 and arr.shape[0] == 1:
         arr = arr[0]
     elif arr.ndim == 0 and n_features == 1:  # a scalar observation of a one-feature policy

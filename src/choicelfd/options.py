@@ -65,13 +65,16 @@ def option_name(actions: Iterable[Hashable], order: Sequence[Hashable] | None = 
     """The paper's name of an option class: ``O-`` and its actions, e.g. ``O-FL``.
 
     Actions are written by their ``name`` (an ``enum`` member) or ``str``, in ``order`` when
-    given; single-character names are joined directly (``O-FLR``), longer ones with ``|``.
+    given; single-character names are joined directly (``O-FLR``), longer ones with ``|``
+    (``O-left|right``), and actions that are not strings in braces (``O-{1,2}``).
     """
     acts = list(actions)
     if order is not None:
         rank = {a: i for i, a in enumerate(order)}
         acts.sort(key=lambda a: rank.get(a, len(rank)))
     names = [str(getattr(a, "name", a)) for a in acts]
+    if not all(isinstance(getattr(a, "name", a), str) for a in acts):
+        return "O-{" + ",".join(names) + "}"
     sep = "" if all(len(n) == 1 for n in names) else "|"
     return "O-" + sep.join(names)
 

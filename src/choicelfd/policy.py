@@ -20,14 +20,16 @@ from typing import Any, ClassVar
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 from sklearn.utils._param_validation import HasMethods
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import _check_feature_names, check_is_fitted
 
 from choicelfd._params import (
     Default,
     Number,
+    action_kind,
+    check_actions,
     check_float_matrix,
     check_state,
     order_actions,
@@ -65,7 +67,7 @@ _NOVEL: Any = Default(NearestDemonstrations)
 _COMMITMENT: Any = Default(NoReverse)
 
 
-class ConfidencePolicy(BaseEstimator):
+class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     """Confidence-based policy that learns equivalent action choices as option classes.
 
     Parameters
@@ -94,14 +96,17 @@ class ConfidencePolicy(BaseEstimator):
 
     Attributes
     ----------
-    classes_ : ndarray of object, shape (n_actions,)
-        The demonstrated actions.
+    classes_ : ndarray of shape (n_actions,)
+        The demonstrated actions, sorted when they are comparable: an integer array for
+        integer actions (``predict`` then returns integers), else of object.
     labels_ : list of frozenset
         The labels of the acting classifier: actions (sets of one) and option classes.
     label_names_ : list of str
     option_classes_ : list of OptionClass
     novelty_ : NoveltyTest or None
     n_features_in_ : int
+    feature_names_in_ : ndarray of str, shape (n_features_in_,)
+        The column names, when fitted on a DataFrame whose columns are all strings.
     classifier_ : estimator
         The classifier that acts, fitted on the labels with option classes.
     base_classifier_ : estimator
@@ -209,7 +214,9 @@ class ConfidencePolicy(BaseEstimator):
         X : array-like of shape (n_samples, n_features)
             The states at which the teacher demonstrated.
         y : sequence of hashable, length n_samples
-            The demonstrated actions (any hashable: strings, enum members, integers).
+            The demonstrated actions (any hashable: strings, enum members, integers). NaN and
+            ``None`` are refused, and so are actions that would merge though they differ in
+            type (``True``, ``1`` and ``1.0`` are equal to Python).
         fit_cache : FitCache, optional
             What an earlier fit on most of the same demonstrations left to reuse (a learner
             passes one to every retrain); the result is the same with or without it.
@@ -219,15 +226,14 @@ class ConfidencePolicy(BaseEstimator):
         self : ConfidencePolicy
         """
         self._validate_params()
+        _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
         y_list: list[Any] = y.tolist() if isinstance(y, np.ndarray) else list(y)  # type: ignore[arg-type]
         if len(y_list) != X.shape[0]:
             raise ValueError(
                 f"y has {len(y_list)} actions but X has {X.shape[0]} states; they must match"
             )
-        for i, a in enumerate(y_list):
-            if a is None or not isinstance(a, Hashable):
-                raise TypeError(f"y[{i}] = {a!r} is not a valid action (a hashable, not None)")
+        check_actions(y_list, "y")
         actions = order_actions(y_list)
         code_of = {a: i for i, a in enumerate(actions)}
         y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
@@ -235,8 +241,7 @@ class ConfidencePolicy(BaseEstimator):
         cache = FitCache() if fit_cache is None else fit_cache
 
         self.n_features_in_ = X.shape[1]
-        self.classes_ = np.empty(len(actions), dtype=object)
-        self.classes_[:] = actions
+        self.classes_ = _action_array(actions)
         dm = self.distance_multiplier
         self.novelty_ = None if dm is None else NoveltyTest(X, dm)
         spacing = NoveltyTest(X, 1.0) if self.novelty_ is None else self.novelty_
@@ -244,7 +249,7 @@ class ConfidencePolicy(BaseEstimator):
         known = getattr(self.novelty_, "_tree", None)
         tree: cKDTree = known if known is not None else cKDTree(X)
         self.neighbourhood_ = Neighbourhood(
-            tree, y_codes, list(self.classes_), self.spacing_, dict(code_of)
+            tree, y_codes, list(actions), self.spacing_, dict(code_of)
         )
 
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
@@ -290,6 +295,9 @@ class ConfidencePolicy(BaseEstimator):
         self._option_of_label = dict(zip(option_labels, self.option_classes_, strict=True))
         # The action predict() gives for each label: an option class's most demonstrated action.
         self._label_action = [self._representative(k) for k in range(len(labels))]
+        self._label_action_code = np.array([code_of[a] for a in self._label_action], dtype=np.intp)
+        self._action_code = dict(code_of)
+        self._actions = list(actions)
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
         self._prepare_decide(X)
@@ -349,6 +357,7 @@ class ConfidencePolicy(BaseEstimator):
         Classification
         """
         check_is_fitted(self)
+        _check_feature_names(self, X, reset=False)
         X = check_float_matrix(X, "X", self.n_features_in_)
         pred, conf, bnd = classify_labels(self.classifier_, X)
         thr = self.thresholds_[bnd]
@@ -366,12 +375,55 @@ class ConfidencePolicy(BaseEstimator):
         return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
 
     def predict(self, X: ArrayLike) -> NDArray:
-        """Each state's most likely action (an option class's most demonstrated); see decide()."""
+        """Each state's most likely action (an option class's most demonstrated); see decide().
+
+        The array has the dtype of ``classes_`` (integers for integer actions).
+        """
         res = self.classify(X)
-        out = np.empty(len(res.label), dtype=object)
-        acts = self._label_action
-        out[:] = [acts[k] for k in res.label]
-        return out
+        return self.classes_[self._label_action_code[res.label]]
+
+    def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Probability of each action in each state, columns in the order of ``classes_``.
+
+        The acting classifier's posterior over its labels, with each option class's share
+        split over its actions by the class's choice weights (``OptionClass.weights``); rows
+        sum to 1. It ignores novelty and the commitment, so its arg-max need not be what
+        :meth:`predict` or :meth:`decide` gives.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        proba : ndarray of shape (n_samples, n_actions)
+        """
+        check_is_fitted(self)
+        _check_feature_names(self, X, reset=False)
+        X = check_float_matrix(X, "X", self.n_features_in_)
+        clf = self.classifier_
+        if isinstance(clf, GMMClassifier):
+            label_proba = clf.classify_codes(X)[0]
+        elif hasattr(clf, "predict_proba"):
+            label_proba = np.asarray(clf.predict_proba(X), dtype=np.float64)
+        else:
+            raise AttributeError(
+                f"predict_proba needs a classifier with predict_proba; "
+                f"{type(clf).__name__} has only classify"
+            )
+        spread = np.zeros((len(self.labels_), len(self.classes_)))
+        code_of = {a: i for i, a in enumerate(self.classes_.tolist())}
+        for k, members in enumerate(self.labels_):
+            option = self._option_of_label.get(k)
+            if option is None:
+                spread[k, code_of[next(iter(members))]] = 1.0
+            else:
+                for a, w in option.weights.items():
+                    spread[k, code_of[a]] = w
+                spread[k] /= spread[k].sum()
+        rows = np.asarray(clf.classes_, dtype=np.intp)  # label index of each posterior column
+        proba: NDArray[np.float64] = label_proba @ spread[rows]
+        return proba
 
     def decide(
         self,
@@ -403,6 +455,8 @@ class ConfidencePolicy(BaseEstimator):
                 "demonstration before decide()"
             )
         x1 = check_state(state, self.n_features_in_)
+        if commitment is not None:
+            self._check_commitment(commitment)
         x = x1[None, :]
         d2: NDArray[np.float64] | None = None
         # The single-state path: the classifier's one-state classification, a scan for the
@@ -455,6 +509,36 @@ class ConfidencePolicy(BaseEstimator):
             distance=distance,
         )
 
+    def _check_commitment(self, commitment: Any) -> None:
+        """Refuse a commitment that cannot be an action of this policy's trials.
+
+        One of the policy's actions is accepted, and so is an action not demonstrated yet (a
+        trial may be committed to it): one of the commitment rule's binding ``actions`` when
+        it names them, else any of the same kind as the policy's actions.
+        """
+        try:
+            code = self._action_code.get(commitment)
+        except TypeError:
+            code = None
+        kind = action_kind(commitment)
+        if code is not None and kind == action_kind(self._actions[code]):
+            return
+        binding = None if self.commitment is None else self.commitment.actions
+        if binding is None:
+            ok = code is None and kind in {action_kind(a) for a in self._actions}
+            try:
+                hash(commitment)
+            except TypeError:
+                ok = False
+        else:
+            ok = any(commitment == b and kind == action_kind(b) for b in binding)
+        if not ok:
+            raise ValueError(
+                f"commitment={commitment!r} is not an action of this policy; expected None, "
+                f"one of {self.classes_.tolist()} or another action of their kind"
+                + ("" if binding is None else f" that binds (commitment.actions={binding!r})")
+            )
+
     def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
         """The trial's commitment after taking ``action`` (``None`` without a commitment rule)."""
         return None if self.commitment is None else self.commitment.next(commitment, action)
@@ -492,3 +576,21 @@ class ConfidencePolicy(BaseEstimator):
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
         codes, _, _ = classify_labels(self.base_classifier_, X)
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
+
+
+def _action_array(actions: list[Hashable]) -> NDArray:
+    """The actions as an array: of int64 or float64 when all are plain numbers, else of object.
+
+    Enum members (an ``IntEnum`` too) stay objects.
+    """
+    kinds = {type(a) for a in actions}
+    if kinds <= {int, np.int64, np.int32, np.int16, np.int8, np.uint8, np.uint16, np.uint32}:
+        try:
+            return np.array(actions, dtype=np.int64)
+        except OverflowError:
+            pass
+    elif kinds <= {float, np.float64, np.float32}:
+        return np.array(actions, dtype=np.float64)
+    out = np.empty(len(actions), dtype=object)
+    out[:] = actions
+    return out
