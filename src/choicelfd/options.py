@@ -36,6 +36,9 @@ from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
 from choicelfd.classifiers._cache import FitCache
+from choicelfd.classifiers.adapter import classify_labels, policy_classifier
+from choicelfd.classifiers.gmm import GMMClassifier
+from choicelfd.confidence import boundary_thresholds, compatibility_matrix
 from choicelfd.separability import (
     inseparable_groups,
     local_separability,
@@ -65,15 +68,26 @@ def option_name(actions: Iterable[Hashable], order: Sequence[Hashable] | None = 
     """The paper's name of an option class: ``O-`` and its actions, e.g. ``O-FL``.
 
     Actions are written by their ``name`` (an ``enum`` member) or ``str``, in ``order`` when
-    given; single-character names are joined directly (``O-FLR``), longer ones with ``|``.
+    given; single-character names are joined directly (``O-FLR``), longer ones with ``|``
+    (``O-left|right``), and actions that are not strings in braces (``O-{1,2}``).
     """
     acts = list(actions)
     if order is not None:
         rank = {a: i for i, a in enumerate(order)}
         acts.sort(key=lambda a: rank.get(a, len(rank)))
     names = [str(getattr(a, "name", a)) for a in acts]
+    if not all(isinstance(getattr(a, "name", a), str) for a in acts):
+        return "O-{" + ",".join(names) + "}"
     sep = "" if all(len(n) == 1 for n in names) else "|"
     return "O-" + sep.join(names)
+
+
+def label_name(label: frozenset[Hashable], order: Sequence[Hashable]) -> str:
+    """The name of a policy label: its action's for a set of one, else :func:`option_name`."""
+    if len(label) == 1:
+        a = next(iter(label))
+        return str(getattr(a, "name", a))
+    return option_name(label, order)
 
 
 @dataclass(frozen=True, eq=False)
@@ -118,6 +132,17 @@ class OptionClass:
         total = sum(counts.values())
         weights = MappingProxyType({a: c / total for a, c in counts.items()})
         return cls(frozenset(counts), idx, weights, option_name(counts, order))
+
+    def cdf(self) -> tuple[list[Hashable], NDArray[np.float64]]:
+        """(actions, cumulative weights): a draw is ``acts[cdf.searchsorted(u, "right")]``.
+
+        The same action from the same ``u`` as :meth:`choose` without ``among``: the policy's
+        single-state path draws with it, without the per-call bookkeeping.
+        """
+        p = np.fromiter(self.weights.values(), dtype=np.float64, count=len(self.weights))
+        cdf = p.cumsum()
+        cdf /= cdf[-1]
+        return list(self.weights), cdf
 
     def choose(
         self,
@@ -582,3 +607,51 @@ class InseparableOptions(OptionFinder):
             )
 
         return one_pass
+
+
+def action_shares(
+    labels: Sequence[frozenset[Hashable]],
+    option_of_label: Mapping[int, OptionClass],
+    actions: Sequence[Hashable],
+) -> NDArray[np.float64]:
+    """``(n_labels, n_actions)``: each label's probability spread over the actions.
+
+    An action's label puts all of it on the action; an option class splits it by its choice
+    weights (rows sum to 1).
+    """
+    code_of = {a: i for i, a in enumerate(actions)}
+    spread = np.zeros((len(labels), len(actions)))
+    for k, members in enumerate(labels):
+        option = option_of_label.get(k)
+        if option is None:
+            spread[k, code_of[next(iter(members))]] = 1.0
+        else:
+            for a, w in option.weights.items():
+                spread[k, code_of[a]] = w
+            spread[k] /= spread[k].sum()
+    return spread
+
+
+def fit_labels(
+    classifier: Any,
+    X: NDArray[np.float64],
+    train: NDArray[np.intp],
+    labels: list[frozenset[Hashable]],
+    *,
+    seed: int | None,
+    cache: FitCache,
+) -> LabelFit:
+    """Fit a policy classifier on label indices ``train`` and score it on its training points.
+
+    ``classifier`` is the policy's ``classifier`` parameter (``None``: the Gaussian mixtures);
+    the thresholds are the paper's per-boundary ones under the compatibility rule.
+    """
+    clf = policy_classifier(classifier, seed)
+    if isinstance(clf, GMMClassifier):
+        clf.fit(X, train, fit_cache=cache)  # labels whose points did not change are reused
+    else:
+        clf.fit(X, train)
+    pred, conf, bnd = classify_labels(clf, X)
+    wrong = ~compatibility_matrix(labels)[train, pred]
+    thresholds = boundary_thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
+    return LabelFit(clf, conf, bnd, wrong, thresholds)

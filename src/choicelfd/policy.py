@@ -14,20 +14,24 @@ from __future__ import annotations
 
 import logging
 from collections.abc import Hashable, Sequence
+from functools import partial
 from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
-from sklearn.base import BaseEstimator
+from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
 from sklearn.utils._param_validation import HasMethods
-from sklearn.utils.validation import check_is_fitted
+from sklearn.utils.validation import _check_feature_names, check_is_fitted
 
 from choicelfd._params import (
     Default,
     Number,
+    action_array,
+    check_actions,
+    check_commitment,
     check_float_matrix,
     check_state,
     order_actions,
@@ -43,17 +47,26 @@ from choicelfd.choice import (
 )
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import fast_enabled
-from choicelfd.classifiers.adapter import classify_labels, policy_classifier
+from choicelfd.classifiers.adapter import (
+    boundary_labels,
+    classify_labels,
+    label_posterior,
+)
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.commitment import CommitmentRule, Episode, NoReverse
 from choicelfd.confidence import (
     NearestQuery,
     NoveltyTest,
-    boundary_thresholds,
-    compatibility_matrix,
 )
 from choicelfd.decision import Classification, Decision
-from choicelfd.options import InseparableOptions, LabelFit, OptionClass, OptionFinder, option_name
+from choicelfd.options import (
+    InseparableOptions,
+    OptionClass,
+    OptionFinder,
+    action_shares,
+    fit_labels,
+    label_name,
+)
 from choicelfd.separability import nearest_neighbours
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
@@ -68,7 +81,7 @@ _NOVEL: Any = Default(NearestDemonstrations)
 _COMMITMENT: Any = Default(NoReverse)
 
 
-class ConfidencePolicy(BaseEstimator):
+class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     """Confidence-based policy that learns equivalent action choices as option classes.
 
     Parameters
@@ -97,32 +110,24 @@ class ConfidencePolicy(BaseEstimator):
 
     Attributes
     ----------
-    classes_ : ndarray of object, shape (n_actions,)
-        The demonstrated actions.
-    labels_ : list of frozenset
-        The labels of the acting classifier: actions (sets of one) and option classes.
-    label_names_ : list of str
+    classes_ : ndarray of shape (n_actions,)
+        The demonstrated actions, sorted when comparable (an integer array for integer actions).
+    labels_, label_names_ : list of frozenset, list of str
+        The acting classifier's labels: actions (sets of one) and option classes.
     option_classes_ : list of OptionClass
-    novelty_ : NoveltyTest or None
-    n_features_in_ : int
-    classifier_ : estimator
-        The classifier that acts, fitted on the labels with option classes.
-    base_classifier_ : estimator
-        The classifier fitted on the demonstrated labels alone.
-    thresholds_ : ndarray of shape (n_boundaries,)
-        Confidence threshold of each decision boundary of ``classifier_``.
-    boundary_label_ : ndarray of shape (n_boundaries,)
-        Index into ``labels_`` of each boundary.
-    train_labels_ : ndarray of shape (n_samples,)
-        Index into ``labels_`` of each training point in the acting fit.
-    misclassified_ : ndarray of bool, shape (n_samples,)
-        Training points the acting classifier misclassifies (compatibility rule).
+    classifier_, base_classifier_ : estimator
+        The classifier that acts (labels with option classes), and the one on actions alone.
+    thresholds_, boundary_label_ : ndarray of shape (n_boundaries,)
+        Each decision boundary's confidence threshold, and its index into ``labels_``.
+    train_labels_, misclassified_ : ndarray of shape (n_samples,)
+        Each training point's index into ``labels_``, and whether the acting classifier
+        misclassifies it (compatibility rule).
     is_complete_ : bool
         Every threshold is 0: no training point is misclassified (paper, section IV-C).
-    spacing_ : float
-        The mean nearest-neighbour distance of the demonstrations.
-    neighbourhood_ : Neighbourhood
-        The demonstrations as the neighbour rules see them.
+    novelty_, spacing_, neighbourhood_ : NoveltyTest or None, float, Neighbourhood
+        The distance test, the mean nearest-neighbour distance, the neighbour rules' view.
+    n_features_in_, feature_names_in_ : int, ndarray of str
+        (Column names when fitted on a DataFrame with string columns.)
 
     Examples
     --------
@@ -179,25 +184,6 @@ class ConfidencePolicy(BaseEstimator):
 
     # -- fitting -------------------------------------------------------------------------------
 
-    def _fit_labels(
-        self,
-        X: NDArray[np.float64],
-        train: NDArray[np.intp],
-        labels: list[frozenset[Hashable]],
-        seed: int | None,
-        cache: FitCache,
-    ) -> LabelFit:
-        """Fit the classifier on label indices ``train`` and score it on its training points."""
-        clf = policy_classifier(self.classifier, seed)
-        if isinstance(clf, GMMClassifier):
-            clf.fit(X, train, fit_cache=cache)  # labels whose points did not change are reused
-        else:
-            clf.fit(X, train)
-        pred, conf, bnd = classify_labels(clf, X)
-        wrong = ~compatibility_matrix(labels)[train, pred]
-        thresholds = boundary_thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
-        return LabelFit(clf, conf, bnd, wrong, thresholds)
-
     def fit(
         self,
         X: ArrayLike,
@@ -212,7 +198,9 @@ class ConfidencePolicy(BaseEstimator):
         X : array-like of shape (n_samples, n_features)
             The states at which the teacher demonstrated.
         y : sequence of hashable, length n_samples
-            The demonstrated actions (any hashable: strings, enum members, integers).
+            The demonstrated actions (any hashable: strings, enum members, integers). NaN and
+            ``None`` are refused, and so are actions that would merge though they differ in
+            type (``True``, ``1`` and ``1.0`` are equal to Python).
         fit_cache : FitCache, optional
             What an earlier fit on most of the same demonstrations left to reuse (a learner
             passes one to every retrain); the result is the same with or without it.
@@ -222,15 +210,14 @@ class ConfidencePolicy(BaseEstimator):
         self : ConfidencePolicy
         """
         self._validate_params()
+        _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
         y_list: list[Any] = y.tolist() if isinstance(y, np.ndarray) else list(y)  # type: ignore[arg-type]
         if len(y_list) != X.shape[0]:
             raise ValueError(
                 f"y has {len(y_list)} actions but X has {X.shape[0]} states; they must match"
             )
-        for i, a in enumerate(y_list):
-            if a is None or not isinstance(a, Hashable):
-                raise TypeError(f"y[{i}] = {a!r} is not a valid action (a hashable, not None)")
+        check_actions(y_list, "y")
         actions = order_actions(y_list)
         code_of = {a: i for i, a in enumerate(actions)}
         y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
@@ -238,8 +225,7 @@ class ConfidencePolicy(BaseEstimator):
         cache = FitCache() if fit_cache is None else fit_cache
 
         self.n_features_in_ = X.shape[1]
-        self.classes_ = np.empty(len(actions), dtype=object)
-        self.classes_[:] = actions
+        self.classes_ = action_array(actions)
         # One nearest-neighbour table of the demonstrations, updated from the last retrain's
         # (one more demonstration: one scan): the mean spacing, the novelty test's, and the
         # neighbourhoods the option finder reads.
@@ -253,11 +239,12 @@ class ConfidencePolicy(BaseEstimator):
         if tree is None:  # a table updated point by point holds none
             tree = cKDTree(X)
         self.neighbourhood_ = Neighbourhood(
-            tree, y_codes, list(self.classes_), self.spacing_, dict(code_of)
+            tree, y_codes, list(actions), self.spacing_, dict(code_of)
         )
 
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
-        base = self._fit_labels(X, y_codes, labels, seed, cache)
+        refit = partial(fit_labels, self.classifier, X, seed=seed, cache=cache)
+        base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes
         if self.options is not None and len(actions) > 1:
@@ -266,7 +253,7 @@ class ConfidencePolicy(BaseEstimator):
                 y_codes,
                 actions,
                 base,
-                lambda t, lab: self._fit_labels(X, t, lab, seed, cache),
+                refit,
                 spacing=self.spacing_,
                 cache=cache,
             )
@@ -276,20 +263,12 @@ class ConfidencePolicy(BaseEstimator):
         labels = labels + [frozenset([a]) for a in actions if frozenset([a]) not in labels]
         self._singleton = {next(iter(s)): k for k, s in enumerate(labels) if len(s) == 1}
         self.labels_ = labels
-        self.label_names_ = [
-            str(getattr(next(iter(s)), "name", next(iter(s))))
-            if len(s) == 1
-            else option_name(s, actions)
-            for s in labels
-        ]
+        self.label_names_ = [label_name(s, actions) for s in labels]
         self.classifier_ = clf = fit.classifier
         self.thresholds_ = fit.thresholds
         self.train_labels_ = train
         self.misclassified_ = fit.misclassified
-        if isinstance(clf, GMMClassifier):
-            self.boundary_label_ = clf.classes_[clf.component_class_].astype(np.intp)
-        else:
-            self.boundary_label_ = np.asarray(clf.classes_, dtype=np.intp)
+        self.boundary_label_ = boundary_labels(clf)
         self.is_complete_ = bool(np.all(self.thresholds_ == 0))
         option_labels = [k for k, s in enumerate(labels) if len(s) > 1]
         self.option_classes_ = [
@@ -299,14 +278,14 @@ class ConfidencePolicy(BaseEstimator):
         self._option_of_label = dict(zip(option_labels, self.option_classes_, strict=True))
         # The action predict() gives for each label: an option class's most demonstrated action.
         self._label_action = [self._representative(k) for k in range(len(labels))]
+        self._label_action_code = np.array([code_of[a] for a in self._label_action], dtype=np.intp)
+        self._action_code = dict(code_of)
+        self._actions = list(actions)
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
         self._prepare_decide()
         logger.debug(
-            "fitted %d points: labels %s, complete=%s",
-            X.shape[0],
-            self.label_names_,
-            self.is_complete_,
+            "fitted %d points: %s, complete=%s", len(X), self.label_names_, self.is_complete_
         )
         return self
 
@@ -320,12 +299,7 @@ class ConfidencePolicy(BaseEstimator):
         self._query_k = max(1, int(self.choice.neighbours()), int(self.novel.neighbours()))
         # OptionClass.choose's draw done with numpy on precomputed cumulative weights: the same
         # action from the same stream, without its per-call bookkeeping.
-        self._option_cdf = {}
-        for k, opt in self._option_of_label.items():
-            p = np.fromiter(opt.weights.values(), dtype=np.float64, count=len(opt.weights))
-            cdf = p.cumsum()
-            cdf /= cdf[-1]
-            self._option_cdf[k] = (list(opt.weights), cdf)
+        self._option_cdf = {k: opt.cdf() for k, opt in self._option_of_label.items()}
 
     def _representative(self, k: int) -> Hashable:
         if k in self._option_of_label:
@@ -336,17 +310,9 @@ class ConfidencePolicy(BaseEstimator):
     # -- acting --------------------------------------------------------------------------------
 
     def classify(self, X: ArrayLike) -> Classification:
-        """Classify many states: label, confidence, boundary, threshold, novelty.
-
-        Parameters
-        ----------
-        X : array-like of shape (n_samples, n_features)
-
-        Returns
-        -------
-        Classification
-        """
+        """Classify many states ``X`` (n_samples, n_features): a :class:`Classification`."""
         check_is_fitted(self)
+        _check_feature_names(self, X, reset=False)
         X = check_float_matrix(X, "X", self.n_features_in_)
         pred, conf, bnd = classify_labels(self.classifier_, X)
         thr = self.thresholds_[bnd]
@@ -364,12 +330,37 @@ class ConfidencePolicy(BaseEstimator):
         return Classification(pred, conf, bnd, thr, conf > thr, dist, novel)
 
     def predict(self, X: ArrayLike) -> NDArray:
-        """Each state's most likely action (an option class's most demonstrated); see decide()."""
+        """Each state's most likely action (an option class's most demonstrated); see decide().
+
+        The array has the dtype of ``classes_`` (integers for integer actions).
+        """
         res = self.classify(X)
-        out = np.empty(len(res.label), dtype=object)
-        acts = self._label_action
-        out[:] = [acts[k] for k in res.label]
-        return out
+        return self.classes_[self._label_action_code[res.label]]
+
+    def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Probability of each action in each state, columns in the order of ``classes_``.
+
+        The acting classifier's posterior over its labels, with each option class's share
+        split over its actions by the class's choice weights (``OptionClass.weights``); rows
+        sum to 1. It ignores novelty and the commitment, so its arg-max need not be what
+        :meth:`predict` or :meth:`decide` gives.
+
+        Parameters
+        ----------
+        X : array-like of shape (n_samples, n_features)
+
+        Returns
+        -------
+        proba : ndarray of shape (n_samples, n_actions)
+        """
+        check_is_fitted(self)
+        _check_feature_names(self, X, reset=False)
+        X = check_float_matrix(X, "X", self.n_features_in_)
+        clf = self.classifier_
+        rows = np.asarray(clf.classes_, dtype=np.intp)  # label index of each posterior column
+        spread = action_shares(self.labels_, self._option_of_label, self.classes_.tolist())
+        proba: NDArray[np.float64] = label_posterior(clf, X) @ spread[rows]
+        return proba
 
     def decide(
         self,
@@ -401,6 +392,13 @@ class ConfidencePolicy(BaseEstimator):
                 "demonstration before decide()"
             )
         x1 = check_state(state, self.n_features_in_)
+        if commitment is not None:
+            check_commitment(
+                commitment,
+                self._actions,
+                self._action_code,
+                None if self.commitment is None else self.commitment.actions,
+            )
         x = x1[None, :]
         query: NearestQuery | None = None
         # The single-state path: the classifier's one-state classification, one query for the

@@ -27,7 +27,9 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
     ----------
     estimator : classifier
         Any scikit-learn classifier with ``predict_proba`` (for instance
-        ``SVC(probability=True)`` or ``KNeighborsClassifier``). It is cloned at every fit.
+        ``SVC(probability=True)`` or ``KNeighborsClassifier``). It is cloned at every fit. A
+        classifier with an ``n_neighbors`` larger than the demonstrations so far uses them all
+        (``n_neighbors`` is capped at the number of samples), so CBA can start from a few.
 
     Attributes
     ----------
@@ -56,7 +58,11 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         if len(self.classes_) == 1:
             self.estimator_ = None
         else:
-            self.estimator_ = clone(self.estimator).fit(X, codes)
+            est = clone(self.estimator)
+            k = est.get_params().get("n_neighbors") if hasattr(est, "get_params") else None
+            if isinstance(k, int) and k > len(codes):
+                est.set_params(n_neighbors=len(codes))
+            self.estimator_ = est.fit(X, codes)
         return self
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
@@ -107,3 +113,22 @@ def classify_labels(
         return clf.classify_labels(X)
     lab, conf, bnd = clf.classify(X)
     return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
+
+
+def label_posterior(clf: Any, X: NDArray[np.float64]) -> NDArray[np.float64]:
+    """The posterior over a classifier's labels (columns ``clf.classes_``); ``X`` validated."""
+    if isinstance(clf, GMMClassifier):
+        return clf.classify_codes(X)[0]
+    if hasattr(clf, "predict_proba"):
+        return np.asarray(clf.predict_proba(X), dtype=np.float64)
+    raise AttributeError(
+        f"predict_proba needs a classifier with predict_proba; {type(clf).__name__} has only "
+        "classify"
+    )
+
+
+def boundary_labels(clf: Any) -> NDArray[np.intp]:
+    """The label index of each decision boundary of a fitted policy classifier."""
+    if isinstance(clf, GMMClassifier):
+        return np.asarray(clf.classes_[clf.component_class_], dtype=np.intp)
+    return np.asarray(clf.classes_, dtype=np.intp)
