@@ -86,3 +86,24 @@ def test_the_command_runs_a_small_benchmark(tmp_path: Path, capsys: pytest.Captu
     assert "| ce-single |" in capsys.readouterr().out
     with pytest.raises(SystemExit):
         parser.parse_args(["benchmark", "--seeds", "a,b"])
+
+
+def test_a_run_that_never_reached_wins_no_sign_test() -> None:
+    # the other method gave 8 labels and never reached the goal: it needed more than 8, which
+    # says nothing against a reference that needed 10; it loses to one that needed 5
+    ref = [_run(0, 20, 10, [True]), _run(1, 20, 5, [True]), _run(2, 20, None, [False])]
+    other = [_run(s, 8, None, [False]) for s in range(3)]
+    t = _paired_tests(ref, other)
+    assert t["reach_fewer_labels"]["reference"] == 1
+    assert t["reach_fewer_labels"]["other"] == 0
+
+
+def test_retabulate_rebuilds_the_tables_from_the_runs(tmp_path: Path) -> None:
+    from choicelfd.baselines.benchmark import retabulate
+
+    table = run_benchmark(out_dir=tmp_path / "run", jobs=1, plots=False, **SMALL)
+    again = retabulate(tmp_path / "run" / "benchmark.json", tmp_path / "again")
+    assert json.dumps(again) == json.dumps(table)
+    assert (tmp_path / "again" / "benchmark.md").read_text() == (
+        tmp_path / "run" / "benchmark.md"
+    ).read_text()

@@ -38,7 +38,7 @@ from choicelfd.baselines.methods import (
 )
 from choicelfd.tasks.base import Task
 
-__all__ = ["DEFAULT_CHECKPOINTS", "DOMAINS", "load_domain", "run_benchmark"]
+__all__ = ["DEFAULT_CHECKPOINTS", "DOMAINS", "load_domain", "retabulate", "run_benchmark"]
 
 #: Domain name -> ``"module:function"`` returning its :class:`~choicelfd.tasks.Task`.
 #: Extend with one line; the module is imported only when the domain is asked for.
@@ -199,13 +199,21 @@ def _wilcoxon(a: Sequence[float], b: Sequence[float]) -> float | None:
 
 
 def _sign(pairs: list[tuple[dict[str, Any], dict[str, Any]]], goal: str) -> dict[str, Any]:
-    """Who reached the goal with fewer labels: reference wins, other wins, sign-test p."""
+    """Who reached the goal with fewer labels: reference wins, other wins, sign-test p.
+
+    A run that never reached it needed more than it gave: it loses to a run that reached it
+    with fewer labels than that, and the pair is undecided otherwise (or if neither did).
+    """
+    flag = "reached" if goal == "reach" else "stayed"
     wins = losses = 0
     for r, o in pairs:
         a, b = _censored(r, goal), _censored(o, goal)
-        both_failed = a > r["labels"] and b > o["labels"]
-        if not both_failed and a != b:
+        if r[flag] and o[flag]:
             wins += a < b
+            losses += b < a
+        elif r[flag]:
+            wins += a < b
+        elif o[flag]:
             losses += b < a
     p = float(stats.binomtest(wins, wins + losses, 0.5).pvalue) if wins + losses else None
     return {"reference": wins, "other": losses, "p": p}
@@ -321,7 +329,7 @@ def _markdown(result: dict[str, Any]) -> str:
         for goal, verb, done in (("stay", "keep", "stayed"), ("reach", "reach", "reached")):
             best = dom["least_effort"][goal]
             if best is None:
-                lines.append(f"No method came to {verb} the teacher's own success rate.")
+                lines += [f"No method came to {verb} the teacher's own success rate.", ""]
                 continue
             lines.append(
                 f"Least teacher effort to {verb} the teacher's success rate: "
@@ -521,19 +529,24 @@ def run_benchmark(
     )
 
     ref = reference if reference in methods else methods[0]
-    table: dict[str, Any] = {
-        "config": {
-            "domains": domains,
-            "methods": methods,
-            "seeds": [int(s) for s in seeds],
-            "episodes": episodes,
-            "checkpoints": marks,
-            "eval_episodes": eval_episodes,
-            "classifier": "GMMClassifier" if classifier is None else repr(classifier),
-            "method_options": _jsonable(options),
-        },
-        "domains": {},
+    config = {
+        "domains": domains,
+        "methods": methods,
+        "seeds": [int(s) for s in seeds],
+        "episodes": episodes,
+        "checkpoints": marks,
+        "eval_episodes": eval_episodes,
+        "classifier": "GMMClassifier" if classifier is None else repr(classifier),
+        "method_options": _jsonable(options),
+        "reference": ref,
     }
+    return _write(_tabulate(config, results), out, plots)
+
+
+def _tabulate(config: dict[str, Any], results: list[dict[str, Any]]) -> dict[str, Any]:
+    """The table of ``benchmark.json`` from the runs: summaries, least effort, paired tests."""
+    domains, methods, ref = config["domains"], config["methods"], config["reference"]
+    table: dict[str, Any] = {"config": config, "domains": {}}
     for d in domains:
         runs = {m: [r for r in results if r["domain"] == d and r["method"] == m] for m in methods}
         summaries = {m: _summary(rs) for m, rs in runs.items()}
@@ -545,10 +558,33 @@ def run_benchmark(
             "reference": ref,
             "tests": {m: _paired_tests(runs[ref], runs[m]) for m in methods if m != ref},
         }
-    table = _jsonable(table)
+    return dict(_jsonable(table))
+
+
+def _write(table: dict[str, Any], out: Path, plots: bool) -> dict[str, Any]:
     _write_atomic(out / "benchmark.json", json.dumps(table, indent=1, sort_keys=False) + "\n")
     _write_atomic(out / "benchmark.md", _markdown(table))
     if plots:
         for d, dom in table["domains"].items():
             _plot(d, dom, out / f"benchmark-{d}.png")
     return table
+
+
+def retabulate(
+    path: str | os.PathLike[str], out_dir: str | os.PathLike[str] | None = None
+) -> dict[str, Any]:
+    """Recompute the summaries and tests of a ``benchmark.json`` from its runs and rewrite it.
+
+    The runs are kept as they are; ``benchmark.json``, ``benchmark.md`` and the plots are
+    written into ``out_dir`` (default: beside ``path``).
+    """
+    source = Path(path)
+    table = json.loads(source.read_text(encoding="utf-8"))
+    config = dict(table["config"])
+    config.setdefault("reference", next(iter(table["domains"].values()))["reference"])
+    runs = [
+        r for dom in table["domains"].values() for e in dom["methods"].values() for r in e["runs"]
+    ]
+    out = source.parent if out_dir is None else Path(out_dir)
+    out.mkdir(parents=True, exist_ok=True)
+    return _write(_tabulate(config, runs), out, plots=True)
