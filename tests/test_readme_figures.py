@@ -36,3 +36,30 @@ def test_table1_is_the_committed_run(path: str) -> None:
     rows = "\n".join(line for line in text.splitlines() if line.startswith("|"))
     assert rows.count("\n") == 6  # header, rule, 2 rows per arm, the tests
     assert rows in README, f"README's Table I differs from {path}"
+
+
+def _markdown_tables(text: str) -> list[str]:
+    """The Markdown tables of ``text``, each as its lines joined by newlines."""
+    tables, current = [], []
+    for line in text.splitlines():
+        if line.startswith("|"):
+            current.append(line)
+        elif current:
+            tables.append("\n".join(current))
+            current = []
+    if current:
+        tables.append("\n".join(current))
+    return tables
+
+
+@pytest.mark.parametrize("domain", ["highway", "minigrid"])
+def test_benchmark_tables_are_the_committed_run(domain: str) -> None:
+    text = (ROOT / "docs" / "figures" / "benchmark" / domain / "benchmark.md").read_text(
+        encoding="utf-8"
+    )
+    effort, tests = _markdown_tables(text)
+    assert effort.count("\n") == 9  # header, rule, one row per method
+    assert effort in README, f"README's {domain} benchmark table differs from its benchmark.md"
+    assert tests in README, f"README's {domain} paired tests differ from its benchmark.md"
+    teacher = next(line for line in text.splitlines() if line.startswith("Teacher's own"))
+    assert teacher.split(": ")[1].rstrip(".") in README
