@@ -369,6 +369,7 @@ def _plot(name: str, dom: dict[str, Any], path: Path) -> None:
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.ticker import FuncFormatter, NullFormatter
 
     fig, axes = plt.subplots(1, 2, figsize=(11, 4.2), sharey=True)
     for m, entry in dom["methods"].items():
@@ -381,6 +382,8 @@ def _plot(name: str, dom: dict[str, Any], path: Path) -> None:
     for ax, xlabel in zip(axes, ("cumulative labels", "cumulative context switches"), strict=True):
         ax.axhline(100 * dom["teacher_success_rate"], color="k", ls="--", lw=1, label="teacher")
         ax.set_xscale("log")
+        ax.xaxis.set_major_formatter(FuncFormatter(lambda v, _: f"{v:g}"))
+        ax.xaxis.set_minor_formatter(NullFormatter())  # overlapping 2x10^1, 3x10^1, ...
         ax.set_xlabel(xlabel)
         ax.grid(alpha=0.3)
     axes[0].set_ylabel("success alone (%)")
