@@ -52,7 +52,7 @@ def _markdown_tables(text: str) -> list[str]:
     return tables
 
 
-@pytest.mark.parametrize("domain", ["highway", "minigrid"])
+@pytest.mark.parametrize("domain", ["obstacle", "highway", "minigrid"])
 def test_benchmark_tables_are_the_committed_run(domain: str) -> None:
     text = (ROOT / "docs" / "figures" / "benchmark" / domain / "benchmark.md").read_text(
         encoding="utf-8"
