@@ -71,27 +71,30 @@ def test_run_alone_same_seed_same_result():
     assert a.steps > 0
 
 
-def test_task_checks_its_arguments():
+@pytest.mark.parametrize(
+    ("bad", "match"),
+    [({"actions": (0, 0)}, "actions"), ({"max_steps": 0}, "max_steps"), ({"name": ""}, "name")],
+)
+def test_task_checks_its_arguments(bad, match):
     good = obstacle_task()
-    with pytest.raises(ValueError, match="actions"):
-        Task(
-            name="x",
-            make_env=good.make_env,
-            make_teacher=good.make_teacher,
-            valid_actions=good.valid_actions,
-            success=good.success,
-            actions=(0, 0),
-        )
-    with pytest.raises(ValueError, match="max_steps"):
-        Task(
-            name="x",
-            make_env=good.make_env,
-            make_teacher=good.make_teacher,
-            valid_actions=good.valid_actions,
-            success=good.success,
-            actions=(0, 1),
-            max_steps=0,
-        )
+    args = {"name": "x", "make_env": good.make_env, "make_teacher": good.make_teacher}
+    with pytest.raises(ValueError, match=match):
+        Task(**{**args, "actions": (0, 1), **bad})
+
+
+def test_a_task_without_an_oracle_is_judged_by_success_alone():
+    good = obstacle_task()
+    task = Task(
+        name="x",
+        make_env=good.make_env,
+        make_teacher=good.make_teacher,
+        actions=good.actions,
+        success=good.success,
+        binding_actions=good.binding_actions,
+    )
+    result, _ = run_on_teacher(None, task, episodes=2, seed=0)
+    assert result.success_rate == 1.0
+    assert math.isnan(result.fidelity.wrong_share) and math.isnan(result.fidelity.recall)
 
 
 def test_run_cba_learns_the_obstacle_domain():
