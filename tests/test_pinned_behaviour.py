@@ -133,6 +133,17 @@ CONFIGS: dict[str, Callable[[], ConfidencePolicy]] = {
 }
 
 
+def _legacy(policy: ConfidencePolicy) -> ConfidencePolicy:
+    """The policy on raw features, with the mixtures where no classifier is given.
+
+    The pins were recorded before the defaults scaled features and chose the classifier.
+    """
+    policy.set_params(scale=None)
+    if isinstance(policy.classifier, str):
+        policy.set_params(classifier=None)
+    return policy
+
+
 def _narrowed(policy: ConfidencePolicy, pinned: str) -> str:
     """The pinned decision labels with the choices the commitment leaves open.
 
@@ -159,7 +170,7 @@ def _narrowed(policy: ConfidencePolicy, pinned: str) -> str:
 def test_policy_built_from_parts_decides_as_pinned(key: str) -> None:
     data, name = key.split("|", 1)
     X, y = DATA[data]
-    policy = CONFIGS[name]().set_params(random_state=3).fit(X, y)
+    policy = _legacy(CONFIGS[name]()).set_params(random_state=3).fit(X, y)
     got = _fingerprint(policy, X)
     want = PINNED["policies"][key]
     for field in want:

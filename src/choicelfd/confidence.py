@@ -29,6 +29,7 @@ if TYPE_CHECKING:
 __all__ = [
     "NearestQuery",
     "NoveltyTest",
+    "between_trial_distances",
     "boundary_thresholds",
     "compatibility_matrix",
     "compatible",
@@ -145,6 +146,56 @@ def distinct_spacing(
     return mean_nearest_neighbor_distance(np.unique(X, axis=0))
 
 
+def between_trial_distances(
+    X: NDArray[np.float64],
+    groups: ArrayLike | None = None,
+    tree: cKDTree | None = None,
+    neighbours: NeighbourTable | None = None,
+) -> NDArray[np.float64]:
+    """Each point's distance to the nearest point of another trial (``groups``).
+
+    Without ``groups`` every point is a trial of its own (the nearest other point). Where all
+    points are of one trial, the nearest other point of the same trial stands in.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features), n_samples >= 2
+    groups : array-like of shape (n_samples,), optional
+    tree : cKDTree, optional
+        A tree over ``X``.
+    neighbours : NeighbourTable, optional
+        The nearest-neighbour table of ``X``: a row whose listed neighbours include one of
+        another trial needs no query.
+
+    Examples
+    --------
+    >>> X = np.array([[0.0], [1.0], [5.0], [5.5]])
+    >>> between_trial_distances(X, groups=[0, 0, 1, 1]).tolist()
+    [5.0, 4.0, 4.0, 4.5]
+    """
+    n = X.shape[0]
+    if groups is None:
+        if neighbours is not None:
+            return np.asarray(neighbours.distances[:, 1], dtype=np.float64)
+        tree = cKDTree(X) if tree is None else tree
+        return np.asarray(tree.query(X, k=2)[0][:, 1], dtype=np.float64)
+    g = np.asarray(groups)
+    if g.shape != (n,):
+        raise ValueError(f"groups must have one entry per state ({n}); got shape {g.shape}")
+    if np.unique(g).size < 2:
+        return between_trial_distances(X, None, tree, neighbours)
+    out = np.full(n, np.inf)
+    if neighbours is not None:
+        other = g[neighbours.neighbours] != g[:, None]
+        found = other.any(axis=1)
+        first = np.argmax(other, axis=1)
+        out[found] = neighbours.distances[found, first[found]]
+    for trial in np.unique(g[~np.isfinite(out)]):
+        rows = np.flatnonzero((g == trial) & ~np.isfinite(out))
+        out[rows] = cKDTree(X[g != trial]).query(X[rows], k=1)[0]
+    return out
+
+
 # The smallest bound whose square cKDTree does not flush to 0: a bounded search keeps distances
 # strictly below its bound, compared squared, so a bound of nextafter(0) would drop distance 0.
 _MIN_BOUND = float(np.sqrt(np.finfo(np.float64).tiny))
@@ -177,21 +228,33 @@ class NoveltyTest:
     X : array-like of shape (n_samples, n_features)
         The demonstrated states.
     multiplier : float
-        Scale of the threshold in units of the mean nearest-neighbour distance between
-        distinct states (:func:`distinct_spacing`: a state demonstrated many times counts once).
+        Scale of the threshold in units of the radius: by default the mean nearest-neighbour
+        distance between distinct states (:func:`distinct_spacing`: a state demonstrated many
+        times counts once).
     tree : cKDTree, optional
         A tree already built over ``X``.
     neighbours : NeighbourTable, optional
         The nearest-neighbour table of ``X``
         (:func:`~choicelfd.separability.nearest_neighbours`): the mean nearest-neighbour
         distance is read from it instead of queried for every point.
+    quantile : float, optional
+        The radius is instead the ``quantile`` of :func:`between_trial_distances`: how far each
+        demonstration lies from the demonstrations of the *other* trials. A state is then
+        novel when it is farther from every demonstration than all but ``1 - quantile`` of the
+        demonstrated states were from the other trials', which means the same in any number
+        of dimensions (the mean spacing does not: consecutive states of one trial lie much
+        closer together than a new trial comes, the more so the more dimensions).
+    groups : array-like of shape (n_samples,), optional
+        The trial of each demonstration, for ``quantile``; without it each point is its own.
 
     Attributes
     ----------
     mean_distance : float
         The mean nearest-neighbour distance between distinct states.
+    radius : float
+        ``mean_distance``, or the quantile of the between-trial distances.
     threshold : float
-        ``multiplier`` times ``mean_distance``; with no data, every state is novel (the first
+        ``multiplier`` times ``radius``; with no data, every state is novel (the first
         states always ask). A demonstrated state (distance 0) is never novel.
     """
 
@@ -202,6 +265,8 @@ class NoveltyTest:
         tree: cKDTree | None = None,
         *,
         neighbours: NeighbourTable | None = None,
+        quantile: float | None = None,
+        groups: ArrayLike | None = None,
     ) -> None:
         X = np.asarray(X, dtype=np.float64)
         if neighbours is not None and not neighbours.matches(X):
@@ -213,7 +278,11 @@ class NoveltyTest:
         if neighbours is not None and X.shape[0] >= 2:
             nearest = neighbours.distances[:, 1]
         self.mean_distance = distinct_spacing(X, nearest, self._tree)
-        self.threshold = multiplier * self.mean_distance
+        self.radius = self.mean_distance
+        if quantile is not None and X.shape[0] >= 2:
+            between = between_trial_distances(X, groups, self._tree, neighbours)
+            self.radius = float(np.quantile(between, quantile))
+        self.threshold = multiplier * self.radius
         self.n_samples = X.shape[0]
         n, d = X.shape
         # The points feature by feature, for the scan of query().

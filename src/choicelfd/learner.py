@@ -123,6 +123,7 @@ class CBALearner:
         self._states: list[NDArray[np.float64]] = []
         self._actions: list[Hashable] = []
         self._sources: list[Source] = []
+        self._trials: list[int] = []  # the trial of each demonstration (novelty radius)
         self.policy_: ConfidencePolicy | None = None
         self.records_: list[StepRecord] = []
         self.policy_version_ = 0
@@ -157,6 +158,11 @@ class CBALearner:
     def sources_(self) -> list[Source]:
         """How each demonstration was given (CE or CD), in order."""
         return list(self._sources)
+
+    @property
+    def trials_(self) -> list[int]:
+        """The trial each demonstration was given in, in order."""
+        return list(self._trials)
 
     @property
     def commitment_(self) -> Hashable | None:
@@ -230,12 +236,14 @@ class CBALearner:
         self._states.append(x)
         self._actions.append(action)
         self._sources.append(source)
+        self._trials.append(self.trial_)
         try:
             self._retrain()
         except Exception:
             self._states.pop()
             self._actions.pop()
             self._sources.pop()
+            self._trials.pop()
             raise
         self._n_features = x.size
         if source is Source.CE:
@@ -243,14 +251,23 @@ class CBALearner:
         else:
             self.n_cd_ += 1
 
-    def add_demonstrations(self, X: ArrayLike, y: Iterable[Hashable]) -> None:
-        """Store many demonstrations at once (CE) and retrain once, e.g. to resume a session."""
+    def add_demonstrations(
+        self, X: ArrayLike, y: Iterable[Hashable], trials: Iterable[int] | None = None
+    ) -> None:
+        """Store many demonstrations at once (CE) and retrain once, e.g. to resume a session.
+
+        ``trials`` gives the trial each was given in (as :meth:`demonstrate` records it); by
+        default they are all of the current trial.
+        """
         X = np.asarray(X, dtype=np.float64)
         y = list(y)
         if X.ndim != 2 or X.shape[0] != len(y):
             raise ValueError(
                 f"X must have shape (n, n_features) with n = len(y) = {len(y)}; got {X.shape}"
             )
+        groups = [self.trial_] * len(y) if trials is None else [int(t) for t in trials]
+        if len(groups) != len(y):
+            raise ValueError(f"trials must have one entry per demonstration ({len(y)})")
         states = [self._check_state(row) for row in X]
         for i, a in enumerate(y):
             self._check_action(a, f"y[{i}]")
@@ -258,10 +275,11 @@ class CBALearner:
         self._states.extend(states)
         self._actions.extend(y)
         self._sources.extend([Source.CE] * len(y))
+        self._trials.extend(groups)
         try:
             self._retrain()
         except Exception:
-            del self._states[n0:], self._actions[n0:], self._sources[n0:]
+            del self._states[n0:], self._actions[n0:], self._sources[n0:], self._trials[n0:]
             raise
         if states:
             self._n_features = states[0].size
@@ -269,7 +287,12 @@ class CBALearner:
 
     def _retrain(self) -> None:
         policy = clone(self.policy)
-        policy.fit(np.vstack(self._states), self._actions, fit_cache=self._fit_cache)
+        policy.fit(
+            np.vstack(self._states),
+            self._actions,
+            groups=self._trials,
+            fit_cache=self._fit_cache,
+        )
         self.policy_ = self.episode_.policy = policy
         self.policy_version_ += 1
 

@@ -36,7 +36,11 @@ from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
 from choicelfd.classifiers._cache import FitCache
-from choicelfd.classifiers.adapter import classify_labels, policy_classifier
+from choicelfd.classifiers.adapter import (
+    classify_labels,
+    classify_training_labels,
+    policy_classifier,
+)
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.confidence import boundary_thresholds, compatibility_matrix
 from choicelfd.separability import (
@@ -651,7 +655,7 @@ def fit_labels(
         clf.fit(X, train, fit_cache=cache)  # labels whose points did not change are reused
     else:
         clf.fit(X, train)
-    pred, conf, bnd = classify_labels(clf, X)
+    pred, conf, bnd = classify_training_labels(clf, X)
     wrong = ~compatibility_matrix(labels)[train, pred]
     thresholds = boundary_thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
     return LabelFit(clf, conf, bnd, wrong, thresholds)

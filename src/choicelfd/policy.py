@@ -23,9 +23,10 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import NotFittedError
-from sklearn.utils._param_validation import HasMethods
+from sklearn.utils._param_validation import HasMethods, StrOptions
 from sklearn.utils.validation import _check_feature_names, check_is_fitted
 
+from choicelfd._scaling import feature_scale
 from choicelfd._params import (
     Default,
     Number,
@@ -53,6 +54,7 @@ from choicelfd.classifiers.adapter import (
     label_posterior,
 )
 from choicelfd.classifiers.gmm import GMMClassifier
+from choicelfd.classifiers.select import choose_classifier
 from choicelfd.commitment import CommitmentRule, Episode, NoReverse
 from choicelfd.confidence import (
     NearestQuery,
@@ -97,14 +99,25 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     commitment : CommitmentRule or None, default=NoReverse()
         How an option class honours the action the trial is committed to, and which actions bind
         (:mod:`choicelfd.commitment`). ``None`` draws anew at every step.
-    classifier : estimator or None, default=None
-        The policy classifier, cloned at every fit. ``None`` uses :class:`~choicelfd.GMMClassifier`;
-        any scikit-learn classifier with ``predict_proba`` may stand in (its decision boundary is
-        the predicted class).
+    classifier : "auto", estimator or None, default="auto"
+        The policy classifier, cloned at every fit. ``None`` uses :class:`~choicelfd.GMMClassifier`
+        (the paper's); any scikit-learn classifier with ``predict_proba`` may stand in (its
+        decision boundary is the predicted class). ``"auto"`` uses the mixtures unless
+        cross-validation on the demonstrations shows a random forest significantly more accurate
+        (:mod:`choicelfd.classifiers.select`; ``classifier_choice_`` says which).
+    scale : {"std"} or None, default="std"
+        ``"std"`` divides every feature by its spread over the demonstrations (its standard
+        deviation rounded to a power of two, :func:`~choicelfd._scaling.feature_scale`) before
+        any distance or fit, so no unit dominates; distances and thresholds are then in those
+        units. ``None`` uses the raw features (the paper's method).
     distance_multiplier : float or None, default=1.0
-        A state farther than this many mean nearest-neighbour distances from every
-        demonstration is *novel* and asks for help (ALGORITHM.md, section 3). ``None`` switches
-        the distance test off.
+        A state farther than this many novelty radii from every demonstration is *novel* and
+        asks for help (ALGORITHM.md, section 3). ``None`` switches the distance test off.
+    novelty_quantile : float in (0, 1] or None, default=0.95
+        The novelty radius: this quantile of each demonstration's distance to the nearest
+        demonstration of another trial (``groups`` in :meth:`fit`), a radius that means the
+        same in any number of dimensions (:class:`~choicelfd.confidence.NoveltyTest`). ``None``
+        takes the mean nearest-neighbour distance instead (the paper's).
     random_state : int, Generator or None, default=None
         Seeds the classifier's initialisations and the choice among an option's actions.
 
@@ -115,6 +128,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     labels_, label_names_ : list of frozenset, list of str
         The acting classifier's labels: actions (sets of one) and option classes.
     option_classes_ : list of OptionClass
+    classifier_choice_ : {"gmm", "forest", "given"}
+        Which classifier the fit used.
     classifier_, base_classifier_ : estimator
         The classifier that acts (labels with option classes), and the one on actions alone.
     thresholds_, boundary_label_ : ndarray of shape (n_boundaries,)
@@ -126,6 +141,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         Every threshold is 0: no training point is misclassified (paper, section IV-C).
     novelty_, spacing_, neighbourhood_ : NoveltyTest or None, float, Neighbourhood
         The distance test, the mean nearest-neighbour distance, the neighbour rules' view.
+    scale_ : ndarray of shape (n_features,) or None
+        The features' scales (``scale="std"``): states are divided by them.
     n_features_in_, feature_names_in_ : int, ndarray of str
         (Column names when fitted on a DataFrame with string columns.)
 
@@ -150,8 +167,15 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         "choice": [ChoiceRule],
         "novel": [NovelStateRule],
         "commitment": [CommitmentRule, None],
-        "classifier": [HasMethods(["fit", "predict_proba"]), HasMethods(["fit", "classify"]), None],
+        "classifier": [
+            StrOptions({"auto"}),
+            HasMethods(["fit", "predict_proba"]),
+            HasMethods(["fit", "classify"]),
+            None,
+        ],
+        "scale": [StrOptions({"std"}), None],
         "distance_multiplier": [Number(Real, 0, None, closed="neither"), None],
+        "novelty_quantile": [Number(Real, 0, 1, closed="right"), None],
         "random_state": ["random_state"],
     }
 
@@ -161,8 +185,10 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         choice: ChoiceRule = _CHOICE,
         novel: NovelStateRule = _NOVEL,
         commitment: CommitmentRule | None = _COMMITMENT,
-        classifier: Any = None,
+        classifier: Any = "auto",
+        scale: str | None = "std",
         distance_multiplier: float | None = 1.0,
+        novelty_quantile: float | None = 0.95,
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.options = part(options)
@@ -170,7 +196,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.novel = part(novel)
         self.commitment = part(commitment)
         self.classifier = classifier
+        self.scale = scale
         self.distance_multiplier = distance_multiplier
+        self.novelty_quantile = novelty_quantile
         self.random_state = random_state
 
     # -- validation ----------------------------------------------------------------------------
@@ -189,6 +217,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         X: ArrayLike,
         y: ArrayLike | Sequence[Hashable],
         *,
+        groups: ArrayLike | None = None,
         fit_cache: FitCache | None = None,
     ) -> ConfidencePolicy:
         """Learn the policy from demonstrations.
@@ -201,6 +230,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             The demonstrated actions (any hashable: strings, enum members, integers). NaN and
             ``None`` are refused, and so are actions that would merge though they differ in
             type (``True``, ``1`` and ``1.0`` are equal to Python).
+        groups : array-like of shape (n_samples,), optional
+            The trial each demonstration was given in (a :class:`~choicelfd.CBALearner`
+            passes them), for the novelty radius of ``novelty_quantile``.
         fit_cache : FitCache, optional
             What an earlier fit on most of the same demonstrations left to reuse (a learner
             passes one to every retrain); the result is the same with or without it.
@@ -212,6 +244,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._validate_params()
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
+        self.scale_ = None if self.scale is None else feature_scale(X)
+        X = self._scaled(X)
         y_list: list[Any] = y.tolist() if isinstance(y, np.ndarray) else list(y)  # type: ignore[arg-type]
         if len(y_list) != X.shape[0]:
             raise ValueError(
@@ -233,7 +267,11 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         table = nearest_neighbours(X, wanted, cache.neighbours)
         cache.neighbours = table
         dm = self.distance_multiplier
-        self.novelty_ = None if dm is None else NoveltyTest(X, dm, neighbours=table)
+        self.novelty_ = None
+        if dm is not None:
+            self.novelty_ = NoveltyTest(
+                X, dm, neighbours=table, quantile=self.novelty_quantile, groups=groups
+            )
         self.spacing_ = float(table.mean_distance)
         tree = table.tree if self.novelty_ is None else self.novelty_.tree
         if tree is None:  # a table updated point by point holds none
@@ -243,7 +281,13 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         )
 
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
-        refit = partial(fit_labels, self.classifier, X, seed=seed, cache=cache)
+        classifier = self.classifier
+        self.classifier_choice_ = "given" if classifier is not None else "gmm"
+        if isinstance(classifier, str):  # "auto"
+            self.classifier_choice_, classifier = choose_classifier(
+                X, y_codes, seed=seed, cache=cache
+            )
+        refit = partial(fit_labels, classifier, X, seed=seed, cache=cache)
         base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes
@@ -301,6 +345,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         # action from the same stream, without its per-call bookkeeping.
         self._option_cdf = {k: opt.cdf() for k, opt in self._option_of_label.items()}
 
+    def _scaled(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        return X if self.scale_ is None else X / self.scale_
+
     def _representative(self, k: int) -> Hashable:
         if k in self._option_of_label:
             w = self._option_of_label[k].weights
@@ -313,7 +360,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         """Classify many states ``X`` (n_samples, n_features): a :class:`Classification`."""
         check_is_fitted(self)
         _check_feature_names(self, X, reset=False)
-        X = check_float_matrix(X, "X", self.n_features_in_)
+        X = self._scaled(check_float_matrix(X, "X", self.n_features_in_))
         pred, conf, bnd = classify_labels(self.classifier_, X)
         thr = self.thresholds_[bnd]
         if self.novelty_ is None:
@@ -355,7 +402,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         """
         check_is_fitted(self)
         _check_feature_names(self, X, reset=False)
-        X = check_float_matrix(X, "X", self.n_features_in_)
+        X = self._scaled(check_float_matrix(X, "X", self.n_features_in_))
         clf = self.classifier_
         rows = np.asarray(clf.classes_, dtype=np.intp)  # label index of each posterior column
         spread = action_shares(self.labels_, self._option_of_label, self.classes_.tolist())
@@ -392,6 +439,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 "demonstration before decide()"
             )
         x1 = check_state(state, self.n_features_in_)
+        if self.scale_ is not None:
+            x1 = x1 / self.scale_
         if commitment is not None:
             check_commitment(
                 commitment,

@@ -21,7 +21,7 @@ def paper_policy(**overrides: Any) -> ConfidencePolicy:
     Algorithm 1 on the low-confidence points (linking radius 1.5 mean nearest-neighbour
     distances, more than 3 points, at least 2 actions), the choice inside an option by its
     class-wide demonstration counts (paper, section V), the classifier's label in novel states,
-    and a commitment that never reverses a binding action.
+    a commitment that never reverses a binding action, and the raw features (no scaling).
 
     Parameters
     ----------
@@ -46,5 +46,8 @@ def paper_policy(**overrides: Any) -> ConfidencePolicy:
         choice=ClassShares(),
         novel=ClassifierAction(),
         commitment=NoReverse(),
+        classifier=None,
+        scale=None,
+        novelty_quantile=None,
     )
     return policy.set_params(**overrides) if overrides else policy

@@ -17,7 +17,12 @@ from sklearn.utils.validation import check_is_fitted, validate_data
 
 from choicelfd.classifiers.gmm import GMMClassifier
 
-__all__ = ["ProbabilisticClassifier", "classify_labels", "policy_classifier"]
+__all__ = [
+    "ProbabilisticClassifier",
+    "classify_labels",
+    "classify_training_labels",
+    "policy_classifier",
+]
 
 
 class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
@@ -113,6 +118,30 @@ def classify_labels(
         return clf.classify_labels(X)
     lab, conf, bnd = clf.classify(X)
     return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
+
+
+def classify_training_labels(
+    clf: Any, X: NDArray[np.float64]
+) -> tuple[NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+    """:func:`classify_labels` of the points ``clf`` was fitted on, out of bag where it can be.
+
+    A fully grown forest classifies its own training points right, and with confidence near 1,
+    so scoring it on them says nothing about where it errs. A forest fitted with
+    ``oob_score=True`` is scored instead by the trees that did not see each point (its
+    ``oob_decision_function_``); a point every tree saw keeps its in-bag score.
+    """
+    est = getattr(clf, "estimator_", None)
+    oob = getattr(est, "oob_decision_function_", None)
+    if not isinstance(clf, ProbabilisticClassifier) or oob is None or len(oob) != len(X):
+        return classify_labels(clf, X)
+    proba = clf.predict_proba(X)
+    oob = np.asarray(oob, dtype=np.float64)
+    seen = np.isfinite(oob).all(axis=1) & (oob.sum(axis=1) > 0)
+    proba[np.ix_(seen, est.classes_)] = oob[seen]
+    proba[np.ix_(seen, np.setdiff1d(np.arange(proba.shape[1]), est.classes_))] = 0.0
+    pred = np.argmax(proba, axis=1)
+    labels = np.asarray(clf.classes_[pred], dtype=np.intp)
+    return labels, proba[np.arange(len(pred)), pred], pred
 
 
 def label_posterior(clf: Any, X: NDArray[np.float64]) -> NDArray[np.float64]:

@@ -180,7 +180,7 @@ def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
     library = args.method == "library"
     if library:
         defaults = ConfidencePolicy().get_params(deep=False)
-        params = {name: defaults[name] for name in ("options", "choice", "novel")}
+        params = {name: defaults[name] for name in ("options", "choice", "novel", "scale")}
     split = None if args.option_split is None else args.option_split == "yes"
     if args.option_members == "inseparable":
         params["options"] = InseparableOptions(split=library if split is None else split)

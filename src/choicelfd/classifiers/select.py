@@ -1,0 +1,98 @@
+"""The policy's default classifier: Gaussian mixtures, or a random forest where it is better.
+
+The paper's classifier is a Gaussian mixture per action (:class:`~choicelfd.GMMClassifier`). It
+suits smooth, noisy boundaries in a few continuous features, such as the paper's own domain. A
+teacher that follows sharp rules on single features (a gap below 25 m, a heading equal to 2, a
+grid cell) draws boundaries that a few Gaussians cannot follow, and a random forest learns them
+from far fewer demonstrations (third-party domains: held-out accuracy after 10 teacher episodes,
+MiniGrid 0.84 against 0.98, highway-env 0.78 against 0.98).
+
+:func:`choose_classifier` decides between the two from the demonstrations themselves: both are
+cross-validated on the same folds, and the forest is taken only when it is right significantly
+more often than the mixtures on the demonstrations where exactly one of the two is right (a
+one-sided exact sign test at level 0.05). Otherwise the mixtures stay, so on data where both do
+equally well nothing changes.
+
+The choice is made on the first ``2**k`` demonstrations for the largest ``2**k`` at most their
+number (from 32 on; below, the mixtures): a pure function of the demonstrations, remade only
+when their number doubles, and remembered in the fit cache between retrains.
+"""
+
+from __future__ import annotations
+
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from scipy.stats import binomtest
+from sklearn.ensemble import RandomForestClassifier
+from sklearn.model_selection import KFold, cross_val_predict
+
+from choicelfd.classifiers._cache import FitCache, points_key
+from choicelfd.classifiers.gmm import GMMClassifier
+
+__all__ = ["FIRST_CHOICE", "choose_classifier", "default_forest"]
+
+#: The number of demonstrations at which the choice is first made (then at every doubling).
+FIRST_CHOICE = 32
+_FOLDS = 5
+_LEVEL = 0.05
+
+
+def default_forest(seed: int | None) -> RandomForestClassifier:
+    """The forest :func:`choose_classifier` may choose: 50 fully grown trees."""
+    return RandomForestClassifier(n_estimators=50, random_state=seed)
+
+
+def choose_classifier(
+    X: NDArray[np.float64],
+    codes: NDArray[np.intp],
+    *,
+    seed: int | None,
+    cache: FitCache | None = None,
+) -> tuple[str, Any]:
+    """``("gmm", None)`` or ``("forest", RandomForestClassifier)`` for demonstrations ``X, codes``.
+
+    Parameters
+    ----------
+    X : ndarray of shape (n_samples, n_features)
+        The demonstrated states (as the policy sees them, scaled).
+    codes : ndarray of shape (n_samples,)
+        The demonstrated actions as integer codes.
+    seed : int or None
+        Seeds the folds and both classifiers.
+    cache : FitCache, optional
+        Remembers the choice for the same first demonstrations and seed.
+
+    Returns
+    -------
+    name : {"gmm", "forest"}
+    classifier : None or RandomForestClassifier
+        What the policy passes on as its classifier (``None``: the mixtures).
+    """
+    n = X.shape[0]
+    if n < FIRST_CHOICE or np.unique(codes).size < 2:
+        return "gmm", None
+    m = 1 << (n.bit_length() - 1)
+    Xm, ym = X[:m], codes[:m]
+    key = ("classifier-choice", points_key(Xm), points_key(ym.astype(np.int64)), seed)
+    if cache is not None:
+        hit, name = cache.get(key)
+        if hit:
+            return name, (default_forest(seed) if name == "forest" else None)
+    name = "forest" if _forest_is_better(Xm, ym, seed) else "gmm"
+    if cache is not None:
+        cache.put(key, name)
+    return name, (default_forest(seed) if name == "forest" else None)
+
+
+def _forest_is_better(X: NDArray[np.float64], y: NDArray[np.intp], seed: int | None) -> bool:
+    folds = KFold(_FOLDS, shuffle=True, random_state=seed)
+    gmm = cross_val_predict(GMMClassifier(random_state=seed), X, y, cv=folds)
+    forest = cross_val_predict(default_forest(seed), X, y, cv=folds)
+    only_forest = int(np.sum((forest == y) & (gmm != y)))
+    only_gmm = int(np.sum((gmm == y) & (forest != y)))
+    if only_forest <= only_gmm:
+        return False
+    test = binomtest(only_forest, only_forest + only_gmm, 0.5, alternative="greater")
+    return bool(test.pvalue < _LEVEL)
