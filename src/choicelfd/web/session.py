@@ -41,6 +41,10 @@ An SQLite 3 database with four tables:
 
 Actions are written by their letter (``F``, ``L``, ``R``).
 
+Version 2, for any task (:mod:`choicelfd.web.task_session`), stores the domain's name and the
+states as JSON arrays. Obstacle sessions are still written in version 1, which this module reads
+and writes; :func:`choicelfd.web.open_session` opens a file of either version.
+
 One writer at a time
 --------------------
 A :class:`SessionStore` holds an exclusive lock on ``<session file>.lock`` (an OS file lock,
@@ -64,7 +68,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import Any, ClassVar, Self
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -96,6 +100,8 @@ SESSION_VERSION = 1
 OUTCOMES = ("passed", "collided", "truncated", "abandoned", "interrupted")
 
 _SOURCES = ("ce", "cd", "autonomous")
+#: Which class reads each version of the format (the message for a file opened by the other).
+_READERS = {"1": "SessionStore", "2": "TaskSessionStore (choicelfd.web.task_session)"}
 
 _SCHEMA = """
 CREATE TABLE meta (
@@ -345,42 +351,18 @@ class _Probe(Exception):
     """Rolls back the write probe of :meth:`SessionStore._check_writable`."""
 
 
-class SessionStore:
-    """A teaching session stored in an SQLite file (WAL, ``synchronous=FULL``).
+class _SessionFile:
+    """What every session format shares: the file lock, WAL with ``synchronous=FULL``, the
+    checks on opening, transactions, the ``meta`` table and the trials' bookkeeping.
 
-    Opening a path that does not exist creates a new session; opening an existing session file
-    reads it back. Writes commit before the method returns, each in one transaction; group
-    several writes, or a write and the work that must succeed with it, in :meth:`transaction`.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The session file.
-    seed : int, optional
-        Root seed of a *new* session (default 0). An existing session keeps its own seed; a
-        different value is logged and ignored.
-    options : bool, default True
-        Whether a new session starts with option classes on.
-    env_kwargs : dict, optional
-        Keyword arguments of the :class:`~choicelfd.envs.ObstacleAvoidanceEnv` of a new session.
-
-    Raises
-    ------
-    SessionInUseError
-        If another store (another ``choicelfd teach``) has the file open.
-    SessionError
-        If the file cannot be used: it is not a session file of a version this code reads, it
-        is damaged, read-only, or its directory does not exist. A subclass of ``ValueError``.
+    A subclass names its format ``_version`` and its trial ``_outcomes``, and creates a new file
+    in :meth:`_create` (from parameters it sets before calling ``__init__``).
     """
 
-    def __init__(
-        self,
-        path: str | os.PathLike[str],
-        *,
-        seed: int | None = None,
-        options: bool = True,
-        env_kwargs: dict[str, float] | None = None,
-    ) -> None:
+    _version: ClassVar[int]
+    _outcomes: ClassVar[tuple[str, ...]]
+
+    def __init__(self, path: str | os.PathLike[str], *, seed: int | None = None) -> None:
         if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
             raise ValueError(f"seed must be an int >= 0; got {seed!r}")
         self.path = Path(path)
@@ -398,7 +380,7 @@ class SessionStore:
         exists = True
         try:
             exists = self.path.exists() and self.path.stat().st_size > 0
-            self._open(exists, seed, options, env_kwargs)
+            self._open(exists, seed)
         except BaseException:
             conn, self._conn = self._conn, None
             if conn is not None:
@@ -414,13 +396,7 @@ class SessionStore:
 
     # -- setting up ------------------------------------------------------------------------------
 
-    def _open(
-        self,
-        exists: bool,
-        seed: int | None,
-        options: bool,
-        env_kwargs: dict[str, float] | None,
-    ) -> None:
+    def _open(self, exists: bool, seed: int | None) -> None:
         """Connect, configure, check (or create) the file, and make sure it can be written."""
         try:
             self._conn = sqlite3.connect(
@@ -430,7 +406,7 @@ class SessionStore:
             if exists:
                 self._check_format()
             else:
-                self._create(0 if seed is None else seed, options, env_kwargs or {})
+                self._create(0 if seed is None else seed)
             self._check_writable()
         except sqlite3.Error as exc:
             if "readonly" in str(exc):
@@ -480,24 +456,12 @@ class SessionStore:
                 raise self._read_only(exc) from None
             raise
 
-    def _create(self, seed: int, options: bool, env_kwargs: dict[str, float]) -> None:
-        from choicelfd import __version__
+    def _create(self, seed: int) -> None:
+        """Write the schema and ``meta`` of a new file."""
+        raise NotImplementedError
 
-        with self.transaction():
-            for statement in _SCHEMA.split(";"):
-                if statement.strip():
-                    self._db.execute(statement)
-            meta = {
-                "format": SESSION_FORMAT,
-                "version": str(SESSION_VERSION),
-                "seed": str(seed),
-                "options": "1" if options else "0",
-                "env_kwargs": json.dumps({k: float(v) for k, v in env_kwargs.items()}),
-                "created": repr(time.time()),
-                "choicelfd": __version__,
-            }
-            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
-        logger.info("created session %s (seed %d)", self.path, seed)
+    def _check_meta(self, meta: dict[str, str]) -> None:
+        """Further checks of an existing file's ``meta`` (after format and version)."""
 
     def _check_format(self) -> None:
         try:
@@ -521,11 +485,18 @@ class SessionStore:
             raise SessionError(
                 f"{self.path}: format is {rows.get('format')!r}, expected {SESSION_FORMAT!r}"
             )
-        if rows.get("version") != str(SESSION_VERSION):
+        version = rows.get("version")
+        if version != str(self._version):
+            if version in _READERS:
+                raise SessionError(
+                    f"{self.path} is a version {version} session file, which {_READERS[version]} "
+                    f"reads, not {type(self).__name__}; choicelfd.web.open_session() opens either"
+                )
             raise SessionError(
-                f"{self.path}: session format version {rows.get('version')!r} is not supported; "
-                f"this choicelfd reads version {SESSION_VERSION}"
+                f"{self.path}: session format version {version!r} is not supported; this "
+                f"choicelfd reads versions {', '.join(sorted(_READERS))}"
             )
+        self._check_meta(rows)
 
     # -- transactions ----------------------------------------------------------------------------
 
@@ -573,7 +544,7 @@ class SessionStore:
         finally:
             self._lock.release()
 
-    def __enter__(self) -> SessionStore:
+    def __enter__(self) -> Self:
         return self
 
     def __exit__(
@@ -609,11 +580,6 @@ class SessionStore:
                 "UPDATE meta SET value = ? WHERE key = 'options'", ("1" if enabled else "0",)
             )
 
-    @property
-    def env_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of the session's environment."""
-        return dict(json.loads(self._meta("env_kwargs")))
-
     # -- trials ----------------------------------------------------------------------------------
 
     def begin_trial(self, seed: int) -> int:
@@ -630,6 +596,103 @@ class SessionStore:
         """The number the next trial will get."""
         (n,) = self._db.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
         return int(n)
+
+    def interrupt_open_trials(self) -> int:
+        """Mark every trial still running as ``interrupted``; return how many there were."""
+        with self.transaction():
+            cur = self._db.execute(
+                "UPDATE trials SET outcome = 'interrupted' WHERE outcome IS NULL"
+            )
+        return int(cur.rowcount)
+
+    def counts(self) -> dict[str, int]:
+        """Steps by source, demonstrations and trials by outcome."""
+        by_source = dict(
+            self._db.execute("SELECT source, COUNT(*) FROM steps GROUP BY source").fetchall()
+        )
+        by_outcome = dict(
+            self._db.execute(
+                "SELECT COALESCE(outcome, 'running'), COUNT(*) FROM trials GROUP BY outcome"
+            ).fetchall()
+        )
+        (n_demos,) = self._db.execute("SELECT COUNT(*) FROM demonstrations").fetchone()
+        out = {s: int(by_source.get(s, 0)) for s in _SOURCES}
+        out["steps"] = sum(out[s] for s in _SOURCES)
+        out["demonstrations"] = int(n_demos)
+        out["trials"] = sum(int(v) for v in by_outcome.values())
+        for o in (*self._outcomes, "running"):
+            out[o] = int(by_outcome.get(o, 0))
+        return out
+
+
+class SessionStore(_SessionFile):
+    """A teaching session stored in an SQLite file (WAL, ``synchronous=FULL``).
+
+    Opening a path that does not exist creates a new session; opening an existing session file
+    reads it back. Writes commit before the method returns, each in one transaction; group
+    several writes, or a write and the work that must succeed with it, in :meth:`transaction`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The session file.
+    seed : int, optional
+        Root seed of a *new* session (default 0). An existing session keeps its own seed; a
+        different value is logged and ignored.
+    options : bool, default True
+        Whether a new session starts with option classes on.
+    env_kwargs : dict, optional
+        Keyword arguments of the :class:`~choicelfd.envs.ObstacleAvoidanceEnv` of a new session.
+
+    Raises
+    ------
+    SessionInUseError
+        If another store (another ``choicelfd teach``) has the file open.
+    SessionError
+        If the file cannot be used: it is not a session file of a version this code reads, it
+        is damaged, read-only, or its directory does not exist. A subclass of ``ValueError``.
+    """
+
+    _version = SESSION_VERSION
+    _outcomes = OUTCOMES
+
+    def __init__(
+        self,
+        path: str | os.PathLike[str],
+        *,
+        seed: int | None = None,
+        options: bool = True,
+        env_kwargs: dict[str, float] | None = None,
+    ) -> None:
+        self._new_options = bool(options)
+        self._new_env_kwargs = dict(env_kwargs or {})
+        super().__init__(path, seed=seed)
+
+    def _create(self, seed: int) -> None:
+        from choicelfd import __version__
+
+        options, env_kwargs = self._new_options, self._new_env_kwargs
+
+        with self.transaction():
+            for statement in _SCHEMA.split(";"):
+                if statement.strip():
+                    self._db.execute(statement)
+            meta = {
+                "format": SESSION_FORMAT,
+                "version": str(SESSION_VERSION),
+                "seed": str(seed),
+                "options": "1" if options else "0",
+                "env_kwargs": json.dumps({k: float(v) for k, v in env_kwargs.items()}),
+                "created": repr(time.time()),
+                "choicelfd": __version__,
+            }
+            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+        logger.info("created session %s (seed %d)", self.path, seed)
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the session's environment."""
+        return dict(json.loads(self._meta("env_kwargs")))
 
     def end_trial(
         self,
@@ -662,14 +725,6 @@ class SessionStore:
                 "final_true_x = NULL, final_true_y = NULL WHERE trial = ?",
                 (int(trial),),
             )
-
-    def interrupt_open_trials(self) -> int:
-        """Mark every trial still running as ``interrupted``; return how many there were."""
-        with self.transaction():
-            cur = self._db.execute(
-                "UPDATE trials SET outcome = 'interrupted' WHERE outcome IS NULL"
-            )
-        return int(cur.rowcount)
 
     def trials(self) -> list[StoredTrial]:
         """Every trial, in order."""
@@ -826,25 +881,6 @@ class SessionStore:
         demos = self.demonstrations()
         X = np.array([d.state for d in demos], dtype=np.float64).reshape(-1, 2)
         return X, [d.action for d in demos]
-
-    def counts(self) -> dict[str, int]:
-        """Steps by source, demonstrations and trials by outcome."""
-        by_source = dict(
-            self._db.execute("SELECT source, COUNT(*) FROM steps GROUP BY source").fetchall()
-        )
-        by_outcome = dict(
-            self._db.execute(
-                "SELECT COALESCE(outcome, 'running'), COUNT(*) FROM trials GROUP BY outcome"
-            ).fetchall()
-        )
-        (n_demos,) = self._db.execute("SELECT COUNT(*) FROM demonstrations").fetchone()
-        out = {s: int(by_source.get(s, 0)) for s in _SOURCES}
-        out["steps"] = sum(out[s] for s in _SOURCES)
-        out["demonstrations"] = int(n_demos)
-        out["trials"] = sum(int(v) for v in by_outcome.values())
-        for o in (*OUTCOMES, "running"):
-            out[o] = int(by_outcome.get(o, 0))
-        return out
 
     # -- export ----------------------------------------------------------------------------------
 
