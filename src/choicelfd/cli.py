@@ -134,9 +134,17 @@ def _add_teach(sub: argparse._SubParsersAction) -> _Runner:
         "teach",
         help="teach the robot yourself in a browser (needs the web extra)",
         description="Serve the teaching console on 127.0.0.1: the robot walks towards the post, "
-        "asks when it is unsure, and you answer or correct it with the arrow keys. Every "
-        "demonstration is stored in the session file before it is acknowledged; running the "
-        "command again on the same file resumes the same policy.",
+        "asks when it is unsure, and you answer or correct it with the arrow keys. With --domain "
+        "highway or minigrid the page shows that simulator's own frames and one button (and key) "
+        "per action. Every demonstration is stored in the session file before it is "
+        "acknowledged; running the command again on the same file resumes the same policy.",
+    )
+    p.add_argument(
+        "--domain",
+        choices=("obstacle", "highway", "minigrid", "minigrid-empty"),
+        default=None,
+        help="what to teach in a new session (default: obstacle, the paper's domain; highway "
+        "and minigrid need the domains extra); a resumed session keeps its own",
     )
     p.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (0: any free port)")
     p.add_argument(
@@ -169,8 +177,17 @@ def _run_teach(args: argparse.Namespace) -> int:
         from choicelfd.web.session import SessionStore
 
         if args.export is not None:
+            from choicelfd.web.task_session import session_domain
+
             if not Path(args.session).exists():
                 raise FileNotFoundError(f"no session file {args.session}")
+            domain = session_domain(args.session)
+            if domain not in (None, "obstacle"):
+                raise ValueError(
+                    f"--export writes a trial library of the obstacle domain; {args.session} is "
+                    f"a {domain} session, whose steps the file itself holds "
+                    "(choicelfd.web.TaskSessionStore reads it)"
+                )
             with SessionStore(args.session) as store:
                 library = store.to_library()
                 library.save(args.export)
@@ -194,6 +211,7 @@ def _run_teach(args: argparse.Namespace) -> int:
         with contextlib.suppress(KeyboardInterrupt):
             serve(
                 args.session,
+                domain=args.domain,
                 port=args.port,
                 open_browser=not args.no_browser,
                 seed=args.seed,

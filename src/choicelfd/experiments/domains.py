@@ -49,16 +49,19 @@ __all__ = [
 DEFAULT_EPISODES: dict[str, int] = {"highway": 25, "minigrid": 60, "minigrid-empty": 40}
 
 
-def domain_task(name: str) -> Task:
-    """The task of a domain by name: ``"highway"``, ``"minigrid"`` or ``"minigrid-empty"``."""
+def domain_task(name: str, *, render_mode: str | None = None) -> Task:
+    """The task of a domain by name: ``"highway"``, ``"minigrid"`` or ``"minigrid-empty"``.
+
+    ``render_mode`` is passed to the environment (``"rgb_array"`` for frames).
+    """
     if name == "highway":
         from choicelfd.tasks.highway import highway_task
 
-        return highway_task()
+        return highway_task(render_mode=render_mode)
     if name in ("minigrid", "minigrid-empty"):
         from choicelfd.tasks.minigrid import minigrid_task
 
-        return minigrid_task("wall" if name == "minigrid" else "empty")
+        return minigrid_task("wall" if name == "minigrid" else "empty", render_mode=render_mode)
     raise ValueError(f"unknown domain {name!r}; expected 'highway', 'minigrid' or 'minigrid-empty'")
 
 

@@ -15,6 +15,11 @@ teacher's keys. It listens on 127.0.0.1 only. Endpoints (all JSON):
 ``POST /api/options``      ``{"enabled": false}``: switch option classes off (or on)
 =========================  ====================================================================
 
+The console of another task (:class:`~choicelfd.web.task_console.TaskConsole`: highway,
+MiniGrid, ...) has the same turns with the task's action names (``{"action": "LANE_LEFT", ...}``)
+and, instead of the map and the export, ``GET /api/frame``: the environment's current frame as a
+PNG (``image/png``); ``/api/state`` names the actions and their keys and gives the frame's URL.
+
 Every POST answers with the new state. Every error, whatever its cause, is a JSON reply of one
 shape, ``{"error": {"status": 422, "code": "unknown_action", "message": "...", "field":
 "action"}}`` (``field`` is null when no single field is to blame; long values in ``message`` are
@@ -52,7 +57,7 @@ try:
     from fastapi import FastAPI, Request
     from fastapi.concurrency import run_in_threadpool
     from fastapi.exceptions import RequestValidationError
-    from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse
+    from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
     from fastapi.staticfiles import StaticFiles
     from starlette.exceptions import HTTPException
     from starlette.types import Message, Receive, Scope, Send
@@ -62,7 +67,7 @@ except ImportError as exc:  # pragma: no cover - only without the extra
     ) from exc
 
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
-from choicelfd.web.session import SessionStore
+from choicelfd.web.task_console import TaskConsole, open_console
 
 __all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve"]
 
@@ -198,8 +203,8 @@ def _internal_error() -> JSONResponse:
     )
 
 
-def create_app(console: TeachingConsole) -> FastAPI:
-    """The FastAPI application serving ``console``."""
+def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
+    """The FastAPI application serving ``console`` (the obstacle domain's, or a task's)."""
     app = _ConsoleApp(
         title="choicelfd teaching console", docs_url=None, redoc_url=None, openapi_url=None
     )
@@ -294,31 +299,44 @@ def create_app(console: TeachingConsole) -> FastAPI:
     async def run(fn: Callable[..., Any], *args: Any) -> Any:
         return await run_in_threadpool(fn, *args)
 
+    page = "index.html" if isinstance(console, TeachingConsole) else "task.html"
+
     @app.get("/", include_in_schema=False)
     async def index() -> FileResponse:
-        return FileResponse(static / "index.html", headers={"Cache-Control": "no-store"})
+        return FileResponse(static / page, headers={"Cache-Control": "no-store"})
 
     @app.get("/api/state")
     async def get_state() -> Any:
         return await run(console.state)
 
-    @app.get("/api/map")
-    async def get_map() -> Any:
-        return await run(console.policy_map)
-
     @app.get("/api/records")
     async def get_records() -> Any:
         return await run(console.records)
 
-    @app.get("/api/export")
-    async def get_export() -> PlainTextResponse:
-        text = await run(lambda: console.store.to_library().dumps())
-        name = console.store.path.with_suffix(".jsonl").name
-        return PlainTextResponse(
-            text,
-            media_type="application/x-ndjson",
-            headers={"Content-Disposition": f'attachment; filename="{name}"'},
-        )
+    if isinstance(console, TeachingConsole):
+        obstacle = console
+
+        @app.get("/api/map")
+        async def get_map() -> Any:
+            return await run(obstacle.policy_map)
+
+        @app.get("/api/export")
+        async def get_export() -> PlainTextResponse:
+            text = await run(lambda: obstacle.store.to_library().dumps())
+            name = obstacle.store.path.with_suffix(".jsonl").name
+            return PlainTextResponse(
+                text,
+                media_type="application/x-ndjson",
+                headers={"Content-Disposition": f'attachment; filename="{name}"'},
+            )
+
+    else:
+        task_console = console
+
+        @app.get("/api/frame")
+        async def get_frame() -> Response:
+            png = await run(task_console.frame_png)
+            return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
 
     @app.post("/api/reset")
     async def post_reset(request: Request) -> Any:
@@ -375,6 +393,7 @@ def _bind(port: int) -> socket.socket:
 def serve(
     session: str | os.PathLike[str],
     *,
+    domain: str | None = None,
     port: int = 8000,
     open_browser: bool = True,
     seed: int | None = None,
@@ -385,7 +404,12 @@ def serve(
     Parameters
     ----------
     session : path
-        The session file; created when it does not exist, resumed when it does.
+        The session file; created when it does not exist, resumed (in its own domain) when it
+        does.
+    domain : str, optional
+        The domain of a new session: ``"obstacle"`` (the default), ``"highway"``,
+        ``"minigrid"`` or ``"minigrid-empty"``; when given for an existing file, it must be
+        the file's.
     port : int, default 8000
         The port; 0 picks a free one.
     open_browser : bool, default True
@@ -398,11 +422,11 @@ def serve(
     import uvicorn
 
     _check_port(port)
-    store = SessionStore(session, seed=seed)  # refused first when another server holds it
+    # Refused first when another server holds the session, or the domain's extra is missing.
+    console = open_console(session, domain=domain, seed=seed)
     sock: socket.socket | None = None
     try:
         sock = _bind(port)
-        console = TeachingConsole(store)
         app = create_app(console)
         url = f"http://{HOST}:{sock.getsockname()[1]}/"
         if announce is not None:
@@ -412,7 +436,9 @@ def serve(
         config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off")
         uvicorn.Server(config).run(sockets=[sock])
     finally:
-        store.close()
+        if isinstance(console, TaskConsole):
+            console.close()
+        console.store.close()
         if sock is not None:
             sock.close()
         sys.stdout.flush()
