@@ -230,3 +230,31 @@ def test_console_task_names_the_domains() -> None:
     with pytest.raises(ValueError, match="unknown domain 'obstacle'"):
         console_task("obstacle")  # the obstacle domain has its own console
     assert console_task("minigrid").name == "minigrid"
+
+
+def test_a_task_of_your_own(session_path: Path) -> None:
+    import dataclasses
+
+    from choicelfd.tasks.minigrid import minigrid_task
+
+    mine = dataclasses.replace(minigrid_task("empty", size=5, render_mode="rgb_array"), name="mine")
+    console = open_console(session_path, task=mine)
+    assert isinstance(console, TaskConsole)
+    st = console.reset()
+    st = console.demonstrate("RIGHT", console.step()["request"]["id"])
+    assert st["domain"] == "mine" and st["counts"]["demonstrations"] == 1
+    console.close()
+    console.store.close()
+    with pytest.raises(ValueError, match=r"taught on the task 'mine'.*serve\(path, task=task\)"):
+        open_console(session_path)
+    again = open_console(session_path, task=mine)
+    try:
+        assert again.learner.n_demonstrations == 1
+    finally:
+        assert isinstance(again, TaskConsole)
+        again.close()
+        again.store.close()
+    with pytest.raises(ValueError, match="its own console"):
+        open_console(
+            session_path.with_name("o.sqlite"), task=dataclasses.replace(mine, name="obstacle")
+        )

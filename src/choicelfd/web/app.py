@@ -66,6 +66,7 @@ except ImportError as exc:  # pragma: no cover - only without the extra
         "the teaching console needs the web extra: pip install 'choicelfd[web]'"
     ) from exc
 
+from choicelfd.tasks.base import Task
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
 from choicelfd.web.task_console import TaskConsole, open_console
 
@@ -394,6 +395,7 @@ def serve(
     session: str | os.PathLike[str],
     *,
     domain: str | None = None,
+    task: Task | None = None,
     port: int = 8000,
     open_browser: bool = True,
     seed: int | None = None,
@@ -410,6 +412,9 @@ def serve(
         The domain of a new session: ``"obstacle"`` (the default), ``"highway"``,
         ``"minigrid"`` or ``"minigrid-empty"``; when given for an existing file, it must be
         the file's.
+    task : Task, optional
+        A task of your own to teach instead (its ``make_env`` must render ``"rgb_array"``
+        frames); the session's domain is its name.
     port : int, default 8000
         The port; 0 picks a free one.
     open_browser : bool, default True
@@ -423,7 +428,7 @@ def serve(
 
     _check_port(port)
     # Refused first when another server holds the session, or the domain's extra is missing.
-    console = open_console(session, domain=domain, seed=seed)
+    console = open_console(session, domain=domain, task=task, seed=seed)
     sock: socket.socket | None = None
     try:
         sock = _bind(port)

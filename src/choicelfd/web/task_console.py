@@ -92,15 +92,20 @@ def console_task(domain: str) -> Task:
 
 
 def open_console(
-    session: str | os.PathLike[str], *, domain: str | None = None, seed: int | None = None
+    session: str | os.PathLike[str],
+    *,
+    domain: str | None = None,
+    task: Task | None = None,
+    seed: int | None = None,
 ) -> TeachingConsole | TaskConsole:
     """The console of a session file: resumed in its own domain, or created for ``domain``.
 
     A new session is the obstacle domain's (:class:`~choicelfd.web.TeachingConsole`, session
-    format version 1) unless ``domain`` names another of :data:`DOMAINS` (a
-    :class:`TaskConsole`, format version 2). The domain's task is built before the file is
-    created, so a missing extra leaves no file behind. Close the console's ``store`` when done
-    (and a :class:`TaskConsole` itself, which closes its environment).
+    format version 1) unless ``domain`` names another of :data:`DOMAINS`, or ``task`` is a
+    :class:`~choicelfd.tasks.Task` of your own (a :class:`TaskConsole`, format version 2; the
+    session's domain is ``task.name``). The domain's task is built before the file is created,
+    so a missing extra leaves no file behind. Close the console's ``store`` when done (and a
+    :class:`TaskConsole` itself, which closes its environment).
 
     Raises
     ------
@@ -112,7 +117,17 @@ def open_console(
     choicelfd._extras.MissingExtraError
         When the domain's simulator is not installed.
     """
-    if domain is not None and domain not in DOMAINS:
+    if task is not None:
+        if not isinstance(task, Task):
+            raise TypeError(f"task must be a choicelfd.tasks.Task; got {type(task).__name__}")
+        if task.name == "obstacle":
+            raise ValueError(
+                "the obstacle domain has its own console: pass domain='obstacle', not a task"
+            )
+        if domain is not None and domain != task.name:
+            raise ValueError(f"domain {domain!r} is not the task's name {task.name!r}")
+        domain = task.name
+    elif domain is not None and domain not in DOMAINS:
         raise ValueError(
             f"unknown domain {domain!r}; expected one of {', '.join(repr(d) for d in DOMAINS)}"
         )
@@ -124,13 +139,14 @@ def open_console(
         except BaseException:
             store.close()
             raise
-    if chosen not in DOMAINS:
+    if task is None and chosen not in DOMAINS:
         raise SessionError(
             f"session file {session} was taught on the task {chosen!r}, which choicelfd teach "
-            "does not know; serve it from Python: create_app(TaskConsole(TaskSessionStore(path), "
-            "task))"
+            "does not know; serve it from Python with that task: "
+            "choicelfd.web.app.serve(path, task=task)"
         )
-    task = console_task(chosen)
+    if task is None:
+        task = console_task(chosen)
     task_store = TaskSessionStore(
         session, domain=chosen, actions=[task.name_of(a) for a in task.actions], seed=seed
     )

@@ -217,7 +217,8 @@ function renderStatus() {
 function renderSide() {
   const c = state.counts;
   $("domain").textContent = state.domain;
-  $("description").textContent = state.description ? state.description + "." : "";
+  const d = state.description || "";
+  $("description").textContent = d && !d.endsWith(".") ? d + "." : d;
   $("session-name").textContent = state.session;
   $("count-ce").textContent = c.ce;
   $("count-cd").textContent = c.cd;
