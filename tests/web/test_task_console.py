@@ -258,3 +258,41 @@ def test_a_task_of_your_own(session_path: Path) -> None:
         open_console(
             session_path.with_name("o.sqlite"), task=dataclasses.replace(mine, name="obstacle")
         )
+
+
+@pytest.mark.slow  # a real server process: about 10 s of it is importing choicelfd
+def test_kill_9_of_a_minigrid_server_loses_nothing_acknowledged(session_path: Path) -> None:
+    from web_helpers import Server
+
+    acked: list[tuple[tuple[float, ...], str, str]] = []
+    server = Server(session_path, "--domain", "minigrid-empty")
+    try:
+        st = server.post("/api/reset", {})
+        for _ in range(12):
+            if st["phase"] == "done":
+                st = server.post("/api/reset", {})
+            st = server.post("/api/step", {})
+            if st["phase"] == "asking":
+                req = st["request"]
+                st = server.post("/api/demonstrate", {"action": "FORWARD", "request": req["id"]})
+                acked.append((tuple(req["state"]), "FORWARD", "ce"))
+            elif st["last_step"]["action"] != "LEFT":
+                seen = tuple(server.http.get("/api/records").json()["steps"][-1]["state"])
+                last = st["last_step"]
+                st = server.post("/api/correct", {"action": "LEFT", "step": last["id"]})
+                acked.append((seen, "LEFT", "cd"))
+        before = server.http.get("/api/state").json()
+    finally:
+        server.kill()  # SIGKILL: no clean close
+    with TaskSessionStore(session_path) as store:
+        rows = [(d.state, d.action, d.source) for d in store.demonstrations()]
+    assert rows == acked and {s for *_, s in acked} == {"ce", "cd"}
+    again = open_console(session_path)  # its own domain, from the file
+    try:
+        after = again.state()
+    finally:
+        assert isinstance(again, TaskConsole)
+        again.close()
+        again.store.close()
+    assert after["domain"] == "minigrid-empty"
+    assert after["counts"] == before["counts"] and after["policy"] == before["policy"]

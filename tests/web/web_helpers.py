@@ -76,7 +76,7 @@ class LiveServer:
 class Server:
     """``choicelfd teach`` in a subprocess, on a free port."""
 
-    def __init__(self, session: Path) -> None:
+    def __init__(self, session: Path, *extra: str) -> None:
         self.proc = subprocess.Popen(
             [
                 sys.executable,
@@ -88,6 +88,7 @@ class Server:
                 "0",
                 "--session",
                 str(session),
+                *extra,
             ],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
