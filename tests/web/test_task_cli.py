@@ -66,3 +66,15 @@ def test_export_of_a_task_session_is_one_line(
     line = _error(capsys, "--session", str(session), "--export", str(tmp_path / "x.jsonl"))
     assert "--export writes a trial library of the obstacle domain" in line
     assert not (tmp_path / "x.jsonl").exists()
+
+
+def test_the_domains_of_the_command_line_are_the_consoles() -> None:
+    from choicelfd.cli import build_parser
+    from choicelfd.web.task_console import DOMAINS
+
+    parser, _ = build_parser()
+    for domain in DOMAINS:
+        assert parser.parse_args(["teach", "--domain", domain]).domain == domain
+    assert parser.parse_args(["teach"]).domain is None  # a resumed session keeps its own
+    with pytest.raises(SystemExit):
+        parser.parse_args(["teach", "--domain", "chess"])
