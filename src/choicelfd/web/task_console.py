@@ -348,7 +348,7 @@ class TaskConsole:
             self._phase = "asking"
             return self._state()
         action = decision.action
-        before = self._snapshot()
+        before = self._snapshot(undoable=True)
         step_id = self.store.add_step(
             **self._step_fields(state, decision), action=self._name(action), source="autonomous"
         )
@@ -528,13 +528,19 @@ class TaskConsole:
             "policy_version": self._learner.n_demonstrations,
         }
 
-    def _snapshot(self) -> tuple[gym.Env | None, NDArray[np.float64], Hashable | None]:
-        """The environment (a deep copy), the state and the commitment before a step."""
-        try:
-            env: gym.Env | None = copy.deepcopy(self._env)
-        except Exception:  # an env that cannot be copied: its steps cannot be corrected
-            logger.exception("cannot copy the environment; this step will not be correctable")
-            env = None
+    def _snapshot(
+        self, undoable: bool = False
+    ) -> tuple[gym.Env | None, NDArray[np.float64], Hashable | None]:
+        """The state and the commitment before a step, and (``undoable``) a deep copy of the env.
+
+        Only an autonomous step can be corrected, so only it pays for the copy.
+        """
+        env: gym.Env | None = None
+        if undoable:
+            try:
+                env = copy.deepcopy(self._env)
+            except Exception:  # an env that cannot be copied: its steps cannot be corrected
+                logger.exception("cannot copy the environment; this step will not be correctable")
         return env, self._state_vec.copy(), self._episode.commitment
 
     def _remember(
