@@ -348,7 +348,7 @@ class StoredDemonstration:
 
 
 class _Probe(Exception):
-    """Rolls back the write probe of :meth:`SessionStore._check_writable`."""
+    """Rolls back the write probe of :meth:`_SessionFile._check_writable`."""
 
 
 class _SessionFile:

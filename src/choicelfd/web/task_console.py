@@ -327,6 +327,8 @@ class TaskConsole:
         self._trial, self._t, self._outcome = trial, 0, None
         self._state_vec = self._features(obs)
         self._request = None
+        if self._last is not None and self._last.env_before is not None:
+            self._last.env_before.close()
         self._last = None
         self._sources = []
         rng = np.random.default_rng(np.random.SeedSequence(self.store.seed, spawn_key=(n, 1)))
