@@ -179,23 +179,7 @@ def obstacle() -> tuple[np.ndarray, np.ndarray]:
     return lib.states, lib.actions
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            n,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="repeated start states collapse a component to reg_covar, which stays "
-                "1e-6 in the data's units above unit variance (so the paper's figures do not "
-                "move): at 1e9 times the scale it no longer matters and an option differs",
-            ),
-        )
-        if n == "x1e9"
-        else n
-        for n in TRANSFORMS
-    ],
-)
+@pytest.mark.parametrize("name", list(TRANSFORMS))
 def test_obstacle_library_decides_the_same_in_any_units(obstacle, name: str) -> None:
     X, y = obstacle
     t = TRANSFORMS[name]

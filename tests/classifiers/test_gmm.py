@@ -109,3 +109,21 @@ def test_a_feature_without_spread_in_a_label_is_flagged_and_logged(caplog) -> No
     assert any("no spread along some feature" in r.getMessage() for r in caplog.records)
     clean = GMMClassifier(random_state=0).fit(rng.normal(size=(100, 2)), ["a", "b"] * 50)
     assert not clean.degenerate_
+
+
+def test_a_collapsed_component_survives_a_large_scale() -> None:
+    # Label 2 of this library has a 4-component mixture with components collapsed to the
+    # regularisation; at 1e9 times the scale an absolute reg_covar=1e-6 is below float64's
+    # resolution of the covariances, the candidate's Cholesky failed and the label fell back
+    # to one component.
+    from choicelfd.teachers import record_library
+
+    lib = record_library(12, 3)
+    X, y = lib.states, lib.actions
+    want = [m.n_components for m in GMMClassifier(random_state=1).fit(X, y).mixtures_]
+    big = GMMClassifier(random_state=1).fit(X * 1e9, y)
+    assert [m.n_components for m in big.mixtures_] == want == [4, 4, 4]
+    var = (X * 1e9).var(axis=0).mean()
+    assert big.reg_covar_ == pytest.approx(1e-12 * var)
+    # at the data's own scale (variance ~1e5) reg_covar stays 1e-6 in its units
+    assert GMMClassifier().fit(X, y).reg_covar_ == 1e-6

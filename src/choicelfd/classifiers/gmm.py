@@ -210,6 +210,25 @@ def data_scale(X: NDArray[np.float64]) -> float:
     return var if var > 0 else 1.0
 
 
+# The least regularisation, as a share of the data's mean variance. A covariance whose smallest
+# eigenvalue is below about 1e-15 of its largest is singular to float64 (a Cholesky factor
+# fails or is rounding noise), so an absolute reg_covar of 1e-6 on data of variance 1e18 (states
+# in nanometres) leaves a collapsed component unfactorisable and its label falls back to fewer
+# components than the same data in millimetres. Three orders of magnitude above that limit.
+_MIN_RELATIVE_REG = 1e-12
+
+
+def regularisation(reg_covar: float, X: NDArray[np.float64]) -> float:
+    """The regularisation a fit on ``X`` adds to its covariances, in the data's units.
+
+    ``reg_covar``, but at most ``reg_covar`` times the data's mean per-feature variance (so on
+    small scales it cannot swamp the spread) and at least ``1e-12`` times it (so on large scales
+    a collapsed component stays positive definite in floating point).
+    """
+    scale = data_scale(X)
+    return max(reg_covar * min(1.0, scale), _MIN_RELATIVE_REG * scale)
+
+
 def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: float) -> NDArray:
     """The covariance a label with one point gets: ``prior_scale`` times the data's variance.
 
@@ -251,8 +270,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     reg_covar : float, default=1e-6
         Added to the diagonal of every covariance, as in ``GaussianMixture``, in the data's units,
         but never more than ``reg_covar`` times the mean per-feature variance of the training
-        points: on data of small scale (variance below 1) it is relative, so it cannot swamp
-        the data's spread (``reg_covar_`` is the value used).
+        points (on data of small scale it is relative, so it cannot swamp the data's spread) and
+        never less than ``1e-12`` times it (on data of large scale a collapsed component stays
+        positive definite in floating point); ``reg_covar_`` is the value used.
     n_init, max_iter, tol
         Passed to ``GaussianMixture`` for the candidates with two or more components.
     random_state : int, RandomState instance or None, default=None
@@ -364,7 +384,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         self.classes_, y_codes = np.unique(y, return_inverse=True)
         rng = check_random_state(self.random_state)
         seed = int(rng.randint(np.iinfo(np.int32).max))
-        self.reg_covar_ = self.reg_covar * min(1.0, data_scale(Xv))
+        self.reg_covar_ = regularisation(self.reg_covar, Xv)
         settings = self._label_settings(Xv)
         mixtures = [
             fit_label_mixture(Xv[y_codes == c], seed=seed, cache=fit_cache, **settings)
