@@ -17,6 +17,7 @@ from choicelfd.commitment import Episode, Hold, Keep, NoReverse
 from choicelfd.learner import CBALearner
 from choicelfd.options import Algorithm1Options, InseparableOptions, OptionClass
 from choicelfd.policy import Classification, ConfidencePolicy, Decision
+from choicelfd.policy_file import load_policy, save_policy
 from choicelfd.presets import paper_policy
 from choicelfd.teachers import Teacher
 
@@ -43,5 +44,7 @@ __all__ = [
     "ProbabilisticClassifier",
     "Teacher",
     "__version__",
+    "load_policy",
     "paper_policy",
+    "save_policy",
 ]

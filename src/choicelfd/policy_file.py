@@ -1,0 +1,737 @@
+"""Trained policies in a file that loads without pickle: for sharing, and for files not trusted.
+
+``pickle`` and ``joblib`` store a fitted :class:`~choicelfd.ConfidencePolicy` whole and fast, with
+any classifier, but loading a pickle runs whatever code the file names: use them on one machine,
+for files you made. :func:`save_policy` writes a file that holds only data: the policy's
+parameters as a spec (class names from a fixed list of choicelfd parts and scikit-learn
+classifiers, never imported by a path the file gives), its training data, and a fingerprint of the
+fitted policy. :func:`load_policy` rebuilds the policy by fitting it again on those data with the
+stored integer seed, and refuses it unless it matches the fingerprint, so the loaded policy
+decides as the saved one did.
+
+File format ``choicelfd-policy``, version 1
+-------------------------------------------
+One UTF-8 JSON object on one line (keys sorted, no spaces, ASCII, a final ``\\n``):
+
+* ``format`` (``"choicelfd-policy"``), ``version`` (1), ``written_by`` (the versions of
+  choicelfd, numpy, scipy and scikit-learn that wrote it).
+* ``policy``: the spec, ``{"estimator": "choicelfd.ConfidencePolicy", "params": {...}}``. A
+  parameter is JSON data, or one of the tagged objects ``{"estimator": NAME, "params": {...}}``
+  (NAME one of :data:`ALLOWED_CLASSES`), ``{"tuple": [...]}``, ``{"set": [...]}``,
+  ``{"frozenset": [...]}``, ``{"dict": {...}}``, ``{"float": "inf"}`` (or ``"-inf"``, ``"nan"``)
+  and ``{"enum": CLASS, "name": MEMBER}``.
+* ``data``: ``X`` (the training states, a list of rows of finite numbers), ``classes`` (the
+  actions in the order of ``classes_``), ``kind`` (``"str"``, ``"int"``, ``"float"``, ``"bool"``
+  or ``"enum"``), ``enum`` (the enum class of enum actions, else null; actions are then written
+  by their member names), ``y`` (each state's action as an index into ``classes``) and
+  ``feature_names_in`` (a list of str, or null).
+* ``rng``: the state of the policy's stream of choices (``choice_rng_``) when saved, so the
+  loaded policy draws the same next choices; null when it is not numpy's default PCG64.
+* ``fingerprint``: ``label_names``, ``thresholds``, ``option_classes`` (``[name, n_points]``
+  pairs), ``train_labels_sha256`` (the SHA-256 of the label index ``classify`` gives each training
+  state, as little-endian int64) and ``decisions`` at a few ``states``: ``[action index, label,
+  reason, autonomous, confidence]``, each decided with ``rng=numpy.random.default_rng(i)``.
+* ``sha256``: the SHA-256 of the object without its ``sha256`` key, written by the rules above.
+
+A policy fitted with ``random_state=None`` (or a ``RandomState``) drew its seeds at fit time and
+did not keep them, so it cannot be rebuilt: :func:`save_policy` refuses it (refit it with an
+integer ``random_state`` first).
+"""
+
+from __future__ import annotations
+
+import hashlib
+import importlib
+import json
+import math
+import os
+import warnings
+from collections.abc import Hashable
+from enum import Enum
+from pathlib import Path
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.base import BaseEstimator
+from sklearn.exceptions import NotFittedError
+
+from choicelfd.policy import ConfidencePolicy
+
+__all__ = [
+    "ALLOWED_CLASSES",
+    "ALLOWED_ENUMS",
+    "POLICY_FORMAT",
+    "POLICY_VERSION",
+    "load_policy",
+    "save_policy",
+]
+
+#: The ``format`` field of a policy file.
+POLICY_FORMAT = "choicelfd-policy"
+#: The version of the policy file format this module writes and reads.
+POLICY_VERSION = 1
+
+#: The classes a policy file may name, and the module each is imported from.
+ALLOWED_CLASSES: dict[str, str] = {
+    "choicelfd.ConfidencePolicy": "choicelfd.policy",
+    "choicelfd.Algorithm1Options": "choicelfd.options",
+    "choicelfd.InseparableOptions": "choicelfd.options",
+    "choicelfd.ClassShares": "choicelfd.choice",
+    "choicelfd.NeighbourShares": "choicelfd.choice",
+    "choicelfd.LocalPosterior": "choicelfd.choice",
+    "choicelfd.ClassifierAction": "choicelfd.choice",
+    "choicelfd.NearestDemonstrations": "choicelfd.choice",
+    "choicelfd.Keep": "choicelfd.commitment",
+    "choicelfd.NoReverse": "choicelfd.commitment",
+    "choicelfd.Hold": "choicelfd.commitment",
+    "choicelfd.GMMClassifier": "choicelfd.classifiers.gmm",
+    "choicelfd.AdaptiveGMMClassifier": "choicelfd.classifiers.adaptive",
+    "choicelfd.ProbabilisticClassifier": "choicelfd.classifiers.adapter",
+    "sklearn.KNeighborsClassifier": "sklearn.neighbors",
+    "sklearn.LogisticRegression": "sklearn.linear_model",
+    "sklearn.GaussianNB": "sklearn.naive_bayes",
+    "sklearn.DecisionTreeClassifier": "sklearn.tree",
+    "sklearn.RandomForestClassifier": "sklearn.ensemble",
+    "sklearn.ExtraTreesClassifier": "sklearn.ensemble",
+    "sklearn.GradientBoostingClassifier": "sklearn.ensemble",
+    "sklearn.HistGradientBoostingClassifier": "sklearn.ensemble",
+    "sklearn.SVC": "sklearn.svm",
+    "sklearn.CalibratedClassifierCV": "sklearn.calibration",
+    "sklearn.MLPClassifier": "sklearn.neural_network",
+    "sklearn.Pipeline": "sklearn.pipeline",
+    "sklearn.StandardScaler": "sklearn.preprocessing",
+    "sklearn.MinMaxScaler": "sklearn.preprocessing",
+}
+
+#: The enum classes whose members a policy file may name without ``load_policy(enum=...)``.
+ALLOWED_ENUMS: dict[str, str] = {
+    "choicelfd.envs.domain.Action": "choicelfd.envs.domain",
+    "choicelfd.tasks.minigrid.GridAction": "choicelfd.tasks.minigrid",
+    "choicelfd.tasks.highway.DriveAction": "choicelfd.tasks.highway",
+}
+
+_KEYS = ("data", "fingerprint", "format", "policy", "rng", "sha256", "version", "written_by")
+_DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "kind", "y")
+_PRINT_KEYS = (
+    "decisions",
+    "label_names",
+    "option_classes",
+    "states",
+    "thresholds",
+    "train_labels_sha256",
+)
+_KINDS = ("str", "int", "float", "bool", "enum")
+_TAGS = {"tuple", "set", "frozenset", "dict", "float"}
+_MAX_DIGITS = 100
+_N_PROBES = 16
+# Loaded and saved fingerprints agree to this (the fit is the same arithmetic; rounding may
+# differ where numpy's summation order does).
+_RTOL, _ATOL = 1e-9, 1e-12
+_USE_PICKLE = "share such a policy with pickle or joblib instead (files you trust only)"
+
+
+class _Refused(ValueError):
+    """A value the policy file cannot hold, or a file that breaks the format; ``where`` names it."""
+
+    def __init__(self, where: str, message: str) -> None:
+        super().__init__(f"{where}: {message}" if where else message)
+
+
+def _name_of(cls: type) -> str | None:
+    """The allowed name of ``cls`` (exactly that class, not a subclass), or None."""
+    for name, module in ALLOWED_CLASSES.items():
+        if cls.__name__ == name.rpartition(".")[2] and _import(module, cls.__name__) is cls:
+            return name
+    return None
+
+
+def _import(module: str, attr: str) -> Any:
+    return getattr(importlib.import_module(module), attr, None)
+
+
+def _enum_name(cls: type) -> str:
+    return f"{cls.__module__}.{cls.__qualname__}"
+
+
+# -- encoding -------------------------------------------------------------------------------------
+
+
+def _encode(value: Any, where: str) -> Any:
+    """``value`` as the file's JSON (the module docstring's tags); refuse what it cannot hold."""
+    if value is None or isinstance(value, (bool, np.bool_)):
+        return None if value is None else bool(value)
+    if isinstance(value, Enum):
+        return {"enum": _enum_name(type(value)), "name": value.name}
+    if isinstance(value, (int, np.integer)):
+        return int(value)
+    if isinstance(value, (float, np.floating)):
+        v = float(value)
+        return v if math.isfinite(v) else {"float": repr(v)}
+    if isinstance(value, str):
+        return str(value)
+    if isinstance(value, list):
+        return [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]
+    if isinstance(value, tuple):
+        return {"tuple": [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]}
+    if isinstance(value, (set, frozenset)):
+        items = [_encode(v, f"{where} item") for v in value]
+        tag = "frozenset" if isinstance(value, frozenset) else "set"
+        return {tag: sorted(items, key=_dump)}
+    if isinstance(value, dict) and all(isinstance(k, str) for k in value):
+        return {"dict": {k: _encode(v, f"{where}[{k!r}]") for k, v in value.items()}}
+    if isinstance(value, BaseEstimator):
+        name = _name_of(type(value))
+        if name is None:
+            raise _Refused(
+                where,
+                f"{type(value).__module__}.{type(value).__qualname__} is not one of the classes a "
+                f"policy file may name (choicelfd's parts and {_sklearn_names()}); " + _USE_PICKLE,
+            )
+        params = value.get_params(deep=False)
+        return {
+            "estimator": name,
+            "params": {k: _encode(v, f"{where}.{k}") for k, v in sorted(params.items())},
+        }
+    if isinstance(value, (np.random.Generator, np.random.RandomState)):
+        raise _Refused(
+            where, f"a {type(value).__name__} cannot be stored: give an integer seed instead"
+        )
+    raise _Refused(
+        where,
+        f"{type(value).__name__} values ({_short(value)}) cannot be stored in a policy file; "
+        + _USE_PICKLE,
+    )
+
+
+def _sklearn_names() -> str:
+    return ", ".join(n.partition(".")[2] for n in ALLOWED_CLASSES if n.startswith("sklearn."))
+
+
+def _action_kind(actions: list[Hashable]) -> tuple[str, type | None]:
+    """The ``kind`` of the actions and, for enum members, their class; refuse other actions."""
+    types = {type(a) for a in actions}
+    if all(isinstance(a, Enum) for a in actions) and len(types) == 1:
+        return "enum", types.pop()
+    if all(isinstance(a, (bool, np.bool_)) for a in actions):
+        return "bool", None
+    if all(isinstance(a, (int, np.integer)) and not isinstance(a, Enum) for a in actions):
+        return "int", None
+    if all(isinstance(a, (float, np.floating)) for a in actions):
+        return "float", None
+    if all(isinstance(a, str) and not isinstance(a, Enum) for a in actions):
+        return "str", None
+    names = ", ".join(sorted({t.__name__ for t in types}))
+    raise _Refused(
+        "",
+        f"the policy's actions are of type {names}: a policy file stores actions that are all "
+        "str, all int, all float, all bool or all members of one enum; " + _USE_PICKLE,
+    )
+
+
+def _encode_action(a: Hashable, kind: str) -> Any:
+    if kind == "enum":
+        return a.name  # type: ignore[attr-defined]
+    return {"str": str, "int": int, "float": float, "bool": bool}[kind](a)
+
+
+# -- decoding -------------------------------------------------------------------------------------
+
+
+class _Decoder:
+    """The file's JSON back into values; enum classes from the allowed list or ``enum``."""
+
+    def __init__(self, enum: type[Enum] | None) -> None:
+        self.enum = enum
+
+    def enum_class(self, name: Any, where: str) -> type[Enum]:
+        if type(name) is not str:
+            raise _Refused(where, f"the enum class is {_short(name)}, expected its name")
+        if self.enum is not None and _enum_name(self.enum) == name:
+            return self.enum
+        if name in ALLOWED_ENUMS:
+            cls = _import(ALLOWED_ENUMS[name], name.rpartition(".")[2])
+            if isinstance(cls, type) and issubclass(cls, Enum):
+                return cls
+        given = "" if self.enum is None else f" (enum={_enum_name(self.enum)} was given)"
+        raise _Refused(
+            where,
+            f"the actions are members of {name}, which a policy file does not import by itself"
+            f"{given}: pass that class, load_policy(path, enum={name.rpartition('.')[2]})",
+        )
+
+    def member(self, cls: type[Enum], name: Any, where: str) -> Enum:
+        if type(name) is not str or name not in cls.__members__:
+            raise _Refused(where, f"{_short(name)} is not a member of {_enum_name(cls)}")
+        return cls[name]
+
+    def value(self, obj: Any, where: str) -> Any:
+        if obj is None or type(obj) in (bool, int, str):
+            return obj
+        if type(obj) is float:
+            return obj
+        if type(obj) is list:
+            return [self.value(v, f"{where}[{i}]") for i, v in enumerate(obj)]
+        if type(obj) is not dict:
+            raise _Refused(where, f"{_short(obj)} is not a value a policy file holds")
+        keys = set(obj)
+        if keys == {"estimator", "params"}:
+            return self.estimator(obj, where)
+        if keys == {"enum", "name"}:
+            return self.member(self.enum_class(obj["enum"], where), obj["name"], where)
+        if len(keys) == 1 and keys <= _TAGS:
+            (tag,) = keys
+            inner = obj[tag]
+            if tag == "float":
+                if inner not in ("inf", "-inf", "nan"):
+                    raise _Refused(where, f"float {_short(inner)} is not 'inf', '-inf' or 'nan'")
+                return float(inner)
+            if tag == "dict":
+                if type(inner) is not dict:
+                    raise _Refused(where, f"dict {_short(inner)} is not an object")
+                return {k: self.value(v, f"{where}[{k!r}]") for k, v in inner.items()}
+            if type(inner) is not list:
+                raise _Refused(where, f"{tag} {_short(inner)} is not a list")
+            items = [self.value(v, f"{where}[{i}]") for i, v in enumerate(inner)]
+            try:
+                return {"tuple": tuple, "set": set, "frozenset": frozenset}[tag](items)
+            except TypeError:
+                raise _Refused(where, f"{tag} of unhashable items") from None
+        raise _Refused(where, f"an object with keys {sorted(keys)!r} is not a value it holds")
+
+    def estimator(self, obj: dict[str, Any], where: str) -> Any:
+        name, params = obj["estimator"], obj["params"]
+        if type(name) is not str or name not in ALLOWED_CLASSES:
+            raise _Refused(
+                where,
+                f"class {_short(name)} is not one a policy file may name (allowed: "
+                f"{', '.join(ALLOWED_CLASSES)}); a policy with another class is shared with "
+                "pickle or joblib",
+            )
+        if type(params) is not dict:
+            raise _Refused(where, f"params {_short(params)} is not an object")
+        cls = _import(ALLOWED_CLASSES[name], name.rpartition(".")[2])
+        kwargs = {k: self.value(v, f"{where}.{k}") for k, v in params.items()}
+        try:
+            return cls(**kwargs)
+        except TypeError as exc:
+            raise _Refused(where, f"{name} refuses its parameters: {exc}") from None
+
+
+# -- the fingerprint ------------------------------------------------------------------------------
+
+
+def _probe_states(X: NDArray[np.float64]) -> NDArray[np.float64]:
+    """A few training states and a few states around them, where decisions are compared."""
+    n = X.shape[0]
+    picked = X[np.unique(np.linspace(0, n - 1, min(n, _N_PROBES)).astype(np.intp))]
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    span = np.where(hi > lo, hi - lo, 1.0)
+    around = np.random.default_rng(0).uniform(
+        lo - 0.1 * span, hi + 0.1 * span, (_N_PROBES, X.shape[1])
+    )
+    return np.concatenate([picked, around])
+
+
+def _fingerprint(policy: ConfidencePolicy, X: NDArray[np.float64], states: NDArray) -> dict:
+    code = {a: i for i, a in enumerate(policy.classes_.tolist())}
+    with warnings.catch_warnings():  # X is an array whatever the policy was fitted on
+        warnings.filterwarnings("ignore", message="X does not have valid feature names")
+        labels = np.asarray(policy.classify(X).label, dtype="<i8")
+    decisions = []
+    for i, s in enumerate(states):
+        d = policy.decide(s, rng=np.random.default_rng(i))
+        decisions.append([code[d.action], d.label, d.reason, bool(d.autonomous), d.confidence])
+    return {
+        "label_names": list(policy.label_names_),
+        "thresholds": [float(t) for t in policy.thresholds_],
+        "option_classes": [[o.name, len(o.indices)] for o in policy.option_classes_],
+        "train_labels_sha256": hashlib.sha256(labels.tobytes()).hexdigest(),
+        "states": states.tolist(),
+        "decisions": decisions,
+    }
+
+
+def _difference(want: dict, got: dict) -> str | None:
+    """What differs between two fingerprints (of the same states), or None."""
+    for key in ("label_names", "option_classes", "train_labels_sha256"):
+        if want[key] != got[key]:
+            return f"{key} {_short(got[key])} instead of {_short(want[key])}"
+    a, b = np.asarray(want["thresholds"]), np.asarray(got["thresholds"])
+    if a.shape != b.shape or not np.allclose(a, b, rtol=_RTOL, atol=_ATOL):
+        return f"thresholds_ {_short(b.tolist())} instead of {_short(a.tolist())}"
+    for i, (w, g) in enumerate(zip(want["decisions"], got["decisions"], strict=True)):
+        if w[:4] != g[:4] or not math.isclose(w[4], g[4], rel_tol=_RTOL, abs_tol=_ATOL):
+            return f"the decision at state {want['states'][i]} is {g} instead of {w}"
+    return None
+
+
+# -- files ----------------------------------------------------------------------------------------
+
+
+def _dump(obj: Any) -> str:
+    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
+
+
+def _short(value: Any, limit: int = 80) -> str:
+    text = repr(value)
+    return text if len(text) <= limit else f"{text[: limit - 20]}...({len(text)} characters)"
+
+
+def _versions() -> dict[str, str]:
+    import scipy
+    import sklearn
+
+    from choicelfd import __version__
+
+    return {
+        "choicelfd": __version__,
+        "numpy": np.__version__,
+        "scikit-learn": sklearn.__version__,
+        "scipy": scipy.__version__,
+    }
+
+
+def _training_data(policy: ConfidencePolicy) -> tuple[NDArray[np.float64], list[Hashable]]:
+    """The states and actions the policy was fitted on, in their order."""
+    nb = policy.neighbourhood_
+    X = np.asarray(nb.tree.data, dtype=np.float64)
+    actions = list(nb.actions)
+    y = [actions[int(c)] for c in nb.codes]
+    if X.shape != (policy.n_samples_, policy.n_features_in_) or len(y) != X.shape[0]:
+        raise _Refused("", "the policy's training data cannot be read back from it")
+    return X, y
+
+
+def _rebuild(
+    spec: Any, X: NDArray[np.float64], y: list[Hashable], names: Any, decoder: _Decoder
+) -> ConfidencePolicy:
+    policy = decoder.value(spec, "policy")
+    if type(policy) is not ConfidencePolicy:
+        raise _Refused("policy", "the spec is not a choicelfd.ConfidencePolicy")
+    policy.fit(X, y)
+    if names is not None:
+        policy.feature_names_in_ = np.asarray(names, dtype=object)
+    return policy
+
+
+def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
+    """Write a fitted policy to ``path`` in the ``choicelfd-policy`` format (no pickle).
+
+    The file holds the policy's parameters, its training data and a fingerprint of it (module
+    docstring); :func:`load_policy` fits it again from them. Before writing, the policy is
+    rebuilt that way here and compared with ``policy``, so a written file always loads. The file
+    is written next to ``path`` and moved into place: a failed save leaves any file already at
+    ``path`` as it was.
+
+    Parameters
+    ----------
+    policy : ConfidencePolicy
+        Fitted, with an integer ``random_state`` (a policy fitted with ``None`` or a
+        ``RandomState`` drew its seeds and did not keep them, so it cannot be rebuilt), parts and a
+        classifier from :data:`ALLOWED_CLASSES`, and actions that are all str, int, float, bool
+        or members of one enum.
+    path : str or os.PathLike
+        The file to write (conventionally ``*.json``).
+
+    Returns
+    -------
+    Path
+
+    Raises
+    ------
+    NotFittedError
+        If ``policy`` is not fitted.
+    ValueError
+        If the policy cannot be stored this way (a custom classifier, a seed that is not an
+        int, actions of other types, or parameters changed since it was fitted); the message
+        says why. Such a policy is shared with pickle or joblib.
+
+    Examples
+    --------
+    >>> import tempfile, pathlib
+    >>> from choicelfd import ConfidencePolicy, load_policy, save_policy
+    >>> X, y = [[0.0, 0.0], [0.1, 0.0], [5.0, 5.0], [5.1, 5.0]], ["F", "F", "L", "L"]
+    >>> policy = ConfidencePolicy(random_state=0).fit(X, y)
+    >>> path = save_policy(policy, pathlib.Path(tempfile.mkdtemp()) / "policy.json")
+    >>> load_policy(path).decide([5.0, 5.1]).action
+    'L'
+    """
+    if not isinstance(policy, ConfidencePolicy):
+        raise TypeError(f"policy must be a ConfidencePolicy; got {type(policy).__name__}")
+    if not hasattr(policy, "classifier_"):
+        raise NotFittedError(
+            "This ConfidencePolicy is not fitted yet: fit it (or take a learner's policy_) "
+            "before save_policy"
+        )
+    seed = policy.random_state
+    if isinstance(seed, (bool, np.bool_)) or not isinstance(seed, (int, np.integer)):
+        raise ValueError(
+            f"save_policy needs a policy fitted with an integer random_state, got "
+            f"random_state={_short(seed)}: its seed was drawn at fit time and not kept, so it "
+            "cannot be rebuilt; refit it with set_params(random_state=0)"
+        )
+    path = Path(path)
+    if path.is_dir():
+        raise IsADirectoryError(f"{path}: is a directory; give a file name to save the policy")
+    X, y = _training_data(policy)
+    kind, enum_cls = _action_kind(policy.classes_.tolist())
+    spec = _encode(policy, "policy")
+    classes = policy.classes_.tolist()
+    code = {a: i for i, a in enumerate(classes)}
+    names = getattr(policy, "feature_names_in_", None)
+    names = None if names is None else [str(n) for n in names]
+    data = {
+        "X": X.tolist(),
+        "classes": [_encode_action(a, kind) for a in classes],
+        "enum": None if enum_cls is None else _enum_name(enum_cls),
+        "feature_names_in": names,
+        "kind": kind,
+        "y": [code[a] for a in y],
+    }
+    states = _probe_states(X)
+    fingerprint = _fingerprint(policy, X, states)
+    # Rebuild it as load_policy will, from the data as they will be read back.
+    decoder = _Decoder(enum_cls)
+    actions = _decode_classes(data, decoder)
+    again = _rebuild(spec, X, [actions[c] for c in data["y"]], names, decoder)
+    diff = _difference(fingerprint, _fingerprint(again, X, states))
+    if diff is not None:
+        raise ValueError(
+            "save_policy: the policy fitted again from its parameters and training data does "
+            f"not decide as this one ({diff}): were its parameters changed after fit? Refit it, "
+            "or " + _USE_PICKLE
+        )
+    bg = policy.choice_rng_.bit_generator
+    rng = bg.state if type(bg) is np.random.PCG64 else None
+    body = {
+        "data": data,
+        "fingerprint": fingerprint,
+        "format": POLICY_FORMAT,
+        "policy": spec,
+        "rng": rng,
+        "version": POLICY_VERSION,
+        "written_by": _versions(),
+    }
+    text = _dump({**body, "sha256": hashlib.sha256(_dump(body).encode()).hexdigest()}) + "\n"
+    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
+    try:
+        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
+        with os.fdopen(fd, "wb") as f:
+            f.write(text.encode("ascii"))
+            f.flush()
+            os.fsync(f.fileno())
+        os.replace(tmp, path)
+    except BaseException:
+        tmp.unlink(missing_ok=True)
+        raise
+    return path
+
+
+def _decode_classes(data: dict[str, Any], decoder: _Decoder) -> list[Hashable]:
+    kind, classes = data["kind"], data["classes"]
+    if kind not in _KINDS:
+        raise _Refused("data.kind", f"{_short(kind)} is not one of {', '.join(_KINDS)}")
+    if type(classes) is not list or not classes:
+        raise _Refused("data.classes", f"{_short(classes)} is not a non-empty list")
+    if kind == "enum":
+        cls = decoder.enum_class(data["enum"], "data.enum")
+        out: list[Hashable] = [decoder.member(cls, a, "data.classes") for a in classes]
+    else:
+        if data["enum"] is not None:
+            raise _Refused("data.enum", f"is {_short(data['enum'])} for {kind} actions")
+        want = {"str": (str,), "int": (int,), "float": (float,), "bool": (bool,)}[kind]
+        for a in classes:
+            if type(a) not in want:
+                raise _Refused("data.classes", f"{_short(a)} is not a {kind} action")
+        out = list(classes)
+    if len(set(out)) != len(out):
+        raise _Refused("data.classes", "an action is repeated")
+    return out
+
+
+def _constant(name: str) -> Any:
+    raise _Refused("", f"{name} is not a number JSON allows")
+
+
+def _int(text: str) -> int:
+    if len(text.lstrip("-")) > _MAX_DIGITS:
+        raise _Refused("", f"a {len(text)}-digit integer is too long (at most {_MAX_DIGITS})")
+    return int(text)
+
+
+_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int)
+
+
+def _read(path: Path) -> dict[str, Any]:
+    if path.is_dir():
+        raise _Refused("", f"is a directory, expected a {POLICY_FORMAT} file")
+    raw = path.read_bytes()
+    try:
+        obj = _DECODER.decode(raw.decode("utf-8"))
+    except UnicodeDecodeError as exc:
+        raise _Refused("", f"not UTF-8 text ({exc.reason} at byte {exc.start})") from None
+    except json.JSONDecodeError as exc:
+        raise _Refused("", f"not valid JSON ({exc.msg} at column {exc.colno})") from None
+    except RecursionError:
+        raise _Refused("", "not valid here: JSON nested too deeply") from None
+    except _Refused:
+        raise
+    except ValueError as exc:  # what else the JSON decoder may raise on hostile input
+        raise _Refused("", f"not valid JSON ({_short(str(exc), 120)})") from None
+    if type(obj) is not dict:
+        raise _Refused("", f"expected a JSON object, got {type(obj).__name__}")
+    if obj.get("format") != POLICY_FORMAT:
+        raise _Refused("", f"format is {_short(obj.get('format'))}, expected {POLICY_FORMAT!r}")
+    if obj.get("version") != POLICY_VERSION or type(obj.get("version")) is not int:
+        raise _Refused(
+            "",
+            f"format version {_short(obj.get('version'))} is not supported; this choicelfd "
+            f"reads version {POLICY_VERSION}",
+        )
+    _keys(obj, _KEYS, "the file")
+    body = {k: v for k, v in obj.items() if k != "sha256"}
+    if obj["sha256"] != hashlib.sha256(_dump(body).encode()).hexdigest():
+        raise _Refused("", "its sha256 does not match its contents: the file was changed")
+    for key, keys in (("data", _DATA_KEYS), ("fingerprint", _PRINT_KEYS)):
+        if type(obj[key]) is not dict:
+            raise _Refused(key, f"is {_short(obj[key])}, expected an object")
+        _keys(obj[key], keys, key)
+    return obj
+
+
+def _keys(obj: dict[str, Any], expected: tuple[str, ...], what: str) -> None:
+    for key in expected:
+        if key not in obj:
+            raise _Refused("", f"{what} has no field {key!r}")
+    extra = sorted(set(obj) - set(expected))
+    if extra:
+        raise _Refused("", f"{what} has an unknown field {_short(extra[0])}")
+
+
+def _states(X: Any) -> NDArray[np.float64]:
+    ok = type(X) is list and X and all(type(r) is list for r in X)
+    if ok:
+        ok = all(type(v) in (int, float) for r in X for v in r)
+    arr = np.array(X, dtype=np.float64) if ok else None
+    if arr is None or arr.ndim != 2 or arr.shape[1] == 0 or not np.isfinite(arr).all():
+        raise _Refused("data.X", "expected a non-empty list of rows of finite numbers, all as long")
+    return arr
+
+
+def _check_fingerprint(fp: dict[str, Any], n_features: int) -> None:
+    states = fp["states"]
+    decisions = fp["decisions"]
+    ok = (
+        type(fp["label_names"]) is list
+        and type(fp["option_classes"]) is list
+        and type(fp["train_labels_sha256"]) is str
+        and type(fp["thresholds"]) is list
+        and all(type(t) in (int, float) for t in fp["thresholds"])
+        and type(decisions) is list
+        and type(states) is list
+        and len(states) == len(decisions)
+        and all(type(d) is list and len(d) == 5 and type(d[4]) in (int, float) for d in decisions)
+    )
+    if ok:
+        try:
+            ok = np.array(states, dtype=np.float64).shape == (len(states), n_features)
+        except (TypeError, ValueError):
+            ok = False
+    if not ok:
+        raise _Refused("fingerprint", "is not a fingerprint of this policy's shape")
+
+
+def load_policy(
+    path: str | os.PathLike[str], *, enum: type[Enum] | None = None
+) -> ConfidencePolicy:
+    """Read a policy written by :func:`save_policy`: fit it again and check it is the same.
+
+    Nothing in the file is executed or imported by a name it gives: the parts are built from
+    :data:`ALLOWED_CLASSES`, the policy is fitted on the stored data with the stored seed, and
+    it must match the stored fingerprint (labels, thresholds, option classes, the training
+    states' labels and a few decisions). Its stream of choices continues where the saved
+    policy's stood. Loading costs one fit.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        A ``choicelfd-policy`` file.
+    enum : Enum class, optional
+        The class of the actions when they are members of an enum of your own (the file names
+        it; choicelfd's own action enums need no argument).
+
+    Returns
+    -------
+    ConfidencePolicy
+        Fitted; integer actions come back as Python ints, enum members as members of their class.
+
+    Raises
+    ------
+    FileNotFoundError
+        If there is no such file.
+    ValueError
+        If the file is not an intact policy file (a changed byte, a broken rule, a class it may
+        not name), or the policy fitted again does not match its fingerprint (for instance under
+        another scikit-learn version than the one that wrote it); the message names the file
+        and the problem.
+    """
+    path = Path(path)
+    if enum is not None and not (isinstance(enum, type) and issubclass(enum, Enum)):
+        raise TypeError(f"enum must be an Enum class or None; got {_short(enum)}")
+    try:
+        obj = _read(path)
+        decoder = _Decoder(enum)
+        data, fp = obj["data"], obj["fingerprint"]
+        X = _states(data["X"])
+        actions = _decode_classes(data, decoder)
+        y = data["y"]
+        if type(y) is not list or len(y) != X.shape[0]:
+            raise _Refused("data.y", f"expected a list of {X.shape[0]} action indices")
+        if not all(type(c) is int and 0 <= c < len(actions) for c in y):
+            raise _Refused("data.y", f"expected indices into data.classes (0..{len(actions) - 1})")
+        names = data["feature_names_in"]
+        if names is not None and (
+            type(names) is not list
+            or len(names) != X.shape[1]
+            or not all(type(n) is str for n in names)
+        ):
+            raise _Refused("data.feature_names_in", f"expected null or {X.shape[1]} strings")
+        _check_fingerprint(fp, X.shape[1])
+        try:
+            policy = _rebuild(obj["policy"], X, [actions[c] for c in y], names, decoder)
+        except _Refused:
+            raise
+        except (TypeError, ValueError) as exc:
+            raise _Refused("policy", f"the policy cannot be fitted from the file: {exc}") from None
+        states = np.array(fp["states"], dtype=np.float64)
+        diff = _difference(fp, _fingerprint(policy, X, states))
+        if diff is not None:
+            written = obj["written_by"]
+            now = _versions()
+            versions = (
+                ""
+                if written == now
+                else f"; it was written by {_short(written, 200)}, this is {now}"
+            )
+            raise _Refused(
+                "",
+                f"the policy fitted again does not match the file's fingerprint ({diff}): the "
+                f"file was edited, or this installation fits differently{versions}",
+            )
+        _restore_rng(policy, obj["rng"])
+    except _Refused as exc:
+        raise ValueError(f"{path}: {exc}") from None
+    return policy
+
+
+def _restore_rng(policy: ConfidencePolicy, state: Any) -> None:
+    if state is None:
+        return
+    bg = policy.choice_rng_.bit_generator
+    try:
+        if type(state) is not dict or state.get("bit_generator") != "PCG64":
+            raise ValueError
+        bg.state = state
+    except (TypeError, ValueError, KeyError):
+        raise _Refused("rng", f"{_short(state)} is not the state of a PCG64 generator") from None
