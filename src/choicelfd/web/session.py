@@ -64,7 +64,7 @@ from contextlib import contextmanager
 from dataclasses import dataclass
 from pathlib import Path
 from types import TracebackType
-from typing import Any
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -73,6 +73,9 @@ from choicelfd.data.library import Step, Trial, TrialLibrary
 from choicelfd.envs import ENV_ID
 from choicelfd.envs.domain import Action
 from choicelfd.envs.oracle import committed_side
+
+if TYPE_CHECKING:
+    from choicelfd.policy import ConfidencePolicy
 
 __all__ = [
     "OUTCOMES",
@@ -826,6 +829,27 @@ class SessionStore:
         demos = self.demonstrations()
         X = np.array([d.state for d in demos], dtype=np.float64).reshape(-1, 2)
         return X, [d.action for d in demos]
+
+    def policy(self) -> ConfidencePolicy | None:
+        """The session's trained policy, as the console acts with it; ``None`` before any answer.
+
+        The console's policy (:func:`~choicelfd.web.console.make_policy`: option classes as the
+        session has them, its seed) fitted on every stored demonstration in the order the
+        learner received them, which is what a console started on this file resumes. The
+        result is the console's :attr:`CBALearner.policy_ <choicelfd.CBALearner>`: run it alone
+        with ``policy.episode()``, or share it with :func:`choicelfd.save_policy`.
+        """
+        from choicelfd.learner import CBALearner
+        from choicelfd.web.console import make_policy
+
+        X, y = self.training_data()
+        if not y:
+            return None
+        learner = CBALearner(
+            make_policy(self.options, self.seed), actions=list(Action), random_state=self.seed
+        )
+        learner.add_demonstrations(X, y)
+        return learner.policy_
 
     def counts(self) -> dict[str, int]:
         """Steps by source, demonstrations and trials by outcome."""
