@@ -14,6 +14,7 @@ import argparse
 import gc
 import hashlib
 import json
+import re
 import sys
 import tempfile
 import time
@@ -27,7 +28,7 @@ from choicelfd.teachers import record_library
 
 
 def big_library(mb: float, seed: int = 0) -> TrialLibrary:
-    """A library whose version 2 file is about ``mb`` megabytes."""
+    """A library whose version 3 file is about ``mb`` megabytes."""
     base = record_library(n_trials=100, seed=seed)
     per_trial = len(base.dumps()) / len(base)
     copies = max(1, round(mb * 1e6 / per_trial / len(base)))
@@ -50,14 +51,15 @@ def big_library(mb: float, seed: int = 0) -> TrialLibrary:
     return TrialLibrary._from_columns(cols, dict(base.config))
 
 
-def as_version_1(v2: Path, v1: Path) -> None:
-    """Write the version 1 form of the version 2 file ``v2`` (bare trial lines)."""
-    with v2.open("rb") as src, v1.open("wb") as dst:
+def as_version_1(v3: Path, v1: Path) -> None:
+    """Write the version 1 form of the version 3 file ``v3`` (bare trial lines, no declarations)."""
+    declared = re.compile(rb',"invalid_steps":\[[0-9,]*\]')
+    with v3.open("rb") as src, v1.open("wb") as dst:
         header = json.loads(src.readline())
         keep = {k: header[k] for k in ("config", "format", "n_trials")}
         dst.write(json.dumps({**keep, "version": 1}, sort_keys=True).encode() + b"\n")
         for line in src:
-            dst.write(line[85:-2] + b"\n")
+            dst.write(declared.sub(b"", line[85:-2], count=1) + b"\n")
 
 
 def measure(path: Path, repeats: int) -> tuple[float, float, TrialLibrary]:
@@ -96,11 +98,11 @@ def main(argv: list[str] | None = None) -> int:
         size = v2.stat().st_size / 1e6
         print(
             f"library: {len(lib):,} trials, {lib.n_steps:,} steps, arrays {arrays:.0f} MB; "
-            f"version 2 file {size:.0f} MB (saved in {save_s:.1f} s), "
+            f"version 3 file {size:.0f} MB (saved in {save_s:.1f} s), "
             f"sha256 {hashlib.sha256(v2.read_bytes()[:4096]).hexdigest()[:12]}..."
         )
         ok = True
-        for name, path in (("version 2", v2), ("version 1", v1)):
+        for name, path in (("version 3", v2), ("version 1", v1)):
             seconds, peak, loaded = measure(path, args.repeats)
             same = loaded == lib
             ok &= same

@@ -99,13 +99,14 @@ def test_empty_library_round_trip(tmp_path: Path) -> None:
 def test_file_format_is_documented_json_lines(small: TrialLibrary, tmp_path: Path) -> None:
     lines = small.save(tmp_path / "lib.jsonl").read_text().splitlines()
     header = json.loads(lines[0])
-    assert header["format"] == "choicelfd-trials" and header["version"] == FORMAT_VERSION == 2
+    assert header["format"] == "choicelfd-trials" and header["version"] == FORMAT_VERSION == 3
     assert header["n_trials"] == len(lines) - 1 == 6
     assert header["n_steps"] == small.n_steps and header["n_invalid_actions"] == 0
     line = json.loads(lines[1])
     assert set(line) == {"sha256", "trial"}
     trial = line["trial"]
     assert set(trial["steps"]) == {"state", "true_state", "action", "valid"}
+    assert trial["invalid_steps"] == []  # the simulated teacher never errs
     assert set(trial["steps"]["action"]) <= set("FLR")
 
 

@@ -1,8 +1,8 @@
-"""The choicelfd-trials file: version 1 and 2, checksums, and a clear error for every corruption.
+"""The choicelfd-trials file: versions 1 to 3, checksums, and a clear error for every corruption.
 
-Each corruption is tried in both versions where it applies: a version 1 file edited as text, and
-a version 2 file edited and signed again by the documented rules (so the check under the checksum
-is the one tested).
+Each corruption is tried in every version where it applies: a version 1 file edited as text, and
+version 2 and 3 files edited and signed again by the documented rules (so the check under the
+checksum is the one tested).
 """
 
 from __future__ import annotations
@@ -11,6 +11,7 @@ import hashlib
 import json
 import random
 import re
+import warnings
 from collections.abc import Callable
 from pathlib import Path
 from typing import Any
@@ -45,6 +46,34 @@ def v1_text(header: Obj, trials: list[Any]) -> str:
     return "".join((t if isinstance(t, str) else _dump(t)) + "\n" for t in [header, *trials])
 
 
+def _invalid_steps(trial: Obj) -> list[int]:
+    steps = trial["steps"]
+    return [
+        j
+        for j, (a, v) in enumerate(zip(steps["action"], steps["valid"], strict=False))
+        if a not in v
+    ]
+
+
+def v3_text(header: Obj, trials: list[Any], **claims: Any) -> str:
+    """Sign ``trials`` as version 3: version 2 with each trial's steps not valid declared.
+
+    A trial object without ``invalid_steps`` gets the true ones (none without steps); raw JSON
+    text gets an empty list.
+    """
+    declared: list[Any] = []
+    for t in trials:
+        if isinstance(t, str):
+            declared.append('{"invalid_steps":[],' + t[1:] if t.startswith("{") else t)
+        elif "invalid_steps" in t:
+            declared.append(t)
+        elif not isinstance(t.get("steps"), dict):
+            declared.append({**t, "invalid_steps": []})
+        else:
+            declared.append({**t, "invalid_steps": _invalid_steps(t)})
+    return v2_text(header, declared, **{"version": 3, **claims})
+
+
 def v2_text(header: Obj, trials: list[Any], **claims: Any) -> str:
     """Sign ``trials`` (objects, or raw JSON text) as version 2 by the module docstring."""
     payloads = [t if isinstance(t, str) else _dump(t) for t in trials]
@@ -71,10 +100,10 @@ def v2_text(header: Obj, trials: list[Any], **claims: Any) -> str:
     return "\n".join(lines) + "\n"
 
 
-WRITERS: dict[str, Callable[..., str]] = {"v1": v1_text, "v2": v2_text}
+WRITERS: dict[str, Callable[..., str]] = {"v1": v1_text, "v2": v2_text, "v3": v3_text}
 
 
-@pytest.fixture(params=["v1", "v2"])
+@pytest.fixture(params=["v1", "v2", "v3"])
 def write(request: pytest.FixtureRequest, tmp_path: Path) -> Callable[..., Path]:
     def _write(header: Obj, trials: list[Any], **claims: Any) -> Path:
         path = tmp_path / "bad.jsonl"
@@ -98,25 +127,30 @@ def _raises(path: Path, match: str) -> None:
 # -- versions ----------------------------------------------------------------------------------
 
 
-def test_version_1_still_loads_and_saves_as_version_2(original: TrialLibrary, tmp_path: Path):
+def test_versions_1_and_2_still_load_and_save_as_version_3(original: TrialLibrary, tmp_path: Path):
     header, trials = v1_objects()
     assert header["version"] == 1 and len(original) == len(trials) == 6
     assert original[0].steps[0].state == tuple(trials[0]["steps"]["state"][0])
-    path = original.save(tmp_path / "v2.jsonl")
-    assert json.loads(path.read_text().splitlines()[0])["version"] == 2
+    path = tmp_path / "v2.jsonl"
+    path.write_text(v2_text(header, trials))
+    assert TrialLibrary.load(path) == original
+    path = original.save(tmp_path / "v3.jsonl")
+    assert json.loads(path.read_text().splitlines()[0])["version"] == 3
     assert TrialLibrary.load(path) == original
 
 
 def test_the_test_signer_matches_the_writer(original: TrialLibrary) -> None:
     header, trials = v1_objects()
-    assert v2_text(header, trials) == original.dumps()
+    assert v3_text(header, trials) == original.dumps()
 
 
 def test_a_version_from_the_future_is_refused(tmp_path: Path) -> None:
     header, trials = v1_objects()
     path = tmp_path / "bad.jsonl"
-    path.write_text(v1_text({**header, "version": 3}, trials))
-    _raises(path, r"line 1: format version 3 is not supported; this choicelfd reads versions 1, 2")
+    path.write_text(v1_text({**header, "version": 4}, trials))
+    _raises(
+        path, r"line 1: format version 4 is not supported; this choicelfd reads versions 1, 2, 3"
+    )
     path.write_text(v1_text({**header, "format": "other"}, trials))
     _raises(path, r"line 1: format is 'other'")
 
@@ -267,24 +301,71 @@ def test_duplicate_trial_indices(write: Callable[..., Path]) -> None:
     _raises(write(header, trials), r"line 6: trial index 1 is repeated \(first on line 3\)")
 
 
-def test_an_action_outside_its_valid_set(tmp_path: Path) -> None:
+def _with_an_invalid_step(trial: int = 2) -> tuple[Obj, list[Obj], int]:
+    """The version 1 objects with one step of ``trial`` taking L where only F is valid."""
     header, trials = v1_objects()
-    steps = trials[0]["steps"]
-    j = steps["valid"].index("F")  # only F is valid there
+    steps = trials[trial]["steps"]
+    j = steps["valid"].index("F")
     steps["action"] = steps["action"][:j] + "L" + steps["action"][j + 1 :]
+    return header, trials, j
+
+
+def test_an_action_outside_its_valid_set_must_be_declared(tmp_path: Path) -> None:
+    header, trials, j = _with_an_invalid_step()
     path = tmp_path / "bad.jsonl"
-    # version 2 counts such steps: a file that claims none cannot hold one
+    # version 3 declares each such step in its trial: an undeclared one is refused
+    path.write_text(v3_text(header, [{**t, "invalid_steps": []} for t in trials]))
+    _raises(
+        path,
+        rf"line 4: step {j}'s action 'L' is not among its valid actions 'F', and the "
+        r"trial does not declare it \(invalid_steps\)",
+    )
+    # ... and so is a declared step whose action is valid
+    wrong = [
+        {**t, "invalid_steps": [0] if i == 1 else _invalid_steps(t)} for i, t in enumerate(trials)
+    ]
+    path.write_text(v3_text(header, wrong))
+    _raises(path, r"line 3: step 0 is declared in invalid_steps, but its action 'F' is among")
+    for bad in ([j, j], [-1], [10**6], ["0"], None):
+        path.write_text(v3_text(header, [{**t, "invalid_steps": bad} for t in trials]))
+        _raises(path, r"line 2: field 'invalid_steps' is .*, expected the increasing indices")
+    # a teaching session records the teacher's mistakes: declared, they load
+    path.write_text(v3_text(header, trials))
+    lib = TrialLibrary.load(path)
+    assert lib.n_invalid_actions == 1 and not lib[2].steps[j].action_is_valid
+    assert TrialLibrary.loads(lib.dumps()) == lib  # save declares them
+    assert json.loads(lib.dumps().splitlines()[3])["trial"]["invalid_steps"] == [j]
+    # the header counts them too
+    path.write_text(v3_text(header, trials, n_invalid_actions=0))
+    _raises(path, rf"line 4: step {j}'s action 'L' is not among .* the header counts only 0")
+
+
+def test_version_2_declares_them_by_the_header_count(tmp_path: Path) -> None:
+    header, trials, j = _with_an_invalid_step()
+    path = tmp_path / "bad.jsonl"
     path.write_text(v2_text(header, trials, n_invalid_actions=0))
-    _raises(path, rf"line 2: step {j}'s action 'L' is not among its valid actions 'F'")
+    _raises(path, rf"line 4: step {j}'s action 'L' is not among its valid actions 'F'")
     path.write_text(v2_text(header, trials, n_invalid_actions=2))
     _raises(path, r"line 1: the header counts 2 steps whose action is not valid, the trials hold 1")
-    # a teaching session records the teacher's mistakes: counted, they load
-    path.write_text(v2_text(header, trials))
-    lib = TrialLibrary.load(path)
-    assert lib.n_invalid_actions == 1 and not lib[0].steps[j].action_is_valid
-    # version 1 has no count (its sessions held such steps too): it loads, counted
-    path.write_text(v1_text(header, trials))
+    path.write_text(v2_text(header, trials))  # counted: an existing version 2 export loads
     assert TrialLibrary.load(path).n_invalid_actions == 1
+
+
+def test_version_1_cannot_declare_them_and_loads_them_with_a_warning(tmp_path: Path) -> None:
+    path = tmp_path / "old.jsonl"
+    header, trials, j = _with_an_invalid_step()
+    path.write_text(v1_text(header, trials))
+    match = rf"^{re.escape(str(path))}: 1 steps execute an action .* line 4: step {j}'s action 'L'"
+    with pytest.warns(UserWarning, match=match):
+        lib = TrialLibrary.load(path)
+    assert lib.n_invalid_actions == 1
+    with pytest.warns(UserWarning, match="does not declare them"):
+        TrialLibrary.loads(path.read_text())
+    header, trials = v1_objects()  # without such steps: no warning
+    path.write_text(v1_text(header, trials))
+    with warnings.catch_warnings():
+        warnings.simplefilter("error")
+        TrialLibrary.load(path)
 
 
 # -- checksums ------------------------------------------------------------------------------------
@@ -319,15 +400,16 @@ def test_moved_or_replaced_lines_are_caught(original: TrialLibrary, tmp_path: Pa
     _raises(path, r"line 1: field 'n_steps' is 1000000000000, expected an int in 0\.\.")
 
 
-def test_single_bit_flips_never_load_different_data(tmp_path: Path) -> None:
-    # a small version 2 file (two short trials); every flip loads the same library or raises
+@pytest.mark.parametrize("sign", [v2_text, v3_text], ids=["v2", "v3"])
+def test_single_bit_flips_never_load_different_data(tmp_path: Path, sign) -> None:
+    # a small version 2 or 3 file (two short trials); every flip loads the same library or raises
     header, trials = v1_objects()
     for t in trials[:2]:
         for key in ("state", "true_state", "valid"):
             t["steps"][key] = t["steps"][key][:4]
         t["steps"]["action"] = t["steps"]["action"][:4]
     small = {**header, "config": {"seed": 11, "x": [1.5, None]}, "n_trials": 2}
-    data = v2_text(small, trials[:2]).encode()
+    data = sign(small, trials[:2]).encode()
     path = tmp_path / "flip.jsonl"
     path.write_bytes(data)
     good = TrialLibrary.load(path)

@@ -10,8 +10,9 @@ import hashlib
 import json
 import math
 import os
+import warnings
 from collections.abc import Iterable, Iterator
-from itertools import chain
+from itertools import chain, pairwise
 from pathlib import Path
 from typing import TYPE_CHECKING, Any, BinaryIO
 
@@ -31,20 +32,22 @@ _DIGEST = slice(len(_PREFIX), len(_PREFIX) + 64)
 _PAYLOAD = len(_PREFIX) + 64 + len(_MID)
 _ZERO = "0" * 64
 
+_SIGNED_HEADER = frozenset(
+    {
+        "config",
+        "format",
+        "n_invalid_actions",
+        "n_steps",
+        "n_trials",
+        "sha256",
+        "trials_sha256",
+        "version",
+    }
+)
 _HEADER_KEYS = {
     1: frozenset({"config", "format", "n_trials", "version"}),
-    2: frozenset(
-        {
-            "config",
-            "format",
-            "n_invalid_actions",
-            "n_steps",
-            "n_trials",
-            "sha256",
-            "trials_sha256",
-            "version",
-        }
-    ),
+    2: _SIGNED_HEADER,
+    3: _SIGNED_HEADER,
 }
 _TRIAL_KEYS = (
     "avoid_distance",
@@ -58,6 +61,8 @@ _TRIAL_KEYS = (
     "steps",
     "truncated",
 )
+#: Version 3 declares, in each trial, the steps whose action is not among their valid actions.
+_DECLARED = "invalid_steps"
 _STEP_KEYS = ("action", "state", "true_state", "valid")
 _MAX_DIGITS = 100
 #: Fewest bytes a step takes in a file ("[0,0]," twice, one letter, '"F",'): bounds a header's
@@ -216,9 +221,9 @@ class _Reader:
             raise self.fail(lineno, f"steps field {name!r} is not a list of [x, y] pairs")
         return arr
 
-    def trial(self, obj: dict[str, Any], lineno: int) -> dict[str, Any]:
+    def trial(self, obj: dict[str, Any], lineno: int, version: int) -> dict[str, Any]:
         """Check a trial's fields; its step columns are checked in batches by :class:`_Columns`."""
-        self.keys(obj, _TRIAL_KEYS, lineno, "")
+        self.keys(obj, _TRIAL_KEYS + ((_DECLARED,) if version >= 3 else ()), lineno, "")
         steps = obj["steps"]
         if type(steps) is not dict:
             raise self.fail(lineno, f"field 'steps' is {_short(steps)}, expected an object")
@@ -244,8 +249,21 @@ class _Reader:
         side = obj["side"]
         if type(side) not in (str, type(None)) or side not in _SIDE_OF:
             raise self.fail(lineno, f"field 'side' is {_short(side)}, expected 'L', 'R' or null")
+        declared = obj.get(_DECLARED)
+        if version >= 3 and not (
+            type(declared) is list
+            and all(type(j) is int for j in declared)
+            and all(0 <= j < len(action) for j in declared)
+            and all(a < b for a, b in pairwise(declared))
+        ):
+            raise self.fail(
+                lineno,
+                f"field {_DECLARED!r} is {_short(declared)}, expected the increasing indices of "
+                f"the steps whose action is not among their valid actions (below {len(action)})",
+            )
         return {
             "lineno": lineno,
+            "declared": declared,
             "state": states,
             "true_state": trues,
             "action": action,
@@ -332,10 +350,15 @@ class _Columns:
 
     BATCH = 1 << 14  # steps
 
-    def __init__(self, reader: _Reader, capacity: int, n_invalid: int | None) -> None:
+    def __init__(
+        self, reader: _Reader, capacity: int, n_invalid: int | None, *, per_step: bool = False
+    ) -> None:
         self.r = reader
         self.claim = n_invalid
+        self.per_step = per_step
         self.invalid = 0
+        #: (line, step, action, valid letters) of the first step whose action is not valid.
+        self.first_invalid: tuple[int, int, str, str] | None = None
         self.m = 0
         self.steps: dict[str, NDArray[Any]] = {}
         self._alloc(max(capacity, 16))
@@ -380,17 +403,42 @@ class _Columns:
             raise AssertionError("a wrong step value was not found")  # pragma: no cover
         states, trues, actions, masks = out
         bad = (masks >> actions.astype(np.uint8)) & 1 == 0
-        if self.claim is not None and self.invalid + np.count_nonzero(bad) > self.claim:
-            first = int(np.flatnonzero(self.invalid + np.cumsum(bad) > self.claim)[0])
-            ends = np.cumsum([len(t["action"]) for t in batch])
+        ends = np.cumsum([len(t["action"]) for t in batch])
+
+        def where(first: int) -> tuple[int, int, str, str]:
             i = int(np.searchsorted(ends, first, side="right"))
             j = first - (int(ends[i - 1]) if i else 0)
+            act, valid = "FLR"[int(actions[first])], _LETTERS_OF[int(masks[first])]
+            return int(batch[i]["lineno"]), j, act, valid
+
+        if self.per_step:
+            declared = np.zeros(len(actions), dtype=bool)
+            for t, start in zip(batch, chain([0], ends[:-1].tolist()), strict=True):
+                declared[np.asarray(t["declared"], dtype=np.intp) + int(start)] = True
+            wrong = np.flatnonzero(declared != bad)
+            if wrong.size:
+                lineno, j, act, valid = where(int(wrong[0]))
+                if bad[wrong[0]]:
+                    raise self.r.fail(
+                        lineno,
+                        f"step {j}'s action {act!r} is not among its valid actions {valid!r}, "
+                        f"and the trial does not declare it ({_DECLARED})",
+                    )
+                raise self.r.fail(
+                    lineno,
+                    f"step {j} is declared in {_DECLARED}, but its action {act!r} is among its "
+                    f"valid actions {valid!r}",
+                )
+        if self.claim is not None and self.invalid + np.count_nonzero(bad) > self.claim:
+            first = int(np.flatnonzero(self.invalid + np.cumsum(bad) > self.claim)[0])
+            lineno, j, act, valid = where(first)
             raise self.r.fail(
-                batch[i]["lineno"],
-                f"step {j}'s action {'FLR'[int(actions[first])]!r} is not among its valid "
-                f"actions {_LETTERS_OF[int(masks[first])]!r}, but the header counts only "
-                f"{self.claim} such steps (n_invalid_actions)",
+                lineno,
+                f"step {j}'s action {act!r} is not among its valid actions {valid!r}, but the "
+                f"header counts only {self.claim} such steps (n_invalid_actions)",
             )
+        if self.first_invalid is None and bad.any():
+            self.first_invalid = where(int(np.flatnonzero(bad)[0]))
         self.invalid += int(np.count_nonzero(bad))
         k = len(actions)
         if self.m + k > len(self.steps["actions"]):
@@ -426,8 +474,14 @@ class _Columns:
         return out
 
 
-def read(f: BinaryIO, source: str, size: int) -> tuple[dict[str, Any], dict[str, Any]]:
-    """Parse a library file opened in binary mode; return its columns and config."""
+def read(
+    f: BinaryIO, source: str, size: int, *, stacklevel: int = 2
+) -> tuple[dict[str, Any], dict[str, Any]]:
+    """Parse a library file opened in binary mode; return its columns and config.
+
+    A version 1 file that holds steps whose action is not valid loads with a ``UserWarning``
+    (its format cannot declare them); ``stacklevel`` points the warning at the caller.
+    """
     r = _Reader(source)
     lines: Iterator[bytes] = iter(f)
 
@@ -469,7 +523,8 @@ def read(f: BinaryIO, source: str, size: int) -> tuple[dict[str, Any], dict[str,
         trials_sha = header["trials_sha256"]
         if type(trials_sha) is not str or len(trials_sha) != 64:
             raise r.fail(1, f"field 'trials_sha256' is {_short(trials_sha)}, expected 64 hex")
-    cols = _Columns(r, n_steps if version >= 2 else min(max_steps, 1 << 16), n_invalid)
+    capacity = n_steps if version >= 2 else min(max_steps, 1 << 16)
+    cols = _Columns(r, capacity, n_invalid, per_step=version >= 3)
     digests = hashlib.sha256()
     first_line: dict[int, int] = {}
     for i in range(n):
@@ -514,6 +569,17 @@ def read(f: BinaryIO, source: str, size: int) -> tuple[dict[str, Any], dict[str,
             raise r.fail(
                 1, "trials_sha256 does not match the trial lines: lines were moved or replaced"
             )
+    elif cols.first_invalid is not None:
+        lineno, j, act, valid = cols.first_invalid
+        warnings.warn(
+            f"{source}: {cols.invalid} steps execute an action that is not among their valid "
+            f"actions (the first on line {lineno}: step {j}'s action {act!r}, valid {valid!r}), "
+            f"and a version {version} file does not declare them: a teacher's mistakes "
+            "in a teaching session, or a damaged file. Check them (Step.action_is_valid); "
+            "saving the library declares them",
+            UserWarning,
+            stacklevel=stacklevel,
+        )
     return result, config
 
 
@@ -523,7 +589,7 @@ def _trial_line(
     if body is None:
         return None
     if version < 2:
-        return r.trial(r.json(body, lineno), lineno)
+        return r.trial(r.json(body, lineno), lineno, version)
     if not (
         body.startswith(_PREFIX)
         and body[_DIGEST.stop : _PAYLOAD] == _MID
@@ -535,7 +601,7 @@ def _trial_line(
     if _sha(payload).encode() != digest:
         raise r.fail(lineno, "the trial's sha256 does not match it: the trial was changed")
     digests.update(digest)
-    return r.trial(r.json(payload, lineno), lineno)
+    return r.trial(r.json(payload, lineno), lineno, version)
 
 
 def load(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
@@ -543,11 +609,13 @@ def load(path: Path) -> tuple[dict[str, Any], dict[str, Any]]:
     if path.is_dir():
         raise ValueError(f"{path}: is a directory, expected a {FORMAT_NAME} file")
     with path.open("rb") as f:
-        return read(f, str(path), os.fstat(f.fileno()).st_size)
+        return read(f, str(path), os.fstat(f.fileno()).st_size, stacklevel=4)
 
 
 def _trial_json(cols: dict[str, Any], i: int) -> dict[str, Any]:
     a, b = int(cols["offsets"][i]), int(cols["offsets"][i + 1])
+    actions = cols["actions"][a:b]
+    invalid = (cols["valid"][a:b] >> actions.astype(np.uint8)) & 1 == 0
     avoid = float(cols["avoid_distance"][i])
     final, final_true = cols["final_state"][i].tolist(), cols["final_true_state"][i].tolist()
     return {
@@ -560,10 +628,11 @@ def _trial_json(cols: dict[str, Any], i: int) -> dict[str, Any]:
         "avoid_distance": None if math.isnan(avoid) else avoid,
         "final_state": None if math.isnan(final[0]) else final,
         "final_true_state": None if math.isnan(final_true[0]) else final_true,
+        _DECLARED: np.flatnonzero(invalid).tolist(),
         "steps": {
             "state": cols["states"][a:b].tolist(),
             "true_state": cols["true_states"][a:b].tolist(),
-            "action": _LETTERS[cols["actions"][a:b]].tobytes().decode("ascii"),
+            "action": _LETTERS[actions].tobytes().decode("ascii"),
             "valid": [_LETTERS_OF[v] for v in cols["valid"][a:b].tolist()],
         },
     }
@@ -575,7 +644,7 @@ def _header_line(header: dict[str, Any]) -> bytes:
 
 
 def write(library: TrialLibrary, f: BinaryIO) -> None:
-    """Write ``library`` to the seekable binary file ``f`` in format version 2."""
+    """Write ``library`` to the seekable binary file ``f`` in format version 3."""
     cols = library._cols
     header = {
         "config": library.config,

@@ -7,12 +7,12 @@ records such a library from the :class:`~choicelfd.teachers.SimulatedTeacher`;
 steps as compact arrays (about 34 bytes a step); :class:`Trial` and :class:`Step` objects are made
 when asked for.
 
-File format ``choicelfd-trials``, version 2
+File format ``choicelfd-trials``, version 3
 -------------------------------------------
 UTF-8 JSON Lines, one JSON object per line, keys sorted, no spaces, ``\\n`` line ends:
 
 * line 1, the header: ``{"config": {...}, "format": "choicelfd-trials", "n_invalid_actions": K,
-  "n_steps": M, "n_trials": N, "sha256": "...", "trials_sha256": "...", "version": 2}``.
+  "n_steps": M, "n_trials": N, "sha256": "...", "trials_sha256": "...", "version": 3}``.
   ``config`` holds how the library was recorded, ``n_steps`` counts the steps of all trials and
   ``n_invalid_actions`` those whose action is not among their valid actions (a teacher's mistake,
   or an action the teacher let stand; 0 for a teacher that never errs). ``sha256`` is the hex
@@ -23,8 +23,10 @@ UTF-8 JSON Lines, one JSON object per line, keys sorted, no spaces, ``\\n`` line
   ``index`` (an int >= 0, unique in the library), ``seed`` (the int the env was reset with, or
   null), ``side`` (``"L"``, ``"R"`` or null), ``passed``, ``collided``, ``truncated`` (bools;
   never both passed and collided), ``avoid_distance`` (mm, the teacher's draw, or null),
-  ``final_state`` and ``final_true_state`` (``[x, y]`` after the last step, or null) and
-  ``steps``, an object of equal-length columns: ``state`` and ``true_state`` (lists of ``[x, y]``
+  ``final_state`` and ``final_true_state`` (``[x, y]`` after the last step, or null),
+  ``invalid_steps`` (the indices, increasing, of the trial's steps whose action is not among
+  their valid actions: each such step is declared, usually none) and ``steps``, an object of
+  equal-length columns: ``state`` and ``true_state`` (lists of ``[x, y]``
   in mm, finite numbers), ``action`` (a string, one letter per step, ``F``/``L``/``R``) and
   ``valid`` (a list of strings, each the step's valid actions as letters in the order F, L, R,
   e.g. ``"FL"``).
@@ -32,11 +34,15 @@ UTF-8 JSON Lines, one JSON object per line, keys sorted, no spaces, ``\\n`` line
 Floats are written with Python's shortest round-trip repr, so a reloaded library is equal to the
 saved one, and the same recording gives the same bytes. Loading checks every checksum and every
 rule above, and refuses a file that breaks one with a :class:`ValueError` naming the file, the line
-and the problem: a changed byte anywhere in a version 2 file is caught.
+and the problem: a changed byte anywhere in a version 2 or 3 file is caught, and so is a step whose
+action is not valid but is not declared in ``invalid_steps`` (or one declared that is valid).
 
-Version 1 (choicelfd 0.1) is version 2 without checksums and counts: the header is
-``{"config", "format", "n_trials", "version": 1}`` and each trial line is ``T`` itself. It still
-loads, with every rule but the checksums checked; :meth:`TrialLibrary.save` writes version 2.
+Version 2 is version 3 without ``invalid_steps``: such steps are declared only by the header's
+count, which loading checks. Version 1 (choicelfd 0.1) is version 2 without checksums and counts:
+the header is ``{"config", "format", "n_trials", "version": 1}`` and each trial line is ``T``
+itself. Both still load, with every rule their format has checked; a version 1 file that holds
+steps whose action is not valid, which it cannot declare, loads with a ``UserWarning`` naming the
+first. :meth:`TrialLibrary.save` writes version 3.
 """
 
 from __future__ import annotations
@@ -63,9 +69,9 @@ logger = logging.getLogger(__name__)
 #: The ``format`` field of a library file's header.
 FORMAT_NAME = "choicelfd-trials"
 #: The version of the file format :meth:`TrialLibrary.save` writes.
-FORMAT_VERSION = 2
+FORMAT_VERSION = 3
 #: The versions :meth:`TrialLibrary.load` reads.
-READ_VERSIONS = (1, 2)
+READ_VERSIONS = (1, 2, 3)
 
 _SIDES = (Action.L, Action.R)
 _ACTIONS = tuple(Action)
@@ -490,7 +496,7 @@ class TrialLibrary(Sequence[Trial]):
     # -- storage ----------------------------------------------------------------------------------
 
     def dumps(self) -> str:
-        """Return the library in the ``choicelfd-trials`` format, version 2 (module docstring)."""
+        """Return the library in the ``choicelfd-trials`` format, version 3 (module docstring)."""
         from choicelfd.data._storage import write
 
         buf = io.BytesIO()
@@ -498,7 +504,7 @@ class TrialLibrary(Sequence[Trial]):
         return buf.getvalue().decode("ascii")
 
     def save(self, path: str | os.PathLike[str]) -> Path:
-        """Write the library to ``path`` (format version 2, see the module docstring).
+        """Write the library to ``path`` (format version 3, see the module docstring).
 
         The file is written next to ``path`` and moved into place, so a failed save leaves any
         file already at ``path`` unchanged. Return the path.
@@ -512,9 +518,11 @@ class TrialLibrary(Sequence[Trial]):
 
     @classmethod
     def load(cls, path: str | os.PathLike[str]) -> TrialLibrary:
-        """Read a library written by :meth:`save` (format version 1 or 2).
+        """Read a library written by :meth:`save` (format version 1, 2 or 3).
 
         The file is read line by line into arrays: memory stays about the library's own size.
+        A version 1 file with steps whose action is not among their valid actions, which its
+        format cannot declare, loads with a ``UserWarning`` saying where the first is.
 
         Raises
         ------
@@ -538,7 +546,7 @@ class TrialLibrary(Sequence[Trial]):
         if not isinstance(text, str):
             raise TypeError(f"text must be a str, got {type(text).__name__}")
         data = text.encode("utf-8", errors="surrogateescape")
-        cols, config = read(io.BytesIO(data), source, len(data))
+        cols, config = read(io.BytesIO(data), source, len(data), stacklevel=3)
         return cls._from_columns(cols, config)
 
     # -- export -----------------------------------------------------------------------------------
