@@ -27,6 +27,7 @@ MAKERS = {
     "CE": lambda: paper_policy(options=None, random_state=0),
     "paper": lambda: paper_policy(random_state=0),
     "default": lambda: ConfidencePolicy(random_state=0),
+    "no-novelty": lambda: ConfidencePolicy(distance_multiplier=None, random_state=2),
 }
 
 
@@ -61,7 +62,9 @@ def saved(fitted, tmp_path_factory) -> Path:
 @pytest.mark.parametrize("name", list(MAKERS))
 def test_round_trip_decides_identically(fitted, name: str, tmp_path: Path) -> None:
     policy = fitted[name]
+    stream = policy.choice_rng_.bit_generator.state
     again = load_policy(save_policy(policy, tmp_path / "p.json"))
+    assert policy.choice_rng_.bit_generator.state == stream  # saving draws nothing from it
     assert type(again) is ConfidencePolicy
     assert again.get_params(deep=True).keys() == policy.get_params(deep=True).keys()
     assert repr(again) == repr(policy)
@@ -70,6 +73,7 @@ def test_round_trip_decides_identically(fitted, name: str, tmp_path: Path) -> No
     np.testing.assert_array_equal(again.thresholds_, policy.thresholds_)
     assert [repr(o) for o in again.option_classes_] == [repr(o) for o in policy.option_classes_]
     assert (name == "CE") == (not policy.option_classes_)
+    assert (name == "no-novelty") == (again.novelty_ is None)
     assert _decisions(again, STATES) == _decisions(policy, STATES)
     np.testing.assert_array_equal(again.predict_proba(STATES), policy.predict_proba(STATES))
     # the policy's own stream of choices continues where the saved one's stood
@@ -203,6 +207,13 @@ def test_a_changed_byte_is_caught(saved: Path, tmp_path: Path) -> None:
     _raises(bad, "not UTF-8")
     bad.write_text("[" * 100_000 + "]" * 100_000)
     _raises(bad, "nested too deeply|expected a JSON object")
+    obj = json.loads(text)
+    deep: Any = 0.5
+    for _ in range(700):  # parses, but deeper than the rebuild's recursion may go
+        deep = [deep]
+    obj["policy"]["params"]["distance_multiplier"] = deep
+    bad.write_text(_sign(obj))
+    _raises(bad, "nested too deeply")
     bad.write_text('{"format":"choicelfd-policy","version":' + "9" * 5000 + "}")
     _raises(bad, "5000-digit integer is too long")
     _raises(tmp_path, "is a directory")

@@ -378,6 +378,10 @@ def _short(value: Any, limit: int = 80) -> str:
     return text if len(text) <= limit else f"{text[: limit - 20]}...({len(text)} characters)"
 
 
+def _clip(text: str, limit: int = 300) -> str:
+    return text if len(text) <= limit else f"{text[: limit - 30]}...({len(text)} characters)"
+
+
 def _versions() -> dict[str, str]:
     import scipy
     import sklearn
@@ -703,7 +707,9 @@ def load_policy(
         except _Refused:
             raise
         except (TypeError, ValueError) as exc:
-            raise _Refused("policy", f"the policy cannot be fitted from the file: {exc}") from None
+            raise _Refused(
+                "policy", f"the policy cannot be fitted from the file: {_clip(str(exc))}"
+            ) from None
         states = np.array(fp["states"], dtype=np.float64)
         diff = _difference(fp, _fingerprint(policy, X, states))
         if diff is not None:
@@ -722,6 +728,8 @@ def load_policy(
         _restore_rng(policy, obj["rng"])
     except _Refused as exc:
         raise ValueError(f"{path}: {exc}") from None
+    except RecursionError:
+        raise ValueError(f"{path}: not valid here: values nested too deeply") from None
     return policy
 
 
@@ -733,5 +741,5 @@ def _restore_rng(policy: ConfidencePolicy, state: Any) -> None:
         if type(state) is not dict or state.get("bit_generator") != "PCG64":
             raise ValueError
         bg.state = state
-    except (TypeError, ValueError, KeyError):
+    except (TypeError, ValueError, KeyError, OverflowError):
         raise _Refused("rng", f"{_short(state)} is not the state of a PCG64 generator") from None
