@@ -102,6 +102,15 @@ def test_fit_refuses_labels_that_would_merge_or_multiply(y, error, match) -> Non
         ConfidencePolicy().fit(X_BAND[:3], y)
 
 
+def test_a_random_state_instance_seeds_the_fit() -> None:
+    # scikit-learn's "random_state" constraint lets a RandomState through: it is drawn from
+    rs = np.random.RandomState(0)
+    a = ConfidencePolicy(random_state=rs).fit(X_BAND, Y_BAND)
+    b = ConfidencePolicy(random_state=np.random.RandomState(0)).fit(X_BAND, Y_BAND)
+    np.testing.assert_array_equal(a.thresholds_, b.thresholds_)
+    assert a.label_names_ == b.label_names_
+
+
 def test_fit_refuses_strings_as_states() -> None:
     for X in (np.array([["1", "2"], ["3", "4"]]), [["a", "b"], ["c", "d"]]):
         with pytest.raises(TypeError, match="X must be an array of numbers; got an array of str"):

@@ -161,12 +161,19 @@ def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
     return arr.astype(np.float64, copy=False)
 
 
-def seed_of(random_state: int | np.random.Generator | None) -> int | None:
-    """An integer seed from ``random_state`` (a draw from it when it is a Generator)."""
+def seed_of(
+    random_state: int | np.random.Generator | np.random.RandomState | None,
+) -> int | None:
+    """An integer seed from ``random_state`` (a draw from it when it is a generator).
+
+    ``None`` stays ``None``: the fit draws fresh entropy, so it cannot be repeated.
+    """
     if random_state is None:
         return None
     if isinstance(random_state, np.random.Generator):
         return int(random_state.integers(np.iinfo(np.int32).max))
+    if isinstance(random_state, np.random.RandomState):
+        return int(random_state.randint(np.iinfo(np.int32).max))
     return int(random_state)
 
 
