@@ -16,6 +16,7 @@ to inspect a session or to export it (while no console has it open)::
     with SessionStore("teach-session.sqlite") as store:
         print(store.counts())
         store.to_library().save("teach-session.jsonl")
+        policy = store.policy()  # the trained policy, as the console acts with it
 
 File format ``choicelfd-session``, version 1
 --------------------------------------------
