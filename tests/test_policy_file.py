@@ -276,3 +276,28 @@ def test_an_unknown_class_is_refused_and_not_imported(saved: Path, tmp_path: Pat
     obj["policy"] = {"estimator": "sklearn.KNeighborsClassifier", "params": {}}
     bad.write_text(_sign(obj))
     _raises(bad, "the spec is not a choicelfd.ConfidencePolicy")
+
+
+@pytest.mark.parametrize(
+    ("classifier", "match"),
+    [
+        (
+            {"estimator": "sklearn.Pipeline", "params": {"memory": "here", "steps": []}},
+            r"policy.classifier.memory: must be null: loading a policy file writes no cache",
+        ),
+        (
+            {"estimator": "sklearn.KNeighborsClassifier", "params": {"n_jobs": 10_000}},
+            r"policy.classifier.n_jobs: is 10000: loading a policy file starts at most one",
+        ),
+    ],
+)
+def test_a_file_cannot_make_loading_write_or_spawn(saved, tmp_path, classifier, match) -> None:
+    obj = json.loads(saved.read_text())
+    cache = tmp_path / "cache"
+    if "memory" in classifier["params"]:
+        classifier["params"]["memory"] = str(cache)
+    obj["policy"]["params"]["classifier"] = classifier
+    bad = tmp_path / "bad.json"
+    bad.write_text(_sign(obj))
+    _raises(bad, match)
+    assert not cache.exists()

@@ -33,6 +33,11 @@ One UTF-8 JSON object on one line (keys sorted, no spaces, ASCII, a final ``\\n`
   reason, autonomous, confidence]``, each decided with ``rng=numpy.random.default_rng(i)``.
 * ``sha256``: the SHA-256 of the object without its ``sha256`` key, written by the rules above.
 
+Loading builds only those classes, with parameters that are JSON data: it imports nothing the
+file names, writes no files (a ``memory`` parameter must be null) and starts at most one process
+per core (``n_jobs``). It does fit the policy, so a file with much data or a large ensemble takes
+long to load.
+
 A policy fitted with ``random_state=None`` (or a ``RandomState``) drew its seeds at fit time and
 did not keep them, so it cannot be rebuilt: :func:`save_policy` refuses it (refit it with an
 integer ``random_state`` first).
@@ -312,10 +317,27 @@ class _Decoder:
             raise _Refused(where, f"params {_short(params)} is not an object")
         cls = _import(ALLOWED_CLASSES[name], name.rpartition(".")[2])
         kwargs = {k: self.value(v, f"{where}.{k}") for k, v in params.items()}
+        _check_side_effects(kwargs, where)
         try:
             return cls(**kwargs)
         except TypeError as exc:
             raise _Refused(where, f"{name} refuses its parameters: {exc}") from None
+
+
+def _check_side_effects(kwargs: dict[str, Any], where: str) -> None:
+    """Refuse parameters that would make loading write files or start many processes."""
+    if kwargs.get("memory") is not None:
+        raise _Refused(
+            f"{where}.memory", "must be null: loading a policy file writes no cache files"
+        )
+    jobs = kwargs.get("n_jobs")
+    cores = os.cpu_count() or 1
+    if jobs is not None and not (type(jobs) is int and 0 < abs(jobs) <= cores):
+        raise _Refused(
+            f"{where}.n_jobs",
+            f"is {_short(jobs)}: loading a policy file starts at most one process per core "
+            f"(null, or -{cores}..{cores} but 0)",
+        )
 
 
 # -- the fingerprint ------------------------------------------------------------------------------
