@@ -16,6 +16,7 @@ from choicelfd.data.library import (
     TrialLibrary,
 )
 from choicelfd.data.records import Source, StepRecord
+from choicelfd.data.task_library import TaskLibrary, TaskTrial
 
 __all__ = [
     "FORMAT_NAME",
@@ -24,6 +25,8 @@ __all__ = [
     "Source",
     "Step",
     "StepRecord",
+    "TaskLibrary",
+    "TaskTrial",
     "Trial",
     "TrialLibrary",
 ]

@@ -20,6 +20,14 @@ without requesting additional demonstrations"); that pass also gives the share o
 and the share of the autonomous actions the teacher would have rejected. Finally each policy walks
 the simulator alone (:mod:`choicelfd.experiments.closed_loop`).
 
+The same protocol runs on any :class:`~choicelfd.tasks.Task` with an oracle
+(:class:`TaskTable1Config`): the library is recorded with the task's own teacher
+(:func:`~choicelfd.teachers.record_task_library`), both arms are the library's default
+:class:`~choicelfd.ConfidencePolicy` (CE with ``options=None``) bound to the task's binding
+actions, the lenient teacher rejects an action outside the step's tolerated set, and the final
+policies run alone in the task's environment (:func:`~choicelfd.tasks.run_alone`), which also
+counts their wrong actions there. :class:`Table1Config` is the paper's obstacle domain.
+
 This module holds no algorithm: it wires :class:`~choicelfd.CBALearner`,
 :class:`~choicelfd.teachers.ReplayTeacher` and the recorded library together and does the
 statistics.
@@ -30,23 +38,24 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import asdict, dataclass, field
-from typing import Any
+from typing import Any, Protocol
 
 import numpy as np
 from sklearn.base import BaseEstimator, clone
 
 from choicelfd.commitment import Episode
 from choicelfd.data.library import TrialLibrary
+from choicelfd.data.task_library import TaskLibrary
 from choicelfd.envs import Action, tolerated_actions
 from choicelfd.experiments.closed_loop import run_closed_loop
 from choicelfd.experiments.runner import run_tasks
 from choicelfd.learner import CBALearner
 from choicelfd.policy import ConfidencePolicy
 from choicelfd.presets import paper_policy
-from choicelfd.tasks import Task, obstacle_task, run_on_teacher
-from choicelfd.teachers.recording import record_library
+from choicelfd.tasks import Task, obstacle_task, run_alone, run_on_teacher
+from choicelfd.teachers.recording import record_library, record_task_library
 from choicelfd.teachers.replay import ReplayTeacher
 
 __all__ = [
@@ -56,6 +65,7 @@ __all__ = [
     "Evaluation",
     "Table1Config",
     "Table1Result",
+    "TaskTable1Config",
     "evaluate_order",
     "paired_tests",
     "run_table1",
@@ -106,6 +116,14 @@ _HELDOUT_ENTROPY = 0x4E1D0
 
 _MEASURES = ("final_autonomy", "final_wrong", "closed_loop_success")
 
+
+def _measures(evaluations: Sequence[Evaluation]) -> tuple[str, ...]:
+    """The measures of ``evaluations``: the closed loop's wrong actions where a task has them."""
+    if any(e.closed_loop_wrong is not None for e in evaluations):
+        return (*_MEASURES, "closed_loop_wrong")
+    return _MEASURES
+
+
 _STRICTNESS = ("lenient", "strict")
 
 
@@ -113,6 +131,53 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
     if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < minimum:
         raise ValueError(f"{name} must be an int >= {minimum}; got {value!r}")
     return int(value)
+
+
+def _noop(k: int) -> None:
+    """A trial view's ``seek`` for a teacher that finds the step by its state."""
+
+
+@dataclass(frozen=True)
+class _TrialView:
+    """One recorded trial as the protocol replays it, whatever the domain.
+
+    ``teacher`` answers the learner at the trial's states (``seek(k)`` tells it the step about
+    to be replayed), ``rejects(k, action)`` is whether the replaying teacher corrects ``action``
+    at step ``k``.
+    """
+
+    states: np.ndarray
+    actions: tuple[Hashable, ...]
+    n_valid: tuple[int, ...]
+    teacher: Any
+    rejects: Callable[[int, Hashable], bool]
+    seek: Callable[[int], None] = _noop
+
+
+class _Protocol(Protocol):
+    """What :func:`evaluate_order` needs from a configuration (both Table I configurations)."""
+
+    seed: int
+    evaluations: int
+    trials: int
+    strictness: str
+    closed_loop_episodes: int
+    heldout_episodes: int
+
+    @property
+    def actions(self) -> tuple[Hashable, ...]: ...
+    @property
+    def paper(self) -> dict[str, dict[str, Any]] | None: ...
+    def policy(self, arm: str, random_state: int) -> ConfidencePolicy: ...
+    def trial_view(self, library: Any, i: int) -> _TrialView: ...
+    def closed_loop(
+        self, policy: ConfidencePolicy, library: Any, seed: int
+    ) -> tuple[float, dict[str, int], float | None]: ...
+    def heldout_task(self, library: Any) -> Task: ...
+    def heldout_seed(self) -> int: ...
+    def record(self) -> Any: ...
+    def describe(self) -> str: ...
+    def to_dict(self) -> dict[str, Any]: ...
 
 
 @dataclass(frozen=True)
@@ -212,6 +277,53 @@ class Table1Config:
         """The held-out trials' seed: the same for every evaluation and both arms (paired)."""
         return int(np.random.SeedSequence([self.seed, _HELDOUT_ENTROPY]).generate_state(1)[0])
 
+    @property
+    def actions(self) -> tuple[Hashable, ...]:
+        """The domain's actions, F, L, R."""
+        return tuple(Action)
+
+    @property
+    def paper(self) -> dict[str, dict[str, Any]]:
+        """The paper's Table I, printed beside ours."""
+        return PAPER
+
+    def trial_view(self, library: TrialLibrary, i: int) -> _TrialView:
+        """Trial ``i`` of ``library`` with its :class:`~choicelfd.teachers.ReplayTeacher`."""
+        trial = library[i]
+        steps = trial.steps
+        strictness = self.strictness
+        return _TrialView(
+            states=np.array([s.state for s in steps], dtype=np.float64).reshape(-1, 2),
+            actions=tuple(s.action for s in steps),
+            n_valid=tuple(s.n_valid for s in steps),
+            teacher=ReplayTeacher(trial, strictness=strictness),  # type: ignore[arg-type]
+            rejects=lambda k, action: _rejects(strictness, steps[k], action),
+        )
+
+    def closed_loop(
+        self, policy: ConfidencePolicy, library: TrialLibrary, seed: int
+    ) -> tuple[float, dict[str, int], float | None]:
+        """The policy alone in the obstacle domain: success rate, counts, no wrong share."""
+        env_kwargs = dict(library.config.get("env_kwargs", {}))
+        res = run_closed_loop(policy, self.closed_loop_episodes, seed, env_kwargs=env_kwargs)
+        closed = {
+            "episodes": res.episodes,
+            "successes": res.successes,
+            "collisions": res.collisions,
+            "oscillations": res.oscillations,
+            "timeouts": res.timeouts,
+            "unconfident_steps": res.unconfident_steps,
+            "steps": res.steps,
+        }
+        return res.success_rate, closed, None
+
+    def describe(self) -> str:
+        """The configuration's knobs, for the printed report."""
+        return (
+            f"seed={self.seed}, teacher={self.strictness}, "
+            f"distance_multiplier={self.distance_multiplier}, option_scale={self.option_scale}"
+        )
+
     def record(self) -> TrialLibrary:
         """Record the library this configuration replays."""
         return record_library(
@@ -235,6 +347,190 @@ def _jsonable(value: Any) -> Any:
     if isinstance(value, (list, tuple, set, frozenset)):
         return [_jsonable(v) for v in value]
     return str(value)
+
+
+class _StepTeacher:
+    """Answers a learner replaying a recorded task trial, at the step it is told (``seek``).
+
+    Grid states can repeat within a trial, so the step is told rather than searched for; the
+    state asked about is checked against the recorded one.
+    """
+
+    def __init__(self, trial: Any, strictness: str) -> None:
+        self.trial = trial
+        self.strictness = strictness
+        self.k = 0
+
+    def seek(self, k: int) -> None:
+        self.k = k
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def _check(self, state: Any) -> None:
+        if not np.array_equal(np.asarray(state, dtype=np.float64), self.trial.states[self.k]):
+            raise ValueError(
+                f"asked about a state that is not step {self.k} of trial {self.trial.index}"
+            )
+
+    def rejects(self, k: int, action: Hashable) -> bool:
+        if self.strictness == "lenient":
+            return action not in self.trial.tolerated_actions[k]
+        return bool(action != self.trial.actions[k])
+
+    def demonstrate(self, state: Any) -> Hashable:
+        self._check(state)
+        return self.trial.actions[self.k]
+
+    def correct(self, state: Any, action: Hashable) -> Hashable | None:
+        self._check(state)
+        return self.trial.actions[self.k] if self.rejects(self.k, action) else None
+
+
+@dataclass(frozen=True)
+class TaskTable1Config:
+    """The Table I protocol on any :class:`~choicelfd.tasks.Task` with an oracle.
+
+    Parameters
+    ----------
+    task : Task
+        The domain: its environment, teacher and oracle (``valid_actions`` is required).
+    seed : int, default 0
+        Root seed: the library is ``record_task_library(task, trials, seed)``; evaluations and
+        held-out trials draw from it as :class:`Table1Config`'s do.
+    evaluations : int, default 20
+        Random trial orders per arm.
+    trials : int, default 50
+        Trials in the library.
+    strictness : {"lenient", "strict"}, default "lenient"
+        The replaying teacher corrects an autonomous action outside the step's tolerated set
+        (the valid set unless the task tolerates more), or any action but the recorded one.
+    closed_loop_episodes : int, default 20
+        Episodes each final policy runs alone in the task's environment; 0 skips them.
+    heldout_episodes : int, default 20
+        Held-out teacher trials judging each final policy's choices; 0 skips them.
+    policy_params : tuple of (str, value) pairs, default ()
+        :meth:`~choicelfd.ConfidencePolicy.set_params` arguments applied to the default
+        ``ConfidencePolicy()`` of both arms (a ``classifier=``, say).
+    """
+
+    task: Task
+    seed: int = 0
+    evaluations: int = 20
+    trials: int = 50
+    strictness: str = "lenient"
+    closed_loop_episodes: int = 20
+    heldout_episodes: int = 20
+    policy_params: tuple[tuple[str, Any], ...] = ()
+
+    def __post_init__(self) -> None:
+        if not isinstance(self.task, Task):
+            raise TypeError(f"task must be a choicelfd.tasks.Task; got {type(self.task).__name__}")
+        if self.task.valid_actions is None:
+            raise ValueError(
+                f"task {self.task.name!r} has no oracle (valid_actions): the Table I protocol "
+                "corrects and judges against the valid actions of every recorded step"
+            )
+        _check_int(self.seed, "seed", 0)
+        _check_int(self.evaluations, "evaluations", 1)
+        _check_int(self.trials, "trials", 1)
+        _check_int(self.closed_loop_episodes, "closed_loop_episodes", 0)
+        _check_int(self.heldout_episodes, "heldout_episodes", 0)
+        if self.strictness not in _STRICTNESS:
+            raise ValueError(f"strictness must be one of {_STRICTNESS}; got {self.strictness!r}")
+        object.__setattr__(self, "policy_params", tuple(tuple(p) for p in self.policy_params))
+        for pair in self.policy_params:
+            if len(pair) != 2 or not isinstance(pair[0], str):
+                raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
+        self.policy("CE-Opt", 0)._validate_params()
+
+    @property
+    def actions(self) -> tuple[Hashable, ...]:
+        """The task's actions."""
+        return tuple(self.task.actions)
+
+    @property
+    def paper(self) -> None:
+        """No published table to print beside ours."""
+        return None
+
+    def policy(self, arm: str, random_state: int) -> ConfidencePolicy:
+        """The unfitted policy of ``arm``: the library's default, bound to the task's actions."""
+        if arm not in ARMS:
+            raise ValueError(f"arm must be one of {ARMS}; got {arm!r}")
+        policy = ConfidencePolicy()
+        if self.policy_params:
+            params = {
+                k: clone(v) if isinstance(v, BaseEstimator) else v for k, v in self.policy_params
+            }
+            policy.set_params(**params)
+        policy = self.task.with_commitment(policy)
+        if arm == "CE":
+            policy.set_params(options=None)
+        return policy.set_params(random_state=random_state)
+
+    def record(self) -> TaskLibrary:
+        """Record the library this configuration replays, with the task's teacher."""
+        return record_task_library(self.task, self.trials, self.seed)
+
+    def trial_view(self, library: TaskLibrary, i: int) -> _TrialView:
+        """Trial ``i`` of ``library`` with a teacher answering from it."""
+        trial = library[i]
+        teacher = _StepTeacher(trial, self.strictness)
+        return _TrialView(
+            states=trial.states,
+            actions=trial.actions,
+            n_valid=tuple(int(n) for n in trial.n_valid),
+            teacher=teacher,
+            rejects=teacher.rejects,
+            seek=teacher.seek,
+        )
+
+    def closed_loop(
+        self, policy: ConfidencePolicy, library: TaskLibrary, seed: int
+    ) -> tuple[float, dict[str, int], float | None]:
+        """The policy alone in the task's environment: success, counts, wrong-action share."""
+        res = run_alone(policy, self.task, self.closed_loop_episodes, seed)
+        fid = res.fidelity
+        closed = {
+            "episodes": res.episodes,
+            "successes": res.successes,
+            "steps": res.steps,
+            "unconfident_steps": round(fid.asked_share * fid.steps),
+            "wrong_steps": round(fid.wrong_share * fid.steps),
+        }
+        return res.success_rate, closed, fid.wrong_share
+
+    def heldout_task(self, library: TaskLibrary) -> Task:
+        """The task whose live teacher gives the held-out trials."""
+        return self.task
+
+    def heldout_seed(self) -> int:
+        """The held-out trials' seed: the same for every evaluation and both arms (paired)."""
+        return int(np.random.SeedSequence([self.seed, _HELDOUT_ENTROPY]).generate_state(1)[0])
+
+    def describe(self) -> str:
+        """The configuration's knobs, for the printed report."""
+        return (
+            f"task={self.task.name}, seed={self.seed}, teacher={self.strictness}, policy: the "
+            "library's default ConfidencePolicy"
+            + (f" with {dict(self.policy_params)}" if self.policy_params else "")
+        )
+
+    def to_dict(self) -> dict[str, Any]:
+        """The configuration as plain JSON-ready data."""
+        return {
+            "task": self.task.name,
+            "description": self.task.description,
+            "actions": [self.task.name_of(a) for a in self.task.actions],
+            "seed": self.seed,
+            "evaluations": self.evaluations,
+            "trials": self.trials,
+            "strictness": self.strictness,
+            "closed_loop_episodes": self.closed_loop_episodes,
+            "heldout_episodes": self.heldout_episodes,
+            "policy_params": {k: _jsonable(v) for k, v in self.policy_params},
+        }
 
 
 @dataclass(frozen=True)
@@ -266,6 +562,9 @@ class Evaluation:
         Share of the closed-loop episodes that succeeded (``None`` when skipped).
     closed_loop : dict
         The closed-loop counts (episodes, collisions, oscillations, timeouts...).
+    closed_loop_wrong : float or None
+        On a task: the share of the steps alone whose action the oracle rejects (``None`` in
+        the obstacle domain, whose closed loop counts collisions and oscillations instead).
     demos_per_trial, autonomy_per_trial : tuple
         For the learning curves: demonstrations in each presented trial, and its share of
         autonomous steps.
@@ -304,13 +603,14 @@ class Evaluation:
     option_classes: tuple[str, ...]
     misclassified: int
     fidelity: Mapping[str, float | None] = field(default_factory=dict)
+    closed_loop_wrong: float | None = None
     policy: ConfidencePolicy = field(repr=False, compare=False, default=None)  # type: ignore[assignment]
     states: np.ndarray = field(repr=False, compare=False, default_factory=lambda: np.empty((0, 2)))
-    actions: tuple[Action, ...] = field(repr=False, compare=False, default=())
+    actions: tuple[Hashable, ...] = field(repr=False, compare=False, default=())
 
     def row(self) -> dict[str, Any]:
         """The evaluation as a JSON-ready row (the ``evaluations`` list of ``table1.json``)."""
-        return {
+        row = {
             "arm": self.arm,
             "evaluation": self.evaluation,
             "order_seed": self.order_seed,
@@ -333,6 +633,9 @@ class Evaluation:
             "demos_per_trial": list(self.demos_per_trial),
             "autonomy_per_trial": list(self.autonomy_per_trial),
         }
+        if self.closed_loop_wrong is not None:
+            row["closed_loop_wrong"] = self.closed_loop_wrong
+        return row
 
 
 def _rejects(strictness: str, step: Any, action: Hashable) -> bool:
@@ -342,10 +645,10 @@ def _rejects(strictness: str, step: Any, action: Hashable) -> bool:
 
 
 def evaluate_order(
-    library: TrialLibrary,
+    library: TrialLibrary | TaskLibrary,
     order: Sequence[int],
     arm: str,
-    config: Table1Config,
+    config: Table1Config | TaskTable1Config,
     *,
     evaluation: int = 0,
     order_seed: int = 0,
@@ -356,17 +659,20 @@ def evaluate_order(
 
     Parameters
     ----------
-    library : TrialLibrary
+    library : TrialLibrary or TaskLibrary
+        The obstacle domain's library for a :class:`Table1Config`, a task's for a
+        :class:`TaskTable1Config`.
     order : sequence of int
         Library indices of the trials to present, in order.
     arm : {"CE", "CE-Opt"}
-    config : Table1Config
+    config : Table1Config or TaskTable1Config
     evaluation, order_seed : int
         Recorded in the result.
     policy_seed : int
         Seeds the policy's fits and the learner's choices among an option's actions.
     closed_loop_seed : int
-        Seeds the closed-loop episodes (:func:`~choicelfd.experiments.run_closed_loop`).
+        Seeds the closed-loop episodes (:func:`~choicelfd.experiments.run_closed_loop`, or
+        :func:`~choicelfd.tasks.run_alone` on a task).
 
     Returns
     -------
@@ -376,27 +682,29 @@ def evaluate_order(
     if not order or min(order) < 0 or max(order) >= len(library):
         raise ValueError(f"order must hold library indices in 0..{len(library) - 1}; got {order}")
     learner = CBALearner(
-        config.policy(arm, policy_seed), actions=tuple(Action), random_state=policy_seed
+        config.policy(arm, policy_seed), actions=config.actions, random_state=policy_seed
     )
     n_or = 0
     demos_per_trial: list[int] = []
     autonomy_per_trial: list[float] = []
+    views = {i: config.trial_view(library, i) for i in dict.fromkeys(order)}
     for i in order:
-        trial = library[i]
-        learner.teacher = ReplayTeacher(trial, strictness=config.strictness)  # type: ignore[arg-type]
+        view = views[i]
+        learner.teacher = view.teacher
         learner.reset()
         demos = autonomous = 0
-        for step in trial.steps:
+        for k, action in enumerate(view.actions):
+            view.seek(k)
             # The replayed states follow the recorded actions, whatever the learner chose: the
             # robot is committed to the side the recording took.
-            record = learner.step(np.asarray(step.state, dtype=np.float64), executed=step.action)
+            record = learner.step(view.states[k], executed=action)
             if record.demonstrated:
                 demos += 1
-                n_or += step.n_valid > 1
+                n_or += view.n_valid[k] > 1
             else:
                 autonomous += 1
         demos_per_trial.append(demos)
-        autonomy_per_trial.append(autonomous / len(trial.steps) if trial.steps else 1.0)
+        autonomy_per_trial.append(autonomous / len(view.actions) if view.actions else 1.0)
     policy = learner.policy_
     assert policy is not None  # the first step of the first trial always asks
 
@@ -404,43 +712,33 @@ def evaluate_order(
     # the state only, so one batch classification answers it; only in an option class does the
     # action depend on the previous one (commitment), and there ``decide`` is asked.
     rng = np.random.default_rng(np.random.SeedSequence(policy_seed, spawn_key=(1,)))
-    steps = [s for i in order for s in library[i].steps]
-    starts = np.cumsum([0] + [len(library[i].steps) for i in order])[:-1]
+    steps = [(views[i], k) for i in order for k in range(len(views[i].actions))]
+    states = np.concatenate([views[i].states for i in order])
+    starts = np.cumsum([0] + [len(views[i].actions) for i in order])[:-1]
     first = np.zeros(len(steps), dtype=bool)
     first[starts] = True
-    batch = policy.classify(np.array([s.state for s in steps], dtype=np.float64))
+    batch = policy.classify(states)
     n_steps, requests, wrong = len(steps), 0, 0
     episode = Episode(policy, rng)
-    for j, step in enumerate(steps):
+    for j, (view, k) in enumerate(steps):
         if first[j]:
             episode.reset()
         labels = policy.labels_[int(batch.label[j])]
         if not batch.autonomous[j]:
             requests += 1
         else:
-            action = episode.decide(step.state).action if len(labels) > 1 else next(iter(labels))
-            wrong += _rejects(config.strictness, step, action)
+            action = episode.decide(states[j]).action if len(labels) > 1 else next(iter(labels))
+            wrong += view.rejects(k, action)
         # The replayed states follow the recorded actions: so does the commitment.
-        episode.executed(step.action)
+        episode.executed(view.actions[k])
     n_autonomous = n_steps - requests
 
     closed: dict[str, int] = {}
     success: float | None = None
+    closed_wrong: float | None = None
     if config.closed_loop_episodes:
-        env_kwargs = dict(library.config.get("env_kwargs", {}))
-        res = run_closed_loop(
-            policy, config.closed_loop_episodes, closed_loop_seed, env_kwargs=env_kwargs
-        )
-        success = res.success_rate
-        closed = {
-            "episodes": res.episodes,
-            "successes": res.successes,
-            "collisions": res.collisions,
-            "oscillations": res.oscillations,
-            "timeouts": res.timeouts,
-            "unconfident_steps": res.unconfident_steps,
-            "steps": res.steps,
-        }
+        success, closed, closed_wrong = config.closed_loop(policy, library, closed_loop_seed)
+    members = {a: a for a in config.actions}
     fidelity: dict[str, float | None] = {}
     if config.heldout_episodes:
         _, judged = run_on_teacher(
@@ -473,16 +771,18 @@ def evaluate_order(
         option_classes=tuple(o.name for o in policy.option_classes_),
         misclassified=int(policy.misclassified_.sum()),
         fidelity=fidelity,
+        closed_loop_wrong=closed_wrong,
         policy=policy,
         states=learner.X_,
-        actions=tuple(Action(a) for a in learner.y_),  # type: ignore[arg-type]
+        # The task's own action values (Action members here), whatever the learner stored.
+        actions=tuple(members.get(a, a) for a in learner.y_),
     )
 
 
 @dataclass(frozen=True)
 class _Task:
-    library: TrialLibrary
-    config: Table1Config
+    library: TrialLibrary | TaskLibrary
+    config: Table1Config | TaskTable1Config
     arm: str
     evaluation: int
 
@@ -534,7 +834,7 @@ def summarize(evaluations: Sequence[Evaluation]) -> dict[str, dict[str, Any]]:
         }
         for name in COUNTS:
             out[name] = _mean_std([getattr(e, "or_" if name == "or" else name) for e in rows])
-        for name in _MEASURES:
+        for name in _measures(rows):
             vals = [getattr(e, name) for e in rows if getattr(e, name) is not None]
             out[name] = _mean_std(vals)
         out["option_class_rate"] = float(np.mean([bool(e.option_classes) for e in rows]))
@@ -596,7 +896,7 @@ def paired_tests(evaluations: Sequence[Evaluation]) -> dict[str, dict[str, Any]]
             [e.behavioural_complete for e in ce], [e.behavioural_complete for e in opt]
         ),
     }
-    for name in (*COUNTS, *_MEASURES):
+    for name in (*COUNTS, *_measures(evaluations)):
         attr = "or_" if name == "or" else name
         pa = [(getattr(x, attr), getattr(y, attr)) for x, y in pairs]
         pa = [(x, y) for x, y in pa if x is not None and y is not None]
@@ -612,16 +912,16 @@ class Table1Result:
 
     Attributes
     ----------
-    config : Table1Config
-    library : TrialLibrary
+    config : Table1Config or TaskTable1Config
+    library : TrialLibrary or TaskLibrary
     evaluations : tuple of Evaluation
         Both arms, evaluation by evaluation (CE then CE-Opt).
     seconds : float
         Wall-clock time of the evaluations.
     """
 
-    config: Table1Config
-    library: TrialLibrary
+    config: Table1Config | TaskTable1Config
+    library: TrialLibrary | TaskLibrary
     evaluations: tuple[Evaluation, ...]
     seconds: float = 0.0
 
@@ -649,18 +949,20 @@ class Table1Result:
             "multi_valid_fraction": lib.multi_valid_fraction,
             "recording": dict(lib.config),
         }
+        if isinstance(lib, TaskLibrary):
+            config["library"]["teacher_success"] = lib.success_rate
         config["seconds"] = self.seconds
-        return {
-            "config": config,
-            "paper": PAPER,
-            "arms": self.arms,
-            "evaluations": [e.row() for e in self.evaluations],
-            "tests": self.tests,
-        }
+        doc: dict[str, Any] = {"config": config}
+        if self.config.paper is not None:
+            doc["paper"] = self.config.paper
+        doc.update(
+            arms=self.arms, evaluations=[e.row() for e in self.evaluations], tests=self.tests
+        )
+        return doc
 
     def to_markdown(self) -> str:
-        """Table I, ours beside the paper's, with the paired p-values, as a Markdown table."""
-        arms, tests = self.arms, self.tests
+        """Table I, ours beside the paper's (if any), with the paired p-values, in Markdown."""
+        arms, tests, paper_table = self.arms, self.tests, self.config.paper
         head = (
             "| arm | source | complete (strict) | complete (behavioural) | total | CE | CD | OR "
             "| final autonomy | final wrong | closed-loop success |"
@@ -673,12 +975,13 @@ class Table1Result:
             return f"{d['mean']:.{digits}f} ± {d['std']:.{digits}f}"
 
         for arm in ARMS:
-            paper = PAPER[arm]
-            lines.append(
-                f"| {arm} | paper | {paper['complete_rate']:.0%} | – | "
-                + " | ".join(ms(paper[c], 0 if c != "ce" or arm == "CE" else 1) for c in COUNTS)
-                + " | – | – | – |"
-            )
+            if paper_table is not None:
+                paper = paper_table[arm]
+                lines.append(
+                    f"| {arm} | paper | {paper['complete_rate']:.0%} | – | "
+                    + " | ".join(ms(paper[c], 0 if c != "ce" or arm == "CE" else 1) for c in COUNTS)
+                    + " | – | – | – |"
+                )
             if arm not in arms:
                 continue
             a = arms[arm]
@@ -697,6 +1000,32 @@ class Table1Result:
         lines.append(
             "| paired test | p-value | " + " | ".join(_p(tests[c]["p_value"]) for c in cols) + " |"
         )
+        return "\n".join(lines)
+
+    def alone_markdown(self) -> str:
+        """Success and wrong actions of the final policies alone on a task ("" otherwise)."""
+        arms = self.arms
+        if not arms or not all("closed_loop_wrong" in a for a in arms.values()):
+            return ""
+        lines = [
+            "| arm | success alone | wrong actions alone (share of steps) | steps it would have "
+            "asked |",
+            "|---|---|---|---|",
+        ]
+        for arm in ARMS:
+            rows = [e for e in self.arm(arm) if e.closed_loop]
+            if not rows:
+                continue
+            a = arms[arm]
+            steps = sum(e.closed_loop["steps"] for e in rows)
+            asked = sum(e.closed_loop["unconfident_steps"] for e in rows)
+            lines.append(
+                f"| {arm} | {100 * a['closed_loop_success']['mean']:.0f}% ± "
+                f"{100 * a['closed_loop_success']['std']:.0f} | "
+                f"{100 * a['closed_loop_wrong']['mean']:.1f}% ± "
+                f"{100 * a['closed_loop_wrong']['std']:.1f} | "
+                f"{100 * asked / steps if steps else 0:.1f}% |"
+            )
         return "\n".join(lines)
 
     def fidelity_markdown(self) -> str:
@@ -731,9 +1060,7 @@ class Table1Result:
         lines = [
             f"Table I: {n} evaluations per arm, each presenting {len(lib)} trials "
             f"({lib.n_steps} steps, {lib.multi_valid_fraction:.0%} with several valid actions) "
-            f"in a random order, the same orders for both arms. seed={cfg.seed}, "
-            f"teacher={cfg.strictness}, distance_multiplier={cfg.distance_multiplier}, "
-            f"option_scale={cfg.option_scale}.",
+            f"in a random order, the same orders for both arms. {cfg.describe()}.",
             "",
             self.to_markdown(),
             "",
@@ -742,6 +1069,16 @@ class Table1Result:
             "teacher rejects. p-values: McNemar exact for completeness, Wilcoxon signed-rank for "
             "the rest, paired by order.",
         ]
+        alone = self.alone_markdown()
+        if alone:
+            lines += [
+                "",
+                f"Alone in the task's environment, {cfg.closed_loop_episodes} episodes per final "
+                f"policy (the teacher succeeded in {getattr(lib, 'success_rate', math.nan):.0%} "
+                "of the recorded trials; wrong: actions outside the oracle's valid set):",
+                "",
+                alone,
+            ]
         fidelity = self.fidelity_markdown()
         if fidelity:
             lines += [
@@ -761,9 +1098,9 @@ def _p(p: float) -> str:
 
 
 def run_table1(
-    config: Table1Config | None = None,
+    config: Table1Config | TaskTable1Config | None = None,
     *,
-    library: TrialLibrary | None = None,
+    library: TrialLibrary | TaskLibrary | None = None,
     jobs: int | None = 1,
     backend: str = "loky",
     scheduler: str | None = None,
@@ -774,10 +1111,12 @@ def run_table1(
 
     Parameters
     ----------
-    config : Table1Config, optional
-        Defaults to ``Table1Config()`` (the paper's 20 evaluations of 50 trials).
-    library : TrialLibrary, optional
-        The library to replay; recorded from ``config`` when omitted.
+    config : Table1Config or TaskTable1Config, optional
+        Defaults to ``Table1Config()`` (the paper's 20 evaluations of 50 trials in the obstacle
+        domain); a :class:`TaskTable1Config` runs the protocol on its task.
+    library : TrialLibrary or TaskLibrary, optional
+        The library to replay (a :class:`~choicelfd.data.TaskLibrary` of the same task for a
+        :class:`TaskTable1Config`); recorded from ``config`` when omitted.
     jobs, backend, scheduler, progress
         See :func:`~choicelfd.experiments.runner.run_tasks`. The result does not depend on them.
     arms : sequence of str, default ("CE", "CE-Opt")
@@ -794,8 +1133,25 @@ def run_table1(
     ['CE', 'CE-Opt']
     """
     config = Table1Config() if config is None else config
-    if not isinstance(config, Table1Config):
-        raise TypeError(f"config must be a Table1Config; got {type(config).__name__}")
+    if not isinstance(config, Table1Config | TaskTable1Config):
+        raise TypeError(
+            f"config must be a Table1Config or a TaskTable1Config; got {type(config).__name__}"
+        )
+    wanted = TrialLibrary if isinstance(config, Table1Config) else TaskLibrary
+    if library is not None and not isinstance(library, wanted):
+        raise TypeError(
+            f"library must be a {wanted.__name__} for a {type(config).__name__}; got "
+            f"{type(library).__name__}"
+        )
+    if isinstance(library, TaskLibrary) and isinstance(config, TaskTable1Config):
+        names = [config.task.name_of(a) for a in config.task.actions]
+        if library.config.get("task", config.task.name) != config.task.name or tuple(
+            library.actions
+        ) != tuple(config.task.actions):
+            raise ValueError(
+                f"library was recorded on task {library.config.get('task')!r} with actions "
+                f"{library.config.get('action_names')}, not on {config.task.name!r} with {names}"
+            )
     for arm in arms:
         if arm not in ARMS:
             raise ValueError(f"arms must be among {ARMS}; got {arm!r}")

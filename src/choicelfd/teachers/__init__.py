@@ -3,8 +3,8 @@
 from __future__ import annotations
 
 from choicelfd.teachers.base import Teacher
-from choicelfd.teachers.recording import record_library
+from choicelfd.teachers.recording import record_library, record_task_library
 from choicelfd.teachers.replay import ReplayTeacher
 from choicelfd.teachers.simulated import SimulatedTeacher
 
-__all__ = ["ReplayTeacher", "SimulatedTeacher", "Teacher", "record_library"]
+__all__ = ["ReplayTeacher", "SimulatedTeacher", "Teacher", "record_library", "record_task_library"]

@@ -2,22 +2,28 @@
 
 The paper's experiment (section VI) replays "50 complete demonstration trials" in random orders.
 :func:`record_library` records such a library; :class:`~choicelfd.teachers.ReplayTeacher` answers
-a learner from it, and :class:`~choicelfd.data.TrialLibrary` stores it.
+a learner from it, and :class:`~choicelfd.data.TrialLibrary` stores it. :func:`record_task_library`
+records the same kind of library with the teacher of any :class:`~choicelfd.tasks.Task`
+(a :class:`~choicelfd.data.task_library.TaskLibrary`).
 """
 
 from __future__ import annotations
 
 import logging
-from typing import Any, Literal
+from typing import TYPE_CHECKING, Any, Literal
 
 import numpy as np
 
 from choicelfd.data.library import Step, Trial, TrialLibrary
+from choicelfd.data.task_library import TaskLibrary
 from choicelfd.envs import ENV_ID, MAX_EPISODE_STEPS, ObstacleAvoidanceEnv
 from choicelfd.envs.domain import Action
 from choicelfd.teachers.simulated import SimulatedTeacher
 
-__all__ = ["record_library"]
+if TYPE_CHECKING:
+    from choicelfd.tasks.base import Task
+
+__all__ = ["record_library", "record_task_library"]
 
 logger = logging.getLogger(__name__)
 
@@ -129,3 +135,77 @@ def record_library(
         "teacher_noise": float(teacher_noise),
     }
     return TrialLibrary(tuple(trials), config)
+
+
+def record_task_library(task: Task, n_trials: int = 50, seed: int = 0) -> TaskLibrary:
+    """Record ``n_trials`` trials of ``task``'s own teacher driving its environment.
+
+    At each step the teacher demonstrates at the state the robot sees (``task.features`` of the
+    observation) and the oracle's valid and tolerated actions at the true state are recorded
+    with it. Trial ``i`` draws its environment seed and its teacher's choices from
+    ``SeedSequence(seed, spawn_key=(i,))`` whatever ``n_trials`` is, so the first trials of a
+    longer library are the shorter library.
+
+    Parameters
+    ----------
+    task : Task
+        A task with an oracle (``valid_actions``).
+    n_trials : int, default 50
+    seed : int, default 0
+        Root seed (>= 0).
+
+    Returns
+    -------
+    TaskLibrary
+    """
+    n_trials = _check_count(n_trials, "n_trials", 1)
+    seed = _check_count(seed, "seed", 0)
+    if task.valid_actions is None:
+        raise ValueError(
+            f"task {task.name!r} has no oracle (valid_actions): a recorded library needs the "
+            "valid actions of every step to replay and judge against"
+        )
+    env = task.make_env()
+    trials = []
+    try:
+        for i in range(n_trials):
+            env_ss, teacher_ss = np.random.SeedSequence(seed, spawn_key=(i,)).spawn(2)
+            env_seed = int(env_ss.generate_state(1)[0])
+            teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
+            teacher.reset()
+            obs, info = env.reset(seed=env_seed)
+            states, actions, valid, tolerated = [], [], [], []
+            terminated = truncated = False
+            while not (terminated or truncated) and len(actions) < task.max_steps:
+                x = task.features(obs)
+                valid.append(task.valid(env))
+                tolerated.append(task.tolerated(env))
+                action = teacher.demonstrate(x)
+                states.append(np.asarray(x, dtype=np.float64))
+                actions.append(action)
+                obs, _, terminated, truncated, info = env.step(task.to_env(action))
+            success = bool(task.success(info, terminated, truncated))
+            trials.append(
+                {
+                    "states": np.array(states),
+                    "actions": actions,
+                    "valid": valid,
+                    "tolerated": tolerated,
+                    "seed": env_seed,
+                    "success": success,
+                    "truncated": not terminated,
+                }
+            )
+            if not success:
+                logger.warning("trial %d: the teacher did not succeed on %s", i, task.name)
+    finally:
+        env.close()
+    config = {
+        "task": task.name,
+        "description": task.description,
+        "n_trials": n_trials,
+        "seed": seed,
+        "max_steps": task.max_steps,
+        "action_names": [task.name_of(a) for a in task.actions],
+    }
+    return TaskLibrary(task.actions, trials, config)
