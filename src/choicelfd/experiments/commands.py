@@ -157,11 +157,26 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
 
     group = p.add_argument_group(
         "third-party domains",
-        "--domain runs CE and CE-Opt live (the simulated teacher answers) on a Gymnasium task "
-        "instead of the paper's replayed Table I; the flags above but --out, --no-figures and "
-        "--no-progress do not apply",
+        "--domain runs CE against CE-Opt on a Gymnasium task (needs the domains extra), both "
+        "arms the library's default ConfidencePolicy (CE with options=None). With --protocol "
+        "table1 (the default) it is the Table I protocol: a library of --trials teacher trials "
+        "recorded with the task's scripted teacher, replayed in --evaluations paired random "
+        "orders; --seed, --evaluations, --trials, --jobs, --backend, --scheduler, "
+        "--closed-loop-episodes (episodes alone in the task's env), --heldout-episodes, "
+        "--strictness, --out (default results/<domain>), --no-figures and --no-progress apply, "
+        "and table1.json, table1.md and <domain>_table1_choices.png are written. With "
+        "--protocol live the scripted teacher answers during CBA episodes and only --seeds, "
+        "--episodes, --alone, --heldout, --seed-list, --arm, --arms, --out, --no-figures "
+        "apply. --method, --distance-multiplier and the option flags apply to neither",
     )
     domains.add_arguments(group, out=False)
+    group.add_argument(
+        "--protocol",
+        choices=("table1", "live"),
+        default="table1",
+        help="with --domain: the paper's Table I on a recorded library, or CBA episodes taught "
+        "live by the scripted teacher",
+    )
     return run_reproduce
 
 
@@ -232,7 +247,8 @@ def default_out(method: str) -> Path:
 
 def _stored_method(path: Path) -> str | None:
     """The method of an existing ``table1.json``; files that predate the ``method`` key and
-    carry no policy parameters ran the paper's method."""
+    carry no policy parameters ran the paper's method. A third-party domain's is
+    ``"<method> on <domain>"``."""
     try:
         doc = json.loads(path.read_text(encoding="utf-8"))
     except (OSError, ValueError):
@@ -240,6 +256,8 @@ def _stored_method(path: Path) -> str | None:
     if not isinstance(doc, dict):
         return None
     if isinstance(doc.get("method"), str):
+        if isinstance(doc.get("domain"), str):
+            return f"{doc['method']} on {doc['domain']}"
         return str(doc["method"])
     config = doc.get("config")
     if isinstance(config, dict) and not config.get("policy_params"):
@@ -247,17 +265,18 @@ def _stored_method(path: Path) -> str | None:
     return None
 
 
-def _check_out(out: Path, method: str) -> None:
-    """Refuse an output directory that holds another method's Table I."""
+def _check_out(out: Path, method: str, default: Path | None = None) -> None:
+    """Refuse an output directory that holds another method's (or domain's) Table I."""
     table = out / "table1.json"
     if not table.exists():
         return
     stored = _stored_method(table)
     if stored != method:
         held = "an unreadable or unnamed run" if stored is None else f"method {stored!r}"
+        default = default_out(method) if default is None else default
         raise ValueError(
             f"{table} holds {held}, not {method!r}; choose another --out (default for this "
-            f"method: {default_out(method)}) or remove it. Nothing was run or overwritten"
+            f"method: {default}) or remove it. Nothing was run or overwritten"
         )
 
 
@@ -273,13 +292,141 @@ def _run_domain(args: argparse.Namespace) -> int:
     return 0
 
 
+#: The one method ``reproduce --domain`` runs, with its description.
+DOMAIN_METHOD = "library"
+_DOMAIN_DESCRIPTION = (
+    "the library's default ConfidencePolicy on both arms (CE with options=None), bound to the "
+    "task's binding actions"
+)
+
+
+def _domain_command(args: argparse.Namespace, out: Path) -> str:
+    """The command line that reruns a ``reproduce --domain`` Table I."""
+    return (
+        f"choicelfd reproduce --domain {args.domain} --seed {args.seed} --trials {args.trials} "
+        f"--evaluations {args.evaluations} --closed-loop-episodes {args.closed_loop_episodes} "
+        f"--heldout-episodes {args.heldout_episodes} --strictness {args.strictness} "
+        f"--jobs {args.jobs} --out {out}"
+    )
+
+
+def _run_domain_table1(args: argparse.Namespace) -> int:
+    """``choicelfd reproduce --domain NAME``: the Table I protocol on a third-party task."""
+    from choicelfd._extras import available, install_hint, require
+    from choicelfd.experiments import domains
+    from choicelfd.experiments.table1 import TaskTable1Config, run_table1
+
+    start = time.perf_counter()
+    require("highway_env" if args.domain == "highway" else "minigrid", "--domain")
+    overrides = [f"--{n.replace('_', '-')}" for n in _OVERRIDES if getattr(args, n) is not None]
+    if overrides:
+        raise ValueError(
+            f"{', '.join(overrides)} do not apply to --domain: both arms are the library's "
+            "default ConfidencePolicy"
+        )
+    if args.backend == "dask":
+        require("distributed", "--backend dask")
+    default = Path("results") / args.domain
+    out = Path(args.out) if args.out is not None else default
+    method = f"{DOMAIN_METHOD} on {args.domain}"
+    _check_out(out, method, default)
+    figures = not args.no_figures
+    if figures and not available("matplotlib"):
+        figures = False
+        print(
+            "choicelfd reproduce: figure skipped, matplotlib is not installed "
+            f"({install_hint('matplotlib')}); --no-figures silences this",
+            file=sys.stderr,
+        )
+    task = domains.domain_task(args.domain)
+    config = TaskTable1Config(
+        task,
+        seed=args.seed,
+        evaluations=args.evaluations,
+        trials=args.trials,
+        strictness=args.strictness,
+        closed_loop_episodes=args.closed_loop_episodes,
+        heldout_episodes=args.heldout_episodes,
+    )
+    library = config.record()
+    recorded = time.perf_counter() - start
+    result = run_table1(
+        config,
+        library=library,
+        jobs=args.jobs,
+        backend=args.backend,
+        scheduler=args.scheduler,
+        progress=not args.no_progress,
+    )
+    command = _domain_command(args, out)
+    out.mkdir(parents=True, exist_ok=True)
+    doc = {
+        "method": DOMAIN_METHOD,
+        "domain": args.domain,
+        "method_description": _DOMAIN_DESCRIPTION,
+        "command": command,
+        "record_seconds": recorded,
+        **result.to_json(),
+    }
+    written = [out / "table1.json", out / "table1.md"]
+    if figures:
+        # The CE-Opt policy of the first order, drawn against the oracle.
+        policy = result.arm("CE-Opt")[0].policy
+        written.append(
+            domains.plot_choice_map(
+                task, policy, out / f"{args.domain}_table1_choices.png", episodes=10, seed=0
+            )
+        )
+    total = time.perf_counter() - start
+    timing = (
+        f"recording {recorded:.0f} s, evaluations {result.seconds:.0f} s, total {total:.0f} s "
+        f"(--jobs {args.jobs})"
+    )
+    doc["seconds_total"] = total
+    (out / "table1.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
+    alone, fid = result.alone_markdown(), result.fidelity_markdown()
+    (out / "table1.md").write_text(
+        f"# Table I protocol on {args.domain}\n\n{task.description}. Method `{DOMAIN_METHOD}`: "
+        f"{_DOMAIN_DESCRIPTION}. {len(library)} teacher trials recorded with seed {config.seed} "
+        f"({library.n_steps} steps, {library.multi_valid_fraction:.0%} with several valid "
+        f"actions; the teacher succeeded in {library.success_rate:.0%}), {config.evaluations} "
+        f"paired orders per arm, teacher {config.strictness}.\n\n"
+        f"{result.to_markdown()}\n"
+        + (
+            f"\nAlone in the environment, {config.closed_loop_episodes} episodes per final "
+            f"policy:\n\n{alone}\n"
+            if alone
+            else ""
+        )
+        + (
+            f"\nChoice-set fidelity on {config.heldout_episodes} held-out teacher trials "
+            f"(another seed):\n\n{fid}\n"
+            if fid
+            else ""
+        )
+        + (
+            f"\nFigure: `{args.domain}_table1_choices.png` (the first order's CE-Opt policy).\n"
+            if figures
+            else ""
+        )
+        + f"\nGenerated by `{command}`; {timing}.\n"
+    )
+    print(f"Table I protocol on {args.domain}, method {DOMAIN_METHOD}: {_DOMAIN_DESCRIPTION}.")
+    print(result.format_table())
+    print(f"\nwrote {', '.join(str(p) for p in written)}")
+    print(timing)
+    return 0
+
+
 def run_reproduce(args: argparse.Namespace) -> int:
     """Run ``choicelfd reproduce``."""
     from choicelfd._extras import available, install_hint, require
     from choicelfd.experiments.table1 import Table1Config, run_table1
 
     if getattr(args, "domain", None) is not None:
-        return _run_domain(args)
+        if getattr(args, "protocol", "table1") == "live":
+            return _run_domain(args)
+        return _run_domain_table1(args)
     start = time.perf_counter()
     method = method_name(args)
     out = Path(args.out) if args.out is not None else default_out(method)

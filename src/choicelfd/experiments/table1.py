@@ -1085,8 +1085,12 @@ class Table1Result:
                 "",
                 f"Choice-set fidelity on {cfg.heldout_episodes} held-out teacher trials (a seed of "
                 "their own, never trained on): at every step the final policy's offered choices "
-                "at the noisy state against the oracle's valid actions at the true state (means "
-                "over evaluations).",
+                + (
+                    "at the noisy state against the oracle's valid actions at the true state "
+                    if cfg.paper is not None
+                    else "at the state the robot sees against the oracle's valid actions "
+                )
+                + "(means over evaluations).",
                 "",
                 fidelity,
             ]
