@@ -124,7 +124,8 @@ def test_study_options_bad_seeds_are_named(capsys) -> None:
 def test_reproduce_on_a_third_party_domain(tmp_path: Path, monkeypatch, capsys) -> None:
     pytest.importorskip("minigrid")
     monkeypatch.chdir(tmp_path)
-    args = ["reproduce", "--domain", "minigrid", "--seeds", "1", "--episodes", "2"]
+    args = ["reproduce", "--domain", "minigrid", "--protocol", "live", "--seeds", "1"]
+    args += ["--episodes", "2"]
     assert main([*args, "--alone", "1", "--heldout", "1", "--arms", "default", "--no-figures"]) == 0
     report = json.loads(Path("results/minigrid/minigrid-default.json").read_text())
     assert "minigrid CE-Opt seed 0" in capsys.readouterr().out

@@ -128,3 +128,21 @@ def test_data_does_not_import_the_teachers() -> None:
 def test_the_old_import_says_where_recording_lives() -> None:
     with pytest.raises(ImportError, match=r"from choicelfd\.teachers import record_library"):
         from choicelfd.data import record_library  # noqa: F401
+
+
+def test_a_task_library_is_recorded_with_the_tasks_teacher_and_oracle() -> None:
+    pytest.importorskip("minigrid")
+    from choicelfd.tasks.minigrid import minigrid_task
+    from choicelfd.teachers import record_task_library
+
+    task = minigrid_task("wall")
+    lib = record_task_library(task, 3, seed=4)
+    assert len(lib) == 3 and lib.n_features == 3 and lib.success_rate == 1.0
+    assert lib.n_invalid_actions == 0  # the teacher picks among the optimal actions
+    assert lib.config["task"] == "minigrid" and lib.config["action_names"][2] == "FORWARD"
+    # trial i depends on (seed, i) alone: a longer library starts with the shorter one
+    longer = record_task_library(task, 4, seed=4)
+    assert all(np.array_equal(a.states, b.states) for a, b in zip(lib, longer, strict=False))
+    assert [t.actions for t in lib] == [t.actions for t in longer][:3]
+    with pytest.raises(ValueError, match="n_trials must be >= 1"):
+        record_task_library(task, 0)

@@ -371,7 +371,7 @@ def write_figures(result: Table1Result, out: str | Path, *, dpi: int = 120) -> l
         fig.suptitle("Fig. 6: CE-Opt policies with different option classes", fontsize=10)
         save(fig, "fig6_option_maps.png")
     fig, ax = plt.subplots(figsize=(5.2, 6.6), layout="constrained")
-    plot_library(result.library, ax)
+    plot_library(result.library, ax)  # type: ignore[arg-type]  # the obstacle domain's
     fig.suptitle("Fig. 5: the demonstration library", fontsize=10)
     save(fig, "fig5_library.png")
     fig = plot_learning_curves(result)

@@ -157,13 +157,12 @@ class _TrialView:
 class _Protocol(Protocol):
     """What :func:`evaluate_order` needs from a configuration (both Table I configurations)."""
 
-    seed: int
-    evaluations: int
-    trials: int
-    strictness: str
-    closed_loop_episodes: int
-    heldout_episodes: int
-
+    @property
+    def strictness(self) -> str: ...
+    @property
+    def closed_loop_episodes(self) -> int: ...
+    @property
+    def heldout_episodes(self) -> int: ...
     @property
     def actions(self) -> tuple[Hashable, ...]: ...
     @property
@@ -678,6 +677,7 @@ def evaluate_order(
     -------
     Evaluation
     """
+    domain: _Protocol = config
     order = [int(i) for i in order]
     if not order or min(order) < 0 or max(order) >= len(library):
         raise ValueError(f"order must hold library indices in 0..{len(library) - 1}; got {order}")
@@ -687,7 +687,7 @@ def evaluate_order(
     n_or = 0
     demos_per_trial: list[int] = []
     autonomy_per_trial: list[float] = []
-    views = {i: config.trial_view(library, i) for i in dict.fromkeys(order)}
+    views = {i: domain.trial_view(library, i) for i in dict.fromkeys(order)}
     for i in order:
         view = views[i]
         learner.teacher = view.teacher
@@ -737,12 +737,12 @@ def evaluate_order(
     success: float | None = None
     closed_wrong: float | None = None
     if config.closed_loop_episodes:
-        success, closed, closed_wrong = config.closed_loop(policy, library, closed_loop_seed)
+        success, closed, closed_wrong = domain.closed_loop(policy, library, closed_loop_seed)
     members = {a: a for a in config.actions}
     fidelity: dict[str, float | None] = {}
     if config.heldout_episodes:
         _, judged = run_on_teacher(
-            policy, config.heldout_task(library), config.heldout_episodes, config.heldout_seed()
+            policy, domain.heldout_task(library), config.heldout_episodes, config.heldout_seed()
         )
         assert judged is not None
         # None where undefined (no choice offered: precision has no denominator)

@@ -174,7 +174,10 @@ def record_task_library(task: Task, n_trials: int = 50, seed: int = 0) -> TaskLi
             teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
             teacher.reset()
             obs, info = env.reset(seed=env_seed)
-            states, actions, valid, tolerated = [], [], [], []
+            states: list[np.ndarray] = []
+            actions: list[Any] = []
+            valid: list[frozenset[Any] | None] = []
+            tolerated: list[frozenset[Any] | None] = []
             terminated = truncated = False
             while not (terminated or truncated) and len(actions) < task.max_steps:
                 x = task.features(obs)
