@@ -386,7 +386,8 @@ def _run_domain_table1(args: argparse.Namespace) -> int:
     (out / "table1.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
     alone, fid = result.alone_markdown(), result.fidelity_markdown()
     (out / "table1.md").write_text(
-        f"# Table I protocol on {args.domain}\n\n{task.description}. Method `{DOMAIN_METHOD}`: "
+        f"# Table I protocol on {args.domain}\n\n{task.description.rstrip('.')}. Method "
+        f"`{DOMAIN_METHOD}`: "
         f"{_DOMAIN_DESCRIPTION}. {len(library)} teacher trials recorded with seed {config.seed} "
         f"({library.n_steps} steps, {library.multi_valid_fraction:.0%} with several valid "
         f"actions; the teacher succeeded in {library.success_rate:.0%}), {config.evaluations} "
