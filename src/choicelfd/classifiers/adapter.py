@@ -15,6 +15,8 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd.classifiers._fast import fast_enabled
+from choicelfd.classifiers._forest import CompiledForest, compilable
 from choicelfd.classifiers.gmm import GMMClassifier
 
 __all__ = ["ProbabilisticClassifier", "classify_labels", "policy_classifier"]
@@ -30,6 +32,10 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         ``SVC(probability=True)`` or ``KNeighborsClassifier``). It is cloned at every fit. A
         classifier with an ``n_neighbors`` larger than the demonstrations so far uses them all
         (``n_neighbors`` is capped at the number of samples), so CBA can start from a few.
+        A ``RandomForestClassifier``, ``ExtraTreesClassifier``, ``DecisionTreeClassifier``
+        or ``ExtraTreeClassifier`` is also laid out in flat arrays after fitting, which give
+        its probabilities exactly, without scikit-learn's per-call costs (tens of
+        milliseconds for one state through a forest).
 
     Attributes
     ----------
@@ -63,7 +69,13 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
             if isinstance(k, int) and k > len(codes):
                 est.set_params(n_neighbors=len(codes))
             self.estimator_ = est.fit(X, codes)
+        self._compiled = CompiledForest.build(est) if compilable(self.estimator_) else None
         return self
+
+    def _fast_forest(self) -> CompiledForest | None:
+        """The compiled trees when they are on (not inside ``reference_path()``)."""
+        compiled: CompiledForest | None = getattr(self, "_compiled", None)
+        return compiled if compiled is not None and fast_enabled() else None
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Class probabilities in the order of ``classes_``."""
@@ -72,7 +84,11 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         if self.estimator_ is None:
             return np.ones((Xv.shape[0], 1))
         proba = np.zeros((Xv.shape[0], len(self.classes_)))
-        proba[:, self.estimator_.classes_] = self.estimator_.predict_proba(Xv)
+        compiled = self._fast_forest()
+        if compiled is not None:
+            proba[:, self.estimator_.classes_] = compiled.predict_proba(Xv)
+        else:
+            proba[:, self.estimator_.classes_] = self.estimator_.predict_proba(Xv)
         return proba
 
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
@@ -80,6 +96,24 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         proba = self.predict_proba(X)
         pred = np.argmax(proba, axis=1)
         return self.classes_[pred], proba[np.arange(len(pred)), pred], pred
+
+    def classify_one(self, x: NDArray[np.float64]) -> tuple[int, float, int]:
+        """(class index, confidence, boundary) of one validated state of shape (n_features,).
+
+        The same as :meth:`classify` on ``x[None]``, with the class's index in ``classes_`` in
+        place of the class; no checks: ``x`` must be a finite float64 array of shape
+        (``n_features_in_``,).
+        """
+        if self.estimator_ is None:
+            return 0, 1.0, 0
+        compiled = self._fast_forest()
+        if compiled is None:
+            proba = self.predict_proba(x[None, :])[0]
+        else:
+            proba = np.zeros(len(self.classes_))
+            proba[self.estimator_.classes_] = compiled.predict_proba_one(x)
+        pred = int(np.argmax(proba))
+        return pred, float(proba[pred]), pred
 
     def predict(self, X: ArrayLike) -> NDArray:
         """The most probable class of each state."""

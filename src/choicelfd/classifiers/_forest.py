@@ -1,0 +1,226 @@
+"""A compiled, read-only view of a fitted scikit-learn tree or forest classifier.
+
+:class:`CompiledForest` lays the nodes of every tree of a fitted ``RandomForestClassifier``,
+``ExtraTreesClassifier``, ``DecisionTreeClassifier`` or ``ExtraTreeClassifier`` out in flat
+arrays, and classifies a few states by walking all the trees at once, one level per numpy step:
+``node = left[node] + (x[feature[node]] > threshold[node])``. Each tree is renumbered breadth
+first so that a node's two children sit side by side (the right one is ``left + 1``), and a leaf
+points to itself with an infinite threshold, so a walk that reached its leaf stays there.
+
+It computes scikit-learn's numbers exactly, not approximately: the state is cast to float32 and
+compared with the float64 thresholds as ``Tree.apply`` does, each tree's probabilities are its
+leaf's ``tree_.value`` (already class fractions), and a forest's are their sum, tree by tree in
+the order of ``estimators_`` starting from zero, divided by the number of trees, as
+``ForestClassifier.predict_proba`` does with ``n_jobs=1``. The results are bitwise identical
+(``tests/classifiers/test_forest.py``). Blocks of many states go through each tree's own
+``apply`` (compiled C, no per-call validation or joblib dispatch), with the same summation.
+
+States with NaN or with values beyond float32's range are refused (scikit-learn refuses them too
+unless the trees support missing values; the policy refuses NaN states before they get here).
+"""
+
+# Measured on this project's machine (2 cores shared with other jobs, load 8-9; best of 5 runs):
+# one state through a 50-tree RandomForestClassifier fitted on 3,000 points, d = 3:
+# CompiledForest.predict_proba_one ~0.2 ms against ~21 ms for scikit-learn's predict_proba on
+# one sample (validation, joblib dispatch, one predict_proba per tree); see benchmarks/run.py,
+# case "forest", for the grid over 50/100 trees, N = 300/3000, d = 3/10.
+
+from __future__ import annotations
+
+from dataclasses import dataclass
+from typing import Any
+
+import numpy as np
+from numpy.typing import NDArray
+from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
+from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
+
+__all__ = ["CompiledForest", "compilable"]
+
+#: Estimator types whose ``predict_proba`` the view reproduces (exact types: a subclass may
+#: override ``predict_proba``).
+_FORESTS = (RandomForestClassifier, ExtraTreesClassifier)
+_TREES = (DecisionTreeClassifier, ExtraTreeClassifier)
+
+#: Up to this many (state, tree) pairs a batch is walked in numpy; beyond, each tree's compiled
+#: ``apply`` is cheaper than numpy's per-level calls.
+_WALK_MAX_PAIRS = 512
+
+#: The walk checks whether every tree has reached its leaf once in this many levels.
+_EXIT_EVERY = 4
+
+
+def compilable(estimator: Any) -> bool:
+    """Whether ``estimator`` is a fitted single-output tree or forest the view reproduces."""
+    if type(estimator) not in _FORESTS + _TREES:
+        return False
+    return hasattr(estimator, "n_outputs_") and estimator.n_outputs_ == 1
+
+
+def _breadth_first(tree: Any) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
+    """The nodes of a ``tree_`` in breadth-first order, children side by side.
+
+    Returns ``order`` (the original node at each new position) and ``new`` (the new position of
+    each original node).
+    """
+    left, right = tree.children_left, tree.children_right
+    order = [np.zeros(1, dtype=np.intp)]
+    frontier = order[0]
+    while True:
+        inner = frontier[left[frontier] >= 0]
+        if inner.size == 0:
+            break
+        frontier = np.empty(2 * inner.size, dtype=np.intp)
+        frontier[0::2] = left[inner]
+        frontier[1::2] = right[inner]
+        order.append(frontier)
+    flat = np.concatenate(order)
+    new = np.empty(tree.node_count, dtype=np.intp)
+    new[flat] = np.arange(flat.size)
+    return flat, new
+
+
+@dataclass(frozen=True, eq=False)
+class CompiledForest:
+    """The trees of a fitted tree or forest classifier in flat arrays (see the module).
+
+    Attributes
+    ----------
+    left : ndarray of shape (n_nodes,)
+        A node's left child (its right child is the next node); a leaf's own index.
+    feature : ndarray of shape (n_nodes,)
+        The feature a node tests (0 at a leaf).
+    threshold : ndarray of shape (n_nodes,)
+        A node goes right when ``float32(x[feature]) > threshold``; ``inf`` at a leaf.
+    value : ndarray of shape (n_nodes, n_classes)
+        Each node's class fractions, ``tree_.value[:, 0, :]``.
+    roots : ndarray of shape (n_trees,)
+        The root of each tree.
+    positions : tuple of ndarray
+        Each tree's map from its own node numbers to the flat arrays.
+    depth : int
+        The deepest tree's depth: the walk's number of levels at most.
+    average : bool
+        A forest (the trees' mean); else a single tree.
+    estimators : tuple
+        The fitted trees, whose ``apply`` classifies large blocks.
+    """
+
+    left: NDArray[np.intp]
+    feature: NDArray[np.intp]
+    threshold: NDArray[np.float64]
+    value: NDArray[np.float64]
+    roots: NDArray[np.intp]
+    positions: tuple[NDArray[np.intp], ...]
+    depth: int
+    average: bool
+    estimators: tuple[Any, ...]
+
+    @classmethod
+    def build(cls, estimator: Any) -> CompiledForest:
+        """Lay out a fitted tree or forest classifier (see :func:`compilable`)."""
+        if not compilable(estimator):
+            raise TypeError(
+                "estimator must be a fitted single-output RandomForestClassifier, "
+                "ExtraTreesClassifier, DecisionTreeClassifier or ExtraTreeClassifier, got "
+                f"{type(estimator).__name__}"
+            )
+        average = type(estimator) in _FORESTS
+        trees = tuple(estimator.estimators_) if average else (estimator,)
+        n_classes = int(estimator.n_classes_)
+        lefts, features, thresholds, values, roots, positions = [], [], [], [], [], []
+        start = 0
+        for est in trees:
+            tree = est.tree_
+            order, new = _breadth_first(tree)
+            leaf = tree.children_left[order] < 0
+            own = np.arange(start, start + tree.node_count)
+            child = new[np.maximum(tree.children_left[order], 0)] + start
+            lefts.append(np.where(leaf, own, child))
+            features.append(np.where(leaf, 0, tree.feature[order]))
+            thresholds.append(np.where(leaf, np.inf, tree.threshold[order]))
+            values.append(tree.value[order, 0, :n_classes])
+            roots.append(start)
+            positions.append(new + start)
+            start += tree.node_count
+        return cls(
+            left=np.concatenate(lefts).astype(np.intp),
+            feature=np.concatenate(features).astype(np.intp),
+            threshold=np.concatenate(thresholds).astype(np.float64),
+            value=np.ascontiguousarray(np.concatenate(values), dtype=np.float64),
+            roots=np.asarray(roots, dtype=np.intp),
+            positions=tuple(positions),
+            depth=max(int(est.tree_.max_depth) for est in trees),
+            average=average,
+            estimators=trees,
+        )
+
+    @property
+    def n_trees(self) -> int:
+        """The number of trees."""
+        return int(self.roots.size)
+
+    def predict_proba_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Class probabilities of one state of shape (n_features,), as scikit-learn gives them."""
+        x32 = _as_float32(x)
+        left, feature, threshold = self.left, self.feature, self.threshold
+        node = self.roots
+        for level in range(self.depth):
+            t = threshold.take(node)
+            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and np.isinf(t).all():
+                break
+            node = left.take(node) + (x32.take(feature.take(node)) > t)
+        return self._mean(self.value.take(node, axis=0)[None])[0]
+
+    def predict_proba(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Class probabilities of states of shape (n_samples, n_features), as scikit-learn's."""
+        X32 = _as_float32(X)
+        n = X32.shape[0]
+        if n * self.n_trees <= _WALK_MAX_PAIRS:
+            leaves = self._walk_block(X32)
+            return self._mean(self.value.take(leaves, axis=0))
+        # Tree by tree through the compiled apply, summed in estimators_ order from zero.
+        proba = np.zeros((n, self.value.shape[1]))
+        for est, pos in zip(self.estimators, self.positions, strict=True):
+            proba += self.value.take(pos.take(est.apply(X32, check_input=False)), axis=0)
+        if self.average:
+            proba /= self.n_trees
+        return proba
+
+    def _walk_block(self, X32: NDArray[np.float32]) -> NDArray[np.intp]:
+        """The leaf of every (state, tree) pair of a small block, shape (n_samples, n_trees)."""
+        n, d = X32.shape
+        flat = X32.ravel()
+        row = np.repeat(np.arange(n, dtype=np.intp) * d, self.n_trees)
+        left, feature, threshold = self.left, self.feature, self.threshold
+        node = np.tile(self.roots, n)
+        for level in range(self.depth):
+            t = threshold.take(node)
+            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and np.isinf(t).all():
+                break
+            node = left.take(node) + (flat.take(feature.take(node) + row) > t)
+        return node.reshape(n, self.n_trees)
+
+    def _mean(self, leaf_values: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Probabilities from the leaves' values, shape (n_samples, n_trees, n_classes).
+
+        A forest sums its trees one after the other from zero, then divides by their number;
+        ``cumsum`` adds in exactly that order (a ``sum`` may add pairwise).
+        """
+        if not self.average:
+            return leaf_values[:, 0, :].copy()
+        total = np.cumsum(leaf_values, axis=1)[:, -1, :]
+        out: NDArray[np.float64] = total / self.n_trees
+        return out
+
+
+def _as_float32(X: NDArray[np.float64]) -> NDArray[np.float32]:
+    """``X`` cast to float32, as the trees compare it; refuses NaN and values beyond float32."""
+    with np.errstate(over="ignore"):
+        X32 = np.asarray(X, dtype=np.float32)
+    if not np.isfinite(X32).all():
+        raise ValueError(
+            "X must hold finite values within float32's range (about 3.4e38) for a tree "
+            "classifier, got NaN, infinity or a value too large"
+        )
+    return X32

@@ -1,0 +1,195 @@
+"""The compiled trees give scikit-learn's probabilities bit for bit, and change no decision."""
+
+from __future__ import annotations
+
+import pickle
+from typing import Any
+
+import numpy as np
+import pytest
+from numpy.testing import assert_array_equal
+from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
+from sklearn.linear_model import LogisticRegression
+from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
+
+from choicelfd import ConfidencePolicy, ProbabilisticClassifier
+from choicelfd.classifiers._fast import reference_path
+from choicelfd.classifiers._forest import CompiledForest, compilable
+from choicelfd.datasets import make_random_band
+
+ESTIMATORS = {
+    "random forest": lambda: RandomForestClassifier(25, random_state=0),
+    "extra trees": lambda: ExtraTreesClassifier(25, random_state=0),
+    "decision tree": lambda: DecisionTreeClassifier(random_state=0),
+    "extra tree": lambda: ExtraTreeClassifier(random_state=0),
+    "shallow, weighted forest": lambda: RandomForestClassifier(
+        10, max_depth=3, class_weight="balanced_subsample", random_state=1
+    ),
+}
+
+
+def _rules(rng: np.random.Generator, n: int = 240, d: int = 3) -> tuple[np.ndarray, np.ndarray]:
+    """Four actions from axis-aligned rules, a tenth of them relabelled at random."""
+    X = rng.normal(size=(n, d))
+    y = (X[:, 0] > 0.2).astype(int) + 2 * (X[:, 1] < -0.3)
+    noisy = rng.random(n) < 0.1
+    y[noisy] = rng.integers(0, 4, noisy.sum())
+    return X, y
+
+
+def _same_as_sklearn(est: Any, Q: np.ndarray) -> None:
+    """Batch (both the walk and the per-tree block path) and one state at a time."""
+    compiled = CompiledForest.build(est)
+    ref = est.predict_proba(Q)
+    assert_array_equal(compiled.predict_proba(Q), ref)
+    assert_array_equal(compiled.predict_proba(Q[:3]), ref[:3])
+    for q, r in zip(Q[:60], ref[:60], strict=True):
+        assert_array_equal(compiled.predict_proba_one(q), r)
+
+
+@pytest.mark.parametrize("name", ESTIMATORS)
+def test_probabilities_equal_sklearn_on_random_states(name: str, rng) -> None:
+    X, y = _rules(rng)
+    est = ESTIMATORS[name]().fit(X, y)
+    _same_as_sklearn(est, rng.normal(scale=1.5, size=(700, X.shape[1])))
+
+
+@pytest.mark.parametrize("name", ["random forest", "extra trees", "decision tree"])
+def test_probabilities_equal_sklearn_at_the_split_thresholds(name: str, rng) -> None:
+    """States on, and one float64 or float32 step either side of, every split's threshold.
+
+    The trees compare ``float32(x) <= threshold``: a float64 value just above a threshold can
+    round onto the left side. The states include such values, so comparing in float64 fails.
+    """
+    X, y = _rules(rng, n=120)
+    est = ESTIMATORS[name]().fit(X, y)
+    compiled = CompiledForest.build(est)
+    inner = compiled.threshold < np.inf
+    feature, threshold = compiled.feature[inner], compiled.threshold[inner]
+    t32 = threshold.astype(np.float32)
+    edges = [
+        threshold,
+        np.nextafter(threshold, np.inf),
+        np.nextafter(threshold, -np.inf),
+        t32.astype(np.float64),
+        np.nextafter(t32, np.float32(np.inf)).astype(np.float64),
+        np.nextafter(t32, np.float32(-np.inf)).astype(np.float64),
+    ]
+    Q = np.repeat(rng.normal(size=(1, X.shape[1])), len(edges) * threshold.size, axis=0)
+    value = np.concatenate(edges)
+    Q[np.arange(Q.shape[0]), np.tile(feature, len(edges))] = value
+    flips = (value <= np.tile(threshold, len(edges))) != (
+        value.astype(np.float32) <= np.tile(threshold, len(edges))
+    )
+    assert flips.any()  # some states go left only because of the float32 cast
+    _same_as_sklearn(est, Q)
+
+
+def test_a_class_missing_from_some_bootstraps(rng) -> None:
+    """Every tree keeps a column per class of the forest, zero where its bootstrap lacked one."""
+    X = rng.normal(size=(40, 2))
+    y = (X[:, 0] > 0).astype(int)
+    y[0] = 2  # one sample of a third class
+    est = RandomForestClassifier(30, random_state=0).fit(X, y)
+    no_rare = [e.tree_.value[:, 0, 2].max() == 0 for e in est.estimators_]
+    assert any(no_rare) and not all(no_rare)
+    compiled = CompiledForest.build(est)
+    assert compiled.value.shape[1] == 3
+    _same_as_sklearn(est, np.vstack([X, rng.normal(size=(200, 2))]))
+
+
+@pytest.mark.parametrize("name", ["random forest", "decision tree"])
+def test_a_fit_on_one_class(name: str, rng) -> None:
+    X = rng.normal(size=(20, 2))
+    est = ESTIMATORS[name]().fit(X, np.zeros(20, dtype=int))
+    compiled = CompiledForest.build(est)
+    assert compiled.depth == 0
+    Q = rng.normal(size=(30, 2))
+    assert_array_equal(compiled.predict_proba(Q), np.ones((30, 1)))
+    _same_as_sklearn(est, Q)
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")  # sklearn's
+def test_states_beyond_float32_are_refused_as_sklearn_refuses_them(rng) -> None:
+    X, y = _rules(rng, n=60)
+    est = RandomForestClassifier(5, random_state=0).fit(X, y)
+    compiled = CompiledForest.build(est)
+    big = np.array([[1e39, 0.0, 0.0]])
+    with pytest.raises(ValueError, match="too large"):
+        est.predict_proba(big)
+    with pytest.raises(ValueError, match="float32"):
+        compiled.predict_proba(big)
+    with pytest.raises(ValueError, match="float32"):
+        compiled.predict_proba_one(np.array([0.0, np.nan, 0.0]))
+
+
+def test_only_fitted_single_output_trees_and_forests_compile(rng) -> None:
+    X, y = _rules(rng, n=60)
+
+    class OwnForest(RandomForestClassifier):
+        pass
+
+    assert compilable(RandomForestClassifier(3).fit(X, y))
+    assert not compilable(RandomForestClassifier(3))  # not fitted
+    assert not compilable(OwnForest(3).fit(X, y))
+    assert not compilable(DecisionTreeClassifier().fit(X, np.c_[y, y]))  # two outputs
+    assert not compilable(LogisticRegression().fit(X, y))
+    with pytest.raises(TypeError, match="LogisticRegression"):
+        CompiledForest.build(LogisticRegression().fit(X, y))
+
+
+def test_the_adapter_uses_the_compiled_trees_only_on_the_fast_path(rng) -> None:
+    X, y = _rules(rng)
+    clf = ProbabilisticClassifier(RandomForestClassifier(20, random_state=0)).fit(X, y * 10)
+    Q = rng.normal(size=(300, 3))
+    with reference_path():
+        ref = clf.predict_proba(Q)
+        ref_labels, ref_conf, ref_bnd = clf.classify(Q)
+    fast = clf.predict_proba(Q)
+    assert_array_equal(fast, ref)
+    labels, conf, bnd = clf.classify(Q)
+    assert_array_equal(labels, ref_labels)
+    assert_array_equal(conf, ref_conf)
+    assert_array_equal(bnd, ref_bnd)
+    for i, q in enumerate(Q[:50]):
+        assert clf.classify_one(q) == (int(bnd[i]), float(conf[i]), int(bnd[i]))
+
+    def refuse(*args: Any, **kwargs: Any) -> None:
+        raise AssertionError("scikit-learn's predict_proba called on the fast path")
+
+    clf.estimator_.predict_proba = refuse
+    clf.predict_proba(Q)  # the compiled trees alone
+    clf.classify_one(Q[0])
+    with reference_path(), pytest.raises(AssertionError, match="fast path"):
+        clf.predict_proba(Q)
+
+
+def test_the_adapter_without_trees_or_with_one_class(rng) -> None:
+    X, y = _rules(rng, n=80)
+    clf = ProbabilisticClassifier(LogisticRegression()).fit(X, y)
+    for q in X[:20]:
+        _, conf, bnd = clf.classify(q[None])
+        assert clf.classify_one(q) == (int(bnd[0]), float(conf[0]), int(bnd[0]))
+    one = ProbabilisticClassifier(RandomForestClassifier(5)).fit(X, np.full(80, 7))
+    assert one.classify_one(X[0]) == (0, 1.0, 0)
+    assert_array_equal(one.predict_proba(X[:4]), np.ones((4, 1)))
+
+
+def test_a_forest_policy_decides_as_with_sklearn() -> None:
+    X, y, _ = make_random_band(60, 60, random_state=0)
+    policy = ConfidencePolicy(
+        classifier=RandomForestClassifier(50, random_state=0), random_state=0
+    ).fit(X, y)
+    policy = pickle.loads(pickle.dumps(policy))
+    assert policy.classifier_._compiled is not None
+    states = np.random.default_rng(1).uniform(X.min(axis=0), X.max(axis=0), size=(40, 2))
+
+    def decisions() -> list[Any]:
+        return [policy.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(states)]
+
+    fast, classified = decisions(), policy.classify(states)
+    with reference_path():
+        ref, ref_classified = decisions(), policy.classify(states)
+    assert fast == ref
+    assert_array_equal(classified.confidence, ref_classified.confidence)
+    assert_array_equal(classified.label, ref_classified.label)
