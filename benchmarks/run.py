@@ -19,6 +19,12 @@ Every comparison runs both arms in this one process, on the same data, one after
   20,000); decide at least 8x faster than ``predict_proba`` at d = 2 (also at N = 100,000) and
   4x at d = 32, and within 2.5x of the numpy floor (the same components' log-densities and the
   nearest demonstration's distance, hand-written, :func:`floor_decide`) everywhere;
+- *forest*: one state's class probabilities from a ``RandomForestClassifier`` of 50 and 100 trees
+  fitted on N = 300 and 3,000 states of d = 3 and 10 features (actions from axis-aligned rules,
+  a tenth relabelled at random), scikit-learn's ``predict_proba`` on one sample against the
+  compiled trees (``CompiledForest.predict_proba_one``, and ``ProbabilisticClassifier.classify_one``
+  around it). Targets: identical probabilities, the compiled path at least 10x faster and under
+  1 ms per state everywhere;
 - *memory*: ``classify`` on 10^7 states with under 600 MiB of peak traced memory (tracemalloc),
   and its outputs identical to the path that forms the posterior per block and concatenates.
 
@@ -54,19 +60,24 @@ from typing import Any
 import numpy as np
 import sklearn
 from scipy.spatial import cKDTree
+from sklearn.ensemble import RandomForestClassifier
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
-from choicelfd import ConfidencePolicy
+from choicelfd import ConfidencePolicy, ProbabilisticClassifier
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import reference_path
+from choicelfd.classifiers._forest import CompiledForest
 from choicelfd.teachers import record_library
 
 SCALING_N = (50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000)
 GRID_D = (2, 8, 16, 32)
 GRID_N = (1000, 10000, 20000)
 DECIDE_LARGE_N = 100_000
+FOREST_TREES = (50, 100)
+FOREST_N = (300, 3000)
+FOREST_D = (3, 10)
 
 
 def demonstrations(n: int, seed: int = 0) -> tuple[np.ndarray, list[Any]]:
@@ -409,6 +420,56 @@ def bench_decide_large(X: np.ndarray, y: list[Any], n: int) -> bool:
     return ok
 
 
+def axis_rules(n: int, d: int, seed: int = 0) -> tuple[np.ndarray, np.ndarray]:
+    """``n`` states of ``d`` features and four actions from axis-aligned rules, a tenth of them
+    relabelled at random (a teacher that thresholds sensor readings, with slips)."""
+    rng = np.random.default_rng(seed)
+    X = rng.normal(size=(n, d))
+    y = (X[:, 0] > 0.2).astype(int) + 2 * (X[:, 1] < -0.3)
+    slips = rng.random(n) < 0.1
+    y[slips] = rng.integers(0, 4, slips.sum())
+    return X, y
+
+
+def bench_forest(quick: bool) -> bool:
+    line("## One state through a random forest (scikit-learn against the compiled trees)")
+    line(
+        "| trees | N | d | nodes | depth | predict_proba µs | compiled µs | classify_one µs | "
+        "speed-up | same |"
+    )
+    line("|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|")
+    calls = 100 if quick else 500
+    ok = True
+    for trees, n, d in itertools.product(FOREST_TREES, FOREST_N, FOREST_D):
+        X, y = axis_rules(n, d)
+        rf = RandomForestClassifier(trees, random_state=0).fit(X, y)
+        wrapped = ProbabilisticClassifier(RandomForestClassifier(trees, random_state=0)).fit(X, y)
+        compiled = CompiledForest.build(rf)
+        states = np.random.default_rng(1).normal(size=(calls, d))
+        same = np.array_equal(
+            np.vstack([compiled.predict_proba_one(s) for s in states]), rf.predict_proba(states)
+        )
+        it = itertools.cycle(states)
+        t_sk = per_call(
+            lambda rf=rf, it=it: rf.predict_proba(next(it)[None, :]), 20 if quick else 50
+        )
+        t_one = per_call(lambda c=compiled, it=it: c.predict_proba_one(next(it)), calls)
+        t_clf = per_call(lambda w=wrapped, it=it: w.classify_one(next(it)), calls)
+        speed = t_sk / t_one
+        ok &= same and speed >= 10.0 and max(t_one, t_clf) < 1e-3
+        line(
+            f"| {trees} | {n} | {d} | {compiled.value.shape[0]} | {compiled.depth} | "
+            f"{t_sk * 1e6:.0f} | {t_one * 1e6:.0f} | {t_clf * 1e6:.0f} | {speed:.0f}x | "
+            f"{'yes' if same else 'NO'} |"
+        )
+    line(
+        "target: identical probabilities, compiled at least 10x faster than predict_proba and "
+        f"under 1 ms per state -> {verdict(ok)}"
+    )
+    line()
+    return ok
+
+
 def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     line(f"## Memory of classifying {n_states:,} states")
     fitted = policy().fit(X, y)
@@ -440,10 +501,20 @@ def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     return ok
 
 
+#: The cases, in the order they run (``--only`` picks some).
+CASES = ("decide", "update", "batch", "scaling", "grid", "decide_large", "forest", "memory")
+
+
 def main(argv: list[str] | None = None) -> int:
     ap = argparse.ArgumentParser(description=__doc__.splitlines()[0])
     ap.add_argument("--quick", action="store_true", help="fewer repeats, N up to 2,000")
     ap.add_argument("--threads", type=int, default=1, help="BLAS/OpenMP threads (default 1)")
+    ap.add_argument(
+        "--only",
+        choices=sorted(CASES),
+        action="append",
+        help="run only this case (repeatable; default: all)",
+    )
     ap.add_argument(
         "--reference-max-n",
         type=int,
@@ -463,22 +534,28 @@ def main(argv: list[str] | None = None) -> int:
     grid_n = GRID_N if not args.quick else (1000, 2000)
     grid_d = GRID_D if not args.quick else (2, 32)
     n_large = DECIDE_LARGE_N if not args.quick else 10000
-    X, y = demonstrations(max(max(sizes), max(grid_n)) + updates + 1)
-    line(
-        f"data: {X.shape[0]} obstacle-domain demonstrations ({time.perf_counter() - t0:.1f} s "
-        "to record)"
-    )
-    line()
+    only = set(args.only or CASES)
+    if only - {"forest"}:
+        X, y = demonstrations(max(max(sizes), max(grid_n)) + updates + 1)
+        line(
+            f"data: {X.shape[0]} obstacle-domain demonstrations "
+            f"({time.perf_counter() - t0:.1f} s to record)"
+        )
+        line()
+    cases: dict[str, Callable[[], bool]] = {
+        "decide": lambda: bench_decide(X[:954], y[:954], 500 if args.quick else 2000),
+        "update": lambda: bench_update(X, y, (200, 2000), updates),
+        "batch": lambda: bench_batch(X[:954], y[:954], 10**5 if args.quick else 10**6),
+        "scaling": lambda: bench_scaling(
+            X, y, sizes, updates, min(args.reference_max_n, max(sizes))
+        ),
+        "grid": lambda: bench_grid(X, y, grid_d, grid_n, args.quick),
+        "decide_large": lambda: bench_decide_large(*tiled(X, y, n_large), n_large),
+        "forest": lambda: bench_forest(args.quick),
+        "memory": lambda: bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
+    }
     with threadpool_limits(limits=args.threads):
-        results = [
-            bench_decide(X[:954], y[:954], 500 if args.quick else 2000),
-            bench_update(X, y, (200, 2000), updates),
-            bench_batch(X[:954], y[:954], 10**5 if args.quick else 10**6),
-            bench_scaling(X, y, sizes, updates, min(args.reference_max_n, max(sizes))),
-            bench_grid(X, y, grid_d, grid_n, args.quick),
-            bench_decide_large(*tiled(X, y, n_large), n_large),
-            bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
-        ]
+        results = [run() for name, run in cases.items() if name in only]
     line(
         f"all targets met: {'yes' if all(results) else 'NO'} "
         f"({time.perf_counter() - t0:.0f} s in all)"

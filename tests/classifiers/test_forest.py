@@ -54,6 +54,14 @@ def test_probabilities_equal_sklearn_on_random_states(name: str, rng) -> None:
     _same_as_sklearn(est, rng.normal(scale=1.5, size=(700, X.shape[1])))
 
 
+def test_two_classes_and_many_trees(rng) -> None:
+    """Two actions, impure leaves and many trees: a pairwise sum of the trees' fractions
+    (numpy's ``sum`` along a contiguous axis) differs from scikit-learn in most states here."""
+    X, y = _rules(rng)
+    est = RandomForestClassifier(150, min_samples_leaf=7, random_state=0).fit(X, y % 2)
+    _same_as_sklearn(est, rng.normal(scale=1.5, size=(300, X.shape[1])))
+
+
 @pytest.mark.parametrize("name", ["random forest", "extra trees", "decision tree"])
 def test_probabilities_equal_sklearn_at_the_split_thresholds(name: str, rng) -> None:
     """States on, and one float64 or float32 step either side of, every split's threshold.

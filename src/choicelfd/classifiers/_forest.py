@@ -27,6 +27,7 @@ unless the trees support missing values; the policy refuses NaN states before th
 
 from __future__ import annotations
 
+import math
 from dataclasses import dataclass
 from typing import Any
 
@@ -45,6 +46,11 @@ _TREES = (DecisionTreeClassifier, ExtraTreeClassifier)
 #: Up to this many (state, tree) pairs a batch is walked in numpy; beyond, each tree's compiled
 #: ``apply`` is cheaper than numpy's per-level calls.
 _WALK_MAX_PAIRS = 512
+
+_NOT_FINITE = (
+    "X must hold finite values within float32's range (about 3.4e38) for a tree classifier, "
+    "got NaN, infinity or a value too large"
+)
 
 #: The walk checks whether every tree has reached its leaf once in this many levels.
 _EXIT_EVERY = 4
@@ -162,13 +168,15 @@ class CompiledForest:
 
     def predict_proba_one(self, x: NDArray[np.float64]) -> NDArray[np.float64]:
         """Class probabilities of one state of shape (n_features,), as scikit-learn gives them."""
-        x32 = _as_float32(x)
+        x32 = np.asarray(x, dtype=np.float32)
+        if not all(map(math.isfinite, x32.tolist())):  # cheaper than numpy on a few values
+            raise ValueError(_NOT_FINITE)
         left, feature, threshold = self.left, self.feature, self.threshold
         node = self.roots
         for level in range(self.depth):
             t = threshold.take(node)
-            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and np.isinf(t).all():
-                break
+            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and not np.count_nonzero(t != np.inf):
+                break  # every tree is at its leaf
             node = left.take(node) + (x32.take(feature.take(node)) > t)
         return self._mean(self.value.take(node, axis=0)[None])[0]
 
@@ -182,7 +190,7 @@ class CompiledForest:
         # Tree by tree through the compiled apply, summed in estimators_ order from zero.
         proba = np.zeros((n, self.value.shape[1]))
         for est, pos in zip(self.estimators, self.positions, strict=True):
-            proba += self.value.take(pos.take(est.apply(X32, check_input=False)), axis=0)
+            proba += self.value.take(pos.take(est.tree_.apply(X32)), axis=0)
         if self.average:
             proba /= self.n_trees
         return proba
@@ -196,7 +204,7 @@ class CompiledForest:
         node = np.tile(self.roots, n)
         for level in range(self.depth):
             t = threshold.take(node)
-            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and np.isinf(t).all():
+            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and not np.count_nonzero(t != np.inf):
                 break
             node = left.take(node) + (flat.take(feature.take(node) + row) > t)
         return node.reshape(n, self.n_trees)
@@ -216,11 +224,7 @@ class CompiledForest:
 
 def _as_float32(X: NDArray[np.float64]) -> NDArray[np.float32]:
     """``X`` cast to float32, as the trees compare it; refuses NaN and values beyond float32."""
-    with np.errstate(over="ignore"):
-        X32 = np.asarray(X, dtype=np.float32)
+    X32 = np.asarray(X, dtype=np.float32)
     if not np.isfinite(X32).all():
-        raise ValueError(
-            "X must hold finite values within float32's range (about 3.4e38) for a tree "
-            "classifier, got NaN, infinity or a value too large"
-        )
+        raise ValueError(_NOT_FINITE)
     return X32
