@@ -171,22 +171,24 @@ class CompiledForest:
         x32 = np.asarray(x, dtype=np.float32)
         if not all(map(math.isfinite, x32.tolist())):  # cheaper than numpy on a few values
             raise ValueError(_NOT_FINITE)
+        # The float32 values held in float64 (exactly): comparing them with the float64
+        # thresholds is the trees' comparison, without a mixed-type ufunc at every level.
+        x64 = x32.astype(np.float64)
         left, feature, threshold = self.left, self.feature, self.threshold
         node = self.roots
         for level in range(self.depth):
-            t = threshold.take(node)
-            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and not np.count_nonzero(t != np.inf):
+            t = threshold[node]
+            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and not np.count_nonzero(np.isfinite(t)):
                 break  # every tree is at its leaf
-            node = left.take(node) + (x32.take(feature.take(node)) > t)
-        return self._mean(self.value.take(node, axis=0)[None])[0]
+            node = left[node] + (x64[feature[node]] > t)
+        return self._mean(self.value[node][None])[0]
 
     def predict_proba(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
         """Class probabilities of states of shape (n_samples, n_features), as scikit-learn's."""
         X32 = _as_float32(X)
         n = X32.shape[0]
         if n * self.n_trees <= _WALK_MAX_PAIRS:
-            leaves = self._walk_block(X32)
-            return self._mean(self.value.take(leaves, axis=0))
+            return self._mean(self.value[self._walk_block(X32)])
         # Tree by tree through the compiled apply, summed in estimators_ order from zero.
         proba = np.zeros((n, self.value.shape[1]))
         for est, pos in zip(self.estimators, self.positions, strict=True):
@@ -198,15 +200,15 @@ class CompiledForest:
     def _walk_block(self, X32: NDArray[np.float32]) -> NDArray[np.intp]:
         """The leaf of every (state, tree) pair of a small block, shape (n_samples, n_trees)."""
         n, d = X32.shape
-        flat = X32.ravel()
+        flat = X32.astype(np.float64).ravel()
         row = np.repeat(np.arange(n, dtype=np.intp) * d, self.n_trees)
         left, feature, threshold = self.left, self.feature, self.threshold
         node = np.tile(self.roots, n)
         for level in range(self.depth):
-            t = threshold.take(node)
-            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and not np.count_nonzero(t != np.inf):
+            t = threshold[node]
+            if level % _EXIT_EVERY == _EXIT_EVERY - 1 and not np.count_nonzero(np.isfinite(t)):
                 break
-            node = left.take(node) + (flat.take(feature.take(node) + row) > t)
+            node = left[node] + (flat[feature[node] + row] > t)
         return node.reshape(n, self.n_trees)
 
     def _mean(self, leaf_values: NDArray[np.float64]) -> NDArray[np.float64]:
