@@ -12,18 +12,23 @@ compared with the float64 thresholds as ``Tree.apply`` does, each tree's probabi
 leaf's ``tree_.value`` (already class fractions), and a forest's are their sum, tree by tree in
 the order of ``estimators_`` starting from zero, divided by the number of trees, as
 ``ForestClassifier.predict_proba`` does with ``n_jobs=1``. The results are bitwise identical
-(``tests/classifiers/test_forest.py``). Blocks of many states go through each tree's own
-``apply`` (compiled C, no per-call validation or joblib dispatch), with the same summation.
+(``tests/classifiers/test_forest.py``). Blocks of many states go through each tree's
+``tree_.apply`` (compiled, without the estimators' per-call validation and joblib dispatch), with
+the same summation.
 
-States with NaN or with values beyond float32's range are refused (scikit-learn refuses them too
-unless the trees support missing values; the policy refuses NaN states before they get here).
+States with NaN or with values beyond float32's range are refused with a ``ValueError``, as
+scikit-learn refuses the latter. scikit-learn's trees would send a NaN down the side
+``tree_.missing_go_to_left`` names; the policy and ``ProbabilisticClassifier`` refuse NaN
+states before they get here, so the walk does not carry that test.
 """
 
-# Measured on this project's machine (2 cores shared with other jobs, load 8-9; best of 5 runs):
-# one state through a 50-tree RandomForestClassifier fitted on 3,000 points, d = 3:
-# CompiledForest.predict_proba_one ~0.2 ms against ~21 ms for scikit-learn's predict_proba on
-# one sample (validation, joblib dispatch, one predict_proba per tree); see benchmarks/run.py,
-# case "forest", for the grid over 50/100 trees, N = 300/3000, d = 3/10.
+# Hand-written because it measurably beats the library: on this project's machine (2 cores shared
+# with other jobs, load 7.5-9; best of 5 loops; ``python benchmarks/run.py --only forest``), one
+# state through a RandomForestClassifier costs 10-38 ms in scikit-learn's predict_proba (input
+# validation, joblib dispatch, one validated predict_proba per tree) and 0.15-0.67 ms here, 38x to
+# 137x less, over 50/100 trees fitted on N = 300/3,000 states of d = 3/10 features (50 trees,
+# N = 3,000, d = 3: 13.9 ms against 0.29 ms). Blocks beyond a few states use scikit-learn's own
+# compiled tree_.apply.
 
 from __future__ import annotations
 

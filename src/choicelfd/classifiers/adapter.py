@@ -69,7 +69,8 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
             if isinstance(k, int) and k > len(codes):
                 est.set_params(n_neighbors=len(codes))
             self.estimator_ = est.fit(X, codes)
-        self._compiled = CompiledForest.build(est) if compilable(self.estimator_) else None
+        fitted = self.estimator_
+        self._compiled = CompiledForest.build(fitted) if compilable(fitted) else None
         return self
 
     def _fast_forest(self) -> CompiledForest | None:
