@@ -11,6 +11,7 @@ from numpy.testing import assert_array_equal
 from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
 from sklearn.linear_model import LogisticRegression
 from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
+from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from choicelfd import ConfidencePolicy, ProbabilisticClassifier
 from choicelfd.classifiers._fast import reference_path
@@ -144,6 +145,12 @@ def test_only_fitted_single_output_trees_and_forests_compile(rng) -> None:
     assert not compilable(LogisticRegression().fit(X, y))
     with pytest.raises(TypeError, match="LogisticRegression"):
         CompiledForest.build(LogisticRegression().fit(X, y))
+
+
+@parametrize_with_checks([ProbabilisticClassifier(RandomForestClassifier(5, random_state=0))])
+def test_sklearn_estimator_checks_of_a_wrapped_forest(estimator, check) -> None:
+    """Subset and order invariance among them: small blocks walk, large ones go tree by tree."""
+    check(estimator)
 
 
 def test_the_adapter_uses_the_compiled_trees_only_on_the_fast_path(rng) -> None:
