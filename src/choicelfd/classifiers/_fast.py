@@ -20,8 +20,9 @@ thread; a 15-component policy fitted on the 954 states of the obstacle library):
 Both agree with the reference to rounding (``tests/test_fast_path.py``).
 
 :func:`reference_path` turns every fast path of the package off within a ``with`` block (the EM
-of :mod:`._em`, the fit cache, the table and the lean ``decide``), so benchmarks and tests can run
-the straightforward build side by side with the fast one.
+of :mod:`._em`, the fit cache, the table, the compiled trees of :mod:`._forest` and the lean
+``decide``), so benchmarks and tests can run the straightforward build side by side with the fast
+one.
 """
 
 from __future__ import annotations
