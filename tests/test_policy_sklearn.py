@@ -102,6 +102,15 @@ def test_fit_refuses_labels_that_would_merge_or_multiply(y, error, match) -> Non
         ConfidencePolicy().fit(X_BAND[:3], y)
 
 
+def test_a_random_state_instance_seeds_the_fit() -> None:
+    # scikit-learn's "random_state" constraint lets a RandomState through: it is drawn from
+    rs = np.random.RandomState(0)
+    a = ConfidencePolicy(random_state=rs).fit(X_BAND, Y_BAND)
+    b = ConfidencePolicy(random_state=np.random.RandomState(0)).fit(X_BAND, Y_BAND)
+    np.testing.assert_array_equal(a.thresholds_, b.thresholds_)
+    assert a.label_names_ == b.label_names_
+
+
 def test_fit_refuses_strings_as_states() -> None:
     for X in (np.array([["1", "2"], ["3", "4"]]), [["a", "b"], ["c", "d"]]):
         with pytest.raises(TypeError, match="X must be an array of numbers; got an array of str"):
@@ -179,23 +188,7 @@ def obstacle() -> tuple[np.ndarray, np.ndarray]:
     return lib.states, lib.actions
 
 
-@pytest.mark.parametrize(
-    "name",
-    [
-        pytest.param(
-            n,
-            marks=pytest.mark.xfail(
-                strict=True,
-                reason="repeated start states collapse a component to reg_covar, which stays "
-                "1e-6 in the data's units above unit variance (so the paper's figures do not "
-                "move): at 1e9 times the scale it no longer matters and an option differs",
-            ),
-        )
-        if n == "x1e9"
-        else n
-        for n in TRANSFORMS
-    ],
-)
+@pytest.mark.parametrize("name", list(TRANSFORMS))
 def test_obstacle_library_decides_the_same_in_any_units(obstacle, name: str) -> None:
     X, y = obstacle
     t = TRANSFORMS[name]
