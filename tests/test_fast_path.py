@@ -31,6 +31,10 @@ from choicelfd.classifiers._fast import fast_enabled, reference_path
 from choicelfd.datasets import make_random_band, make_separable
 
 
+
+#: The mixtures on raw features with the mean spacing (what the cache counts were measured on).
+RAW = {"classifier": None, "scale": None, "novelty_quantile": None}
+
 def _random_labels(rng: np.random.Generator, n: int = 180) -> tuple[np.ndarray, np.ndarray]:
     """Overlapping blobs with three actions, some of them mixed at random."""
     X = rng.normal(size=(n, 2)) * [300.0, 150.0] + [800.0, 0.0]
@@ -49,14 +53,14 @@ DATASETS = {
 
 #: Policies by name: the library's default and variants that take other paths.
 POLICIES = {
-    "default": lambda: ConfidencePolicy(),
+    "default": lambda: ConfidencePolicy(classifier=None),
     "component, both, 2 passes": lambda: ConfidencePolicy(
         options=Algorithm1Options(members="both", passes=2),
         classifier=GMMClassifier(confidence="component"),
     ),
-    "no options": lambda: ConfidencePolicy(options=None),
-    "no distance test": lambda: ConfidencePolicy(distance_multiplier=None),
-    "class shares": lambda: ConfidencePolicy(choice=ClassShares()),
+    "no options": lambda: ConfidencePolicy(options=None, classifier=None),
+    "no distance test": lambda: ConfidencePolicy(distance_multiplier=None, classifier=None),
+    "class shares": lambda: ConfidencePolicy(choice=ClassShares(), classifier=None),
 }
 
 
@@ -215,14 +219,17 @@ def test_learner_with_cache_ends_with_the_reference_policy(rng):
             right = self.lookup[tuple(state)]
             return None if action == right else right
 
-    learner = CBALearner(ConfidencePolicy(random_state=5), Teacher(), random_state=0)
+    learner = CBALearner(
+        ConfidencePolicy(random_state=5, **RAW), Teacher(), random_state=0
+    )
     for s in X:
         learner.step(s)
     assert learner.policy_version_ > 15
     cache = learner._fit_cache
     assert cache.hits > cache.misses  # most label fits were reused from earlier retrains
     with reference_path():
-        ref = ConfidencePolicy(random_state=5).fit(learner.X_, learner.y_)
+        ref = ConfidencePolicy(random_state=5, **RAW)
+        ref.fit(learner.X_, learner.y_, groups=learner.trials_)
     _assert_same_policy(learner.policy_, ref)
 
 

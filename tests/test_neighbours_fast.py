@@ -175,7 +175,7 @@ def test_retrains_in_eight_features_equal_the_reference(rng):
 
 def test_streamed_classification_equals_the_posterior_path(rng):
     X, y = _embedded(rng, 300, 4)
-    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    policy = ConfidencePolicy(classifier=None, scale=None, random_state=0).fit(X, y)
     states = rng.normal(size=(70_000, 4)) * 4 + 5  # more than two blocks of rows
     res = policy.classify(states)
     clf = policy.classifier_

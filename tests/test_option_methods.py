@@ -31,6 +31,10 @@ HEART = (GRID[:, 0] > 4.4) & (GRID[:, 0] < 5.6)
 CLEAN = (GRID[:, 0] < 3.6) | (GRID[:, 0] > 6.4)
 
 
+
+#: The parts these tests were written for: the mixtures on raw features, the mean spacing.
+RAW = {"classifier": None, "scale": None, "novelty_quantile": None}
+
 def _offers_both(policy: ConfidencePolicy, X: np.ndarray) -> np.ndarray:
     res = policy.classify(X)
     return np.array([len(policy.labels_[k]) > 1 for k in res.label])
@@ -105,7 +109,7 @@ def test_literal_method_stays_selectable_and_unchanged() -> None:
     from choicelfd.experiments.table1 import Table1Config
 
     X, y, _ = make_random_band(random_state=0)
-    a = ConfidencePolicy(random_state=0, options=Algorithm1Options()).fit(X, y)
+    a = ConfidencePolicy(random_state=0, options=Algorithm1Options(), **RAW).fit(X, y)
     b = Table1Config().policy("CE-Opt", 0).set_params(commitment__actions=None).fit(X, y)
     assert [o.name for o in a.option_classes_] == [o.name for o in b.option_classes_]
     assert np.array_equal(a.train_labels_, b.train_labels_)
@@ -154,8 +158,10 @@ def _two_conflicts(seed: int) -> tuple[np.ndarray, np.ndarray]:
 def test_split_gives_each_conflict_its_own_option(seed: int) -> None:
     """One connected region, two conflicts: split, no option offers an action never seen there."""
     X, y = _two_conflicts(seed)
-    whole = ConfidencePolicy(options=InseparableOptions(split=False), random_state=0).fit(X, y)
-    split = ConfidencePolicy(options=InseparableOptions(split=True), random_state=0).fit(X, y)
+    whole = ConfidencePolicy(options=InseparableOptions(split=False), random_state=0, **RAW)
+    whole.fit(X, y)
+    split = ConfidencePolicy(options=InseparableOptions(split=True), random_state=0, **RAW)
+    split.fit(X, y)
     # Unsplit, the strip is one region, and its option offers on one side an action
     # demonstrated only on the other.
     far_left, far_right = X[:, 0] < 4, X[:, 0] > 6
@@ -199,7 +205,8 @@ def test_neighbour_weights_follow_the_nearest_demonstrations() -> None:
     X = np.column_stack([rng.uniform(0, 10, 400), rng.uniform(0, 2, 400)])
     p_left = np.clip(1 - X[:, 0] / 10, 0.15, 0.85)
     y = np.where(rng.random(400) < p_left, "L", "R").astype(object)
-    policy = ConfidencePolicy(choice=NeighbourShares(), commitment=None, random_state=0).fit(X, y)
+    policy = ConfidencePolicy(choice=NeighbourShares(), commitment=None, random_state=0, **RAW)
+    policy.fit(X, y)
     assert [o.name for o in policy.option_classes_] == ["O-LR"]
     draw = np.random.default_rng(1)
     assert policy.decide([2.5, 1.0]).label == policy.decide([7.5, 1.0]).label == "O-LR"

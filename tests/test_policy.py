@@ -283,7 +283,9 @@ def test_local_option_weights_follow_the_action_posterior_where_the_robot_is(ban
     from scipy import stats
 
     X, y, _ = band
-    policy = ConfidencePolicy(choice=LocalPosterior(), commitment=None, random_state=0).fit(X, y)
+    policy = ConfidencePolicy(
+        choice=LocalPosterior(), commitment=None, random_state=0, classifier=None, scale=None
+    ).fit(X, y)
     opt = policy.option_classes_[0]
     inside = policy.classify(X[opt.indices]).label == policy.labels_.index(opt.actions)
     state = X[opt.indices][inside][0]
@@ -321,7 +323,7 @@ def test_duplicated_grid_states_classify_and_decide_agree_on_novelty():
     X = np.repeat(np.array(cells, dtype=float), 3, axis=0)
     y = np.where(X[:, 0] < 3, "F", "L")
     policy = ConfidencePolicy(random_state=0).fit(X, y)
-    assert policy.novelty_.threshold == 1.0  # one grid step, not 0
+    assert policy.novelty_.threshold * policy.scale_[0] == 1.0  # one grid step, not 0
     states = np.vstack(
         [np.array(cells, dtype=float), [[2.0, 3.0], [2.5, 3.0], [7.5, 7.5], [-3.0, 0.0]]]
     )

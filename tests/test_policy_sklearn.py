@@ -19,7 +19,7 @@ Y_INT = np.array([CODES[a] for a in Y_BAND])
 
 @pytest.fixture(scope="module")
 def int_policy() -> ConfidencePolicy:
-    return ConfidencePolicy(random_state=0).fit(X_BAND, Y_INT)
+    return ConfidencePolicy(classifier=None, scale=None, random_state=0).fit(X_BAND, Y_INT)
 
 
 def test_score_is_the_accuracy_of_predict(int_policy: ConfidencePolicy) -> None:
@@ -201,11 +201,11 @@ def test_obstacle_library_decides_the_same_in_any_units(obstacle, name: str) -> 
 
 def test_reg_covar_is_passed_through_and_bounded_by_the_data_scale() -> None:
     small = X_BAND * 1e-6
-    policy = ConfidencePolicy(classifier=GMMClassifier(reg_covar=1e-4), random_state=0)
+    policy = ConfidencePolicy(classifier=GMMClassifier(reg_covar=1e-4), scale=None, random_state=0)
     clf = policy.fit(small, Y_BAND).classifier_
     var = small.var(axis=0).mean()
     assert clf.reg_covar_ == pytest.approx(1e-4 * var)
-    assert ConfidencePolicy().fit(X_BAND, Y_BAND).classifier_.reg_covar_ == 1e-6
+    assert ConfidencePolicy(classifier=None, scale=None).fit(X_BAND, Y_BAND).classifier_.reg_covar_ == 1e-6
 
 
 def test_enum_actions_stay_members_and_a_binding_commitment_is_accepted() -> None:

@@ -239,7 +239,8 @@ class NoveltyTest:
         distance is read from it instead of queried for every point.
     quantile : float, optional
         The radius is instead the ``quantile`` of :func:`between_trial_distances`: how far each
-        demonstration lies from the demonstrations of the *other* trials. A state is then
+        demonstration lies from the demonstrations of the *other* trials (those that are not
+        repeats of another trial's state). A state is then
         novel when it is farther from every demonstration than all but ``1 - quantile`` of the
         demonstrated states were from the other trials', which means the same in any number
         of dimensions (the mean spacing does not: consecutive states of one trial lie much
@@ -281,7 +282,11 @@ class NoveltyTest:
         self.radius = self.mean_distance
         if quantile is not None and X.shape[0] >= 2:
             between = between_trial_distances(X, groups, self._tree, neighbours)
-            self.radius = float(np.quantile(between, quantile))
+            # A state demonstrated in another trial too (distance 0: a grid cell revisited)
+            # says nothing of how far a new trial comes; without any other, the spacing.
+            between = between[between > 0]
+            if between.size:
+                self.radius = float(np.quantile(between, quantile))
         self.threshold = multiplier * self.radius
         self.n_samples = X.shape[0]
         n, d = X.shape

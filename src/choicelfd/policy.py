@@ -49,6 +49,7 @@ from choicelfd.choice import (
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import (
+    ProbabilisticClassifier,
     boundary_labels,
     classify_labels,
     label_posterior,
@@ -141,6 +142,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         Every threshold is 0: no training point is misclassified (paper, section IV-C).
     novelty_, spacing_, neighbourhood_ : NoveltyTest or None, float, Neighbourhood
         The distance test, the mean nearest-neighbour distance, the neighbour rules' view.
+    groups_ : ndarray of shape (n_samples,) or None
+        The trials given to :meth:`fit`.
     scale_ : ndarray of shape (n_features,) or None
         The features' scales (``scale="std"``): states are divided by them.
     n_features_in_, feature_names_in_ : int, ndarray of str
@@ -267,6 +270,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         table = nearest_neighbours(X, wanted, cache.neighbours)
         cache.neighbours = table
         dm = self.distance_multiplier
+        self.groups_ = None if groups is None else np.asarray(groups)
         self.novelty_ = None
         if dm is not None:
             self.novelty_ = NoveltyTest(
@@ -337,7 +341,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         """Precompute what the single-state path of decide() looks up (see decide)."""
         clf = self.classifier_
         self._label_of_code = (
-            [int(k) for k in clf.classes_] if isinstance(clf, GMMClassifier) else None
+            [int(k) for k in clf.classes_]
+            if isinstance(clf, GMMClassifier | ProbabilisticClassifier)
+            else None
         )
         # How many nearest demonstrations decide()'s one query fetches: what the rules read.
         self._query_k = max(1, int(self.choice.neighbours()), int(self.novel.neighbours()))

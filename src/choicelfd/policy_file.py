@@ -117,7 +117,7 @@ ALLOWED_ENUMS: dict[str, str] = {
 }
 
 _KEYS = ("data", "fingerprint", "format", "policy", "rng", "sha256", "version", "written_by")
-_DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "kind", "y")
+_DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "groups", "kind", "y")
 _PRINT_KEYS = (
     "decisions",
     "label_names",
@@ -422,6 +422,8 @@ def _training_data(policy: ConfidencePolicy) -> tuple[NDArray[np.float64], list[
     """The states and actions the policy was fitted on, in their order."""
     nb = policy.neighbourhood_
     X = np.asarray(nb.tree.data, dtype=np.float64)
+    if getattr(policy, "scale_", None) is not None:
+        X = X * policy.scale_  # the scales are powers of two: the raw states, exactly
     actions = list(nb.actions)
     y = [actions[int(c)] for c in nb.codes]
     if X.shape != (policy.n_samples_, policy.n_features_in_) or len(y) != X.shape[0]:
@@ -429,13 +431,24 @@ def _training_data(policy: ConfidencePolicy) -> tuple[NDArray[np.float64], list[
     return X, y
 
 
+def _groups(policy: ConfidencePolicy) -> list[int] | None:
+    """The trials the policy was fitted with, as plain ints (``None`` without)."""
+    groups = getattr(policy, "groups_", None)
+    return None if groups is None else [int(g) for g in groups]
+
+
 def _rebuild(
-    spec: Any, X: NDArray[np.float64], y: list[Hashable], names: Any, decoder: _Decoder
+    spec: Any,
+    X: NDArray[np.float64],
+    y: list[Hashable],
+    names: Any,
+    decoder: _Decoder,
+    groups: list[int] | None = None,
 ) -> ConfidencePolicy:
     policy = decoder.value(spec, "policy")
     if type(policy) is not ConfidencePolicy:
         raise _Refused("policy", "the spec is not a choicelfd.ConfidencePolicy")
-    policy.fit(X, y)
+    policy.fit(X, y, groups=groups)
     if names is not None:
         policy.feature_names_in_ = np.asarray(names, dtype=object)
     return policy
@@ -514,13 +527,14 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
         "feature_names_in": names,
         "kind": kind,
         "y": [code[a] for a in y],
+        "groups": _groups(policy),
     }
     states = _probe_states(X)
     fingerprint = _fingerprint(policy, X, states)
     # Rebuild it as load_policy will, from the data as they will be read back.
     decoder = _Decoder(enum_cls)
     actions = _decode_classes(data, decoder)
-    again = _rebuild(spec, X, [actions[c] for c in data["y"]], names, decoder)
+    again = _rebuild(spec, X, [actions[c] for c in data["y"]], names, decoder, data["groups"])
     diff = _difference(fingerprint, _fingerprint(again, X, states))
     if diff is not None:
         raise ValueError(
@@ -723,9 +737,16 @@ def load_policy(
             or not all(type(n) is str for n in names)
         ):
             raise _Refused("data.feature_names_in", f"expected null or {X.shape[1]} strings")
+        groups = data["groups"]
+        if groups is not None and (
+            type(groups) is not list
+            or len(groups) != X.shape[0]
+            or not all(type(g) is int for g in groups)
+        ):
+            raise _Refused("data.groups", f"expected null or {X.shape[0]} trial numbers")
         _check_fingerprint(fp, X.shape[1])
         try:
-            policy = _rebuild(obj["policy"], X, [actions[c] for c in y], names, decoder)
+            policy = _rebuild(obj["policy"], X, [actions[c] for c in y], names, decoder, groups)
         except _Refused:
             raise
         except (TypeError, ValueError) as exc:

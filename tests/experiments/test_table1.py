@@ -218,7 +218,7 @@ def test_reproduce_method_flags_name_the_policy_parts() -> None:
     lib = dict(_policy_params(ns(method="library")))
     defaults = ConfidencePolicy().get_params(deep=False)
     assert {k: repr(v) for k, v in lib.items()} == {k: repr(defaults[k]) for k in lib}
-    assert set(lib) == {"options", "choice", "novel"}
+    assert set(lib) == {"options", "choice", "novel", "classifier", "scale", "novelty_quantile"}
     assert isinstance(policy(method="library", novel_action="classifier").novel, ClassifierAction)
     local = policy(option_weights="local", option_split="no")
     assert isinstance(local.choice, LocalPosterior) and isinstance(local.options, Algorithm1Options)
