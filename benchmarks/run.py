@@ -142,6 +142,12 @@ def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
 
 
 def policy(**kw: Any) -> ConfidencePolicy:
+    """The policy whose fast paths are measured: the Gaussian mixtures on the raw states.
+
+    The reference builds below fit scikit-learn's mixtures on the states as given, so the policy
+    is pinned to the mixtures and raw features (the forest's compiled path has its own case).
+    """
+    kw = {"classifier": None, "scale": None, **kw}
     return ConfidencePolicy(random_state=0, **kw)
 
 
