@@ -90,3 +90,57 @@ def test_duplicated_states_do_not_pull_the_spacing_to_zero():
     d = single.distance(np.array([[0.0, 0.0], [0.0, 1e-3]]), exact=False)
     assert d[0] == 0.0 and np.isinf(d[1])
     assert single.is_novel(d).tolist() == [False, True]
+
+
+# -- the between-trial novelty radius ------------------------------------------------------------
+
+
+def test_between_trial_distances_read_from_the_table_equal_a_direct_query() -> None:
+    from choicelfd.confidence import between_trial_distances
+    from choicelfd.separability import nearest_neighbours
+
+    rng = np.random.default_rng(0)
+    X = rng.normal(size=(200, 3))
+    groups = np.repeat(np.arange(20), 10)
+    table = nearest_neighbours(X, 12)
+    direct = np.array(
+        [np.min(np.linalg.norm(X[groups != groups[i]] - X[i], axis=1)) for i in range(len(X))]
+    )
+    np.testing.assert_allclose(between_trial_distances(X, groups, neighbours=table), direct)
+    np.testing.assert_allclose(between_trial_distances(X, groups), direct)
+    with pytest.raises(ValueError, match="one entry per state"):
+        between_trial_distances(X, groups[:-1])
+
+
+@pytest.mark.parametrize("d", [2, 32])
+def test_the_quantile_radius_flags_the_same_share_of_fresh_states_in_any_dimension(d: int) -> None:
+    # Fresh states from the demonstrations' own distribution: about 1 - quantile of them are
+    # novel, in 2 dimensions as in 32 (the mean spacing flags about half in both).
+    rng = np.random.default_rng(d)
+    X = rng.uniform(size=(600, d))
+    fresh = rng.uniform(size=(2000, d))
+    share = NoveltyTest(X, 1.0, quantile=0.95).is_novel(NoveltyTest(X, 1.0).distance(fresh)).mean()
+    assert 0.02 < share < 0.10
+    spacing = NoveltyTest(X, 1.0)
+    assert 0.35 < spacing.is_novel(spacing.distance(fresh)).mean() < 0.65
+
+
+def test_trials_that_run_close_together_do_not_shrink_the_radius() -> None:
+    # Ten trials, each a dense line of states: within a trial the states nearly touch, but a
+    # new trial comes as far as the trials lie apart. The spacing flags nearly every state of
+    # a new trial; the between-trial radius nearly none.
+    t = np.linspace(0, 10, 100)
+    trials = [np.column_stack([t, np.full_like(t, k)]) for k in range(10)]
+    X, groups = np.vstack(trials), np.repeat(np.arange(10), 100)
+    new = np.column_stack([t, np.full_like(t, 4.5)])
+    spacing = NoveltyTest(X, 1.0)
+    between = NoveltyTest(X, 1.0, quantile=0.95, groups=groups)
+    assert spacing.is_novel(spacing.distance(new)).mean() > 0.9
+    assert between.is_novel(between.distance(new)).mean() == 0.0
+
+
+def test_states_repeated_across_trials_leave_the_radius_at_a_grid_step() -> None:
+    cells = np.array([(i, j) for i in range(5) for j in range(5)], dtype=float)
+    X = np.vstack([cells, cells, cells])
+    test = NoveltyTest(X, 1.0, quantile=0.95, groups=np.repeat([0, 1, 2], len(cells)))
+    assert test.threshold == 1.0

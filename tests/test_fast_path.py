@@ -30,10 +30,9 @@ from choicelfd.classifiers._em import fit_full_mixture
 from choicelfd.classifiers._fast import fast_enabled, reference_path
 from choicelfd.datasets import make_random_band, make_separable
 
-
-
 #: The mixtures on raw features with the mean spacing (what the cache counts were measured on).
 RAW = {"classifier": None, "scale": None, "novelty_quantile": None}
+
 
 def _random_labels(rng: np.random.Generator, n: int = 180) -> tuple[np.ndarray, np.ndarray]:
     """Overlapping blobs with three actions, some of them mixed at random."""
@@ -219,9 +218,7 @@ def test_learner_with_cache_ends_with_the_reference_policy(rng):
             right = self.lookup[tuple(state)]
             return None if action == right else right
 
-    learner = CBALearner(
-        ConfidencePolicy(random_state=5, **RAW), Teacher(), random_state=0
-    )
+    learner = CBALearner(ConfidencePolicy(random_state=5, **RAW), Teacher(), random_state=0)
     for s in X:
         learner.step(s)
     assert learner.policy_version_ > 15

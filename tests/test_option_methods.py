@@ -31,9 +31,9 @@ HEART = (GRID[:, 0] > 4.4) & (GRID[:, 0] < 5.6)
 CLEAN = (GRID[:, 0] < 3.6) | (GRID[:, 0] > 6.4)
 
 
-
 #: The parts these tests were written for: the mixtures on raw features, the mean spacing.
 RAW = {"classifier": None, "scale": None, "novelty_quantile": None}
+
 
 def _offers_both(policy: ConfidencePolicy, X: np.ndarray) -> np.ndarray:
     res = policy.classify(X)

@@ -336,3 +336,38 @@ def test_duplicated_grid_states_classify_and_decide_agree_on_novelty():
     assert not res.novel[: len(cells)].any()  # a demonstrated cell is never novel
     assert not res.novel[len(cells)]  # the unvisited cell one step from its neighbours
     assert res.novel[-2:].all()  # far off the grid it still asks
+
+
+# -- scaled features ---------------------------------------------------------------------------
+
+
+def test_feature_scales_are_powers_of_two_of_the_spread() -> None:
+    from choicelfd._scaling import feature_scale
+
+    X = np.array([[0.0, 0.0, 5.0, 1e9], [1000.0, 1.0, 5.0, 1e9 + 3.0]])
+    scale = feature_scale(X)
+    assert scale.tolist() == [512.0, 0.5, 1.0, 2.0]  # sd 500, 0.5, none, 1.5
+    assert feature_scale(X[:1]).tolist() == [1.0] * 4
+
+
+def test_a_feature_in_other_units_leaves_the_scaled_policy_unchanged() -> None:
+    # Metres and millimetres (a power of two apart here, so the scaled states are the same
+    # numbers): the default policy decides alike; on raw features the units would decide.
+    rng = np.random.default_rng(0)
+    X = rng.uniform(0, 10, size=(300, 2))
+    y = np.where(X[:, 0] < 4, "F", rng.choice(["L", "R"], size=300))
+    other = X * np.array([1.0, 1024.0])
+    a = ConfidencePolicy(random_state=0).fit(X, y)
+    b = ConfidencePolicy(random_state=0).fit(other, y)
+    assert b.scale_[1] == 1024 * a.scale_[1]
+    assert a.label_names_ == b.label_names_
+    np.testing.assert_array_equal(a.train_labels_, b.train_labels_)
+    states = rng.uniform(-2, 12, size=(200, 2))
+    for s in states:
+        da, db = (
+            a.decide(s, rng=np.random.default_rng(1)),
+            b.decide(s * [1.0, 1024.0], rng=np.random.default_rng(1)),
+        )
+        assert (da.action, da.reason, da.choices) == (db.action, db.reason, db.choices)
+    raw = ConfidencePolicy(scale=None, random_state=0)
+    assert raw.fit(other, y).novelty_.threshold != pytest.approx(raw.fit(X, y).novelty_.threshold)

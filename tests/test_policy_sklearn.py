@@ -205,7 +205,8 @@ def test_reg_covar_is_passed_through_and_bounded_by_the_data_scale() -> None:
     clf = policy.fit(small, Y_BAND).classifier_
     var = small.var(axis=0).mean()
     assert clf.reg_covar_ == pytest.approx(1e-4 * var)
-    assert ConfidencePolicy(classifier=None, scale=None).fit(X_BAND, Y_BAND).classifier_.reg_covar_ == 1e-6
+    raw = ConfidencePolicy(classifier=None, scale=None).fit(X_BAND, Y_BAND)
+    assert raw.classifier_.reg_covar_ == 1e-6
 
 
 def test_enum_actions_stay_members_and_a_binding_commitment_is_accepted() -> None:

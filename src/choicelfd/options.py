@@ -37,7 +37,6 @@ from sklearn.utils._param_validation import StrOptions
 from choicelfd._params import Number
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers.adapter import (
-    classify_labels,
     classify_training_labels,
     policy_classifier,
 )

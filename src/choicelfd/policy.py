@@ -26,7 +26,6 @@ from sklearn.exceptions import NotFittedError
 from sklearn.utils._param_validation import HasMethods, StrOptions
 from sklearn.utils.validation import _check_feature_names, check_is_fitted
 
-from choicelfd._scaling import feature_scale
 from choicelfd._params import (
     Default,
     Number,
@@ -39,6 +38,7 @@ from choicelfd._params import (
     part,
     seed_of,
 )
+from choicelfd._scaling import feature_scale
 from choicelfd.choice import (
     ChoiceRule,
     NearestDemonstrations,

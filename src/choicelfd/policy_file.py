@@ -422,8 +422,9 @@ def _training_data(policy: ConfidencePolicy) -> tuple[NDArray[np.float64], list[
     """The states and actions the policy was fitted on, in their order."""
     nb = policy.neighbourhood_
     X = np.asarray(nb.tree.data, dtype=np.float64)
-    if getattr(policy, "scale_", None) is not None:
-        X = X * policy.scale_  # the scales are powers of two: the raw states, exactly
+    scale = getattr(policy, "scale_", None)
+    if scale is not None:
+        X = X * scale  # the scales are powers of two: the raw states, exactly
     actions = list(nb.actions)
     y = [actions[int(c)] for c in nb.codes]
     if X.shape != (policy.n_samples_, policy.n_features_in_) or len(y) != X.shape[0]:

@@ -165,7 +165,7 @@ def classify_training_labels(
     ``oob_score=True`` is scored instead by the trees that did not see each point (its
     ``oob_decision_function_``); a point every tree saw keeps its in-bag score.
     """
-    est = getattr(clf, "estimator_", None)
+    est: Any = getattr(clf, "estimator_", None)
     oob = getattr(est, "oob_decision_function_", None)
     if not isinstance(clf, ProbabilisticClassifier) or oob is None or len(oob) != len(X):
         return classify_labels(clf, X)
