@@ -67,7 +67,7 @@ def methods_table(sets: Mapping[str, Mapping[str, Mapping[str, Any]]]) -> str:
     ]
     for name, method, bold in (
         ("literal Algorithm 1 (`choicelfd reproduce`)", "literal", False),
-        ("**library default** (`choicelfd reproduce --method library`)", "split", True),
+        ("**library option classes** (inseparable, split, neighbours)", "split", True),
     ):
         for i, (label, rows) in enumerate(sets.items()):
             r = rows[method]

@@ -136,9 +136,10 @@ CONFIGS: dict[str, Callable[[], ConfidencePolicy]] = {
 def _legacy(policy: ConfidencePolicy) -> ConfidencePolicy:
     """The policy on raw features, with the mixtures where no classifier is given.
 
-    The pins were recorded before the defaults scaled features and chose the classifier.
+    The pins were recorded before the defaults scaled features, chose the classifier and took
+    the between-trial novelty radius.
     """
-    policy.set_params(scale=None)
+    policy.set_params(scale=None, novelty_quantile=None)
     if isinstance(policy.classifier, str):
         policy.set_params(classifier=None)
     return policy

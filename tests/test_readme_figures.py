@@ -33,7 +33,7 @@ def test_study_tables_are_generated_from_the_committed_rows(name: str) -> None:
 @pytest.mark.parametrize("path", ["docs/figures/table1.md", "docs/figures/library/table1.md"])
 def test_table1_is_the_committed_run(path: str) -> None:
     text = (ROOT / path).read_text(encoding="utf-8")
-    rows = "\n".join(line for line in text.splitlines() if line.startswith("|"))
+    rows = _markdown_tables(text)[0]  # Table I (the fidelity table may follow)
     assert rows.count("\n") == 6  # header, rule, 2 rows per arm, the tests
     assert rows in README, f"README's Table I differs from {path}"
 
