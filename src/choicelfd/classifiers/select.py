@@ -8,10 +8,12 @@ from far fewer demonstrations (third-party domains: held-out accuracy after 10 t
 MiniGrid 0.84 against 0.98, highway-env 0.78 against 0.98).
 
 :func:`choose_classifier` decides between the two from the demonstrations themselves: both are
-cross-validated on the same folds, and the forest is taken only when it is right significantly
-more often than the mixtures on the demonstrations where exactly one of the two is right (a
-one-sided exact sign test at level 0.05). Otherwise the mixtures stay, so on data where both do
-equally well nothing changes.
+cross-validated on the same folds, and the forest is taken when it is right more often than the
+mixtures on the demonstrations where exactly one of the two is right (the better cross-validated
+accuracy, as a grid search picks; a tie keeps the mixtures, so on data where both do equally well
+nothing changes). A significance test instead (one-sided sign test at level 0.05) kept the
+mixtures for most of a MiniGrid run: 74 demonstrations and 96% success alone, where the forest
+from the start needs 27 and succeeds in 99%.
 
 The choice is made on the first ``2**k`` demonstrations for the largest ``2**k`` at most their
 number (from 32 on; below, the mixtures): a pure function of the demonstrations, remade only
@@ -24,7 +26,6 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.stats import binomtest
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.model_selection import KFold, cross_val_predict
 
@@ -36,7 +37,6 @@ __all__ = ["FIRST_CHOICE", "choose_classifier", "default_forest"]
 #: The number of demonstrations at which the choice is first made (then at every doubling).
 FIRST_CHOICE = 32
 _FOLDS = 5
-_LEVEL = 0.05
 
 
 def default_forest(seed: int | None) -> RandomForestClassifier:
@@ -92,7 +92,4 @@ def _forest_is_better(X: NDArray[np.float64], y: NDArray[np.intp], seed: int | N
     forest = cross_val_predict(default_forest(seed), X, y, cv=folds)
     only_forest = int(np.sum((forest == y) & (gmm != y)))
     only_gmm = int(np.sum((gmm == y) & (forest != y)))
-    if only_forest <= only_gmm:
-        return False
-    test = binomtest(only_forest, only_forest + only_gmm, 0.5, alternative="greater")
-    return bool(test.pvalue < _LEVEL)
+    return only_forest > only_gmm
