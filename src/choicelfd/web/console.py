@@ -158,68 +158,132 @@ class _Request:
 
 @dataclass(frozen=True)
 class _LastStep:
-    """The last executed step, with what is needed to take it back for a correction."""
+    """The last executed step, with what is needed to take it back for a correction.
+
+    ``env_before`` is a copy of the environment before the step (``None`` when it could not be
+    copied), ``before`` what else the console must restore (its own view of the observation).
+    """
 
     id: int
     t: int
-    action: Action
+    action: Any
     source: str
     state: NDArray[np.float64]
     decision: Decision | None
-    env_before: ObstacleAvoidanceEnv
-    info_before: dict[str, Any]
-    obs_before: NDArray[np.float64]
+    env_before: Any
+    before: Any
     commitment: Hashable | None
     sources_before: tuple[str, ...]
 
 
-class TeachingConsole:
-    """The robot, its learner and its session, advanced one turn at a time.
+class _Turns:
+    """The turns of Confident Execution and Corrective Demonstration, shared by the consoles.
 
-    Parameters
-    ----------
-    store : SessionStore
-        The session. Its demonstrations are replayed into the learner, so the console resumes
-        the policy the session had; trials left running by an earlier server are marked
-        ``interrupted``.
-
-    Notes
-    -----
-    All public methods are thread-safe (one lock); they return :meth:`state` after the change.
+    A console sets ``store`` (a session store), ``_env`` and ``_lock``, calls
+    :meth:`_start_turns`, and gives the hooks for what its domain does its own way: the
+    learner's policy and actions, action names, the environment's reset, step and copy, and the
+    page's domain-specific views.
     """
 
-    def __init__(self, store: SessionStore) -> None:
-        if not isinstance(store, SessionStore):
-            raise TypeError(f"store must be a SessionStore; got {type(store).__name__}")
-        self.store = store
-        self._lock = threading.RLock()
-        self._env = ObstacleAvoidanceEnv(**store.env_kwargs)
+    store: Any
+    _env: Any
+    _lock: threading.RLock
+    #: The trial outcomes counted in :meth:`state` (``"trials"``).
+    _outcomes: tuple[str, ...] = ()
+
+    def _start_turns(self) -> None:
         self._phase = "idle"
         self._trial: int | None = None
         self._t = 0
-        self._obs = np.zeros(2)
-        self._info: dict[str, Any] = {}
         self._outcome: str | None = None
         self._request: _Request | None = None
         self._last: _LastStep | None = None
         self._sources: list[str] = []
-        self._map_cache: tuple[tuple[int, bool], dict[str, Any]] | None = None
-        n = store.interrupt_open_trials()
+        n = self.store.interrupt_open_trials()
         if n:
             logger.info("marked %d trial(s) left running as interrupted", n)
-        self._learner = self._build_learner(store.options)
-        self._episode = Episode(self._learner.policy, np.random.default_rng(store.seed))
+        self._learner = self._build_learner(self.store.options)
+        self._episode = Episode(self._learner.policy, np.random.default_rng(self.store.seed))
+
+    # -- hooks -----------------------------------------------------------------------------------
+
+    def _new_policy(self, options: bool) -> ConfidencePolicy:
+        raise NotImplementedError
+
+    def _learner_actions(self) -> list[Any]:
+        raise NotImplementedError
+
+    def _training_data(self) -> tuple[NDArray[np.float64], list[Any]]:
+        raise NotImplementedError
+
+    def _parse(self, value: Any) -> Any:
+        """The action the teacher named (raise :class:`BadInput` if none)."""
+        raise NotImplementedError
+
+    def _name(self, action: Any) -> str:
+        raise NotImplementedError
+
+    def _stored(self, action: Any) -> Any:
+        """An action as the session store takes it."""
+        raise NotImplementedError
+
+    def _choice_names(self, actions: Any) -> list[str]:
+        raise NotImplementedError
+
+    def _observed(self) -> NDArray[np.float64]:
+        """The state the policy decides on now."""
+        raise NotImplementedError
+
+    def _start(self, seed: int) -> None:
+        """Reset the environment for a new trial."""
+        raise NotImplementedError
+
+    def _abandon(self) -> None:
+        """Store the running trial as ``abandoned``."""
+        raise NotImplementedError
+
+    def _snapshot(self, undoable: bool = False) -> tuple[Any, Any, Hashable | None]:
+        """``(env copy, console view, commitment)`` before a step (see :class:`_LastStep`)."""
+        raise NotImplementedError
+
+    def _restore(self, last: _LastStep) -> None:
+        """Put the environment back as it was before ``last``."""
+        raise NotImplementedError
+
+    def _release(self, last: _LastStep) -> None:
+        """Let go of ``last``'s copy of the environment."""
+
+    def _execute(self, action: Any, source: str) -> None:
+        raise NotImplementedError
+
+    def _env_fields(self) -> dict[str, Any]:
+        """The stored step's fields taken from the environment (e.g. the valid actions)."""
+        raise NotImplementedError
+
+    def _state_head(self) -> dict[str, Any]:
+        """The domain's own entries of :meth:`state`, before the counts."""
+        raise NotImplementedError
+
+    def _state_world(self) -> dict[str, Any]:
+        """The domain's own entries of :meth:`state`, after the policy."""
+        return {}
+
+    def _policy_choices(self, policy: ConfidencePolicy) -> dict[str, Any]:
+        return {}
+
+    def _records_head(self) -> dict[str, Any]:
+        return {}
 
     # -- the learner -----------------------------------------------------------------------------
 
     def _build_learner(self, options: bool) -> CBALearner:
         """A learner trained on every stored demonstration, in the order they were given."""
         learner = CBALearner(
-            make_policy(options, self.store.seed),
-            actions=list(Action),
+            self._new_policy(options),
+            actions=self._learner_actions(),
             random_state=self.store.seed,
         )
-        X, y = self.store.training_data()
+        X, y = self._training_data()
         if y:
             learner.add_demonstrations(X, y)
             logger.info("resumed the policy from %d stored demonstrations", len(y))
@@ -249,14 +313,15 @@ class TeachingConsole:
 
     def _reset(self) -> dict[str, Any]:
         if self._trial is not None and self._outcome is None:
-            self.store.end_trial(self._trial, "abandoned", self._obs, self._info.get("true_state"))
+            self._abandon()
         n = self.store.next_trial()
         seed = int(np.random.SeedSequence(self.store.seed, spawn_key=(n,)).generate_state(1)[0])
         trial = self.store.begin_trial(seed)
-        obs, info = self._env.reset(seed=seed)
         self._trial, self._t, self._outcome = trial, 0, None
-        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
+        self._start(seed)
         self._request = None
+        if self._last is not None:
+            self._release(self._last)
         self._last = None
         self._sources = []
         rng = np.random.default_rng(np.random.SeedSequence(self.store.seed, spawn_key=(n, 1)))
@@ -270,22 +335,26 @@ class TeachingConsole:
 
     def _step(self) -> dict[str, Any]:
         self._require("step", ("ready",))
-        state = self._obs.copy()
+        state = self._observed().copy()
         decision = self._decide(state)
         if decision is None or not decision.autonomous:
             self._request = _Request(f"{self._trial}-{self._t}", state, decision)
             self._phase = "asking"
             return self._state()
-        action = _act(decision.action)
-        before = (copy.deepcopy(self._env), self._info, self._obs, self._episode.commitment)
+        action = self._stored_action(decision.action)
+        before = self._snapshot(undoable=True)
         step_id = self.store.add_step(
             **self._step_fields(state, decision),
-            action=action,
+            action=self._stored(action),
             source="autonomous",
         )
         self._remember(step_id, action, "autonomous", state, decision, before)
         self._execute(action, "autonomous")
         return self._state()
+
+    def _stored_action(self, action: Any) -> Any:
+        """The policy's action as the console executes it."""
+        return action
 
     def demonstrate(self, action: Any, request: Any) -> dict[str, Any]:
         """Answer the open request ``request`` with ``action`` (Confident Execution)."""
@@ -300,21 +369,25 @@ class TeachingConsole:
                 f"request {request!r} is not the robot's open request {self._request.id!r}",
                 "request",
             )
-        act = parse_action(action)
+        act = self._parse(action)
         req = self._request
-        before = (copy.deepcopy(self._env), self._info, self._obs, self._episode.commitment)
+        before = self._snapshot()
         version = self._learner.n_demonstrations
 
         def store_and_learn() -> int:
             with self.store.transaction():
-                step_id = self.store.add_step(
-                    **self._step_fields(req.state, req.decision), action=act, source="ce"
+                step_id = int(
+                    self.store.add_step(
+                        **self._step_fields(req.state, req.decision),
+                        action=self._stored(act),
+                        source="ce",
+                    )
                 )
                 self._learner.demonstrate(req.state, act, Source.CE)
             return step_id
 
         step_id = self._durably(store_and_learn)
-        logger.info("CE demonstration %s at %s (policy v%d)", act.name, req.state, version)
+        logger.info("CE demonstration %s at %s (policy v%d)", self._name(act), req.state, version)
         self._request = None
         self._phase = "ready"
         self._remember(step_id, act, "ce", req.state, req.decision, before)
@@ -352,12 +425,19 @@ class TeachingConsole:
                 "an autonomous step can be corrected",
                 "step",
             )
-        act = parse_action(action)
+        if last.env_before is None:
+            raise OutOfTurn(
+                "not_undoable",
+                f"step {last.id} cannot be taken back: the environment could not be copied "
+                "before it (see the server's log)",
+                "step",
+            )
+        act = self._parse(action)
         if act == last.action:
             raise BadInput(
                 "same_action",
-                f"the robot already took {act.name} at step {last.id}; a correction must be a "
-                "different action",
+                f"the robot already took {self._name(act)} at step {last.id}; a correction must "
+                "be a different action",
                 "action",
             )
         trial = self._trial
@@ -366,20 +446,22 @@ class TeachingConsole:
 
         def store_and_learn() -> None:
             with self.store.transaction():
-                self.store.correct_step(last.id, act)
+                self.store.correct_step(last.id, self._stored(act))
                 if reopen:
                     self.store.reopen_trial(trial)
                 self._learner.demonstrate(last.state, act, Source.CD)
 
         self._durably(store_and_learn)
-        logger.info("CD correction %s -> %s at %s", last.action.name, act.name, last.state)
+        logger.info(
+            "CD correction %s -> %s at %s", self._name(last.action), self._name(act), last.state
+        )
         # Put the robot back where it decided and execute the correction instead.
-        self._env = last.env_before
-        self._info, self._obs = last.info_before, last.obs_before
+        self._restore(last)
         self._episode.commitment = last.commitment
         self._sources = list(last.sources_before)
         self._t, self._outcome, self._phase = last.t, None, "ready"
-        before = (copy.deepcopy(self._env), self._info, self._obs, self._episode.commitment)
+        self._last = None  # its copy of the environment is the live one now
+        before = self._snapshot()
         self._remember(last.id, act, "cd", last.state, last.decision, before)
         self._execute(act, "cd")
         return self._state()
@@ -428,9 +510,8 @@ class TeachingConsole:
             "trial": self._trial,
             "t": self._t,
             "state": state,
-            "true_state": self._info["true_state"],
-            "valid_actions": self._info["valid_actions"],
-            "policy_action": None if d is None else _act(d.action),
+            **self._env_fields(),
+            "policy_action": None if d is None else self._stored(d.action),
             "confidence": 0.0 if d is None else d.confidence,
             "threshold": 0.0 if d is None else d.threshold,
             "label": "" if d is None else d.label,
@@ -441,40 +522,29 @@ class TeachingConsole:
     def _remember(
         self,
         step_id: int,
-        action: Action,
+        action: Any,
         source: str,
         state: NDArray[np.float64],
         decision: Decision | None,
-        before: tuple[ObstacleAvoidanceEnv, dict[str, Any], NDArray[np.float64], Hashable | None],
+        before: tuple[Any, Any, Hashable | None],
     ) -> None:
+        if self._last is not None:
+            self._release(self._last)
         self._last = _LastStep(
-            step_id,
-            self._t,
-            action,
-            source,
-            state,
-            decision,
-            *before,
-            tuple(self._sources),
+            step_id, self._t, action, source, state, decision, *before, tuple(self._sources)
         )
 
-    def _execute(self, action: Action, source: str) -> None:
-        assert self._trial is not None
-        obs, _, terminated, _, info = self._env.step(int(action))
-        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
+    def _advance(self, action: Any, source: str) -> None:
+        """The bookkeeping of an executed step."""
         self._episode.executed(action)
         self._sources.append(source)
         self._t += 1
-        outcome = None
-        if info["collided"]:
-            outcome = "collided"
-        elif terminated:
-            outcome = "passed"
-        elif self._t >= MAX_EPISODE_STEPS:
-            outcome = "truncated"
-        if outcome is not None:
-            self._outcome, self._phase = outcome, "done"
-            self.store.end_trial(self._trial, outcome, self._obs, info["true_state"])
+
+    def _finish(self, outcome: str, *final: Any) -> None:
+        """End the trial with ``outcome``; ``final`` is where it ended, as the store takes it."""
+        assert self._trial is not None
+        self._outcome, self._phase = outcome, "done"
+        self.store.end_trial(self._trial, outcome, *final)
 
     # -- views -----------------------------------------------------------------------------------
 
@@ -491,12 +561,7 @@ class TeachingConsole:
         out: dict[str, Any] = {
             "phase": self._phase,
             "session": str(self.store.path),
-            "actions": [a.name for a in Action],
-            "world": _WORLD,
-            "options": self.store.options,
-            "trial": self._trial,
-            "t": self._t,
-            "outcome": self._outcome,
+            **self._state_head(),
             "counts": {
                 "ce": counts["ce"],
                 "cd": counts["cd"],
@@ -506,30 +571,21 @@ class TeachingConsole:
                 "autonomy": counts["autonomous"] / steps if steps else 0.0,
             },
             "trial_counts": {s: self._sources.count(s) for s in ("ce", "cd", "autonomous")},
-            "trials": {o: counts[o] for o in ("passed", "collided", "truncated", "abandoned")},
+            "trials": {o: counts[o] for o in self._outcomes},
             "policy": {
                 "demonstrations": self._learner.n_demonstrations,
                 "labels": [] if policy is None else list(policy.label_names_),
+                **({} if policy is None else self._policy_choices(policy)),
                 "option_classes": []
                 if policy is None
                 else [o.name for o in policy.option_classes_],
                 "complete": False if policy is None else bool(policy.is_complete_),
             },
-            "robot": None,
-            "trajectory": [],
+            **self._state_world(),
             "trail_sources": list(self._sources),
             "request": None,
             "last_step": None,
         }
-        if self._trial is not None:
-            out["robot"] = {
-                "true": [float(v) for v in self._info["true_state"]],
-                "observed": [float(v) for v in self._obs],
-                "side": None
-                if self._info.get("committed_side") is None
-                else self._info["committed_side"].name,
-            }
-            out["trajectory"] = self._env.trajectory.tolist()
         if req is not None:
             d = req.decision
             out["request"] = {
@@ -539,22 +595,157 @@ class TeachingConsole:
                 "confidence": None if d is None else d.confidence,
                 "threshold": None if d is None else d.threshold,
                 "label": None if d is None else d.label,
-                "guess": None if d is None else _act(d.action).name,
+                "guess": None if d is None else self._name(d.action),
             }
         if last is not None:
             d = last.decision
             out["last_step"] = {
                 "id": last.id,
                 "t": last.t,
-                "action": last.action.name,
+                "action": self._name(last.action),
                 "source": last.source,
-                "correctable": last.source == "autonomous" and self._phase != "asking",
+                "correctable": last.source == "autonomous"
+                and self._phase != "asking"
+                and last.env_before is not None,
                 "label": None if d is None else d.label,
                 "confidence": None if d is None else d.confidence,
                 "threshold": None if d is None else d.threshold,
-                "choices": [] if d is None else sorted(_act(a).name for a in d.choices),
+                "choices": [] if d is None else self._choice_names(d.choices),
             }
         return out
+
+    def records(self) -> dict[str, Any]:
+        """What the session file holds: demonstrations, steps and trials."""
+        with self._lock:
+            return {
+                "session": str(self.store.path),
+                **self._records_head(),
+                "counts": self.store.counts(),
+                "demonstrations": [d.to_json() for d in self.store.demonstrations()],
+                "steps": [s.to_json() for s in self.store.steps()],
+                "trials": [
+                    {"trial": t.trial, "seed": t.seed, "outcome": t.outcome}
+                    for t in self.store.trials()
+                ],
+            }
+
+
+class TeachingConsole(_Turns):
+    """The robot, its learner and its session, advanced one turn at a time.
+
+    Parameters
+    ----------
+    store : SessionStore
+        The session. Its demonstrations are replayed into the learner, so the console resumes
+        the policy the session had; trials left running by an earlier server are marked
+        ``interrupted``.
+
+    Notes
+    -----
+    All public methods are thread-safe (one lock); they return :meth:`state` after the change.
+    """
+
+    store: SessionStore
+    _outcomes = ("passed", "collided", "truncated", "abandoned")
+
+    def __init__(self, store: SessionStore) -> None:
+        if not isinstance(store, SessionStore):
+            raise TypeError(f"store must be a SessionStore; got {type(store).__name__}")
+        self.store = store
+        self._lock = threading.RLock()
+        self._env = ObstacleAvoidanceEnv(**store.env_kwargs)
+        self._obs = np.zeros(2)
+        self._info: dict[str, Any] = {}
+        self._map_cache: tuple[tuple[int, bool], dict[str, Any]] | None = None
+        self._start_turns()
+
+    # -- the domain ------------------------------------------------------------------------------
+
+    def _new_policy(self, options: bool) -> ConfidencePolicy:
+        return make_policy(options, self.store.seed)
+
+    def _learner_actions(self) -> list[Any]:
+        return list(Action)
+
+    def _training_data(self) -> tuple[NDArray[np.float64], list[Any]]:
+        X, y = self.store.training_data()
+        return X, list(y)
+
+    def _parse(self, value: Any) -> Action:
+        return parse_action(value)
+
+    def _name(self, action: Any) -> str:
+        return _act(action).name
+
+    def _stored(self, action: Any) -> Action:
+        return _act(action)
+
+    _stored_action = _stored
+
+    def _choice_names(self, actions: Any) -> list[str]:
+        return sorted(_act(a).name for a in actions)
+
+    def _observed(self) -> NDArray[np.float64]:
+        return self._obs
+
+    def _start(self, seed: int) -> None:
+        obs, info = self._env.reset(seed=seed)
+        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
+
+    def _abandon(self) -> None:
+        assert self._trial is not None
+        self.store.end_trial(self._trial, "abandoned", self._obs, self._info.get("true_state"))
+
+    def _snapshot(self, undoable: bool = False) -> tuple[Any, Any, Hashable | None]:
+        # The obstacle world is small: every step keeps its copy.
+        return copy.deepcopy(self._env), (self._info, self._obs), self._episode.commitment
+
+    def _restore(self, last: _LastStep) -> None:
+        self._env = last.env_before
+        self._info, self._obs = last.before
+
+    def _env_fields(self) -> dict[str, Any]:
+        return {
+            "true_state": self._info["true_state"],
+            "valid_actions": self._info["valid_actions"],
+        }
+
+    def _execute(self, action: Any, source: str) -> None:
+        assert self._trial is not None
+        obs, _, terminated, _, info = self._env.step(int(action))
+        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
+        self._advance(action, source)
+        if info["collided"]:
+            self._finish("collided", self._obs, info["true_state"])
+        elif terminated:
+            self._finish("passed", self._obs, info["true_state"])
+        elif self._t >= MAX_EPISODE_STEPS:
+            self._finish("truncated", self._obs, info["true_state"])
+
+    # -- views -----------------------------------------------------------------------------------
+
+    def _state_head(self) -> dict[str, Any]:
+        return {
+            "actions": [a.name for a in Action],
+            "world": _WORLD,
+            "options": self.store.options,
+            "trial": self._trial,
+            "t": self._t,
+            "outcome": self._outcome,
+        }
+
+    def _state_world(self) -> dict[str, Any]:
+        if self._trial is None:
+            return {"robot": None, "trajectory": []}
+        side = self._info.get("committed_side")
+        return {
+            "robot": {
+                "true": [float(v) for v in self._info["true_state"]],
+                "observed": [float(v) for v in self._obs],
+                "side": None if side is None else side.name,
+            },
+            "trajectory": self._env.trajectory.tolist(),
+        }
 
     def policy_map(self) -> dict[str, Any]:
         """The policy over the map's grid: label of each cell, where it would ask, demonstrations.
@@ -593,17 +784,3 @@ class TeachingConsole:
             out["ask"] = (~res.autonomous).astype(int).tolist()
         self._map_cache = (key, out)
         return out
-
-    def records(self) -> dict[str, Any]:
-        """What the session file holds: demonstrations, steps and trials."""
-        with self._lock:
-            return {
-                "session": str(self.store.path),
-                "counts": self.store.counts(),
-                "demonstrations": [d.to_json() for d in self.store.demonstrations()],
-                "steps": [s.to_json() for s in self.store.steps()],
-                "trials": [
-                    {"trial": t.trial, "seed": t.seed, "outcome": t.outcome}
-                    for t in self.store.trials()
-                ],
-            }

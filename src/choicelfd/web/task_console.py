@@ -29,21 +29,17 @@ import copy
 import logging
 import os
 import threading
-from collections.abc import Callable, Hashable, Sequence
-from dataclasses import dataclass
+from collections.abc import Hashable, Sequence
 from typing import Any, TypeVar
 
 import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from choicelfd.commitment import Episode
-from choicelfd.data.records import Source
-from choicelfd.learner import CBALearner
-from choicelfd.policy import ConfidencePolicy, Decision
+from choicelfd.policy import ConfidencePolicy
 from choicelfd.tasks.base import Task
 from choicelfd.web._png import encode_png
-from choicelfd.web.console import BadInput, OutOfTurn, TeachingConsole
+from choicelfd.web.console import BadInput, TeachingConsole, _LastStep, _Turns
 from choicelfd.web.session import SessionError, SessionStore
 from choicelfd.web.task_session import TaskSessionStore, resolve_domain
 
@@ -180,32 +176,7 @@ def action_keys(names: Sequence[str]) -> list[list[str]]:
     return keys
 
 
-@dataclass(frozen=True)
-class _Request:
-    """The robot's open request for a demonstration."""
-
-    id: str
-    state: NDArray[np.float64]
-    decision: Decision | None
-
-
-@dataclass(frozen=True)
-class _LastStep:
-    """The last executed step, with the environment as it was before it (for a correction)."""
-
-    id: int
-    t: int
-    action: Hashable
-    source: str
-    state: NDArray[np.float64]
-    decision: Decision | None
-    env_before: gym.Env | None
-    state_before: NDArray[np.float64]
-    commitment: Hashable | None
-    sources_before: tuple[str, ...]
-
-
-class TaskConsole:
+class TaskConsole(_Turns):
     """A task's environment, its learner and its session, advanced one turn at a time.
 
     Parameters
@@ -223,6 +194,9 @@ class TaskConsole:
     change. Errors are :class:`~choicelfd.web.BadInput` and :class:`~choicelfd.web.OutOfTurn`,
     as in the obstacle console, and change nothing.
     """
+
+    store: TaskSessionStore
+    _outcomes = ("succeeded", "failed", "truncated", "abandoned")
 
     def __init__(self, store: TaskSessionStore, task: Task) -> None:
         if not isinstance(store, TaskSessionStore):
@@ -249,53 +223,27 @@ class TaskConsole:
                 f"the console shows the environment's frames: task {task.name!r} must make its "
                 f"environment with render_mode='rgb_array'; got render_mode={mode!r}"
             )
-        self._phase = "idle"
-        self._trial: int | None = None
-        self._t = 0
         self._state_vec = np.zeros(0)
-        self._outcome: str | None = None
-        self._request: _Request | None = None
-        self._last: _LastStep | None = None
-        self._sources: list[str] = []
         self._frame_version = 0
         self._frame: tuple[int, bytes] | None = None
-        n = store.interrupt_open_trials()
-        if n:
-            logger.info("marked %d trial(s) left running as interrupted", n)
-        self._learner = self._build_learner(store.options)
-        self._episode = Episode(self._learner.policy, np.random.default_rng(store.seed))
+        self._start_turns()
 
-    # -- the learner -----------------------------------------------------------------------------
+    # -- the domain ------------------------------------------------------------------------------
 
-    def _build_learner(self, options: bool) -> CBALearner:
-        """A learner trained on every stored demonstration, in the order they were given."""
-        learner = CBALearner(
-            make_task_policy(self.task, options, self.store.seed),
-            actions=self.task.actions,
-            random_state=self.store.seed,
-        )
+    def _new_policy(self, options: bool) -> ConfidencePolicy:
+        return make_task_policy(self.task, options, self.store.seed)
+
+    def _learner_actions(self) -> list[Any]:
+        return list(self.task.actions)
+
+    def _training_data(self) -> tuple[NDArray[np.float64], list[Any]]:
         X, names = self.store.training_data()
-        if names:
-            learner.add_demonstrations(X, [self._action_of[n] for n in names])
-            logger.info("resumed the policy from %d stored demonstrations", len(names))
-        return learner
-
-    @property
-    def learner(self) -> CBALearner:
-        """The learner (its policy is the robot's)."""
-        return self._learner
+        return X, [self._action_of[n] for n in names]
 
     @property
     def env(self) -> gym.Env:
         """The environment the robot is in (replaced by a copy when a step is corrected)."""
         return self._env
-
-    def _decide(self, state: NDArray[np.float64]) -> Decision | None:
-        policy = self._learner.policy_
-        if policy is None:
-            return None
-        self._episode.policy = policy
-        return self._episode.decide(state)
 
     def parse_action(self, value: Any, field: str = "action") -> Hashable:
         """The task's action named ``value`` (any case)."""
@@ -307,178 +255,32 @@ class TaskConsole:
             field,
         )
 
-    # -- turns -----------------------------------------------------------------------------------
+    def _parse(self, value: Any) -> Hashable:
+        return self.parse_action(value)
 
-    def _locked(self, fn: Callable[[], _T]) -> _T:
-        with self._lock:
-            return fn()
+    def _stored(self, action: Any) -> str:
+        return self._name(action)
 
-    def reset(self) -> dict[str, Any]:
-        """Start a new trial (an unfinished one is stored as ``abandoned``)."""
-        return self._locked(self._reset)
+    def _observed(self) -> NDArray[np.float64]:
+        return self._state_vec
 
-    def _reset(self) -> dict[str, Any]:
-        if self._trial is not None and self._outcome is None:
-            self.store.end_trial(self._trial, "abandoned", self._state_vec)
-        n = self.store.next_trial()
-        seed = int(np.random.SeedSequence(self.store.seed, spawn_key=(n,)).generate_state(1)[0])
-        trial = self.store.begin_trial(seed)
+    def _start(self, seed: int) -> None:
         obs, _ = self._env.reset(seed=seed)
-        self._trial, self._t, self._outcome = trial, 0, None
         self._state_vec = self._features(obs)
-        self._request = None
-        if self._last is not None and self._last.env_before is not None:
-            self._last.env_before.close()
-        self._last = None
-        self._sources = []
-        rng = np.random.default_rng(np.random.SeedSequence(self.store.seed, spawn_key=(n, 1)))
-        self._episode = Episode(self._learner.policy, rng)
-        self._phase = "ready"
         self._frame_version += 1
-        return self._state()
 
-    def step(self) -> dict[str, Any]:
-        """Advance one step: act when confident, otherwise stop and ask."""
-        return self._locked(self._step)
+    def _abandon(self) -> None:
+        assert self._trial is not None
+        self.store.end_trial(self._trial, "abandoned", self._state_vec)
 
-    def _step(self) -> dict[str, Any]:
-        self._require("step", ("ready",))
-        state = self._state_vec.copy()
-        decision = self._decide(state)
-        if decision is None or not decision.autonomous:
-            self._request = _Request(f"{self._trial}-{self._t}", state, decision)
-            self._phase = "asking"
-            return self._state()
-        action = decision.action
-        before = self._snapshot(undoable=True)
-        step_id = self.store.add_step(
-            **self._step_fields(state, decision), action=self._name(action), source="autonomous"
-        )
-        self._remember(step_id, action, "autonomous", state, decision, before)
-        self._execute(action, "autonomous")
-        return self._state()
-
-    def demonstrate(self, action: Any, request: Any) -> dict[str, Any]:
-        """Answer the open request ``request`` with ``action`` (Confident Execution)."""
-        return self._locked(lambda: self._demonstrate(action, request))
-
-    def _demonstrate(self, action: Any, request: Any) -> dict[str, Any]:
-        self._require("demonstrate", ("asking",))
-        assert self._request is not None
-        if request != self._request.id:
-            raise OutOfTurn(
-                "stale_request",
-                f"request {request!r} is not the robot's open request {self._request.id!r}",
-                "request",
-            )
-        act = self.parse_action(action)
-        req = self._request
-        before = self._snapshot()
-
-        def store_and_learn() -> int:
-            with self.store.transaction():
-                step_id = self.store.add_step(
-                    **self._step_fields(req.state, req.decision),
-                    action=self._name(act),
-                    source="ce",
-                )
-                self._learner.demonstrate(req.state, act, Source.CE)
-            return step_id
-
-        step_id = self._durably(store_and_learn)
-        logger.info("CE demonstration %s at %s", self._name(act), req.state)
-        self._request = None
-        self._phase = "ready"
-        self._remember(step_id, act, "ce", req.state, req.decision, before)
-        self._execute(act, "ce")
-        return self._state()
-
-    def correct(self, action: Any, step: Any) -> dict[str, Any]:
-        """Correct the last autonomous step ``step`` with ``action`` (Corrective Demonstration)."""
-        return self._locked(lambda: self._correct(action, step))
-
-    def _correct(self, action: Any, step: Any) -> dict[str, Any]:
-        if self._phase == "asking":
-            assert self._request is not None
-            raise OutOfTurn(
-                "asking",
-                f"the robot is asking for a demonstration (request {self._request.id!r}); answer "
-                "it with POST /api/demonstrate instead of correcting",
-            )
-        self._require("correct", ("ready", "done"))
-        last = self._last
-        if last is None:
-            raise OutOfTurn("nothing_to_correct", "no step of this trial can be corrected yet")
-        if isinstance(step, bool) or not isinstance(step, int):
-            raise BadInput("bad_step", f"step must be an integer step id; got {step!r}", "step")
-        if step != last.id:
-            raise OutOfTurn(
-                "not_last_step",
-                f"only the last step ({last.id}) can be corrected; got step {step}",
-                "step",
-            )
-        if last.source != "autonomous":
-            raise OutOfTurn(
-                "not_autonomous",
-                f"step {last.id} was a {last.source} step (the teacher's own action); only "
-                "an autonomous step can be corrected",
-                "step",
-            )
-        if last.env_before is None:
-            raise OutOfTurn(
-                "not_undoable",
-                f"step {last.id} cannot be taken back: the environment could not be copied "
-                "before it (see the server's log)",
-                "step",
-            )
-        act = self.parse_action(action)
-        if act == last.action:
-            raise BadInput(
-                "same_action",
-                f"the robot already took {self._name(act)} at step {last.id}; a correction must "
-                "be a different action",
-                "action",
-            )
-        trial = self._trial
-        assert trial is not None
-        reopen = self._outcome is not None
-
-        def store_and_learn() -> None:
-            with self.store.transaction():
-                self.store.correct_step(last.id, self._name(act))
-                if reopen:
-                    self.store.reopen_trial(trial)
-                self._learner.demonstrate(last.state, act, Source.CD)
-
-        self._durably(store_and_learn)
-        logger.info("CD correction %s -> %s", self._name(last.action), self._name(act))
-        # Put the environment back where the robot decided and execute the correction instead.
+    def _restore(self, last: _LastStep) -> None:
         self._env.close()
         self._env = last.env_before
-        self._state_vec = last.state_before
-        self._episode.commitment = last.commitment
-        self._sources = list(last.sources_before)
-        self._t, self._outcome, self._phase = last.t, None, "ready"
-        self._last = None  # its copy of the environment is the live one now
-        before = self._snapshot()
-        self._remember(last.id, act, "cd", last.state, last.decision, before)
-        self._execute(act, "cd")
-        return self._state()
+        self._state_vec = last.before
 
-    def set_options(self, enabled: Any) -> dict[str, Any]:
-        """Switch option classes on or off; the policy is refitted on the same demonstrations."""
-        return self._locked(lambda: self._set_options(enabled))
-
-    def _set_options(self, enabled: Any) -> dict[str, Any]:
-        if not isinstance(enabled, bool):
-            raise BadInput(
-                "bad_enabled", f"enabled must be true or false; got {enabled!r}", "enabled"
-            )
-        if enabled != self.store.options:
-            learner = self._build_learner(enabled)
-            self.store.set_options(enabled)
-            self._learner = learner
-        return self._state()
+    def _release(self, last: _LastStep) -> None:
+        if last.env_before is not None:
+            last.env_before.close()
 
     def close(self) -> None:
         """Close the environment (the store is the caller's)."""
@@ -493,42 +295,9 @@ class TaskConsole:
     def _features(self, obs: Any) -> NDArray[np.float64]:
         return np.asarray(self.task.features(obs), dtype=np.float64).reshape(-1)
 
-    def _durably(self, fn: Callable[[], _T]) -> _T:
-        """Run a store-and-learn transaction; on failure rebuild the learner from the store."""
-        try:
-            return fn()
-        except Exception:
-            logger.exception("storing a demonstration failed; reloading the policy from the store")
-            self._learner = self._build_learner(self.store.options)
-            raise
-
-    def _require(self, what: str, phases: tuple[str, ...]) -> None:
-        if self._phase in phases:
-            return
-        hint = {
-            "idle": "no trial is running; POST /api/reset to start one",
-            "asking": "the robot is waiting for a demonstration; POST /api/demonstrate",
-            "done": f"the trial is over ({self._outcome}); POST /api/reset for a new one",
-            "ready": "the robot is not asking; POST /api/step to advance it",
-        }[self._phase]
-        raise OutOfTurn("out_of_turn", f"cannot {what} now: {hint}")
-
-    def _step_fields(self, state: NDArray[np.float64], decision: Decision | None) -> dict[str, Any]:
-        assert self._trial is not None
-        d = decision
+    def _env_fields(self) -> dict[str, Any]:
         valid = self.task.valid(self._env)
-        return {
-            "trial": self._trial,
-            "t": self._t,
-            "state": state,
-            "valid_actions": None if valid is None else [self._name(a) for a in valid],
-            "policy_action": None if d is None else self._name(d.action),
-            "confidence": 0.0 if d is None else d.confidence,
-            "threshold": 0.0 if d is None else d.threshold,
-            "label": "" if d is None else d.label,
-            "reason": "no_data" if d is None else d.reason,
-            "policy_version": self._learner.n_demonstrations,
-        }
+        return {"valid_actions": None if valid is None else [self._name(a) for a in valid]}
 
     def _snapshot(
         self, undoable: bool = False
@@ -545,39 +314,19 @@ class TaskConsole:
                 logger.exception("cannot copy the environment; this step will not be correctable")
         return env, self._state_vec.copy(), self._episode.commitment
 
-    def _remember(
-        self,
-        step_id: int,
-        action: Hashable,
-        source: str,
-        state: NDArray[np.float64],
-        decision: Decision | None,
-        before: tuple[gym.Env | None, NDArray[np.float64], Hashable | None],
-    ) -> None:
-        if self._last is not None and self._last.env_before is not None:
-            self._last.env_before.close()
-        self._last = _LastStep(
-            step_id, self._t, action, source, state, decision, *before, tuple(self._sources)
-        )
-
     def _execute(self, action: Hashable, source: str) -> None:
-        assert self._trial is not None
         obs, _, terminated, truncated, info = self._env.step(self.task.to_env(action))
         self._state_vec = self._features(obs)
-        self._episode.executed(action)
-        self._sources.append(source)
-        self._t += 1
+        self._advance(action, source)
         self._frame_version += 1
         if not (terminated or truncated or self._t >= self.task.max_steps):
             return
         if self.task.success(info, bool(terminated), bool(truncated)):
-            outcome = "succeeded"
+            self._finish("succeeded", self._state_vec)
         elif terminated:
-            outcome = "failed"
+            self._finish("failed", self._state_vec)
         else:
-            outcome = "truncated"
-        self._outcome, self._phase = outcome, "done"
-        self.store.end_trial(self._trial, outcome, self._state_vec)
+            self._finish("truncated", self._state_vec)
 
     # -- views -----------------------------------------------------------------------------------
 
@@ -595,23 +344,12 @@ class TaskConsole:
             self._frame = (self._frame_version, png)
             return png
 
-    def _names_of(self, actions: Any) -> list[str]:
+    def _choice_names(self, actions: Any) -> list[str]:
         chosen = set(actions)
         return [self._name(a) for a in self.task.actions if a in chosen]
 
-    def state(self) -> dict[str, Any]:
-        """Everything the page shows, as JSON-ready data."""
-        return self._locked(self._state)
-
-    def _state(self) -> dict[str, Any]:
-        counts = self.store.counts()
-        policy = self._learner.policy_
-        req = self._request
-        last = self._last
-        steps = counts["steps"]
-        out: dict[str, Any] = {
-            "phase": self._phase,
-            "session": str(self.store.path),
+    def _state_head(self) -> dict[str, Any]:
+        return {
             "domain": self.task.name,
             "description": self.task.description,
             "actions": [
@@ -624,69 +362,10 @@ class TaskConsole:
             "outcome": self._outcome,
             "frame": {"version": self._frame_version, "url": f"/api/frame?v={self._frame_version}"},
             "features": self._state_vec.tolist() if self._trial is not None else None,
-            "counts": {
-                "ce": counts["ce"],
-                "cd": counts["cd"],
-                "autonomous": counts["autonomous"],
-                "steps": steps,
-                "demonstrations": counts["demonstrations"],
-                "autonomy": counts["autonomous"] / steps if steps else 0.0,
-            },
-            "trial_counts": {s: self._sources.count(s) for s in ("ce", "cd", "autonomous")},
-            "trials": {o: counts[o] for o in ("succeeded", "failed", "truncated", "abandoned")},
-            "policy": {
-                "demonstrations": self._learner.n_demonstrations,
-                "labels": [] if policy is None else list(policy.label_names_),
-                "choices": [] if policy is None else [self._names_of(s) for s in policy.labels_],
-                "option_classes": []
-                if policy is None
-                else [o.name for o in policy.option_classes_],
-                "complete": False if policy is None else bool(policy.is_complete_),
-            },
-            "trail_sources": list(self._sources),
-            "request": None,
-            "last_step": None,
         }
-        if req is not None:
-            d = req.decision
-            out["request"] = {
-                "id": req.id,
-                "state": req.state.tolist(),
-                "reason": "no_data" if d is None else d.reason,
-                "confidence": None if d is None else d.confidence,
-                "threshold": None if d is None else d.threshold,
-                "label": None if d is None else d.label,
-                "guess": None if d is None else self._name(d.action),
-            }
-        if last is not None:
-            d = last.decision
-            out["last_step"] = {
-                "id": last.id,
-                "t": last.t,
-                "action": self._name(last.action),
-                "source": last.source,
-                "correctable": last.source == "autonomous"
-                and self._phase != "asking"
-                and last.env_before is not None,
-                "label": None if d is None else d.label,
-                "confidence": None if d is None else d.confidence,
-                "threshold": None if d is None else d.threshold,
-                "choices": [] if d is None else self._names_of(d.choices),
-            }
-        return out
 
-    def records(self) -> dict[str, Any]:
-        """What the session file holds: demonstrations, steps and trials."""
-        with self._lock:
-            return {
-                "session": str(self.store.path),
-                "domain": self.store.domain,
-                "actions": list(self.store.action_names),
-                "counts": self.store.counts(),
-                "demonstrations": [d.to_json() for d in self.store.demonstrations()],
-                "steps": [s.to_json() for s in self.store.steps()],
-                "trials": [
-                    {"trial": t.trial, "seed": t.seed, "outcome": t.outcome}
-                    for t in self.store.trials()
-                ],
-            }
+    def _policy_choices(self, policy: ConfidencePolicy) -> dict[str, Any]:
+        return {"choices": [self._choice_names(s) for s in policy.labels_]}
+
+    def _records_head(self) -> dict[str, Any]:
+        return {"domain": self.store.domain, "actions": list(self.store.action_names)}
