@@ -628,6 +628,131 @@ class _SessionFile:
             out[o] = int(by_outcome.get(o, 0))
         return out
 
+    # -- rows (shared by the formats; a format names its state and final-state columns) --------
+
+    #: The columns a step's (and a demonstration's) state is stored in.
+    _state_columns: ClassVar[tuple[str, ...]]
+    #: The columns of ``steps`` that hold its states.
+    _step_columns: ClassVar[tuple[str, ...]]
+    #: The columns of ``trials`` that say where a trial ended.
+    _final_columns: ClassVar[tuple[str, ...]]
+
+    def _write_schema(self, schema: str, meta: dict[str, str]) -> None:
+        """Create the tables of a new file and fill its ``meta`` table, in one transaction."""
+        with self.transaction():
+            for statement in schema.split(";"):
+                if statement.strip():
+                    self._db.execute(statement)
+            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+
+    def _end_trial(self, trial: int, outcome: str, final: Sequence[Any]) -> None:
+        """Store ``outcome`` of ``trial`` and its :attr:`_final_columns` values ``final``."""
+        if outcome not in self._outcomes:
+            raise ValueError(f"outcome must be one of {self._outcomes}; got {outcome!r}")
+        sets = ", ".join(f"{c} = ?" for c in ("outcome", *self._final_columns))
+        with self.transaction():
+            self._db.execute(
+                f"UPDATE trials SET {sets} WHERE trial = ?", (outcome, *final, int(trial))
+            )
+
+    def reopen_trial(self, trial: int) -> None:
+        """Mark ``trial`` as running again (its last step was corrected after it ended)."""
+        sets = ", ".join(f"{c} = NULL" for c in ("outcome", *self._final_columns))
+        with self.transaction():
+            self._db.execute(f"UPDATE trials SET {sets} WHERE trial = ?", (int(trial),))
+
+    def _trial_rows(self) -> list[Any]:
+        """``trials`` rows: trial, seed, started, outcome, then the final-state columns."""
+        cols = ", ".join(("trial", "seed", "started", "outcome", *self._final_columns))
+        return self._db.execute(f"SELECT {cols} FROM trials ORDER BY trial").fetchall()
+
+    @staticmethod
+    def _check_source(source: str) -> None:
+        if source not in _SOURCES:
+            raise ValueError(f"source must be one of {_SOURCES}; got {source!r}")
+        if source == "cd":
+            raise ValueError("a cd step is stored with correct_step(), not add_step()")
+
+    def _insert_step(self, row: dict[str, Any]) -> int:
+        """Store the ``steps`` row ``row`` (a ``ce`` step's demonstration too); return its id."""
+        now = time.time()
+        row = {**row, "created": now}
+        with self.transaction():
+            cur = self._db.execute(
+                f"INSERT INTO steps ({', '.join(row)}) VALUES ({', '.join('?' * len(row))})",
+                tuple(row.values()),
+            )
+            step_id = int(cur.lastrowid or 0)
+            if row["source"] == "ce":
+                state = tuple(row[c] for c in self._state_columns)
+                self._insert_demonstration(step_id, state, row["action"], "ce", now)
+        return step_id
+
+    def _insert_demonstration(
+        self, step_id: int, state: Sequence[Any], action: str, source: str, created: float
+    ) -> None:
+        cols = ", ".join(("step", *self._state_columns, "action", "source", "created"))
+        marks = ", ".join("?" * (len(self._state_columns) + 4))
+        self._db.execute(
+            f"INSERT INTO demonstrations ({cols}) VALUES ({marks})",
+            (step_id, *state, action, source, created),
+        )
+
+    def _correct_step(self, step_id: int, action: str) -> None:
+        """Turn autonomous step ``step_id`` into a ``cd`` step with ``action`` (stored form)."""
+        n = len(self._state_columns)
+        with self.transaction():
+            row = self._db.execute(
+                f"SELECT {', '.join(self._state_columns)}, source, action FROM steps WHERE id = ?",
+                (int(step_id),),
+            ).fetchone()
+            if row is None:
+                raise ValueError(f"there is no step {step_id} in {self.path}")
+            if row[n] != "autonomous":
+                raise ValueError(
+                    f"step {step_id} was a {row[n]} step; only an autonomous step can be corrected"
+                )
+            self._db.execute(
+                "UPDATE steps SET action = ?, source = 'cd', policy_action = ? WHERE id = ?",
+                (action, row[n + 1], int(step_id)),
+            )
+            self._insert_demonstration(int(step_id), row[:n], action, "cd", time.time())
+
+    def _step_rows(self, trial: int | None) -> list[tuple[dict[str, Any], tuple[Any, ...]]]:
+        """``steps`` rows (of ``trial`` only, when given), in order of execution.
+
+        Each as ``(fields, own)``: the fields every format reads alike (id, trial, t, source,
+        confidence, threshold, label, reason, policy_version), and the format's own values (its
+        :attr:`_step_columns`, then action, policy_action, valid) as stored.
+        """
+        own = (*self._step_columns, "action", "policy_action", "valid")
+        common = ("id", "trial", "t", "source", "confidence", "threshold", "label", "reason")
+        sql = f"SELECT {', '.join((*common, 'policy_version', *own))} FROM steps"
+        args: tuple[int, ...] = ()
+        if trial is not None:
+            sql += " WHERE trial = ?"
+            args = (int(trial),)
+        out = []
+        for r in self._db.execute(sql + " ORDER BY id", args).fetchall():
+            fields = {
+                "id": int(r[0]),
+                "trial": int(r[1]),
+                "t": int(r[2]),
+                "source": str(r[3]),
+                "confidence": float(r[4]),
+                "threshold": float(r[5]),
+                "label": str(r[6]),
+                "reason": str(r[7]),
+                "policy_version": int(r[8]),
+            }
+            out.append((fields, tuple(r[9:])))
+        return out
+
+    def _demonstration_rows(self) -> list[Any]:
+        """``demonstrations`` rows: id, step, the state columns, action, source."""
+        cols = ", ".join(("id", "step", *self._state_columns, "action", "source"))
+        return self._db.execute(f"SELECT {cols} FROM demonstrations ORDER BY id").fetchall()
+
 
 class SessionStore(_SessionFile):
     """A teaching session stored in an SQLite file (WAL, ``synchronous=FULL``).
@@ -659,6 +784,9 @@ class SessionStore(_SessionFile):
 
     _version = SESSION_VERSION
     _outcomes = OUTCOMES
+    _state_columns = ("x", "y")
+    _step_columns = ("x", "y", "true_x", "true_y")
+    _final_columns = ("final_x", "final_y", "final_true_x", "final_true_y")
 
     def __init__(
         self,
@@ -677,20 +805,16 @@ class SessionStore(_SessionFile):
 
         options, env_kwargs = self._new_options, self._new_env_kwargs
 
-        with self.transaction():
-            for statement in _SCHEMA.split(";"):
-                if statement.strip():
-                    self._db.execute(statement)
-            meta = {
-                "format": SESSION_FORMAT,
-                "version": str(SESSION_VERSION),
-                "seed": str(seed),
-                "options": "1" if options else "0",
-                "env_kwargs": json.dumps({k: float(v) for k, v in env_kwargs.items()}),
-                "created": repr(time.time()),
-                "choicelfd": __version__,
-            }
-            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+        meta = {
+            "format": SESSION_FORMAT,
+            "version": str(SESSION_VERSION),
+            "seed": str(seed),
+            "options": "1" if options else "0",
+            "env_kwargs": json.dumps({k: float(v) for k, v in env_kwargs.items()}),
+            "created": repr(time.time()),
+            "choicelfd": __version__,
+        }
+        self._write_schema(_SCHEMA, meta)
         logger.info("created session %s (seed %d)", self.path, seed)
 
     @property
@@ -706,36 +830,16 @@ class SessionStore(_SessionFile):
         final_true_state: ArrayLike | None = None,
     ) -> None:
         """Store how ``trial`` ended (one of :data:`OUTCOMES`) and where the robot was."""
-        if outcome not in OUTCOMES:
-            raise ValueError(f"outcome must be one of {OUTCOMES}; got {outcome!r}")
         fs = (None, None) if final_state is None else _pair(final_state, "final_state")
         ft = (
             (None, None)
             if final_true_state is None
             else _pair(final_true_state, "final_true_state")
         )
-        with self.transaction():
-            self._db.execute(
-                "UPDATE trials SET outcome = ?, final_x = ?, final_y = ?, final_true_x = ?, "
-                "final_true_y = ? WHERE trial = ?",
-                (outcome, *fs, *ft, int(trial)),
-            )
-
-    def reopen_trial(self, trial: int) -> None:
-        """Mark ``trial`` as running again (its last step was corrected after it ended)."""
-        with self.transaction():
-            self._db.execute(
-                "UPDATE trials SET outcome = NULL, final_x = NULL, final_y = NULL, "
-                "final_true_x = NULL, final_true_y = NULL WHERE trial = ?",
-                (int(trial),),
-            )
+        self._end_trial(trial, outcome, (*fs, *ft))
 
     def trials(self) -> list[StoredTrial]:
         """Every trial, in order."""
-        rows = self._db.execute(
-            "SELECT trial, seed, started, outcome, final_x, final_y, final_true_x, final_true_y "
-            "FROM trials ORDER BY trial"
-        ).fetchall()
         return [
             StoredTrial(
                 int(r[0]),
@@ -745,7 +849,7 @@ class SessionStore(_SessionFile):
                 None if r[4] is None else (float(r[4]), float(r[5])),
                 None if r[6] is None else (float(r[6]), float(r[7])),
             )
-            for r in rows
+            for r in self._trial_rows()
         ]
 
     # -- steps and demonstrations ----------------------------------------------------------------
@@ -768,47 +872,30 @@ class SessionStore(_SessionFile):
         policy_version: int = 0,
     ) -> int:
         """Store an executed step; a ``ce`` step stores its demonstration too. Return the id."""
-        if source not in _SOURCES:
-            raise ValueError(f"source must be one of {_SOURCES}; got {source!r}")
-        if source == "cd":
-            raise ValueError("a cd step is stored with correct_step(), not add_step()")
+        self._check_source(source)
         x, y = _pair(state, "state")
         tx, ty = _pair(true_state, "true_state")
         act = _action(action, "action")
         pol = None if policy_action is None else _action(policy_action, "policy_action").name
-        now = time.time()
-        with self.transaction():
-            cur = self._db.execute(
-                "INSERT INTO steps (trial, t, x, y, true_x, true_y, action, source, "
-                "policy_action, confidence, threshold, label, reason, valid, policy_version, "
-                "created) VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    int(trial),
-                    int(t),
-                    x,
-                    y,
-                    tx,
-                    ty,
-                    act.name,
-                    source,
-                    pol,
-                    float(confidence),
-                    float(threshold),
-                    str(label),
-                    str(reason),
-                    _letters(valid_actions),
-                    int(policy_version),
-                    now,
-                ),
-            )
-            step_id = int(cur.lastrowid or 0)
-            if source == "ce":
-                self._db.execute(
-                    "INSERT INTO demonstrations (step, x, y, action, source, created) "
-                    "VALUES (?, ?, ?, ?, 'ce', ?)",
-                    (step_id, x, y, act.name, now),
-                )
-        return step_id
+        return self._insert_step(
+            {
+                "trial": int(trial),
+                "t": int(t),
+                "x": x,
+                "y": y,
+                "true_x": tx,
+                "true_y": ty,
+                "action": act.name,
+                "source": source,
+                "policy_action": pol,
+                "confidence": float(confidence),
+                "threshold": float(threshold),
+                "label": str(label),
+                "reason": str(reason),
+                "valid": _letters(valid_actions),
+                "policy_version": int(policy_version),
+            }
+        )
 
     def correct_step(self, step_id: int, action: Action | str) -> None:
         """Turn autonomous step ``step_id`` into a corrective demonstration with ``action``.
@@ -816,68 +903,29 @@ class SessionStore(_SessionFile):
         The step keeps its decision-time state; its ``action`` becomes the correction, its
         ``source`` ``cd``, and the demonstration is appended to the learner's data.
         """
-        act = _action(action, "action")
-        with self.transaction():
-            row = self._db.execute(
-                "SELECT x, y, source, action FROM steps WHERE id = ?", (int(step_id),)
-            ).fetchone()
-            if row is None:
-                raise ValueError(f"there is no step {step_id} in {self.path}")
-            if row[2] != "autonomous":
-                raise ValueError(
-                    f"step {step_id} was a {row[2]} step; only an autonomous step can be corrected"
-                )
-            self._db.execute(
-                "UPDATE steps SET action = ?, source = 'cd', policy_action = ? WHERE id = ?",
-                (act.name, row[3], int(step_id)),
-            )
-            self._db.execute(
-                "INSERT INTO demonstrations (step, x, y, action, source, created) "
-                "VALUES (?, ?, ?, ?, 'cd', ?)",
-                (int(step_id), float(row[0]), float(row[1]), act.name, time.time()),
-            )
+        self._correct_step(step_id, _action(action, "action").name)
 
     def steps(self, trial: int | None = None) -> list[StoredStep]:
         """Every executed step (of ``trial`` only, when given), in order of execution."""
-        sql = (
-            "SELECT id, trial, t, x, y, true_x, true_y, action, source, policy_action, "
-            "confidence, threshold, label, reason, valid, policy_version FROM steps"
-        )
-        args: tuple[int, ...] = ()
-        if trial is not None:
-            sql += " WHERE trial = ?"
-            args = (int(trial),)
-        rows = self._db.execute(sql + " ORDER BY id", args).fetchall()
         return [
             StoredStep(
-                id=int(r[0]),
-                trial=int(r[1]),
-                t=int(r[2]),
-                state=(float(r[3]), float(r[4])),
-                true_state=(float(r[5]), float(r[6])),
-                action=Action[r[7]],
-                source=str(r[8]),
-                policy_action=None if r[9] is None else Action[r[9]],
-                confidence=float(r[10]),
-                threshold=float(r[11]),
-                label=str(r[12]),
-                reason=str(r[13]),
-                valid_actions=frozenset(Action[c] for c in r[14]),
-                policy_version=int(r[15]),
+                **fields,
+                state=(float(x), float(y)),
+                true_state=(float(tx), float(ty)),
+                action=Action[act],
+                policy_action=None if pol is None else Action[pol],
+                valid_actions=frozenset(Action[c] for c in valid),
             )
-            for r in rows
+            for fields, (x, y, tx, ty, act, pol, valid) in self._step_rows(trial)
         ]
 
     def demonstrations(self) -> list[StoredDemonstration]:
         """Every demonstration, in the order the learner received them."""
-        rows = self._db.execute(
-            "SELECT id, step, x, y, action, source FROM demonstrations ORDER BY id"
-        ).fetchall()
         return [
             StoredDemonstration(
                 int(r[0]), int(r[1]), (float(r[2]), float(r[3])), Action[r[4]], str(r[5])
             )
-            for r in rows
+            for r in self._demonstration_rows()
         ]
 
     def training_data(self) -> tuple[NDArray[np.float64], list[Action]]:

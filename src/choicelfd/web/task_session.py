@@ -49,7 +49,6 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from choicelfd.web.session import (
-    _SOURCES,
     SESSION_FORMAT,
     SessionError,
     SessionStore,
@@ -233,6 +232,9 @@ class TaskSessionStore(_SessionFile):
 
     _version = TASK_SESSION_VERSION
     _outcomes = TASK_OUTCOMES
+    _state_columns = ("state",)
+    _step_columns = ("state",)
+    _final_columns = ("final_state",)
 
     def __init__(
         self,
@@ -267,21 +269,17 @@ class TaskSessionStore(_SessionFile):
             raise SessionError(
                 f"a new session file {self.path} needs its domain and the task's action names"
             )
-        with self.transaction():
-            for statement in _SCHEMA.split(";"):
-                if statement.strip():
-                    self._db.execute(statement)
-            meta = {
-                "format": SESSION_FORMAT,
-                "version": str(TASK_SESSION_VERSION),
-                "domain": self._new_domain,
-                "actions": json.dumps(list(self._new_actions)),
-                "seed": str(seed),
-                "options": "1" if self._new_options else "0",
-                "created": repr(time.time()),
-                "choicelfd": __version__,
-            }
-            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
+        meta = {
+            "format": SESSION_FORMAT,
+            "version": str(TASK_SESSION_VERSION),
+            "domain": self._new_domain,
+            "actions": json.dumps(list(self._new_actions)),
+            "seed": str(seed),
+            "options": "1" if self._new_options else "0",
+            "created": repr(time.time()),
+            "choicelfd": __version__,
+        }
+        self._write_schema(_SCHEMA, meta)
         logger.info("created %s session %s (seed %d)", self._new_domain, self.path, seed)
 
     def _check_meta(self, meta: dict[str, str]) -> None:
@@ -328,28 +326,11 @@ class TaskSessionStore(_SessionFile):
 
     def end_trial(self, trial: int, outcome: str, final_state: ArrayLike | None = None) -> None:
         """Store how ``trial`` ended (one of :data:`TASK_OUTCOMES`) and the last state."""
-        if outcome not in TASK_OUTCOMES:
-            raise ValueError(f"outcome must be one of {TASK_OUTCOMES}; got {outcome!r}")
         fs = None if final_state is None else _vector(final_state, "final_state")
-        with self.transaction():
-            self._db.execute(
-                "UPDATE trials SET outcome = ?, final_state = ? WHERE trial = ?",
-                (outcome, fs, int(trial)),
-            )
-
-    def reopen_trial(self, trial: int) -> None:
-        """Mark ``trial`` as running again (its last step was corrected after it ended)."""
-        with self.transaction():
-            self._db.execute(
-                "UPDATE trials SET outcome = NULL, final_state = NULL WHERE trial = ?",
-                (int(trial),),
-            )
+        self._end_trial(trial, outcome, (fs,))
 
     def trials(self) -> list[TaskTrial]:
         """Every trial, in order."""
-        rows = self._db.execute(
-            "SELECT trial, seed, started, outcome, final_state FROM trials ORDER BY trial"
-        ).fetchall()
         return [
             TaskTrial(
                 int(r[0]),
@@ -358,7 +339,7 @@ class TaskSessionStore(_SessionFile):
                 r[3],
                 None if r[4] is None else _read_vector(r[4]),
             )
-            for r in rows
+            for r in self._trial_rows()
         ]
 
     # -- steps and demonstrations ----------------------------------------------------------------
@@ -380,106 +361,50 @@ class TaskSessionStore(_SessionFile):
         policy_version: int = 0,
     ) -> int:
         """Store an executed step; a ``ce`` step stores its demonstration too. Return the id."""
-        if source not in _SOURCES:
-            raise ValueError(f"source must be one of {_SOURCES}; got {source!r}")
-        if source == "cd":
-            raise ValueError("a cd step is stored with correct_step(), not add_step()")
+        self._check_source(source)
         vec = _vector(state, "state")
         act = self._name(action, "action")
         pol = None if policy_action is None else self._name(policy_action, "policy_action")
         valid = None if valid_actions is None else self._names(valid_actions)
-        now = time.time()
-        with self.transaction():
-            cur = self._db.execute(
-                "INSERT INTO steps (trial, t, state, action, source, policy_action, confidence, "
-                "threshold, label, reason, valid, policy_version, created) "
-                "VALUES (?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?, ?)",
-                (
-                    int(trial),
-                    int(t),
-                    vec,
-                    act,
-                    source,
-                    pol,
-                    float(confidence),
-                    float(threshold),
-                    str(label),
-                    str(reason),
-                    valid,
-                    int(policy_version),
-                    now,
-                ),
-            )
-            step_id = int(cur.lastrowid or 0)
-            if source == "ce":
-                self._db.execute(
-                    "INSERT INTO demonstrations (step, state, action, source, created) "
-                    "VALUES (?, ?, ?, 'ce', ?)",
-                    (step_id, vec, act, now),
-                )
-        return step_id
+        return self._insert_step(
+            {
+                "trial": int(trial),
+                "t": int(t),
+                "state": vec,
+                "action": act,
+                "source": source,
+                "policy_action": pol,
+                "confidence": float(confidence),
+                "threshold": float(threshold),
+                "label": str(label),
+                "reason": str(reason),
+                "valid": valid,
+                "policy_version": int(policy_version),
+            }
+        )
 
     def correct_step(self, step_id: int, action: str) -> None:
         """Turn autonomous step ``step_id`` into a corrective demonstration with ``action``."""
-        act = self._name(action, "action")
-        with self.transaction():
-            row = self._db.execute(
-                "SELECT state, source, action FROM steps WHERE id = ?", (int(step_id),)
-            ).fetchone()
-            if row is None:
-                raise ValueError(f"there is no step {step_id} in {self.path}")
-            if row[1] != "autonomous":
-                raise ValueError(
-                    f"step {step_id} was a {row[1]} step; only an autonomous step can be corrected"
-                )
-            self._db.execute(
-                "UPDATE steps SET action = ?, source = 'cd', policy_action = ? WHERE id = ?",
-                (act, row[2], int(step_id)),
-            )
-            self._db.execute(
-                "INSERT INTO demonstrations (step, state, action, source, created) "
-                "VALUES (?, ?, ?, 'cd', ?)",
-                (int(step_id), row[0], act, time.time()),
-            )
+        self._correct_step(step_id, self._name(action, "action"))
 
     def steps(self, trial: int | None = None) -> list[TaskStep]:
         """Every executed step (of ``trial`` only, when given), in order of execution."""
-        sql = (
-            "SELECT id, trial, t, state, action, source, policy_action, confidence, threshold, "
-            "label, reason, valid, policy_version FROM steps"
-        )
-        args: tuple[int, ...] = ()
-        if trial is not None:
-            sql += " WHERE trial = ?"
-            args = (int(trial),)
-        rows = self._db.execute(sql + " ORDER BY id", args).fetchall()
         return [
             TaskStep(
-                id=int(r[0]),
-                trial=int(r[1]),
-                t=int(r[2]),
-                state=_read_vector(r[3]),
-                action=str(r[4]),
-                source=str(r[5]),
-                policy_action=None if r[6] is None else str(r[6]),
-                confidence=float(r[7]),
-                threshold=float(r[8]),
-                label=str(r[9]),
-                reason=str(r[10]),
-                valid_actions=None if r[11] is None else tuple(json.loads(r[11])),
-                policy_version=int(r[12]),
+                **fields,
+                state=_read_vector(state),
+                action=str(act),
+                policy_action=None if pol is None else str(pol),
+                valid_actions=None if valid is None else tuple(json.loads(valid)),
             )
-            for r in rows
+            for fields, (state, act, pol, valid) in self._step_rows(trial)
         ]
 
     def demonstrations(self) -> list[TaskDemonstration]:
         """Every demonstration, in the order the learner received them."""
-        rows = self._db.execute(
-            "SELECT id, step, state, action, source FROM demonstrations ORDER BY id"
-        ).fetchall()
         return [
             TaskDemonstration(int(r[0]), int(r[1]), _read_vector(r[2]), str(r[3]), str(r[4]))
-            for r in rows
+            for r in self._demonstration_rows()
         ]
 
     def training_data(self) -> tuple[NDArray[np.float64], list[str]]:
