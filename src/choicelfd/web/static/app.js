@@ -271,10 +271,8 @@ function renderLegend() {
 // -- the text around the drawings --------------------------------------------------------------
 
 function renderStatus() {
-  const el = $("status"), text = $("status-text");
-  el.dataset.phase = state.phase;
-  el.className = "status" + (state.outcome ? " " + state.outcome : "");
-  document.body.classList.toggle("asking", state.phase === "asking");
+  const text = $("status-text");
+  renderPhase();
   const last = state.last_step;
   let msg;
   if (state.phase === "idle") {
@@ -298,26 +296,12 @@ function renderStatus() {
 }
 
 function renderSide() {
-  const c = state.counts;
-  $("session-name").textContent = state.session;
-  $("count-ce").textContent = c.ce;
-  $("count-cd").textContent = c.cd;
-  $("count-auto").textContent = c.autonomous;
-  $("count-autonomy").textContent = `${Math.round(100 * c.autonomy)}%`;
-  $("count-demos").textContent = c.demonstrations;
+  renderCounts();
   $("count-trials").textContent = `${state.trials.passed} / ${state.trials.collided}`;
-  $("options").checked = state.options;
-  const p = state.policy;
-  if (!p.demonstrations) {
-    $("policy-text").textContent = "No demonstrations yet: the robot will ask.";
-  } else {
-    const tags = p.labels.map((n) => {
-      const col = n.length === 1 ? COLOURS[n] : "#5b5f97";
-      return `<span class="tag" style="background:${col}">${n}</span>`;
-    }).join("");
-    const opt = p.option_classes.length ? `option classes: ${p.option_classes.join(", ")}` : "no option class yet";
-    $("policy-text").innerHTML = `Trained on ${p.demonstrations} demonstrations. Labels ${tags}<br>${opt}${p.complete ? " · complete (every threshold 0)" : ""}.`;
-  }
+  renderPolicy((n) => {
+    const col = n.length === 1 ? COLOURS[n] : "#5b5f97";
+    return `<span class="tag" style="background:${col}">${n}</span>`;
+  }, (s) => s);
 }
 
 let previous = null;

@@ -133,6 +133,39 @@ async function tick() {
   }
 }
 
+// -- the text around the page's own views ---------------------------------------------------
+
+function renderPhase() {
+  // The status bar's phase and outcome (the page writes its message into #status-text).
+  const el = $("status");
+  el.dataset.phase = state.phase;
+  el.className = "status" + (state.outcome ? " " + state.outcome : "");
+  document.body.classList.toggle("asking", state.phase === "asking");
+}
+
+function renderCounts() {
+  const c = state.counts;
+  $("session-name").textContent = state.session;
+  $("count-ce").textContent = c.ce;
+  $("count-cd").textContent = c.cd;
+  $("count-auto").textContent = c.autonomous;
+  $("count-autonomy").textContent = `${Math.round(100 * c.autonomy)}%`;
+  $("count-demos").textContent = c.demonstrations;
+  $("options").checked = state.options;
+}
+
+function renderPolicy(tag, text) {
+  // The policy's summary; tag(label, i) draws a label, text(s) escapes a name as the page needs.
+  const p = state.policy;
+  if (!p.demonstrations) {
+    $("policy-text").textContent = "No demonstrations yet: the robot will ask.";
+  } else {
+    const tags = p.labels.map(tag).join("");
+    const opt = p.option_classes.length ? `option classes: ${text(p.option_classes.join(", "))}` : "no option class yet";
+    $("policy-text").innerHTML = `Trained on ${p.demonstrations} demonstrations. Labels ${tags}<br>${opt}${p.complete ? " · complete (every threshold 0)" : ""}.`;
+  }
+}
+
 // -- the log and the errors ------------------------------------------------------------------
 
 const logItems = [];

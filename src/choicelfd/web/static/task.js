@@ -70,10 +70,8 @@ function keysHint() {
 }
 
 function renderStatus() {
-  const el = $("status"), text = $("status-text");
-  el.dataset.phase = state.phase;
-  el.className = "status" + (state.outcome ? " " + state.outcome : "");
-  document.body.classList.toggle("asking", state.phase === "asking");
+  const text = $("status-text");
+  renderPhase();
   const last = state.last_step;
   let msg;
   if (state.phase === "idle") {
@@ -98,31 +96,17 @@ function renderStatus() {
 }
 
 function renderSide() {
-  const c = state.counts;
   $("domain").textContent = state.domain;
   const d = state.description || "";
   $("description").textContent = d && !d.endsWith(".") ? d + "." : d;
-  $("session-name").textContent = state.session;
-  $("count-ce").textContent = c.ce;
-  $("count-cd").textContent = c.cd;
-  $("count-auto").textContent = c.autonomous;
-  $("count-autonomy").textContent = `${Math.round(100 * c.autonomy)}%`;
-  $("count-demos").textContent = c.demonstrations;
+  renderCounts();
   $("count-trials").textContent = `${state.trials.succeeded} / ${state.trials.failed} / ${state.trials.truncated}`;
-  $("options").checked = state.options;
   $("features").textContent = state.features
     ? "[" + state.features.map((v) => (Number.isInteger(v) ? String(v) : v.toFixed(2))).join(", ") + "]" : "–";
-  const p = state.policy;
-  if (!p.demonstrations) {
-    $("policy-text").textContent = "No demonstrations yet: the robot will ask.";
-  } else {
-    const tags = p.labels.map((n, i) => {
-      const col = p.choices[i].length > 1 ? "#5b5f97" : "#3a6ea5";
-      return `<span class="tag" style="background:${col}" title="${esc(p.choices[i].join(", "))}">${esc(n)}</span>`;
-    }).join("");
-    const opt = p.option_classes.length ? `option classes: ${esc(p.option_classes.join(", "))}` : "no option class yet";
-    $("policy-text").innerHTML = `Trained on ${p.demonstrations} demonstrations. Labels ${tags}<br>${opt}${p.complete ? " · complete (every threshold 0)" : ""}.`;
-  }
+  renderPolicy((n, i) => {
+    const col = state.policy.choices[i].length > 1 ? "#5b5f97" : "#3a6ea5";
+    return `<span class="tag" style="background:${col}" title="${esc(state.policy.choices[i].join(", "))}">${esc(n)}</span>`;
+  }, esc);
   $("trail").innerHTML = state.trail_sources.map((s) => `<i class="${s}"></i>`).join("");
 }
 
