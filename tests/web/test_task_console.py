@@ -114,6 +114,21 @@ def test_ask_demonstrate_step_then_restart_replays_the_policy(
         again.store.close()
 
 
+def test_the_state_has_the_same_entries_before_and_after_the_first_answer(
+    minigrid: TaskConsole,
+) -> None:
+    before = minigrid.reset()
+    assert before["policy"]["choices"] == [] and before["policy"]["labels"] == []
+    assert before["phase"] == "ready" and before["last_step"] is None
+    asking = minigrid.step()
+    assert asking["phase"] == "asking" and asking["request"]["reason"] == "no_data"
+    name = minigrid.task.name_of(minigrid.task.actions[0])
+    after = minigrid.demonstrate(name, asking["request"]["id"])
+    assert set(after) == set(before) and set(after["policy"]) == set(before["policy"])
+    assert after["policy"]["choices"] == [[name]]
+    assert after["last_step"]["source"] == "ce" and after["last_step"]["action"] == name
+
+
 def test_the_frame_is_a_png_of_the_environments_size(minigrid: TaskConsole) -> None:
     image = pytest.importorskip("PIL.Image")
     with _client(minigrid) as client:

@@ -268,7 +268,8 @@ class _Turns:
         """The domain's own entries of :meth:`state`, after the policy."""
         return {}
 
-    def _policy_choices(self, policy: ConfidencePolicy) -> dict[str, Any]:
+    def _policy_choices(self, policy: ConfidencePolicy | None) -> dict[str, Any]:
+        """The domain's own entries of :meth:`state`'s ``"policy"`` (``None`` before any data)."""
         return {}
 
     def _records_head(self) -> dict[str, Any]:
@@ -575,7 +576,7 @@ class _Turns:
             "policy": {
                 "demonstrations": self._learner.n_demonstrations,
                 "labels": [] if policy is None else list(policy.label_names_),
-                **({} if policy is None else self._policy_choices(policy)),
+                **self._policy_choices(policy),
                 "option_classes": []
                 if policy is None
                 else [o.name for o in policy.option_classes_],

@@ -673,6 +673,16 @@ class _SessionFile:
         if source == "cd":
             raise ValueError("a cd step is stored with correct_step(), not add_step()")
 
+    @staticmethod
+    def _judgement(confidence: float, threshold: float, label: str, reason: str) -> dict[str, Any]:
+        """The policy's judgement at a step, as ``steps`` columns."""
+        return {
+            "confidence": float(confidence),
+            "threshold": float(threshold),
+            "label": str(label),
+            "reason": str(reason),
+        }
+
     def _insert_step(self, row: dict[str, Any]) -> int:
         """Store the ``steps`` row ``row`` (a ``ce`` step's demonstration too); return its id."""
         now = time.time()
@@ -888,10 +898,7 @@ class SessionStore(_SessionFile):
                 "action": act.name,
                 "source": source,
                 "policy_action": pol,
-                "confidence": float(confidence),
-                "threshold": float(threshold),
-                "label": str(label),
-                "reason": str(reason),
+                **self._judgement(confidence, threshold, label, reason),
                 "valid": _letters(valid_actions),
                 "policy_version": int(policy_version),
             }

@@ -364,8 +364,10 @@ class TaskConsole(_Turns):
             "features": self._state_vec.tolist() if self._trial is not None else None,
         }
 
-    def _policy_choices(self, policy: ConfidencePolicy) -> dict[str, Any]:
-        return {"choices": [self._choice_names(s) for s in policy.labels_]}
+    def _policy_choices(self, policy: ConfidencePolicy | None) -> dict[str, Any]:
+        return {
+            "choices": [] if policy is None else [self._choice_names(s) for s in policy.labels_]
+        }
 
     def _records_head(self) -> dict[str, Any]:
         return {"domain": self.store.domain, "actions": list(self.store.action_names)}

@@ -374,10 +374,7 @@ class TaskSessionStore(_SessionFile):
                 "action": act,
                 "source": source,
                 "policy_action": pol,
-                "confidence": float(confidence),
-                "threshold": float(threshold),
-                "label": str(label),
-                "reason": str(reason),
+                **self._judgement(confidence, threshold, label, reason),
                 "valid": valid,
                 "policy_version": int(policy_version),
             }
