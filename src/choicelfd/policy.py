@@ -119,7 +119,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         demonstration of another trial (``groups`` in :meth:`fit`), a radius that means the
         same in any number of dimensions (:class:`~choicelfd.confidence.NoveltyTest`). ``None``
         takes the mean nearest-neighbour distance instead (the paper's).
-    random_state : int, Generator or None, default=None
+    random_state : int, RandomState or None, default=None
         Seeds the classifier's initialisations and the choice among an option's actions.
 
     Attributes

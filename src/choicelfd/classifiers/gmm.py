@@ -413,8 +413,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
                 level,
                 "GMMClassifier: labels %s have no spread along some feature (one-hot or discrete "
                 "states?): their covariances collapse to the regularisation (reg_covar_=%.3g) "
-                "and their confidences near 1 are not meaningful; scale such features or pass a "
-                "larger reg_covar",
+                "and their confidences near 1 are not meaningful; scale such features, pass a "
+                "larger reg_covar, or a tree-based classifier (ConfidencePolicy's "
+                "classifier='auto' takes a forest where it is more accurate)",
                 ", ".join(flat[:5]),
                 self.reg_covar_,
             )
