@@ -30,7 +30,7 @@ def band(rng):
 
 def test_option_classes_leave_fewer_misclassified_points_than_plain_ce(band):
     X, y, _ = band
-    ce = ConfidencePolicy(options=None, random_state=0).fit(X, y)
+    ce = paper_policy(options=None, random_state=0).fit(X, y)  # the paper's CE: the mixtures
     opt = paper_policy(random_state=0).fit(X, y)
     assert not ce.is_complete_ and ce.option_classes_ == []
     assert opt.misclassified_.sum() < ce.misclassified_.sum()
