@@ -236,14 +236,7 @@ class Table1Config:
         scale = self.option_scale
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
             raise ValueError(f"option_scale must be a positive number; got {scale!r}")
-        if self.strictness not in _STRICTNESS:
-            raise ValueError(f"strictness must be one of {_STRICTNESS}; got {self.strictness!r}")
-        object.__setattr__(self, "policy_params", tuple(tuple(p) for p in self.policy_params))
-        for pair in self.policy_params:
-            if len(pair) != 2 or not isinstance(pair[0], str):
-                raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
-        # Fail now, not in a worker, on a policy parameter the policy refuses.
-        self.policy("CE-Opt", 0)._validate_params()
+        _check_strictness_and_policy(self)
 
     def policy(self, arm: str, random_state: int) -> ConfidencePolicy:
         """The unfitted policy of ``arm`` ("CE" or "CE-Opt"): the paper's unless told otherwise."""
@@ -338,6 +331,21 @@ class Table1Config:
         out = asdict(self)
         out["policy_params"] = {k: _jsonable(v) for k, v in self.policy_params}
         return out
+
+
+def _check_strictness_and_policy(config: Any) -> None:
+    """Check a configuration's teacher strictness and policy parameters (tuple-ing the latter).
+
+    It builds the CE-Opt policy once, so a parameter the policy refuses fails here, not in a
+    worker.
+    """
+    if config.strictness not in _STRICTNESS:
+        raise ValueError(f"strictness must be one of {_STRICTNESS}; got {config.strictness!r}")
+    object.__setattr__(config, "policy_params", tuple(tuple(p) for p in config.policy_params))
+    for pair in config.policy_params:
+        if len(pair) != 2 or not isinstance(pair[0], str):
+            raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
+    config.policy("CE-Opt", 0)._validate_params()
 
 
 def _jsonable(value: Any) -> Any:
@@ -435,13 +443,7 @@ class TaskTable1Config:
         _check_int(self.trials, "trials", 1)
         _check_int(self.closed_loop_episodes, "closed_loop_episodes", 0)
         _check_int(self.heldout_episodes, "heldout_episodes", 0)
-        if self.strictness not in _STRICTNESS:
-            raise ValueError(f"strictness must be one of {_STRICTNESS}; got {self.strictness!r}")
-        object.__setattr__(self, "policy_params", tuple(tuple(p) for p in self.policy_params))
-        for pair in self.policy_params:
-            if len(pair) != 2 or not isinstance(pair[0], str):
-                raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
-        self.policy("CE-Opt", 0)._validate_params()
+        _check_strictness_and_policy(self)
 
     @property
     def actions(self) -> tuple[Hashable, ...]:
