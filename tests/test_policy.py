@@ -371,3 +371,9 @@ def test_a_feature_in_other_units_leaves_the_scaled_policy_unchanged() -> None:
         assert (da.action, da.reason, da.choices) == (db.action, db.reason, db.choices)
     raw = ConfidencePolicy(scale=None, random_state=0)
     assert raw.fit(other, y).novelty_.threshold != pytest.approx(raw.fit(X, y).novelty_.threshold)
+
+
+def test_groups_of_the_wrong_length_are_refused_at_fit() -> None:
+    X = np.arange(8.0).reshape(4, 2)
+    with pytest.raises(ValueError, match="groups must give one trial per state"):
+        ConfidencePolicy(novelty_quantile=None).fit(X, ["a", "b", "a", "b"], groups=[0, 1])

@@ -271,6 +271,11 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         cache.neighbours = table
         dm = self.distance_multiplier
         self.groups_ = None if groups is None else np.asarray(groups)
+        if self.groups_ is not None and self.groups_.shape != (X.shape[0],):
+            raise ValueError(
+                f"groups must give one trial per state ({X.shape[0]}); got shape "
+                f"{self.groups_.shape}"
+            )
         self.novelty_ = None
         if dm is not None:
             self.novelty_ = NoveltyTest(

@@ -76,14 +76,12 @@ def choose_classifier(
     m = 1 << (n.bit_length() - 1)
     Xm, ym = X[:m], codes[:m]
     key = ("classifier-choice", points_key(Xm), points_key(ym.astype(np.int64)), seed)
-    if cache is not None:
-        hit, name = cache.get(key)
-        if hit:
-            return name, (default_forest(seed) if name == "forest" else None)
-    name = "forest" if _forest_is_better(Xm, ym, seed) else "gmm"
-    if cache is not None:
-        cache.put(key, name)
-    return name, (default_forest(seed) if name == "forest" else None)
+    hit, name = (False, "") if cache is None else cache.get(key)
+    if not hit:
+        name = "forest" if _forest_is_better(Xm, ym, seed) else "gmm"
+        if cache is not None:
+            cache.put(key, name)
+    return str(name), (default_forest(seed) if name == "forest" else None)
 
 
 def _forest_is_better(X: NDArray[np.float64], y: NDArray[np.intp], seed: int | None) -> bool:
