@@ -67,16 +67,17 @@ def test_features_are_raw_position_and_heading():
 
 
 def test_a_short_cba_run_learns():
+    # Grid states are integers, so near-ties between the classes' confidences are common and the
+    # last bits of the floating point (which differ between CPUs) can change one run's course: the
+    # claim is made over three runs with margin, never on the luck of one.
     task = minigrid_task()
-    run = run_cba(
-        task,
-        ConfidencePolicy(options=None),
-        episodes=8,
-        seed=0,
-    )
-    demos = [e.demonstrations for e in run.episodes]
-    assert demos[0] > np.mean(demos[1:])
-    assert run_alone(run.policy, task, episodes=5, seed=1).success_rate > 0
+    rates = []
+    for seed in range(3):
+        run = run_cba(task, ConfidencePolicy(options=None), episodes=16, seed=seed)
+        demos = [e.demonstrations for e in run.episodes]
+        assert demos[0] > np.mean(demos[1:])
+        rates.append(run_alone(run.policy, task, episodes=10, seed=seed + 1).success_rate)
+    assert np.mean(rates) >= 0.5, rates
 
 
 def test_bad_arguments():
