@@ -166,3 +166,18 @@ def test_a_run_that_keeps_asking_logs_a_warning_once(caplog) -> None:
             learner.step([float(i) ** 2, 0.0])  # each farther from the rest: novel, asks
     asked = [r for r in caplog.records if "asked the teacher" in r.getMessage()]
     assert len(asked) == 1
+
+
+def test_a_seeded_learner_seeds_a_policy_that_has_no_seed_of_its_own() -> None:
+    # An unseeded policy drew fresh entropy at every fit, so a seeded run did not repeat.
+    learners = [
+        CBALearner(ConfidencePolicy(options=None), BandTeacher(5), random_state=3)
+        for _ in range(2)
+    ]
+    a, b = (run(learner, 6) for learner in learners)
+    assert a.policy_.random_state == 3
+    assert [(r.action, r.source, r.confidence) for r in a.records_] == [
+        (r.action, r.source, r.confidence) for r in b.records_
+    ]
+    own = run(CBALearner(ConfidencePolicy(random_state=7), BandTeacher(5), random_state=3), 2)
+    assert own.policy_.random_state == 7

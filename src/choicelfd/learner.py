@@ -65,7 +65,9 @@ class CBALearner:
         The actions a teacher may demonstrate. When given, any other action is refused with a
         ``ValueError`` and nothing is stored; when ``None``, new actions are accepted.
     random_state : int or None, optional
-        Seeds the choice among an option's actions during :meth:`step`.
+        Seeds the choice among an option's actions during :meth:`step`, and the policy's fits
+        when the policy has no ``random_state`` of its own (so that a seeded learner repeats
+        its run exactly).
 
     Attributes
     ----------
@@ -287,6 +289,8 @@ class CBALearner:
 
     def _retrain(self) -> None:
         policy = clone(self.policy)
+        if policy.random_state is None and self.random_state is not None:
+            policy.set_params(random_state=self.random_state)
         policy.fit(
             np.vstack(self._states),
             self._actions,
