@@ -8,9 +8,17 @@ import numpy as np
 import pytest
 
 from choicelfd import ConfidencePolicy
-from choicelfd.choice_regions import choice_groups, confirm_choices, gradient_pvalue
+from choicelfd.choice_regions import (
+    choice_groups,
+    coincident_radius,
+    confirm_choices,
+    confirm_pairs,
+    gradient_pvalue,
+    out_of_bag_votes,
+)
 from choicelfd.data import TrialLibrary
 from choicelfd.datasets import make_random_band
+from choicelfd.options import InseparableOptions
 from choicelfd.separability import inseparable_groups, local_separability
 from choicelfd.teachers import record_library
 
@@ -41,9 +49,10 @@ def test_consistent_obstacle_teacher_gets_no_option_classes(seed: int) -> None:
 
 
 def test_library_method_invents_choices_for_the_consistent_teacher() -> None:
-    """The reference the test above must beat: the k-NN test reads noise as choice."""
+    """The reference the test above must beat: the k-NN test alone reads noise as choice."""
     lib = _consistent_library(2)
-    policy = ConfidencePolicy(random_state=0).fit(lib.states, lib.actions)
+    local_only = ConfidencePolicy(random_state=0, options=InseparableOptions(confirm=None))
+    policy = local_only.fit(lib.states, lib.actions)
     assert sum(len(o.indices) for o in policy.option_classes_) / len(lib.actions) > 0.05
     assert choice_groups(lib.states, lib.actions) == []
 
@@ -120,3 +129,85 @@ def test_bad_input_is_refused() -> None:
     with pytest.raises(ValueError, match="alpha"):
         choice_groups(X, codes, alpha=1.5)
     assert choice_groups(X, np.zeros(len(codes), dtype=int)) == []
+
+
+def _sharp_rule(seed: int, n: int = 400, d: int = 9) -> tuple[np.ndarray, np.ndarray]:
+    """A rule on exact features in ``d`` dimensions (a threshold on the first, another on the
+    second): no noise, no choice anywhere."""
+    rng = np.random.default_rng(seed)
+    X = rng.uniform(0, 1, (n, d))
+    return X, np.where(X[:, 0] < 0.5, 0, np.where(X[:, 1] < 0.3, 1, 2))
+
+
+@pytest.mark.parametrize("seed", range(3))
+def test_a_forest_refuses_the_options_a_sharp_rule_gets_from_the_local_test(seed: int) -> None:
+    X, codes = _sharp_rule(seed)
+    candidates = inseparable_groups(X, codes, local_separability(X, codes, 12), radius=None)
+    assert _share(candidates, len(codes)) > 0.05  # sparse 9-D neighbourhoods read as choice
+    kept = confirm_pairs(X, codes, candidates, votes=out_of_bag_votes(X, codes, seed=seed))
+    assert _share(kept, len(codes)) <= 0.02
+
+
+def test_a_forest_keeps_a_real_choice() -> None:
+    X, y, band = make_random_band(random_state=3)
+    codes = np.select([y == "F", y == "L"], [0, 1], 2)
+    votes = out_of_bag_votes(X, codes, seed=0)
+    assert np.isfinite(votes).all(axis=1).mean() > 0.95
+    kept = confirm_pairs(X, codes, [(np.flatnonzero(band), frozenset({1, 2}))], votes=votes)
+    assert [a for _, a in kept] == [frozenset({1, 2})]
+    assert kept[0][0].size == band.sum()
+
+
+def _grid_trials(seed: int, choice: bool) -> tuple[np.ndarray, np.ndarray, np.ndarray]:
+    """Twenty trials along a corridor of cells 0..9 (row 0); on cells 4-6 the action is a coin
+    toss per trial (``choice``) or, instead, fixed by the cell but each cell visited once."""
+    rng = np.random.default_rng(seed)
+    X, codes, trials = [], [], []
+    for t in range(20):
+        for x in range(10):
+            if 4 <= x <= 6:
+                if choice:
+                    a = int(rng.integers(1, 3))
+                else:
+                    if t != x:  # one trial only passes each of these cells
+                        continue
+                    a = 1 + x % 2
+            else:
+                a = 0
+            X.append([x, 0.0])
+            codes.append(a)
+            trials.append(t)
+    return np.array(X), np.array(codes), np.array(trials)
+
+
+def test_coincidence_keeps_choices_shown_at_the_same_state_by_different_trials() -> None:
+    X, codes, trials = _grid_trials(0, choice=True)
+    region = np.flatnonzero(codes > 0)
+    radius = coincident_radius(X, trials)
+    assert radius == 0.5  # half a cell: only the same cell coincides
+    kept = confirm_pairs(X, codes, [(region, frozenset({1, 2}))], trials=trials, radius=radius)
+    assert [a for _, a in kept] == [frozenset({1, 2})]
+    # the same labels, all from one trial, are that trial's rule: nothing coincides
+    assert (
+        confirm_pairs(
+            X, codes, [(region, frozenset({1, 2}))], trials=np.zeros_like(trials), radius=radius
+        )
+        == []
+    )
+
+
+def test_coincidence_refuses_disagreements_between_states_that_never_coincide() -> None:
+    X, codes, trials = _grid_trials(0, choice=False)
+    region = np.flatnonzero(codes > 0)
+    assert np.unique(codes[region]).tolist() == [1, 2]
+    radius = coincident_radius(X, trials)
+    assert (
+        confirm_pairs(X, codes, [(region, frozenset({1, 2}))], trials=trials, radius=radius) == []
+    )
+
+
+def test_coincident_radius_is_half_a_step() -> None:
+    X = np.array([[0.0, 0], [1, 0], [2, 0], [0, 0.2], [1, 0.2]])
+    assert coincident_radius(X, [0, 0, 0, 1, 1]) == 0.5
+    assert coincident_radius(X) == pytest.approx(0.2)  # without trials: the nearest distinct state
+    assert coincident_radius(X[:1]) == 0.0

@@ -136,10 +136,12 @@ CONFIGS: dict[str, Callable[[], ConfidencePolicy]] = {
 def _legacy(policy: ConfidencePolicy) -> ConfidencePolicy:
     """The policy on raw features, with the mixtures where no classifier is given.
 
-    The pins were recorded before the defaults scaled features, chose the classifier and took
-    the between-trial novelty radius.
+    The pins were recorded before the defaults scaled features, chose the classifier, took
+    the between-trial novelty radius and confirmed option classes beyond the local test.
     """
     policy.set_params(scale=None, novelty_quantile=None)
+    if isinstance(policy.options, InseparableOptions):
+        policy.set_params(options=clone(policy.options).set_params(confirm=None))
     if isinstance(policy.classifier, str):
         policy.set_params(classifier=None)
     return policy
@@ -190,6 +192,7 @@ def test_policy_built_from_parts_decides_as_pinned(key: str) -> None:
 @pytest.mark.parametrize("method", ["paper", "library"])
 def test_small_table1_rows_are_as_pinned(method: str) -> None:
     library = ConfidencePolicy().get_params(deep=False)
+    library["options"] = clone(library["options"]).set_params(confirm=None)
     parts = (
         () if method == "paper" else tuple((k, library[k]) for k in ("options", "choice", "novel"))
     )

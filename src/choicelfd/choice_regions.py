@@ -24,6 +24,7 @@ finds a gradient. The local k-NN test of :mod:`choicelfd.separability` reads bot
 from __future__ import annotations
 
 from itertools import combinations
+from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
@@ -32,7 +33,14 @@ from scipy.stats import chi2
 
 from choicelfd.separability import _components_within
 
-__all__ = ["choice_groups", "confirm_choices", "gradient_pvalue"]
+__all__ = [
+    "choice_groups",
+    "coincident_radius",
+    "confirm_choices",
+    "confirm_pairs",
+    "gradient_pvalue",
+    "out_of_bag_votes",
+]
 
 Group = tuple[NDArray[np.intp], frozenset[int]]
 
@@ -202,6 +210,17 @@ def _region_choices(
             continue  # too few to tell a rule from a choice
         if gradient_pvalue(X[test], codes[test], degree) > alpha:
             pair_points[(a, b)] = test
+    return _pairwise_options(acts, pair_points, codes, min_size)
+
+
+def _pairwise_options(
+    acts: NDArray[np.intp],
+    pair_points: dict[tuple[int, ...], NDArray[np.intp]],
+    codes: NDArray[np.intp],
+    min_size: int,
+) -> list[Group]:
+    """Every maximal set of pairwise inseparable actions (largest first) as an option, holding
+    the points of its pairs not already in an earlier option."""
     cliques: list[tuple[int, ...]] = []
     for size in range(acts.size, 1, -1):
         for subset in combinations(acts.tolist(), size):
@@ -254,3 +273,156 @@ def confirm_choices(
         idx = idx[np.isin(codes[idx], sorted(acts_set))]
         out.extend(_region_choices(X, codes, idx, nb, alpha, degree, min_size, local_pairs))
     return out
+
+
+def out_of_bag_votes(
+    X: ArrayLike, codes: ArrayLike, *, n_estimators: int = 50, seed: int | None = 0
+) -> NDArray[np.float64]:
+    """``(n_samples, max(codes) + 1)``: each point's action shares among the trees of a random
+    forest that did not see it; a row of NaN for a point every tree saw.
+
+    These are predictions made without the point itself, by a classifier flexible enough to
+    follow a sharp rule in any number of dimensions: what :func:`confirm_by_forest` reads.
+    """
+    import warnings
+
+    from sklearn.ensemble import RandomForestClassifier
+
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    forest = RandomForestClassifier(
+        n_estimators=int(n_estimators), oob_score=True, random_state=seed, n_jobs=1
+    )
+    with warnings.catch_warnings():
+        # a point every tree saw has no out-of-bag estimate: its row is NaN below
+        warnings.simplefilter("ignore", UserWarning)
+        warnings.simplefilter("ignore", RuntimeWarning)
+        forest.fit(X, codes)
+        oob = np.asarray(forest.oob_decision_function_, dtype=np.float64)
+    votes = np.full((X.shape[0], int(codes.max()) + 1), np.nan)
+    votes[:, forest.classes_] = oob
+    votes[~np.isfinite(oob).all(axis=1) | (oob.sum(axis=1) == 0)] = np.nan
+    return votes
+
+
+def coincident_radius(X: ArrayLike, trials: ArrayLike | None = None) -> float:
+    """How near two trials' states come when they pass the same place.
+
+    With ``trials``: half the typical step within a trial, the step being the median distance
+    from a demonstration to the nearest other (not identical) demonstration of its own trial.
+    Two trials that pass the same place come within half a step of each other; on a grid,
+    where distinct states are a whole step apart, only the same state does. Without
+    ``trials`` (or with no trial of two distinct states) the only scale is the data's: the
+    median distance to the nearest other distinct demonstration, so that the test reads
+    conflicts between nearest neighbours.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    n = X.shape[0]
+    if n < 2:
+        return 0.0
+    if trials is None:
+        return (
+            float(np.median(_nearest_distinct(X)[1])) if np.unique(X, axis=0).shape[0] > 1 else 0.0
+        )
+    trial = np.unique(trials, return_inverse=True)[1].ravel()
+    steps: list[NDArray[np.float64]] = []
+    for t in np.unique(trial):
+        own = X[trial == t]
+        if np.unique(own, axis=0).shape[0] >= 2:
+            steps.append(_nearest_distinct(own)[1])
+    if not steps:
+        return coincident_radius(X, None)
+    return 0.5 * float(np.median(np.concatenate(steps)))
+
+
+def _nearest_distinct(X: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
+    """The distinct rows of ``X`` and, for each row of ``X``, the distance to the nearest
+    distinct row other than its own (``X`` must hold two distinct rows)."""
+    rows, inverse = np.unique(X, axis=0, return_inverse=True)
+    nearest = cKDTree(rows).query(rows, k=2)[0][:, 1]
+    return rows, nearest[inverse.ravel()]
+
+
+def confirm_pairs(
+    X: ArrayLike,
+    codes: ArrayLike,
+    groups: list[Group],
+    *,
+    votes: NDArray[np.float64] | None = None,
+    trials: ArrayLike | None = None,
+    radius: float | None = None,
+    alpha: float = 0.05,
+    min_size: int = 3,
+) -> list[Group]:
+    """Keep of each candidate option only the pairs of actions the data show to be a choice.
+
+    A pair ``(a, b)`` of a candidate's actions, on its points of the two, must pass both tests
+    that are asked for:
+
+    - *the forest cannot tell them apart* (``votes``, from :func:`out_of_bag_votes`): the share
+      a forest that never saw a point puts on the point's own action beats the other's on ``c``
+      of the ``n`` points with an estimate (ties count half). Where the teacher chose, the
+      label is independent of the state and no classifier beats always naming the majority;
+      where a rule decides (a sharp boundary in the features), it does. The pair is a rule when
+      ``c`` beats the majority share with one-sided binomial p-value at most ``alpha``;
+    - *they were shown at the same place* (``radius``, e.g. :func:`coincident_radius`): more
+      than ``min_size`` of the points have a demonstration of the other action, from another
+      trial (``trials``; without them, any other point), within ``radius``. Where the teacher
+      chose, two trials passing the same place show different actions there; scattered
+      disagreements between states that never coincide are a rule the data are too thin to
+      show, not a choice.
+
+    The option keeps every maximal set of pairwise kept actions (largest first); a candidate
+    with none is dropped.
+    """
+    from scipy.stats import binom
+
+    X = np.asarray(X, dtype=np.float64)
+    codes = np.asarray(codes, dtype=np.intp)
+    n = codes.size
+    trial = np.arange(n) if trials is None else np.asarray(trials)
+    known = None if votes is None else np.isfinite(votes).all(axis=1)
+    out: list[Group] = []
+    for idx, acts_set in groups:
+        idx = np.asarray(idx, dtype=np.intp)
+        acts = np.array(sorted(acts_set), dtype=np.intp)
+        idx = idx[np.isin(codes[idx], acts)]
+        pair_points: dict[tuple[int, ...], NDArray[np.intp]] = {}
+        for a, b in combinations(acts.tolist(), 2):
+            pts = idx[np.isin(codes[idx], (a, b))]
+            if votes is not None and known is not None:
+                test = pts[known[pts]]
+                if test.size:
+                    own = votes[test, codes[test]]
+                    other = votes[test, np.where(codes[test] == a, b, a)]
+                    correct = int(np.floor((own > other).sum() + 0.5 * (own == other).sum()))
+                    majority = float(np.bincount(codes[test]).max()) / test.size
+                    if binom.sf(correct - 1, test.size, majority) <= alpha:
+                        continue  # the forest separates them: a rule's boundary
+            if radius is not None and _coincident(X, codes, trial, pts, radius) <= min_size:
+                continue  # never shown at the same place
+            pair_points[(a, b)] = pts
+        out.extend(_pairwise_options(acts, pair_points, codes, min_size))
+    return out
+
+
+def _coincident(
+    X: NDArray[np.float64],
+    codes: NDArray[np.intp],
+    trial: NDArray[Any],
+    pts: NDArray[np.intp],
+    radius: float,
+) -> int:
+    """How many of ``pts`` have a point of ``pts`` with another action, from another trial,
+    within ``radius``."""
+    if pts.size < 2:
+        return 0
+    reach = radius * (1 + 1e-9) + 1e-12 * max(1.0, float(np.abs(X[pts]).max()))
+    near = cKDTree(X[pts]).query_ball_point(X[pts], reach)
+    lab, tri = codes[pts], trial[pts]
+    count = 0
+    for i, js in enumerate(near):
+        js = np.asarray(js, dtype=np.intp)
+        if ((lab[js] != lab[i]) & (tri[js] != tri[i])).any():
+            count += 1
+    return count

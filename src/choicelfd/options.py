@@ -35,6 +35,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
+from choicelfd.choice_regions import coincident_radius, confirm_pairs, out_of_bag_votes
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers.adapter import (
     classify_training_labels,
@@ -404,6 +405,8 @@ class OptionFinder(BaseEstimator):
         *,
         spacing: float,
         cache: FitCache | None = None,
+        seed: int | None = 0,
+        trials: NDArray[Any] | None = None,
     ) -> tuple[LabelFit, NDArray[np.intp], list[frozenset[Hashable]]]:
         """Run the passes from the option-free fit ``base``.
 
@@ -421,13 +424,17 @@ class OptionFinder(BaseEstimator):
             The data's mean nearest-neighbour distance.
         cache : FitCache, optional
             Carries what one retrain can reuse from the previous one.
+        seed : int or None, default=0
+            Seed of any randomised test the finder runs (the policy passes its own).
+        trials : ndarray of shape (n_samples,), optional
+            Each point's trial (the policy's ``groups``), for tests that compare trials.
 
         Returns
         -------
         fit, train, labels
             The final fit, each point's label index and the labels.
         """
-        one_pass = self._one_pass(X, codes, self.scale * spacing, cache)
+        one_pass = self._one_pass(X, codes, self.scale * spacing, cache, seed, trials)
         n_actions = len(actions)
         fit, train = base, codes
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
@@ -448,7 +455,15 @@ class OptionFinder(BaseEstimator):
         (:func:`~choicelfd.separability.nearest_neighbours`)."""
         return 1
 
-    def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
+    def _one_pass(
+        self,
+        X: Points,
+        codes: Codes,
+        radius: float,
+        cache: FitCache | None,
+        seed: int | None,
+        trials: NDArray[Any] | None,
+    ) -> OnePass:
         """``one_pass(earlier, fit)``: the option groups of one pass, given the points of earlier
         passes' option classes and the current fit."""
         raise NotImplementedError
@@ -494,7 +509,15 @@ class Algorithm1Options(OptionFinder):
         self.growth = growth
         self.min_size = min_size
 
-    def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
+    def _one_pass(
+        self,
+        X: Points,
+        codes: Codes,
+        radius: float,
+        cache: FitCache | None,
+        seed: int | None,
+        trials: NDArray[Any] | None,
+    ) -> OnePass:
         conflict = conflict_mask(X, codes, radius) if self.members != "low_confidence" else None
 
         def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
@@ -508,6 +531,15 @@ class Algorithm1Options(OptionFinder):
             return grow_groups(X, codes, groups, radius) if self.growth else groups
 
         return one_pass
+
+
+#: The evidence each value of ``InseparableOptions(confirm=)`` asks of an option's pairs.
+_CONFIRM: dict[str | None, frozenset[str]] = {
+    None: frozenset(),
+    "forest": frozenset({"forest"}),
+    "coincide": frozenset({"coincide"}),
+    "both": frozenset({"forest", "coincide"}),
+}
 
 
 class InseparableOptions(OptionFinder):
@@ -542,10 +574,20 @@ class InseparableOptions(OptionFinder):
         Passes per fit, as in :class:`Algorithm1Options`.
     min_size : int, default=3
         An option class needs *more than* this many points.
+    confirm : {"forest", "coincide", "both"} or None, default="both"
+        What else each pair of an option's actions must show
+        (:func:`~choicelfd.choice_regions.confirm_pairs`, at level ``alpha``). ``"forest"``: a
+        50-tree forest that never saw a point names its action no more often than the majority
+        share (else a rule decides there, not the teacher's choice). ``"coincide"``: more than
+        ``min_size`` of its points have the other action shown by another trial at the same
+        place (within :func:`~choicelfd.choice_regions.coincident_radius`; only when the fit is
+        given two trials or more, ``groups``, as the learner does). ``"both"``: both.
+        ``None``: the local test alone.
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
         **OptionFinder._parameter_constraints,
+        "confirm": [StrOptions(set(_CONFIRM) - {None}), None],
         "k": [Number(Integral, 3, None, closed="left")],
         "alpha": [Number(Real, 0, 1, closed="neither")],
         "throughout": [Number(Real, 0, 1, closed="both"), None],
@@ -568,6 +610,7 @@ class InseparableOptions(OptionFinder):
         reach: float = 3.0,
         passes: int = 1,
         min_size: int = 3,
+        confirm: str | None = "both",
     ) -> None:
         self.k = k
         self.alpha = alpha
@@ -579,11 +622,20 @@ class InseparableOptions(OptionFinder):
         self.reach = reach
         self.passes = passes
         self.min_size = min_size
+        self.confirm = confirm
 
     def neighbours(self) -> int:
         return int(self.k)
 
-    def _one_pass(self, X: Points, codes: Codes, radius: float, cache: FitCache | None) -> OnePass:
+    def _one_pass(
+        self,
+        X: Points,
+        codes: Codes,
+        radius: float,
+        cache: FitCache | None,
+        seed: int | None,
+        trials: NDArray[Any] | None,
+    ) -> OnePass:
         # The neighbourhoods of the last retrain's demonstrations, updated for this one's, read
         # from the cache's nearest-neighbour table when the policy keeps one for this k.
         reach = self.reach * radius
@@ -593,20 +645,47 @@ class InseparableOptions(OptionFinder):
         if cache is not None:
             cache.geometry = geometry
         separability = local_separability(X, codes, self.k, reach, geometry=geometry)
+        votes: list[NDArray[np.float64] | None] = []  # the forest's, fitted once when needed
 
-        def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
-            return inseparable_groups(
+        def confirmed(groups: Groups) -> Groups:
+            if self.confirm is None or not groups:
+                return groups
+            evidence = _CONFIRM[self.confirm]
+            if not votes:
+                votes.append(
+                    out_of_bag_votes(X, codes, seed=seed) if "forest" in evidence else None
+                )
+            return confirm_pairs(
                 X,
                 codes,
-                separability,
+                groups,
+                votes=votes[0],
+                trials=trials,
+                # without two trials there is no "another trial" to have shown the other action
+                radius=(
+                    coincident_radius(X, trials)
+                    if "coincide" in evidence and trials is not None and np.unique(trials).size > 1
+                    else None
+                ),
                 alpha=float(self.alpha),
-                radius=radius,
-                ring=self.ring,
-                throughout=self.throughout,
                 min_size=self.min_size,
-                extra=earlier,
-                absorb=fit.misclassified if self.absorb else None,
-                split=bool(self.split),
+            )
+
+        def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
+            return confirmed(
+                inseparable_groups(
+                    X,
+                    codes,
+                    separability,
+                    alpha=float(self.alpha),
+                    radius=radius,
+                    ring=self.ring,
+                    throughout=self.throughout,
+                    min_size=self.min_size,
+                    extra=earlier,
+                    absorb=fit.misclassified if self.absorb else None,
+                    split=bool(self.split),
+                )
             )
 
         return one_pass

@@ -309,6 +309,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 refit,
                 spacing=self.spacing_,
                 cache=cache,
+                seed=seed,
+                trials=self.groups_,
             )
 
         # Every action keeps a label of its own, even one whose points all went into option

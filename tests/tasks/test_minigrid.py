@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import dataclasses
+
 import numpy as np
 import pytest
 
@@ -9,7 +11,7 @@ pytest.importorskip("minigrid")
 
 from choicelfd import ConfidencePolicy
 from choicelfd.tasks import run_alone, run_cba, run_teacher
-from choicelfd.tasks.minigrid import GridAction, cost_to_go, minigrid_task
+from choicelfd.tasks.minigrid import GridAction, GridTeacher, cost_to_go, minigrid_task
 
 
 @pytest.mark.parametrize("layout", ["wall", "empty"])
@@ -78,6 +80,25 @@ def test_a_short_cba_run_learns():
         assert demos[0] > np.mean(demos[1:])
         rates.append(run_alone(run.policy, task, episodes=10, seed=seed + 1).success_rate)
     assert np.mean(rates) >= 0.5, rates
+
+
+class _RuleTeacher(GridTeacher):
+    """A teacher with no choices: always the first of the optimal actions."""
+
+    def demonstrate(self, state):
+        return self._best()[0]
+
+    def correct(self, state, action):
+        rule = self._best()[0]
+        return None if action == rule else rule
+
+
+def test_a_teacher_with_no_choices_gets_no_option_classes():
+    task = dataclasses.replace(minigrid_task(), make_teacher=_RuleTeacher)
+    run = run_cba(task, task.with_commitment(ConfidencePolicy()), episodes=30, seed=0)
+    policy = run.policy
+    in_options = sum(len(o.indices) for o in policy.option_classes_)
+    assert in_options <= 0.05 * len(policy.train_labels_), policy.option_classes_
 
 
 def test_bad_arguments():
