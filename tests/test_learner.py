@@ -171,8 +171,7 @@ def test_a_run_that_keeps_asking_logs_a_warning_once(caplog) -> None:
 def test_a_seeded_learner_seeds_a_policy_that_has_no_seed_of_its_own() -> None:
     # An unseeded policy drew fresh entropy at every fit, so a seeded run did not repeat.
     learners = [
-        CBALearner(ConfidencePolicy(options=None), BandTeacher(5), random_state=3)
-        for _ in range(2)
+        CBALearner(ConfidencePolicy(options=None), BandTeacher(5), random_state=3) for _ in range(2)
     ]
     a, b = (run(learner, 6) for learner in learners)
     assert a.policy_.random_state == 3

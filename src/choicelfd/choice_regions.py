@@ -381,7 +381,7 @@ def confirm_pairs(
     codes = np.asarray(codes, dtype=np.intp)
     n = codes.size
     trial = np.arange(n) if trials is None else np.asarray(trials)
-    known = None if votes is None else np.isfinite(votes).all(axis=1)
+    known = None if votes is None else np.asarray(np.isfinite(votes).all(axis=1), dtype=bool)
     out: list[Group] = []
     for idx, acts_set in groups:
         idx = np.asarray(idx, dtype=np.intp)
