@@ -10,9 +10,9 @@ import pytest
 from choicelfd import ConfidencePolicy
 from choicelfd.choice_regions import (
     choice_groups,
-    coincident_radius,
     confirm_choices,
     confirm_pairs,
+    discrete_states,
     gradient_pvalue,
     out_of_bag_votes,
 )
@@ -183,8 +183,8 @@ def _grid_trials(seed: int, choice: bool) -> tuple[np.ndarray, np.ndarray, np.nd
 def test_coincidence_keeps_choices_shown_at_the_same_state_by_different_trials() -> None:
     X, codes, trials = _grid_trials(0, choice=True)
     region = np.flatnonzero(codes > 0)
-    radius = coincident_radius(X, trials)
-    assert radius == 0.5  # half a cell: only the same cell coincides
+    assert discrete_states(X)
+    radius = 0.0  # the same cell
     kept = confirm_pairs(X, codes, [(region, frozenset({1, 2}))], trials=trials, radius=radius)
     assert [a for _, a in kept] == [frozenset({1, 2})]
     # the same labels, all from one trial, are that trial's rule: nothing coincides
@@ -200,14 +200,14 @@ def test_coincidence_refuses_disagreements_between_states_that_never_coincide() 
     X, codes, trials = _grid_trials(0, choice=False)
     region = np.flatnonzero(codes > 0)
     assert np.unique(codes[region]).tolist() == [1, 2]
-    radius = coincident_radius(X, trials)
+    radius = 0.0
     assert (
         confirm_pairs(X, codes, [(region, frozenset({1, 2}))], trials=trials, radius=radius) == []
     )
 
 
-def test_coincident_radius_is_half_a_step() -> None:
-    X = np.array([[0.0, 0], [1, 0], [2, 0], [0, 0.2], [1, 0.2]])
-    assert coincident_radius(X, [0, 0, 0, 1, 1]) == 0.5
-    assert coincident_radius(X) == pytest.approx(0.2)  # without trials: the nearest distinct state
-    assert coincident_radius(X[:1]) == 0.0
+def test_grid_states_are_discrete_and_sensed_ones_are_not() -> None:
+    X, _, _ = _grid_trials(0, choice=True)
+    assert discrete_states(X)
+    assert not discrete_states(X + np.random.default_rng(0).normal(0, 0.01, X.shape))
+    assert not discrete_states(X[:1])

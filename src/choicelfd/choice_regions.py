@@ -35,9 +35,9 @@ from choicelfd.separability import _components_within
 
 __all__ = [
     "choice_groups",
-    "coincident_radius",
     "confirm_choices",
     "confirm_pairs",
+    "discrete_states",
     "gradient_pvalue",
     "out_of_bag_votes",
 ]
@@ -305,42 +305,15 @@ def out_of_bag_votes(
     return votes
 
 
-def coincident_radius(X: ArrayLike, trials: ArrayLike | None = None) -> float:
-    """How near two trials' states come when they pass the same place.
-
-    With ``trials``: half the typical step within a trial, the step being the median distance
-    from a demonstration to the nearest other (not identical) demonstration of its own trial.
-    Two trials that pass the same place come within half a step of each other; on a grid,
-    where distinct states are a whole step apart, only the same state does. Without
-    ``trials`` (or with no trial of two distinct states) the only scale is the data's: the
-    median distance to the nearest other distinct demonstration, so that the test reads
-    conflicts between nearest neighbours.
-    """
+def discrete_states(X: ArrayLike) -> bool:
+    """Whether the states are discrete: every feature takes at most half as many distinct
+    values as there are states (a grid's positions and headings, one-hot codes), so that the
+    same state recurs across trials. Continuous features (positions, speeds) never repeat."""
     X = np.asarray(X, dtype=np.float64)
     n = X.shape[0]
-    if n < 2:
-        return 0.0
-    if trials is None:
-        return (
-            float(np.median(_nearest_distinct(X)[1])) if np.unique(X, axis=0).shape[0] > 1 else 0.0
-        )
-    trial = np.unique(trials, return_inverse=True)[1].ravel()
-    steps: list[NDArray[np.float64]] = []
-    for t in np.unique(trial):
-        own = X[trial == t]
-        if np.unique(own, axis=0).shape[0] >= 2:
-            steps.append(_nearest_distinct(own)[1])
-    if not steps:
-        return coincident_radius(X, None)
-    return 0.5 * float(np.median(np.concatenate(steps)))
-
-
-def _nearest_distinct(X: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.float64]]:
-    """The distinct rows of ``X`` and, for each row of ``X``, the distance to the nearest
-    distinct row other than its own (``X`` must hold two distinct rows)."""
-    rows, inverse = np.unique(X, axis=0, return_inverse=True)
-    nearest = cKDTree(rows).query(rows, k=2)[0][:, 1]
-    return rows, nearest[inverse.ravel()]
+    if X.ndim != 2 or n < 2:
+        return False
+    return all(np.unique(X[:, j]).size <= n // 2 for j in range(X.shape[1]))
 
 
 def confirm_pairs(
@@ -365,12 +338,12 @@ def confirm_pairs(
       label is independent of the state and no classifier beats always naming the majority;
       where a rule decides (a sharp boundary in the features), it does. The pair is a rule when
       ``c`` beats the majority share with one-sided binomial p-value at most ``alpha``;
-    - *they were shown at the same place* (``radius``, e.g. :func:`coincident_radius`): more
-      than ``min_size`` of the points have a demonstration of the other action, from another
-      trial (``trials``; without them, any other point), within ``radius``. Where the teacher
-      chose, two trials passing the same place show different actions there; scattered
-      disagreements between states that never coincide are a rule the data are too thin to
-      show, not a choice.
+    - *they were shown at the same state* (``radius``: 0 for the same state, as where
+      :func:`discrete_states` holds): more than ``min_size`` of the points have a
+      demonstration of the other action, from another trial (``trials``; without them, any
+      other point), within ``radius``. Where the teacher chose, two trials passing the same
+      state show different actions there; scattered disagreements between states that never
+      coincide are a rule the data are too thin to show, not a choice.
 
     The option keeps every maximal set of pairwise kept actions (largest first); a candidate
     with none is dropped.

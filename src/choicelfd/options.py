@@ -35,7 +35,7 @@ from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
-from choicelfd.choice_regions import coincident_radius, confirm_pairs, out_of_bag_votes
+from choicelfd.choice_regions import confirm_pairs, discrete_states, out_of_bag_votes
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers.adapter import (
     classify_training_labels,
@@ -578,10 +578,11 @@ class InseparableOptions(OptionFinder):
         What else each pair of an option's actions must show
         (:func:`~choicelfd.choice_regions.confirm_pairs`, at level ``alpha``). ``"forest"``: a
         50-tree forest that never saw a point names its action no more often than the majority
-        share (else a rule decides there, not the teacher's choice). ``"coincide"``: more than
-        ``min_size`` of its points have the other action shown by another trial at the same
-        place (within :func:`~choicelfd.choice_regions.coincident_radius`; only when the fit is
-        given two trials or more, ``groups``, as the learner does). ``"both"``: both.
+        share (else a rule decides there, not the teacher's choice). ``"coincide"``: where the
+        states are discrete (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot
+        codes) and the fit is given two trials or more (``groups``, as the learner passes them),
+        more than ``min_size`` of its points have the other action shown by another trial at
+        the same state. ``"both"``: both.
         ``None``: the local test alone.
     """
 
@@ -661,10 +662,14 @@ class InseparableOptions(OptionFinder):
                 groups,
                 votes=votes[0],
                 trials=trials,
-                # without two trials there is no "another trial" to have shown the other action
+                # the same state recurs only where states are discrete, and only another trial
+                # can show the other action there
                 radius=(
-                    coincident_radius(X, trials)
-                    if "coincide" in evidence and trials is not None and np.unique(trials).size > 1
+                    0.0
+                    if "coincide" in evidence
+                    and trials is not None
+                    and np.unique(trials).size > 1
+                    and discrete_states(X)
                     else None
                 ),
                 alpha=float(self.alpha),
