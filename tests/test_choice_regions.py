@@ -144,7 +144,9 @@ def test_a_forest_refuses_the_options_a_sharp_rule_gets_from_the_local_test(seed
     X, codes = _sharp_rule(seed)
     candidates = inseparable_groups(X, codes, local_separability(X, codes, 12), radius=None)
     assert _share(candidates, len(codes)) > 0.05  # sparse 9-D neighbourhoods read as choice
-    kept = confirm_pairs(X, codes, candidates, votes=out_of_bag_votes(X, codes, seed=seed))
+    kept = confirm_pairs(
+        X, codes, candidates, votes=out_of_bag_votes(X, codes, seed=seed), alpha=0.01
+    )
     assert _share(kept, len(codes)) <= 0.02
 
 

@@ -276,13 +276,17 @@ def confirm_choices(
 
 
 def out_of_bag_votes(
-    X: ArrayLike, codes: ArrayLike, *, n_estimators: int = 50, seed: int | None = 0
+    X: ArrayLike, codes: ArrayLike, *, n_estimators: int = 10, seed: int | None = 0
 ) -> NDArray[np.float64]:
     """``(n_samples, max(codes) + 1)``: each point's action shares among the trees of a random
     forest that did not see it; a row of NaN for a point every tree saw.
 
     These are predictions made without the point itself, by a classifier flexible enough to
-    follow a sharp rule in any number of dimensions: what :func:`confirm_by_forest` reads.
+    follow a sharp rule in any number of dimensions: what :func:`confirm_pairs` reads. Ten trees,
+    as the policy retrains after every demonstration: scikit-learn's forest costs about 6 ms a
+    tree here (50 trees 320-400 ms at 50-1,000 demonstrations on this project's 2-core machine);
+    on the random bands of ``make_choice_band`` 10 and 25 trees kept the same options, and a
+    single tree per fold of a 5-fold split (45 ms) lost half of one band.
     """
     import warnings
 
@@ -322,6 +326,7 @@ def confirm_pairs(
     groups: list[Group],
     *,
     votes: NDArray[np.float64] | None = None,
+    core: NDArray[np.bool_] | None = None,
     trials: ArrayLike | None = None,
     radius: float | None = None,
     alpha: float = 0.05,
@@ -332,12 +337,14 @@ def confirm_pairs(
     A pair ``(a, b)`` of a candidate's actions, on its points of the two, must pass both tests
     that are asked for:
 
-    - *the forest cannot tell them apart* (``votes``, from :func:`out_of_bag_votes`): the share
-      a forest that never saw a point puts on the point's own action beats the other's on ``c``
-      of the ``n`` points with an estimate (ties count half). Where the teacher chose, the
+    - *a classifier cannot tell them apart* (``votes``, from :func:`out_of_bag_votes`): the
+      share a classifier that never saw a point puts on the point's own action beats the
+      other's on ``c`` of the ``n`` points with an estimate (ties count half). Where the teacher chose, the
       label is independent of the state and no classifier beats always naming the majority;
       where a rule decides (a sharp boundary in the features), it does. The pair is a rule when
-      ``c`` beats the majority share with one-sided binomial p-value at most ``alpha``;
+      ``c`` beats the majority share with one-sided binomial p-value at most ``alpha``. Only
+      the points of ``core`` count, if given (the points in local conflict: a candidate's rim
+      of clean ground is predictable whether or not its heart is a choice);
     - *they were shown at the same state* (``radius``: 0 for the same state, as where
       :func:`discrete_states` holds): more than ``min_size`` of the points have a
       demonstration of the other action, from another trial (``trials``; without them, any
@@ -355,6 +362,8 @@ def confirm_pairs(
     n = codes.size
     trial = np.arange(n) if trials is None else np.asarray(trials)
     known = None if votes is None else np.asarray(np.isfinite(votes).all(axis=1), dtype=bool)
+    if known is not None and core is not None:
+        known = known & np.asarray(core, dtype=bool)
     out: list[Group] = []
     for idx, acts_set in groups:
         idx = np.asarray(idx, dtype=np.intp)
@@ -371,7 +380,7 @@ def confirm_pairs(
                     correct = int(np.floor((own > other).sum() + 0.5 * (own == other).sum()))
                     majority = float(np.bincount(codes[test]).max()) / test.size
                     if binom.sf(correct - 1, test.size, majority) <= alpha:
-                        continue  # the forest separates them: a rule's boundary
+                        continue  # a classifier separates them: a rule's boundary
             if radius is not None and _coincident(X, codes, trial, pts, radius) <= min_size:
                 continue  # never shown at the same place
             pair_points[(a, b)] = pts

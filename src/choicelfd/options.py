@@ -542,6 +542,12 @@ _CONFIRM: dict[str | None, frozenset[str]] = {
 }
 
 
+#: Level at which a confirmation refuses a pair the local test found inseparable: the burden of
+#: proof is on the rule, so a real choice is refused only on strong evidence (a sharp rule's
+#: p-values are far smaller).
+_CONFIRM_ALPHA = 0.01
+
+
 class InseparableOptions(OptionFinder):
     """Option classes where the demonstrations are not separable (:mod:`choicelfd.separability`).
 
@@ -576,10 +582,12 @@ class InseparableOptions(OptionFinder):
         An option class needs *more than* this many points.
     confirm : {"forest", "coincide", "both"} or None, default="both"
         What else each pair of an option's actions must show
-        (:func:`~choicelfd.choice_regions.confirm_pairs`, at level ``alpha``). ``"forest"``: a
-        50-tree forest that never saw a point names its action no more often than the majority
-        share (else a rule decides there, not the teacher's choice). ``"coincide"``: where the
-        states are discrete (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot
+        (:func:`~choicelfd.choice_regions.confirm_pairs`; a pair is refused at level 0.01, so
+        that a choice the local test found falls only to strong evidence). ``"forest"``: a
+        10-tree random forest's out-of-bag predictions
+        (:func:`~choicelfd.choice_regions.out_of_bag_votes`) name a point's action no more often
+        than the majority share (else a rule decides there, not the teacher's choice).
+        ``"coincide"``: where the states are discrete (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot
         codes) and the fit is given two trials or more (``groups``, as the learner passes them),
         more than ``min_size`` of its points have the other action shown by another trial at
         the same state. ``"both"``: both.
@@ -646,7 +654,7 @@ class InseparableOptions(OptionFinder):
         if cache is not None:
             cache.geometry = geometry
         separability = local_separability(X, codes, self.k, reach, geometry=geometry)
-        votes: list[NDArray[np.float64] | None] = []  # the forest's, fitted once when needed
+        votes: list[NDArray[np.float64] | None] = []  # the forest's, grown once when needed
 
         def confirmed(groups: Groups) -> Groups:
             if self.confirm is None or not groups:
@@ -661,6 +669,7 @@ class InseparableOptions(OptionFinder):
                 codes,
                 groups,
                 votes=votes[0],
+                core=separability.mixed,
                 trials=trials,
                 # the same state recurs only where states are discrete, and only another trial
                 # can show the other action there
@@ -672,7 +681,7 @@ class InseparableOptions(OptionFinder):
                     and discrete_states(X)
                     else None
                 ),
-                alpha=float(self.alpha),
+                alpha=_CONFIRM_ALPHA,
                 min_size=self.min_size,
             )
 
