@@ -339,8 +339,9 @@ def confirm_pairs(
 
     - *a classifier cannot tell them apart* (``votes``, from :func:`out_of_bag_votes`): the
       share a classifier that never saw a point puts on the point's own action beats the
-      other's on ``c`` of the ``n`` points with an estimate (ties count half). Where the teacher chose, the
-      label is independent of the state and no classifier beats always naming the majority;
+      other's on ``c`` of the ``n`` points with an estimate (ties count half). Where the
+      teacher chose, the label is independent of the state and no classifier beats always
+      naming the majority;
       where a rule decides (a sharp boundary in the features), it does. The pair is a rule when
       ``c`` beats the majority share with one-sided binomial p-value at most ``alpha``. Only
       the points of ``core`` count, if given (the points in local conflict: a candidate's rim
