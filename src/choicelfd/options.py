@@ -588,10 +588,10 @@ class InseparableOptions(OptionFinder):
         (:func:`~choicelfd.choice_regions.out_of_bag_votes`) name a point's action no more often
         than the majority share (else a rule decides there, not the teacher's choice).
         ``"coincide"``: where the states are discrete
-        (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot codes) and the fit is given two trials or more (``groups``, as the learner passes them),
-        more than ``min_size`` of its points have the other action shown by another trial at
-        the same state. ``"both"``: both.
-        ``None``: the local test alone.
+        (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot codes) and the fit
+        is given two trials or more (``groups``, as the learner passes them), more than
+        ``min_size`` of its points have the other action shown by another trial at the same
+        state. ``"both"``: both. ``None``: the local test alone.
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
