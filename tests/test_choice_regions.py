@@ -10,6 +10,7 @@ import pytest
 from choicelfd import ConfidencePolicy
 from choicelfd.choice_regions import (
     choice_groups,
+    coincident_radius,
     confirm_choices,
     confirm_pairs,
     discrete_states,
@@ -213,3 +214,9 @@ def test_grid_states_are_discrete_and_sensed_ones_are_not() -> None:
     assert discrete_states(X)
     assert not discrete_states(X + np.random.default_rng(0).normal(0, 0.01, X.shape))
     assert not discrete_states(X[:1])
+
+
+def test_coincident_radius_is_half_a_step_within_a_trial() -> None:
+    X = np.array([[0.0, 0], [1, 0], [2, 0], [0, 0.2], [1, 0.2], [1, 0.2]])
+    assert coincident_radius(X, [0, 0, 0, 1, 1, 1]) == 0.5  # repeats are not steps
+    assert coincident_radius(X[:2], [0, 1]) == 0.0  # no trial of two distinct states

@@ -35,6 +35,7 @@ from choicelfd.separability import _components_within
 
 __all__ = [
     "choice_groups",
+    "coincident_radius",
     "confirm_choices",
     "confirm_pairs",
     "discrete_states",
@@ -309,6 +310,25 @@ def out_of_bag_votes(
     return votes
 
 
+def coincident_radius(X: ArrayLike, trials: ArrayLike) -> float:
+    """How near two trials' states come when they pass the same place: half the typical step
+    within a trial.
+
+    The step is the median distance from a demonstration to the nearest other (not identical)
+    demonstration of its own trial; two trials that pass the same place come within half a step
+    of each other. 0 when no trial holds two distinct states.
+    """
+    X = np.asarray(X, dtype=np.float64)
+    trial = np.unique(np.asarray(trials), return_inverse=True)[1].ravel()
+    steps: list[NDArray[np.float64]] = []
+    for t in np.unique(trial):
+        rows, inverse = np.unique(X[trial == t], axis=0, return_inverse=True)
+        if rows.shape[0] >= 2:
+            nearest = cKDTree(rows).query(rows, k=2)[0][:, 1]  # distinct rows: never 0
+            steps.append(nearest[inverse.ravel()])
+    return 0.5 * float(np.median(np.concatenate(steps))) if steps else 0.0
+
+
 def discrete_states(X: ArrayLike) -> bool:
     """Whether the states are discrete: every feature takes at most half as many distinct
     values as there are states (a grid's positions and headings, one-hot codes), so that the
@@ -346,8 +366,9 @@ def confirm_pairs(
       ``c`` beats the majority share with one-sided binomial p-value at most ``alpha``. Only
       the points of ``core`` count, if given (the points in local conflict: a candidate's rim
       of clean ground is predictable whether or not its heart is a choice);
-    - *they were shown at the same state* (``radius``: 0 for the same state, as where
-      :func:`discrete_states` holds): more than ``min_size`` of the points have a
+    - *they were shown at the same place* (``radius``: 0, the same state, where
+      :func:`discrete_states` holds; else e.g. :func:`coincident_radius`): more than
+      ``min_size`` of the points have a
       demonstration of the other action, from another trial (``trials``; without them, any
       other point), within ``radius``. Where the teacher chose, two trials passing the same
       state show different actions there; scattered disagreements between states that never

@@ -35,7 +35,12 @@ from sklearn.base import BaseEstimator
 from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
-from choicelfd.choice_regions import confirm_pairs, discrete_states, out_of_bag_votes
+from choicelfd.choice_regions import (
+    coincident_radius,
+    confirm_pairs,
+    discrete_states,
+    out_of_bag_votes,
+)
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers.adapter import (
     classify_training_labels,
@@ -542,6 +547,15 @@ _CONFIRM: dict[str | None, frozenset[str]] = {
 }
 
 
+def _same_place(X: Points, trials: NDArray[Any] | None) -> float | None:
+    """The radius of "another trial showed it at the same place": 0 (the same state) where
+    states are discrete, half a trial's typical step where they are continuous; ``None``
+    (no test) without two trials, as only another trial can show the other action there."""
+    if trials is None or np.unique(trials).size < 2:
+        return None
+    return 0.0 if discrete_states(X) else coincident_radius(X, trials)
+
+
 #: Level at which a confirmation refuses a pair the local test found inseparable: the burden of
 #: proof is on the rule, so a real choice is refused only on strong evidence (a sharp rule's
 #: p-values are far smaller).
@@ -587,11 +601,12 @@ class InseparableOptions(OptionFinder):
         10-tree random forest's out-of-bag predictions
         (:func:`~choicelfd.choice_regions.out_of_bag_votes`) name a point's action no more often
         than the majority share (else a rule decides there, not the teacher's choice).
-        ``"coincide"``: where the states are discrete
-        (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot codes) and the fit
-        is given two trials or more (``groups``, as the learner passes them), more than
-        ``min_size`` of its points have the other action shown by another trial at the same
-        state. ``"both"``: both. ``None``: the local test alone.
+        ``"coincide"``: when the fit is given two trials or more (``groups``, as the learner
+        passes them), more than ``min_size`` of its points have the other action shown by
+        another trial at the same place: the same state where the states are discrete
+        (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot codes), else within
+        half a trial's typical step (:func:`~choicelfd.choice_regions.coincident_radius`).
+        ``"both"``: both. ``None``: the local test alone.
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
@@ -671,16 +686,7 @@ class InseparableOptions(OptionFinder):
                 votes=votes[0],
                 core=separability.mixed,
                 trials=trials,
-                # the same state recurs only where states are discrete, and only another trial
-                # can show the other action there
-                radius=(
-                    0.0
-                    if "coincide" in evidence
-                    and trials is not None
-                    and np.unique(trials).size > 1
-                    and discrete_states(X)
-                    else None
-                ),
+                radius=_same_place(X, trials) if "coincide" in evidence else None,
                 alpha=_CONFIRM_ALPHA,
                 min_size=self.min_size,
             )
