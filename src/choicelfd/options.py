@@ -358,6 +358,19 @@ class LabelFit:
 OnePass = Callable[[NDArray[np.bool_], "LabelFit"], Groups]
 
 
+@dataclass(frozen=True)
+class FitData:
+    """What one fit gives an option finder's passes: the demonstrations, each one's action code,
+    the linking radius, the fit cache, the seed of any randomised test and each one's trial."""
+
+    X: Points
+    codes: Codes
+    radius: float
+    cache: FitCache | None
+    seed: int | None
+    trials: NDArray[Any] | None
+
+
 def relabel(
     codes: Codes, groups: Groups, actions: Sequence[Hashable]
 ) -> tuple[Codes, list[frozenset[Hashable]]]:
@@ -439,7 +452,7 @@ class OptionFinder(BaseEstimator):
         fit, train, labels
             The final fit, each point's label index and the labels.
         """
-        one_pass = self._one_pass(X, codes, self.scale * spacing, cache, seed, trials)
+        one_pass = self._one_pass(FitData(X, codes, self.scale * spacing, cache, seed, trials))
         n_actions = len(actions)
         fit, train = base, codes
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
@@ -460,15 +473,7 @@ class OptionFinder(BaseEstimator):
         (:func:`~choicelfd.separability.nearest_neighbours`)."""
         return 1
 
-    def _one_pass(
-        self,
-        X: Points,
-        codes: Codes,
-        radius: float,
-        cache: FitCache | None,
-        seed: int | None,
-        trials: NDArray[Any] | None,
-    ) -> OnePass:
+    def _one_pass(self, fit_data: FitData) -> OnePass:
         """``one_pass(earlier, fit)``: the option groups of one pass, given the points of earlier
         passes' option classes and the current fit."""
         raise NotImplementedError
@@ -514,15 +519,8 @@ class Algorithm1Options(OptionFinder):
         self.growth = growth
         self.min_size = min_size
 
-    def _one_pass(
-        self,
-        X: Points,
-        codes: Codes,
-        radius: float,
-        cache: FitCache | None,
-        seed: int | None,
-        trials: NDArray[Any] | None,
-    ) -> OnePass:
+    def _one_pass(self, fit_data: FitData) -> OnePass:
+        X, codes, radius = fit_data.X, fit_data.codes, fit_data.radius
         conflict = conflict_mask(X, codes, radius) if self.members != "low_confidence" else None
 
         def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
@@ -651,15 +649,9 @@ class InseparableOptions(OptionFinder):
     def neighbours(self) -> int:
         return int(self.k)
 
-    def _one_pass(
-        self,
-        X: Points,
-        codes: Codes,
-        radius: float,
-        cache: FitCache | None,
-        seed: int | None,
-        trials: NDArray[Any] | None,
-    ) -> OnePass:
+    def _one_pass(self, fit_data: FitData) -> OnePass:
+        X, codes, radius, cache = fit_data.X, fit_data.codes, fit_data.radius, fit_data.cache
+        seed, trials = fit_data.seed, fit_data.trials
         # The neighbourhoods of the last retrain's demonstrations, updated for this one's, read
         # from the cache's nearest-neighbour table when the policy keeps one for this k.
         reach = self.reach * radius
