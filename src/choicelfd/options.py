@@ -661,24 +661,30 @@ class InseparableOptions(OptionFinder):
         if cache is not None:
             cache.geometry = geometry
         separability = local_separability(X, codes, self.k, reach, geometry=geometry)
-        votes: list[NDArray[np.float64] | None] = []  # the forest's, grown once when needed
+        # The evidence the confirmation reads depends on the fit's data only: gathered once,
+        # at the first pass that finds candidates, for every pass.
+        gathered: list[tuple[NDArray[np.float64] | None, float | None]] = []
 
         def confirmed(groups: Groups) -> Groups:
             if self.confirm is None or not groups:
                 return groups
-            evidence = _CONFIRM[self.confirm]
-            if not votes:
-                votes.append(
-                    out_of_bag_votes(X, codes, seed=seed) if "forest" in evidence else None
+            if not gathered:
+                evidence = _CONFIRM[self.confirm]
+                gathered.append(
+                    (
+                        out_of_bag_votes(X, codes, seed=seed) if "forest" in evidence else None,
+                        _same_place(X, trials) if "coincide" in evidence else None,
+                    )
                 )
+            votes, same_place = gathered[0]
             return confirm_pairs(
                 X,
                 codes,
                 groups,
-                votes=votes[0],
+                votes=votes,
                 core=separability.mixed,
                 trials=trials,
-                radius=_same_place(X, trials) if "coincide" in evidence else None,
+                radius=same_place,
                 alpha=_CONFIRM_ALPHA,
                 min_size=self.min_size,
             )

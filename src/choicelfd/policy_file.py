@@ -660,6 +660,16 @@ def _states(X: Any) -> NDArray[np.float64]:
     return arr
 
 
+def _optional_list(data: dict[str, Any], key: str, n: int, kind: type, what: str) -> Any:
+    """``data[key]``: null, or a list of ``n`` values of exactly type ``kind``."""
+    value = data[key]
+    if value is not None and (
+        type(value) is not list or len(value) != n or not all(type(v) is kind for v in value)
+    ):
+        raise _Refused(f"data.{key}", f"expected null or {n} {what}")
+    return value
+
+
 def _check_fingerprint(fp: dict[str, Any], n_features: int) -> None:
     states = fp["states"]
     decisions = fp["decisions"]
@@ -731,20 +741,8 @@ def load_policy(
             raise _Refused("data.y", f"expected a list of {X.shape[0]} action indices")
         if not all(type(c) is int and 0 <= c < len(actions) for c in y):
             raise _Refused("data.y", f"expected indices into data.classes (0..{len(actions) - 1})")
-        names = data["feature_names_in"]
-        if names is not None and (
-            type(names) is not list
-            or len(names) != X.shape[1]
-            or not all(type(n) is str for n in names)
-        ):
-            raise _Refused("data.feature_names_in", f"expected null or {X.shape[1]} strings")
-        groups = data["groups"]
-        if groups is not None and (
-            type(groups) is not list
-            or len(groups) != X.shape[0]
-            or not all(type(g) is int for g in groups)
-        ):
-            raise _Refused("data.groups", f"expected null or {X.shape[0]} trial numbers")
+        names = _optional_list(data, "feature_names_in", X.shape[1], str, "strings")
+        groups = _optional_list(data, "groups", X.shape[0], int, "trial numbers")
         _check_fingerprint(fp, X.shape[1])
         try:
             policy = _rebuild(obj["policy"], X, [actions[c] for c in y], names, decoder, groups)
