@@ -95,6 +95,9 @@ def test_feature_names_from_a_dataframe() -> None:
         ([True, 1, 2], TypeError, "mixes booleans and numbers"),
         ([2, True, False], TypeError, "mixes booleans and numbers"),
         ([1, 1.0, 2], TypeError, r"y\[0\] = 1 and y\[1\] = 1.0 are equal"),
+        (["F", None, "L"], TypeError, r"y\[1\] = None is not a valid action"),
+        ([None, None, None], TypeError, r"y\[0\] = None is not a valid action"),
+        ([["F"], ["L"], ["F"]], TypeError, r"y\[0\] = \['F'\] is not a valid action"),
     ],
 )
 def test_fit_refuses_labels_that_would_merge_or_multiply(y, error, match) -> None:

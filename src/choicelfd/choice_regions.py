@@ -29,9 +29,9 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
-from scipy.stats import chi2
+from scipy.stats import binom, chi2
 
-from choicelfd.separability import _components_within
+from choicelfd.separability import _among, _components_within
 
 __all__ = [
     "choice_groups",
@@ -377,8 +377,6 @@ def confirm_pairs(
     The option keeps every maximal set of pairwise kept actions (largest first); a candidate
     with none is dropped.
     """
-    from scipy.stats import binom
-
     X = np.asarray(X, dtype=np.float64)
     codes = np.asarray(codes, dtype=np.intp)
     n = codes.size
@@ -386,26 +384,47 @@ def confirm_pairs(
     known = None if votes is None else np.asarray(np.isfinite(votes).all(axis=1), dtype=bool)
     if known is not None and core is not None:
         known = known & np.asarray(core, dtype=bool)
-    out: list[Group] = []
+    # First every pair's points and its forest statistics, then one vectorised binomial tail
+    # for all of them: scipy's per-call cost (0.5 ms) over the 160 candidates of 20,000
+    # obstacle demonstrations was 80 ms of a retrain (the same values, measured).
+    pairs: list[tuple[tuple[int, int], NDArray[np.intp]]] = []
+    tests: list[tuple[int, int, float]] = []  # (correct, points, majority share) per pair
+    group_acts: list[NDArray[np.intp]] = []
+    starts = [0]  # the pairs of group g are pairs[starts[g]:starts[g + 1]]
     for idx, acts_set in groups:
         idx = np.asarray(idx, dtype=np.intp)
         acts = np.array(sorted(acts_set), dtype=np.intp)
-        idx = idx[np.isin(codes[idx], acts)]
-        pair_points: dict[tuple[int, ...], NDArray[np.intp]] = {}
+        group_acts.append(acts)
+        idx = idx[_among(codes[idx], acts)]
         for a, b in combinations(acts.tolist(), 2):
-            pts = idx[np.isin(codes[idx], (a, b))]
-            if votes is not None and known is not None:
-                test = pts[known[pts]]
-                if test.size:
-                    own = votes[test, codes[test]]
-                    other = votes[test, np.where(codes[test] == a, b, a)]
-                    correct = int(np.floor((own > other).sum() + 0.5 * (own == other).sum()))
-                    majority = float(np.bincount(codes[test]).max()) / test.size
-                    if binom.sf(correct - 1, test.size, majority) <= alpha:
-                        continue  # a classifier separates them: a rule's boundary
+            pts = idx[_among(codes[idx], (a, b))]
+            pairs.append(((a, b), pts))
+            test = pts if known is None or votes is None else pts[known[pts]]
+            if votes is None or not test.size:
+                tests.append((0, 0, 0.0))
+                continue
+            own = votes[test, codes[test]]
+            other = votes[test, np.where(codes[test] == a, b, a)]
+            correct = int(np.floor((own > other).sum() + 0.5 * (own == other).sum()))
+            majority = float(np.bincount(codes[test]).max()) / test.size
+            tests.append((correct, int(test.size), majority))
+        starts.append(len(pairs))
+    stats = np.array(tests, dtype=np.float64).reshape(-1, 3)
+    tested = stats[:, 1] > 0
+    separated = np.zeros(len(pairs), dtype=bool)
+    if tested.any():
+        p_value = binom.sf(stats[tested, 0] - 1, stats[tested, 1], stats[tested, 2])
+        separated[tested] = p_value <= alpha
+    out: list[Group] = []
+    for g, acts in enumerate(group_acts):
+        pair_points: dict[tuple[int, ...], NDArray[np.intp]] = {}
+        for i in range(starts[g], starts[g + 1]):
+            pair, pts = pairs[i]
+            if separated[i]:
+                continue  # a classifier separates them: a rule's boundary
             if radius is not None and _coincident(X, codes, trial, pts, radius) <= min_size:
                 continue  # never shown at the same place
-            pair_points[(a, b)] = pts
+            pair_points[pair] = pts
         out.extend(_pairwise_options(acts, pair_points, codes, min_size))
     return out
 

@@ -100,6 +100,17 @@ class LocalSeparability:
         return self.mixed & (self.p_value > alpha)
 
 
+def _among(values: NDArray[np.intp], acts: Any) -> NDArray[np.bool_]:
+    """Which of the action codes ``values`` are among ``acts``: ``np.isin`` by a lookup
+    table, a tenth of its cost on the few codes of one option (the same mask)."""
+    acts = np.asarray(acts, dtype=np.intp)
+    if values.size == 0:
+        return np.zeros(values.shape, dtype=bool)
+    table = np.zeros(max(int(values.max()), int(acts.max(initial=0))) + 1, dtype=bool)
+    table[acts] = True
+    return table[values]
+
+
 def _check_k(k: int, name: str = "k") -> int:
     if isinstance(k, bool) or not isinstance(k, (int, np.integer)) or k < 3:
         raise ValueError(f"{name} must be an int >= 3; got {k!r}")
@@ -554,7 +565,7 @@ def restrict_throughout(
             if not drop:
                 break
             kept -= drop
-            current = current[np.isin(codes[current], sorted(kept))]
+            current = current[_among(codes[current], sorted(kept))]
             if current.size == 0 or len(kept) < 2:
                 break
         if current.size > min_size and len(kept) > 1:
@@ -620,7 +631,7 @@ def split_region(
         kept = part[:0]
         for idx, kept_acts in groups:
             nb = codes[neighbours[idx]]
-            own = np.isin(nb, sorted(kept_acts))
+            own = _among(nb, sorted(kept_acts))
             rival = (own & (nb != codes[idx][:, None])).any(axis=1)
             foreign = (~own).any(axis=1)
             idx = idx[rival | ~foreign]
@@ -628,7 +639,11 @@ def split_region(
             if idx.size > min_size and len(idx_acts) > 1:
                 out.append((idx, idx_acts))
                 kept = idx
-        rest = np.setdiff1d(part, kept)
+        # np.setdiff1d(part, kept), sorted, by a mask (a tenth of its cost on small parts)
+        inside = np.zeros(codes.size, dtype=bool)
+        inside[part] = True
+        inside[kept] = False
+        rest = np.flatnonzero(inside)
         # Nothing taken out, or too little left for any part of it to hold an option.
         if rest.size < part.size and may_hold_option(rest):
             pending.extend(_components_within(neighbours, rest))
