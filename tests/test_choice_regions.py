@@ -220,3 +220,33 @@ def test_coincident_radius_is_half_a_step_within_a_trial() -> None:
     X = np.array([[0.0, 0], [1, 0], [2, 0], [0, 0.2], [1, 0.2], [1, 0.2]])
     assert coincident_radius(X, [0, 0, 0, 1, 1, 1]) == 0.5  # repeats are not steps
     assert coincident_radius(X[:2], [0, 1]) == 0.0  # no trial of two distinct states
+
+
+@pytest.mark.parametrize(("n", "d", "n_codes"), [(30, 2, 2), (400, 3, 4), (300, 9, 3), (60, 1, 2)])
+def test_out_of_bag_votes_built_lean_equal_the_forests(n, d, n_codes):
+    # The fast path builds the trees through scikit-learn's tree builder; the reference path
+    # asks RandomForestClassifier itself. The same numbers to the bit, NaN rows included.
+    import warnings
+
+    from sklearn.ensemble import RandomForestClassifier
+
+    from choicelfd.choice_regions import _bagged_oob
+    from choicelfd.classifiers._fast import reference_path
+
+    rng = np.random.default_rng(n + d)
+    X = rng.normal(size=(n, d))
+    codes = ((X[:, 0] > 0).astype(int) + (rng.random(n) < 0.3) * rng.integers(0, n_codes, n)) % (
+        n_codes
+    )
+    for seed in (0, 11):
+        # the lean build itself (out_of_bag_votes would fall back to the forest on an error)
+        oob, classes = _bagged_oob(X, codes, 10, seed)
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", UserWarning)
+            forest = RandomForestClassifier(10, oob_score=True, random_state=seed).fit(X, codes)
+        np.testing.assert_array_equal(classes, forest.classes_)
+        np.testing.assert_array_equal(oob, forest.oob_decision_function_)
+        fast = out_of_bag_votes(X, codes, seed=seed)
+        with reference_path():
+            ref = out_of_bag_votes(X, codes, seed=seed)
+        np.testing.assert_array_equal(fast, ref)  # NaN where NaN

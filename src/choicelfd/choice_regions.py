@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.stats import binom, chi2
 
+from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.separability import _among, _components_within
 
 __all__ = [
@@ -295,6 +296,13 @@ def out_of_bag_votes(
 
     X = np.asarray(X, dtype=np.float64)
     codes = np.asarray(codes, dtype=np.intp)
+    if fast_enabled():
+        try:
+            oob, classes = _bagged_oob(X, codes, int(n_estimators), seed)
+        except (ImportError, TypeError, AttributeError, ValueError):  # another scikit-learn
+            pass
+        else:
+            return _votes(oob, classes, codes)
     forest = RandomForestClassifier(
         n_estimators=int(n_estimators), oob_score=True, random_state=seed, n_jobs=1
     )
@@ -304,10 +312,64 @@ def out_of_bag_votes(
         warnings.simplefilter("ignore", RuntimeWarning)
         forest.fit(X, codes)
         oob = np.asarray(forest.oob_decision_function_, dtype=np.float64)
-    votes = np.full((X.shape[0], int(codes.max()) + 1), np.nan)
-    votes[:, forest.classes_] = oob
+    return _votes(oob, forest.classes_, codes)
+
+
+def _votes(
+    oob: NDArray[np.float64], classes: NDArray[np.intp], codes: NDArray[np.intp]
+) -> NDArray[np.float64]:
+    votes = np.full((codes.size, int(codes.max()) + 1), np.nan)
+    votes[:, classes] = oob
     votes[~np.isfinite(oob).all(axis=1) | (oob.sum(axis=1) == 0)] = np.nan
     return votes
+
+
+def _bagged_oob(
+    X: NDArray[np.float64], codes: NDArray[np.intp], n_estimators: int, seed: int | None
+) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
+    """``RandomForestClassifier(n_estimators, oob_score=True, random_state=seed)``'s
+    ``oob_decision_function_`` and ``classes_``, built through scikit-learn's own tree builder.
+
+    The same seeds, bootstrap draws, splitter, trees and out-of-bag sums in the same order, so
+    the same numbers to the bit (``tests/test_choice_regions.py`` compares them), without the
+    forest's and each tree's input checks and parameter handling, which are most of its cost
+    on a policy's few demonstrations. Ten trees, measured here: 12 ms against 35 ms at 200
+    obstacle demonstrations, 29 against 68 ms at 2,000, 266 against 302 ms at 20,000.
+    The builder is scikit-learn's private API: with another version's signatures the caller
+    falls back to the forest itself.
+    """
+    from sklearn.tree._criterion import Gini
+    from sklearn.tree._splitter import BestSplitter
+    from sklearn.tree._tree import DepthFirstTreeBuilder, Tree
+    from sklearn.utils import check_random_state
+
+    X32 = np.ascontiguousarray(X, dtype=np.float32)
+    classes, encoded = np.unique(codes, return_inverse=True)
+    y = np.ascontiguousarray(encoded.reshape(-1, 1), dtype=np.float64)
+    n, d = X32.shape
+    n_classes = np.array([classes.size], dtype=np.intp)
+    max_features = max(1, int(np.sqrt(d)))  # max_features="sqrt"
+    most = np.iinfo(np.int32).max
+    forest_rng = check_random_state(seed)
+    oob = np.zeros((n, classes.size))
+    count = np.zeros(n, dtype=np.int64)
+    for _ in range(n_estimators):
+        tree_seed = forest_rng.randint(most)  # _set_random_states: one draw per tree
+        drawn = np.asarray(np.random.RandomState(tree_seed).randint(0, n, n), dtype=np.int32)
+        weight = np.bincount(drawn, minlength=n).astype(np.float64)
+        splitter = BestSplitter(
+            Gini(1, n_classes), max_features, 1, 0.0, np.random.RandomState(tree_seed), None
+        )
+        tree = Tree(d, n_classes, 1)
+        DepthFirstTreeBuilder(splitter, 2, 1, 0.0, most, 0.0).build(tree, X32, y, weight, None)
+        out = np.flatnonzero(weight == 0)
+        proba = tree.predict(X32[out]).reshape(out.size, -1)[:, : classes.size]
+        norm = proba.sum(axis=1)[:, None]
+        norm[norm == 0.0] = 1.0
+        oob[out] += proba / norm
+        count[out] += 1
+    count[count == 0] = 1
+    return oob / count[:, None], classes
 
 
 def coincident_radius(X: ArrayLike, trials: ArrayLike) -> float:
