@@ -7,7 +7,7 @@ import pytest
 from sklearn.base import clone
 from sklearn.model_selection import cross_val_score
 
-from choicelfd import ConfidencePolicy, GMMClassifier, paper_policy
+from choicelfd import ConfidencePolicy, Decision, GMMClassifier, paper_policy
 from choicelfd.datasets import make_random_band
 from choicelfd.options import option_name
 from choicelfd.teachers import record_library
@@ -125,6 +125,29 @@ def test_decide_refuses_strings_as_a_state(int_policy: ConfidencePolicy) -> None
         int_policy.decide(np.array(["1.0", "2.0"]))
     with pytest.raises(TypeError, match="X must be an array of numbers"):
         int_policy.classify(np.array([["1.0", "2.0"]]))
+
+
+def test_decide_checks_a_float_state_on_its_fast_path(int_policy: ConfidencePolicy) -> None:
+    # A float64 vector is checked by one sum of squares; one that overflows it is still a state.
+    for bad in (np.array([np.nan, 1.0]), np.array([1.0, np.inf]), np.array([-np.inf, np.nan])):
+        with pytest.raises(ValueError, match="state contains NaN or infinity"):
+            int_policy.decide(bad)
+    far = np.array([1e150, -1e150])
+    assert int_policy.decide(far).reason == "novel"
+    with pytest.raises(ValueError, match="too large to measure distances"):
+        int_policy.decide(np.array([1e200, -1e200]))  # the squares overflow
+    with pytest.raises(ValueError, match="one state of 2 coordinates"):
+        int_policy.decide(np.array([1.0, 2.0, 3.0]))
+
+
+def test_a_decision_is_a_frozen_dataclass(int_policy: ConfidencePolicy) -> None:
+    import dataclasses
+
+    d = int_policy.decide(np.array([0.5, 0.5]))
+    assert d == Decision(**dataclasses.asdict(d))
+    assert repr(d) == repr(Decision(**dataclasses.asdict(d)))
+    with pytest.raises(dataclasses.FrozenInstanceError):
+        d.action = "other"  # type: ignore[misc]
 
 
 @pytest.mark.parametrize("bad", ["Z", 2.0, True, [2]])

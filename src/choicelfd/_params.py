@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import math
 from collections.abc import Callable, Hashable, Sequence
 from typing import Any
 
@@ -152,6 +153,15 @@ def order_actions(y: Sequence[Hashable]) -> list[Hashable]:
 
 def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
     """One state of ``n_features`` finite coordinates, as a float vector."""
+    if (
+        type(state) is np.ndarray
+        and state.dtype == np.float64
+        and state.shape == (n_features,)
+        and math.isfinite(float(state @ state))
+    ):
+        # The common case in a control loop, in one product: a sum of squares is finite only
+        # when every coordinate is (an overflow to infinity takes the full check below).
+        return state
     if isinstance(state, np.ndarray) and state.dtype.kind not in "fiub":
         _refuse_text(state, "state")
         state = np.asarray(state, dtype=np.float64)
@@ -171,7 +181,14 @@ def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
         )
     if not np.isfinite(arr).all():
         raise ValueError(f"state contains NaN or infinity: {arr}")
-    return arr.astype(np.float64, copy=False)
+    arr = arr.astype(np.float64, copy=False)
+    with np.errstate(over="ignore"):
+        if not math.isfinite(float(arr @ arr)):
+            raise ValueError(
+                f"state has coordinates too large to measure distances to (their squares "
+                f"overflow float64): {arr}; rescale the features"
+            )
+    return arr
 
 
 def seed_of(

@@ -61,7 +61,7 @@ from choicelfd.confidence import (
     NearestQuery,
     NoveltyTest,
 )
-from choicelfd.decision import Classification, Decision
+from choicelfd.decision import Classification, Decision, _decision
 from choicelfd.options import (
     InseparableOptions,
     OptionClass,
@@ -506,16 +506,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 )
         confident = c > threshold
         reason = "novel" if novel else ("confident" if confident else "low_confidence")
-        return Decision(
-            action=action,
-            confidence=c,
-            boundary=b,
-            threshold=threshold,
-            autonomous=confident and not novel,
-            choices=choices,
-            reason=reason,
-            label=label,
-            distance=distance,
+        return _decision(
+            action, c, b, threshold, confident and not novel, choices, reason, label, distance
         )
 
     def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
