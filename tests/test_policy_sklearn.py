@@ -140,6 +140,12 @@ def test_decide_checks_a_float_state_on_its_fast_path(int_policy: ConfidencePoli
         int_policy.decide(np.array([1.0, 2.0, 3.0]))
 
 
+def test_fit_refuses_states_whose_squares_overflow() -> None:
+    X = np.vstack([X_BAND[:3], [[1e200, 0.0]]])
+    with pytest.raises(ValueError, match=r"too large to measure distances between .*row 3"):
+        ConfidencePolicy().fit(X, ["F", "L", "F", "L"])
+
+
 def test_a_decision_is_a_frozen_dataclass(int_policy: ConfidencePolicy) -> None:
     import dataclasses
 

@@ -247,6 +247,14 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._validate_params()
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
+        with np.errstate(over="ignore"):
+            overflow = ~np.isfinite(np.einsum("ij,ij->i", X, X))
+        if overflow.any():
+            row = int(np.flatnonzero(overflow)[0])
+            raise ValueError(
+                f"X has coordinates too large to measure distances between (their squares "
+                f"overflow float64; first at row {row}: {X[row]}); rescale the features"
+            )
         self.scale_ = None if self.scale is None else feature_scale(X)
         X = self._scaled(X)
         y_list: list[Any] = y.tolist() if isinstance(y, np.ndarray) else list(y)  # type: ignore[arg-type]
