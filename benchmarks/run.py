@@ -263,7 +263,10 @@ def bench_batch(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     line(f"| ConfidencePolicy.classify, reference path | {t_ref:.3f} |")
     line(f"| ConfidencePolicy.classify, fast path | {t_fast:.3f} |")
     line(f"| of which the GMM classifier | {t_clf:.3f} |")
-    line(f"| of which the nearest-demonstration distance (cKDTree) | {t_fast - t_clf:.3f} |")
+    line(
+        "| of which beyond the classifier (the nearest-demonstration search runs in a second "
+        f"thread beside it) | {t_fast - t_clf:.3f} |"
+    )
     ok = t_fast < 1.0 and same
     line(f"same labels and confidences as the reference: {'yes' if same else 'NO'}")
     line(f"target: 10^6 states in under a second -> {t_fast:.2f} s {verdict(ok)}")

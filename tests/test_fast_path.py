@@ -271,3 +271,20 @@ def test_batch_classification_over_several_blocks_matches(rng):
         b = ref.classify(states)
     np.testing.assert_array_equal(a.label, b.label)
     np.testing.assert_allclose(a.confidence, b.confidence, rtol=1e-9, atol=1e-12)
+
+
+def test_a_large_batch_classifies_as_one_thread_does(rng, monkeypatch):
+    # From _OVERLAP_ROWS states on, classify() searches the nearest demonstrations in a second
+    # thread beside the classifier: the same arrays.
+    import choicelfd.policy as policy_module
+
+    X, y, _ = make_random_band(random_state=3)
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    states = rng.uniform(X.min(axis=0) - 1, X.max(axis=0) + 1, size=(5000, 2))
+    monkeypatch.setattr(policy_module, "_OVERLAP_ROWS", 10**9)
+    serial = policy.classify(states)
+    monkeypatch.setattr(policy_module, "_OVERLAP_ROWS", 100)
+    overlapped = policy.classify(states)
+    for name in serial.__dataclass_fields__:
+        np.testing.assert_array_equal(getattr(overlapped, name), getattr(serial, name))
+    assert np.isinf(serial.distance).any() and np.isfinite(serial.distance).any()
