@@ -285,10 +285,12 @@ def out_of_bag_votes(
 
     These are predictions made without the point itself, by a classifier flexible enough to
     follow a sharp rule in any number of dimensions: what :func:`confirm_pairs` reads. Ten trees,
-    as the policy retrains after every demonstration: scikit-learn's forest costs about 6 ms a
-    tree here (50 trees 320-400 ms at 50-1,000 demonstrations on this project's 2-core machine);
+    as the policy retrains after every demonstration: scikit-learn's forest cost about 6 ms a
+    tree (50 trees 320-400 ms at 50-1,000 demonstrations on this project's 2-core machine);
     on the random bands of ``make_choice_band`` 10 and 25 trees kept the same options, and a
-    single tree per fold of a 5-fold split (45 ms) lost half of one band.
+    single tree per fold of a 5-fold split (45 ms) lost half of one band. Outside
+    ``reference_path()`` the same forest is built without its per-tree checks
+    (:func:`_bagged_oob`: 12 ms for the ten trees at 200 demonstrations).
     """
     import warnings
 
