@@ -3,7 +3,8 @@
 from __future__ import annotations
 
 from collections.abc import Hashable
-from dataclasses import dataclass
+from dataclasses import dataclass, fields
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -51,32 +52,15 @@ class Decision:
     distance: float
 
 
-def _decision(
-    action: Hashable,
-    confidence: float,
-    boundary: int,
-    threshold: float,
-    autonomous: bool,
-    choices: frozenset[Hashable],
-    reason: str,
-    label: str,
-    distance: float,
-) -> Decision:
-    """A :class:`Decision` with these fields, made without the frozen dataclass's ``__init__``
-    (nine ``object.__setattr__`` calls: 3 µs of a 100 µs decide(), against 0.6 µs here). The
-    same object: equal, printed and still frozen alike."""
+_DECISION_FIELDS = tuple(f.name for f in fields(Decision))
+
+
+def _decision(*values: Any) -> Decision:
+    """A :class:`Decision` of these field values, in the order of its fields, made without the
+    frozen dataclass's ``__init__`` (nine ``object.__setattr__`` calls: 3 µs of a 100 µs
+    decide(), against 1.7 µs here). The same object: equal, printed and still frozen alike."""
     made = object.__new__(Decision)
-    made.__dict__.update(
-        action=action,
-        confidence=confidence,
-        boundary=boundary,
-        threshold=threshold,
-        autonomous=autonomous,
-        choices=choices,
-        reason=reason,
-        label=label,
-        distance=distance,
-    )
+    object.__setattr__(made, "__dict__", dict(zip(_DECISION_FIELDS, values, strict=True)))
     return made
 
 
