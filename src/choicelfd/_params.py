@@ -16,6 +16,7 @@ __all__ = [
     "action_kind",
     "check_actions",
     "check_float_matrix",
+    "check_squares",
     "check_state",
     "order_actions",
     "part",
@@ -182,13 +183,22 @@ def check_state(state: ArrayLike, n_features: int) -> NDArray[np.float64]:
     if not np.isfinite(arr).all():
         raise ValueError(f"state contains NaN or infinity: {arr}")
     arr = arr.astype(np.float64, copy=False)
-    with np.errstate(over="ignore"):
-        if not math.isfinite(float(arr @ arr)):
-            raise ValueError(
-                f"state has coordinates too large to measure distances to (their squares "
-                f"overflow float64): {arr}; rescale the features"
-            )
+    check_squares(arr[None, :], "state")
     return arr
+
+
+def check_squares(X: NDArray[np.float64], name: str) -> None:
+    """Refuse states (rows of ``X``) whose squared coordinates overflow float64: no distance
+    to or between them can be measured (the nearest-neighbour rules would read garbage)."""
+    with np.errstate(over="ignore"):
+        overflow = ~np.isfinite(np.einsum("ij,ij->i", X, X))
+    if overflow.any():
+        row = int(np.flatnonzero(overflow)[0])
+        where = "" if X.shape[0] == 1 else f" (first at row {row})"
+        raise ValueError(
+            f"{name} has coordinates too large to measure distances between states (their squares "
+            f"overflow float64){where}: {X[row]}; rescale the features"
+        )
 
 
 def seed_of(

@@ -463,8 +463,8 @@ def confirm_pairs(
         for a, b in combinations(acts.tolist(), 2):
             pts = idx[_among(codes[idx], (a, b))]
             pairs.append(((a, b), pts))
-            test = pts if known is None or votes is None else pts[known[pts]]
-            if votes is None or not test.size:
+            test = pts[:0] if votes is None or known is None else pts[known[pts]]
+            if votes is None or not test.size:  # no forest evidence on this pair
                 tests.append((0, 0, 0.0))
                 continue
             own = votes[test, codes[test]]

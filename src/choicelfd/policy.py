@@ -34,6 +34,7 @@ from choicelfd._params import (
     check_actions,
     check_commitment,
     check_float_matrix,
+    check_squares,
     check_state,
     order_actions,
     part,
@@ -253,14 +254,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._validate_params()
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
-        with np.errstate(over="ignore"):
-            overflow = ~np.isfinite(np.einsum("ij,ij->i", X, X))
-        if overflow.any():
-            row = int(np.flatnonzero(overflow)[0])
-            raise ValueError(
-                f"X has coordinates too large to measure distances between (their squares "
-                f"overflow float64; first at row {row}: {X[row]}); rescale the features"
-            )
+        check_squares(X, "X")
         self.scale_ = None if self.scale is None else feature_scale(X)
         X = self._scaled(X)
         y_list: list[Any] = y.tolist() if isinstance(y, np.ndarray) else list(y)  # type: ignore[arg-type]
@@ -396,7 +390,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         if self.novelty_ is not None and X.shape[0] >= _OVERLAP_ROWS and fast_enabled():
             # A large batch (a policy map) searches the nearest demonstrations in a second
             # thread while this one runs the classifier: both release the GIL, and the answer
-            # is the same. 10^6 states: 1.26 s -> ~0.7 s on 2 cores (measured here).
+            # is the same. 10^6 states: 1.26 s -> 0.89-0.99 s on 2 cores (make bench).
             pool = ThreadPoolExecutor(max_workers=1)
             search = pool.submit(self.novelty_.distance, X, exact=False)
             pool.shutdown(wait=False)
