@@ -110,9 +110,11 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     classifier : "auto", estimator or None, default="auto"
         The policy classifier, cloned at every fit. ``None`` uses :class:`~choicelfd.GMMClassifier`
         (the paper's); any scikit-learn classifier with ``predict_proba`` may stand in (its
-        decision boundary is the predicted class). ``"auto"`` uses the mixtures unless
-        cross-validation on the demonstrations shows a random forest significantly more accurate
-        (:mod:`choicelfd.classifiers.select`; ``classifier_choice_`` says which).
+        decision boundary is the predicted class). ``"auto"`` uses a random forest on
+        discrete states (grid cells, headings, one-hot codes, where the mixtures' covariances
+        collapse), elsewhere the mixtures unless cross-validation on the demonstrations shows a
+        random forest more accurate (:mod:`choicelfd.classifiers.select`;
+        ``classifier_choice_`` says which).
     scale : {"std"} or None, default="std"
         ``"std"`` divides every feature by its spread over the demonstrations (its standard
         deviation rounded to a power of two, :func:`~choicelfd._scaling.feature_scale`) before

@@ -1,4 +1,5 @@
-"""The automatic classifier: mixtures unless a forest is significantly more accurate."""
+"""The automatic classifier: a forest on discrete states, elsewhere mixtures unless a forest is
+more accurate."""
 
 from __future__ import annotations
 
@@ -19,6 +20,12 @@ def _grid_rule(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray
     return X, y
 
 
+def _jittered_rule(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
+    """The same sharp rule read through a little noise: continuous states that never recur."""
+    X, y = _grid_rule(rng, n)
+    return X + rng.normal(0.0, 0.01, X.shape), y
+
+
 def _blobs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
     """Two overlapping Gaussian classes: the mixtures' own ground."""
     y = rng.integers(0, 2, n).astype(np.intp)
@@ -26,8 +33,8 @@ def _blobs(rng: np.random.Generator, n: int) -> tuple[np.ndarray, np.ndarray]:
     return X, y
 
 
-def test_a_sharp_rule_on_discrete_features_gets_the_forest() -> None:
-    X, y = _grid_rule(np.random.default_rng(0), 256)
+def test_a_sharp_rule_gets_the_forest() -> None:
+    X, y = _jittered_rule(np.random.default_rng(0), 256)
     name, clf = choose_classifier(X, y, seed=0)
     assert name == "forest" and isinstance(clf, RandomForestClassifier)
 
@@ -37,13 +44,38 @@ def test_gaussian_classes_keep_the_mixtures() -> None:
     assert choose_classifier(X, y, seed=0) == ("gmm", None)
 
 
-def test_few_demonstrations_keep_the_mixtures() -> None:
-    X, y = _grid_rule(np.random.default_rng(0), FIRST_CHOICE - 1)
+def test_few_continuous_demonstrations_keep_the_mixtures() -> None:
+    X, y = _blobs(np.random.default_rng(0), FIRST_CHOICE - 1)
+    assert choose_classifier(X, y, seed=0) == ("gmm", None)
+    # a sharp rule too: below the first comparison nothing is compared
+    X, y = _jittered_rule(np.random.default_rng(0), FIRST_CHOICE - 1)
     assert choose_classifier(X, y, seed=0) == ("gmm", None)
 
 
+@pytest.mark.parametrize("n", [16, FIRST_CHOICE - 1, 200])
+def test_discrete_states_get_the_forest_from_the_start(n: int) -> None:
+    # Grid cells and headings recur exactly: the mixtures' covariances would collapse there.
+    X, y = _grid_rule(np.random.default_rng(3), n)
+    y[:2] = [0, 1]  # two actions from the start
+    name, clf = choose_classifier(X, y, seed=0)
+    assert name == "forest" and isinstance(clf, RandomForestClassifier)
+    policy = ConfidencePolicy(options=None, random_state=0).fit(X, y)
+    assert policy.classifier_choice_ == "forest"
+
+
+def test_discrete_states_are_judged_on_the_first_power_of_two() -> None:
+    # 16 grid states, then 4 continuous ones: the choice stays with the first 16 until 32.
+    X, y = _grid_rule(np.random.default_rng(4), 16)
+    y[:2] = [0, 1]
+    extra = np.random.default_rng(5).uniform(0, 8, size=(4, 2))
+    X2, y2 = np.vstack([X, extra]), np.r_[y, [0, 1, 0, 1]]
+    assert choose_classifier(X2, y2, seed=0)[0] == "forest"
+    # one action only: nothing to classify between, the mixtures
+    assert choose_classifier(X, np.zeros(16, dtype=np.intp), seed=0) == ("gmm", None)
+
+
 def test_the_choice_is_made_on_the_first_power_of_two_and_remembered() -> None:
-    X, y = _grid_rule(np.random.default_rng(0), 300)
+    X, y = _jittered_rule(np.random.default_rng(0), 300)
     cache = FitCache()
     first = choose_classifier(X, y, seed=0, cache=cache)[0]
     # More demonstrations below the next power of two: the same choice, from the cache.
@@ -82,7 +114,7 @@ def test_an_out_of_bag_forest_scores_its_training_points_honestly() -> None:
 
 @pytest.mark.parametrize("seed", [0, 1])
 def test_the_choice_is_the_same_with_and_without_the_cache(seed: int) -> None:
-    X, y = _grid_rule(np.random.default_rng(seed), 130)
+    X, y = _jittered_rule(np.random.default_rng(seed), 130)
     with_cache = choose_classifier(X, y, seed=3, cache=FitCache())
     without = choose_classifier(X, y, seed=3)
     assert with_cache[0] == without[0]

@@ -15,9 +15,20 @@ nothing changes). A significance test instead (one-sided sign test at level 0.05
 mixtures for most of a MiniGrid run: 74 demonstrations and 96% success alone, where the forest
 from the start needs 27 and succeeds in 99%.
 
-The choice is made on the first ``2**k`` demonstrations for the largest ``2**k`` at most their
-number (from 32 on; below, the mixtures): a pure function of the demonstrations, remade only
-when their number doubles, and remembered in the fit cache between retrains.
+On discrete states (:func:`~choicelfd.choice_regions.discrete_states`: every feature takes at
+most half as many values as there are states, as a grid's positions and headings or one-hot codes
+do) the forest is taken without a comparison. A mixture models a density over continuous
+features; where the same states recur exactly its covariances collapse to ``reg_covar`` and its
+confidence stops meaning anything (0.9997 everywhere on one-hot features). Measured on the
+MiniGrid domains (CBA, development seeds 0-4, CE / CE-Opt; demonstrations and success alone):
+the wall room 43.4 / 94% and 43.2 / 94% with the mixtures up to the first comparison, 27.4 / 98%
+and 27.8 / 98% with the forest from the start; the Empty room 26.2 / 93% and 27.2 / 97% against
+17.4 / 100% and 18.0 / 100%. Making the first comparison at 16 demonstrations on discrete states
+instead gave the wall room 41.6-42.4 / 94% and the Empty room 21.0-21.4 / 99%.
+
+Elsewhere the choice is made on the first ``2**k`` demonstrations for the largest ``2**k`` at
+most their number (from 32 on; below, the mixtures): a pure function of the demonstrations,
+remade only when their number doubles, and remembered in the fit cache between retrains.
 """
 
 from __future__ import annotations
@@ -29,6 +40,7 @@ from numpy.typing import NDArray
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.model_selection import KFold, cross_val_predict
 
+from choicelfd.choice_regions import discrete_states
 from choicelfd.classifiers._cache import FitCache, points_key
 from choicelfd.classifiers.gmm import GMMClassifier
 
@@ -71,10 +83,14 @@ def choose_classifier(
         What the policy passes on as its classifier (``None``: the mixtures).
     """
     n = X.shape[0]
-    if n < FIRST_CHOICE or np.unique(codes).size < 2:
+    if np.unique(codes).size < 2:
         return "gmm", None
     m = 1 << (n.bit_length() - 1)
     Xm, ym = X[:m], codes[:m]
+    if discrete_states(Xm):  # judged on the same first demonstrations as the comparison
+        return "forest", default_forest(seed)
+    if n < FIRST_CHOICE:
+        return "gmm", None
     key = ("classifier-choice", points_key(Xm), points_key(ym.astype(np.int64)), seed)
     hit, name = (False, "") if cache is None else cache.get(key)
     if not hit:
