@@ -250,3 +250,64 @@ def test_out_of_bag_votes_built_lean_equal_the_forests(n, d, n_codes):
         with reference_path():
             ref = out_of_bag_votes(X, codes, seed=seed)
         np.testing.assert_array_equal(fast, ref)  # NaN where NaN
+
+
+def _band_corrections(band: np.ndarray, codes: np.ndarray, share: float) -> np.ndarray:
+    """``corrects`` for a random band: that ``share`` of the band's points corrected the
+    band's other sidestep into theirs (``-1``: corrected nothing)."""
+    corrects = np.full(codes.size, -1, dtype=np.intp)
+    idx = np.flatnonzero(band)
+    hit = idx[: int(share * idx.size)]
+    corrects[hit] = 3 - codes[hit]  # 1 <-> 2
+    return corrects
+
+
+def test_corrections_between_an_options_actions_refuse_it() -> None:
+    X, y, band = make_random_band(random_state=3)
+    codes = np.select([y == "F", y == "L"], [0, 1], 2)
+    option = [(np.flatnonzero(band), frozenset({1, 2}))]
+    # No corrections, or corrections into other actions: the choice stands.
+    assert [a for _, a in confirm_pairs(X, codes, option)] == [frozenset({1, 2})]
+    none = np.full(codes.size, -1, dtype=np.intp)
+    assert [a for _, a in confirm_pairs(X, codes, option, corrects=none)] == [frozenset({1, 2})]
+    other = none.copy()
+    other[np.flatnonzero(band)[:20]] = 0  # Forward corrected into a sidestep: not this pair
+    assert [a for _, a in confirm_pairs(X, codes, option, corrects=other)] == [frozenset({1, 2})]
+    # The teacher rejected one sidestep for the other: not a choice.
+    rejected = _band_corrections(band, codes, 0.2)
+    assert confirm_pairs(X, codes, option, corrects=rejected) == []
+    # min_size of them are tolerated (a rim of the region, a teacher's slip)
+    few = none.copy()
+    few[np.flatnonzero(band)[:3]] = rejected[np.flatnonzero(band)[:3]]
+    assert [a for _, a in confirm_pairs(X, codes, option, corrects=few, min_size=3)] == [
+        frozenset({1, 2})
+    ]
+
+
+def test_the_policy_reads_corrections_unless_told_not_to() -> None:
+    X, y, band = make_random_band(random_state=3)
+    codes = np.select([y == "F", y == "L"], [0, 1], 2)
+    names = np.array(["F", "L", "R"])
+    rejected = _band_corrections(band, codes, 0.3)
+    corrects = [None if c < 0 else str(names[c]) for c in rejected]
+    kw = {"random_state": 0, "classifier": None}
+    plain = ConfidencePolicy(**kw).fit(X, y)
+    assert any(o.actions == frozenset({"L", "R"}) for o in plain.option_classes_)
+    told = ConfidencePolicy(**kw).fit(X, y, corrects=corrects)
+    assert not any({"L", "R"} <= o.actions for o in told.option_classes_)
+    deaf = ConfidencePolicy(options=InseparableOptions(corrections=False), **kw)
+    deaf.fit(X, y, corrects=corrects)
+    assert [o.actions for o in deaf.option_classes_] == [o.actions for o in plain.option_classes_]
+    # an action never demonstrated, or none, corrects nothing an option could hold
+    odd = ConfidencePolicy(**kw).fit(X, y, corrects=["U"] * len(y))
+    assert [o.actions for o in odd.option_classes_] == [o.actions for o in plain.option_classes_]
+
+
+def test_bad_corrections_are_refused_by_name() -> None:
+    X, y, _ = make_random_band(random_state=3)
+    with pytest.raises(ValueError, match=r"corrects must give one entry per demonstration"):
+        ConfidencePolicy().fit(X, y, corrects=[None] * (len(y) - 1))
+    with pytest.raises(TypeError, match=r"corrects\[0\] must be an action"):
+        ConfidencePolicy().fit(X, y, corrects=[["L"]] + [None] * (len(y) - 1))
+    with pytest.raises(TypeError, match=r"corrects must be a sequence"):
+        ConfidencePolicy().fit(X, y, corrects="L")

@@ -226,7 +226,7 @@ def test_learner_with_cache_ends_with_the_reference_policy(rng):
     assert cache.hits > cache.misses  # most label fits were reused from earlier retrains
     with reference_path():
         ref = ConfidencePolicy(random_state=5, **RAW)
-        ref.fit(learner.X_, learner.y_, groups=learner.trials_)
+        ref.fit(learner.X_, learner.y_, groups=learner.trials_, corrects=learner.corrects_)
     _assert_same_policy(learner.policy_, ref)
 
 

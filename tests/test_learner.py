@@ -77,6 +77,22 @@ def test_correction_replaces_the_action_and_is_stored():
     rec = learner.step([0.05, 0.0])
     assert rec.source is Source.CD and rec.action == "R" and rec.policy_action == "F"
     assert learner.y_[-1] == "R" and learner.sources_[-1] is Source.CD
+    # the rejected action goes to every retrain: evidence against an option holding both
+    assert learner.corrects_ == [None, None, "F"]
+
+
+def test_a_correction_names_what_it_corrected_and_nothing_else_does() -> None:
+    learner = CBALearner(ConfidencePolicy(), actions=["F", "L", "R"])
+    learner.demonstrate([0.0, 0.0], "F")
+    learner.demonstrate([0.5, 0.0], "L", "cd", corrects="F")
+    assert learner.corrects_ == [None, "F"]
+    before = (learner.X_.copy(), learner.y_, learner.corrects_, learner.policy_version_)
+    with pytest.raises(ValueError, match="source must be 'cd', got 'ce'"):
+        learner.demonstrate([1.0, 0.0], "L", "ce", corrects="F")
+    with pytest.raises(ValueError, match="corrects 'B' is not one of the allowed actions"):
+        learner.demonstrate([1.0, 0.0], "L", "cd", corrects="B")
+    np.testing.assert_array_equal(learner.X_, before[0])
+    assert (learner.y_, learner.corrects_, learner.policy_version_) == before[1:]
 
 
 def test_same_seed_same_records():

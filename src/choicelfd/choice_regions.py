@@ -413,6 +413,7 @@ def confirm_pairs(
     core: NDArray[np.bool_] | None = None,
     trials: ArrayLike | None = None,
     radius: float | None = None,
+    corrects: NDArray[np.intp] | None = None,
     alpha: float = 0.05,
     min_size: int = 3,
 ) -> list[Group]:
@@ -436,7 +437,12 @@ def confirm_pairs(
       demonstration of the other action, from another trial (``trials``; without them, any
       other point), within ``radius``. Where the teacher chose, two trials passing the same
       state show different actions there; scattered disagreements between states that never
-      coincide are a rule the data are too thin to show, not a choice.
+      coincide are a rule the data are too thin to show, not a choice;
+    - *the teacher did not correct one into the other* (``corrects``: each point's code of the
+      action it corrected, -1 for none): at most ``min_size`` of the points are corrections
+      of ``a`` into ``b`` or of ``b`` into ``a``. A correction says the rejected action is
+      not right at that state; a teacher who accepts every right action never corrects
+      either action of a real choice.
 
     The option keeps every maximal set of pairwise kept actions (largest first); a candidate
     with none is dropped.
@@ -488,9 +494,23 @@ def confirm_pairs(
                 continue  # a classifier separates them: a rule's boundary
             if radius is not None and _coincident(X, codes, trial, pts, radius) <= min_size:
                 continue  # never shown at the same place
+            if corrects is not None and _corrected_between(codes, corrects, pts, pair) > min_size:
+                continue  # the teacher rejected one of the two for the other here
             pair_points[pair] = pts
         out.extend(_pairwise_options(acts, pair_points, codes, min_size))
     return out
+
+
+def _corrected_between(
+    codes: NDArray[np.intp],
+    corrects: NDArray[np.intp],
+    pts: NDArray[np.intp],
+    pair: tuple[int, int],
+) -> int:
+    """How many of ``pts`` are corrections of one action of ``pair`` into the other."""
+    rejected = corrects[pts]  # -1: corrected nothing
+    a, b = pair
+    return int(np.count_nonzero(((rejected == a) | (rejected == b)) & (rejected != codes[pts])))
 
 
 def _coincident(

@@ -126,6 +126,7 @@ class CBALearner:
         self._actions: list[Hashable] = []
         self._sources: list[Source] = []
         self._trials: list[int] = []  # the trial of each demonstration (novelty radius)
+        self._corrects: list[Hashable | None] = []  # the robot's action a correction replaced
         self.policy_: ConfidencePolicy | None = None
         self.records_: list[StepRecord] = []
         self.policy_version_ = 0
@@ -160,6 +161,11 @@ class CBALearner:
     def sources_(self) -> list[Source]:
         """How each demonstration was given (CE or CD), in order."""
         return list(self._sources)
+
+    @property
+    def corrects_(self) -> list[Hashable | None]:
+        """For each demonstration, the robot's action it corrected (``None`` for a request)."""
+        return list(self._corrects)
 
     @property
     def trials_(self) -> list[int]:
@@ -223,22 +229,37 @@ class CBALearner:
         return self.episode_.decide(x)
 
     def demonstrate(
-        self, state: ArrayLike, action: Hashable, source: Source | str = Source.CE
+        self,
+        state: ArrayLike,
+        action: Hashable,
+        source: Source | str = Source.CE,
+        *,
+        corrects: Hashable | None = None,
     ) -> None:
         """Store a demonstration ``(state, action)`` and retrain the policy.
 
-        The state is the one captured when the robot decided. If retraining fails, the
-        demonstration is taken back, so the stored data stay as they were.
+        The state is the one captured when the robot decided. ``corrects`` names, for a
+        correction (``source="cd"``), the robot's own action that the teacher rejected there;
+        the option classes read it (``ConfidencePolicy.fit(corrects=)``). If retraining fails,
+        the demonstration is taken back, so the stored data stay as they were.
         """
         x = self._check_state(state)
         self._check_action(action, "action")
         source = Source(source)
         if source is Source.AUTONOMOUS:
             raise ValueError("source of a demonstration must be 'ce' or 'cd', not 'autonomous'")
+        if corrects is not None:
+            if source is not Source.CD:
+                raise ValueError(
+                    f"corrects names the action a correction replaced; source must be 'cd', "
+                    f"got {source.value!r}"
+                )
+            self._check_action(corrects, "corrects")
         self._states.append(x)
         self._actions.append(action)
         self._sources.append(source)
         self._trials.append(self.trial_)
+        self._corrects.append(corrects)
         try:
             self._retrain()
         except Exception:
@@ -246,6 +267,7 @@ class CBALearner:
             self._actions.pop()
             self._sources.pop()
             self._trials.pop()
+            self._corrects.pop()
             raise
         self._n_features = x.size
         if source is Source.CE:
@@ -278,10 +300,12 @@ class CBALearner:
         self._actions.extend(y)
         self._sources.extend([Source.CE] * len(y))
         self._trials.extend(groups)
+        self._corrects.extend([None] * len(y))
         try:
             self._retrain()
         except Exception:
             del self._states[n0:], self._actions[n0:], self._sources[n0:], self._trials[n0:]
+            del self._corrects[n0:]
             raise
         if states:
             self._n_features = states[0].size
@@ -295,6 +319,7 @@ class CBALearner:
             np.vstack(self._states),
             self._actions,
             groups=self._trials,
+            corrects=self._corrects,
             fit_cache=self._fit_cache,
         )
         self.policy_ = self.episode_.policy = policy
@@ -323,7 +348,7 @@ class CBALearner:
             correction = self.teacher.correct(x, decision.action)
             if correction is not None and correction != decision.action:
                 self._check_action(correction, "the teacher's correction")
-                self.demonstrate(x, correction, Source.CD)
+                self.demonstrate(x, correction, Source.CD, corrects=decision.action)
                 action, source = correction, Source.CD
             else:
                 action, source = decision.action, Source.AUTONOMOUS

@@ -369,6 +369,7 @@ class FitData:
     cache: FitCache | None
     seed: int | None
     trials: NDArray[Any] | None
+    corrects: Codes | None = None
 
 
 def relabel(
@@ -425,6 +426,7 @@ class OptionFinder(BaseEstimator):
         cache: FitCache | None = None,
         seed: int | None = 0,
         trials: NDArray[Any] | None = None,
+        corrects: NDArray[np.intp] | None = None,
     ) -> tuple[LabelFit, NDArray[np.intp], list[frozenset[Hashable]]]:
         """Run the passes from the option-free fit ``base``.
 
@@ -446,13 +448,18 @@ class OptionFinder(BaseEstimator):
             Seed of any randomised test the finder runs (the policy passes its own).
         trials : ndarray of shape (n_samples,), optional
             Each point's trial (the policy's ``groups``), for tests that compare trials.
+        corrects : ndarray of int, shape (n_samples,), optional
+            For each point the code of the action it corrected (the robot's own, which the
+            teacher rejected there), -1 where it corrected nothing.
 
         Returns
         -------
         fit, train, labels
             The final fit, each point's label index and the labels.
         """
-        one_pass = self._one_pass(FitData(X, codes, self.scale * spacing, cache, seed, trials))
+        one_pass = self._one_pass(
+            FitData(X, codes, self.scale * spacing, cache, seed, trials, corrects)
+        )
         n_actions = len(actions)
         fit, train = base, codes
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
@@ -605,6 +612,13 @@ class InseparableOptions(OptionFinder):
         (:func:`~choicelfd.choice_regions.discrete_states`: a grid, one-hot codes), else within
         half a trial's typical step (:func:`~choicelfd.choice_regions.coincident_radius`).
         ``"both"``: both. ``None``: the local test alone.
+    corrections : bool, default=True
+        When the fit says which action each demonstration corrected (``corrects``, as the
+        learner passes it), a pair is also refused where the teacher corrected one of its
+        actions into the other on more than ``min_size`` of its points: a teacher who rejects
+        an action in a state says it is not right there, which is what an option class claims
+        it is. A teacher who accepts every right action (a lenient one) corrects neither
+        action of a real choice.
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
@@ -617,6 +631,7 @@ class InseparableOptions(OptionFinder):
         "absorb": ["boolean"],
         "split": ["boolean"],
         "reach": [Number(Real, 0, None, closed="neither")],
+        "corrections": ["boolean"],
     }
 
     def __init__(
@@ -633,6 +648,7 @@ class InseparableOptions(OptionFinder):
         passes: int = 1,
         min_size: int = 3,
         confirm: str | None = "both",
+        corrections: bool = True,
     ) -> None:
         self.k = k
         self.alpha = alpha
@@ -645,6 +661,7 @@ class InseparableOptions(OptionFinder):
         self.passes = passes
         self.min_size = min_size
         self.confirm = confirm
+        self.corrections = corrections
 
     def neighbours(self) -> int:
         return int(self.k)
@@ -652,6 +669,7 @@ class InseparableOptions(OptionFinder):
     def _one_pass(self, fit_data: FitData) -> OnePass:
         X, codes, radius, cache = fit_data.X, fit_data.codes, fit_data.radius, fit_data.cache
         seed, trials = fit_data.seed, fit_data.trials
+        corrects = fit_data.corrects if self.corrections else None
         # The neighbourhoods of the last retrain's demonstrations, updated for this one's, read
         # from the cache's nearest-neighbour table when the policy keeps one for this k.
         reach = self.reach * radius
@@ -666,7 +684,7 @@ class InseparableOptions(OptionFinder):
         gathered: list[tuple[NDArray[np.float64] | None, float | None]] = []
 
         def confirmed(groups: Groups) -> Groups:
-            if self.confirm is None or not groups:
+            if (self.confirm is None and corrects is None) or not groups:
                 return groups
             if not gathered:
                 evidence = _CONFIRM[self.confirm]
@@ -685,6 +703,7 @@ class InseparableOptions(OptionFinder):
                 core=separability.mixed,
                 trials=trials,
                 radius=same_place,
+                corrects=corrects,
                 alpha=_CONFIRM_ALPHA,
                 min_size=self.min_size,
             )

@@ -91,6 +91,31 @@ _NOVEL: Any = Default(NearestDemonstrations)
 _COMMITMENT: Any = Default(NoReverse)
 
 
+def _correct_codes(
+    corrects: Sequence[Hashable | None], code_of: dict[Any, int], n: int
+) -> NDArray[np.intp]:
+    """``fit(corrects=)`` as action codes: -1 for ``None`` and for an action never demonstrated
+    (no option can hold it)."""
+    if isinstance(corrects, (str, bytes)) or not hasattr(corrects, "__len__"):
+        raise TypeError(
+            f"corrects must be a sequence with one entry per demonstration; got {corrects!r:.80}"
+        )
+    values = corrects.tolist() if isinstance(corrects, np.ndarray) else list(corrects)
+    if len(values) != n:
+        raise ValueError(f"corrects must give one entry per demonstration ({n}); got {len(values)}")
+    out = np.full(n, -1, dtype=np.intp)
+    for i, a in enumerate(values):
+        if a is None:
+            continue
+        try:
+            out[i] = code_of.get(a, -1)
+        except TypeError:
+            raise TypeError(
+                f"corrects[{i}] must be an action (hashable) or None; got {a!r:.80}"
+            ) from None
+    return out
+
+
 class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     """Confidence-based policy that learns equivalent action choices as option classes.
 
@@ -230,6 +255,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         y: ArrayLike | Sequence[Hashable],
         *,
         groups: ArrayLike | None = None,
+        corrects: Sequence[Hashable | None] | None = None,
         fit_cache: FitCache | None = None,
     ) -> ConfidencePolicy:
         """Learn the policy from demonstrations.
@@ -245,6 +271,12 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         groups : array-like of shape (n_samples,), optional
             The trial each demonstration was given in (a :class:`~choicelfd.CBALearner`
             passes them), for the novelty radius of ``novelty_quantile``.
+        corrects : sequence of hashable or None, length n_samples, optional
+            For a corrective demonstration, the action it corrected: the robot's own, which
+            the teacher rejected at that state; ``None`` for a demonstration the robot asked
+            for (a :class:`~choicelfd.CBALearner` passes them). The option finder may read a
+            rejection as evidence against an option class holding both actions
+            (:class:`~choicelfd.options.InseparableOptions`, ``corrections``).
         fit_cache : FitCache, optional
             What an earlier fit on most of the same demonstrations left to reuse (a learner
             passes one to every retrain); the result is the same with or without it.
@@ -286,6 +318,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 f"groups must give one trial per state ({X.shape[0]}); got shape "
                 f"{self.groups_.shape}"
             )
+        corrects_codes = (
+            None if corrects is None else _correct_codes(corrects, code_of, len(y_list))
+        )
         self.novelty_ = None
         if dm is not None:
             self.novelty_ = NoveltyTest(
@@ -321,6 +356,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 cache=cache,
                 seed=seed,
                 trials=self.groups_,
+                corrects=corrects_codes,
             )
 
         # Every action keeps a label of its own, even one whose points all went into option
