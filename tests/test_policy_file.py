@@ -301,3 +301,26 @@ def test_a_file_cannot_make_loading_write_or_spawn(saved, tmp_path, classifier, 
     bad.write_text(_sign(obj))
     _raises(bad, match)
     assert not cache.exists()
+
+
+def test_a_learners_corrections_are_kept(tmp_path: Path) -> None:
+    # A policy whose option was refused by the teacher's corrections loads with the same refusal.
+    Xb, yb, band = make_random_band(random_state=3)
+    corrects: list[Any] = [None] * len(yb)
+    for i in np.flatnonzero(band)[: int(0.3 * band.sum())]:
+        corrects[i] = "R" if yb[i] == "L" else "L"  # the other sidestep, rejected
+    told = ConfidencePolicy(classifier=None, random_state=0).fit(Xb, yb, corrects=corrects)
+    plain = ConfidencePolicy(classifier=None, random_state=0).fit(Xb, yb)
+    assert [o.actions for o in told.option_classes_] != [o.actions for o in plain.option_classes_]
+    path = save_policy(told, tmp_path / "told.json")
+    again = load_policy(path)
+    assert [o.actions for o in again.option_classes_] == [o.actions for o in told.option_classes_]
+    assert _decisions(again, STATES) == _decisions(told, STATES)
+    # a file of a policy fitted without corrections holds no such field (older readers read it)
+    assert "corrects" not in json.loads(save_policy(plain, tmp_path / "p.json").read_text())["data"]
+    obj = json.loads(path.read_text())
+    obj["data"]["corrects"][0] = 7  # no such action
+    bad = tmp_path / "bad.json"
+    bad.write_text(_sign(obj))
+    with pytest.raises(ValueError, match=r"data\.corrects: expected indices into data\.classes"):
+        load_policy(bad)

@@ -321,6 +321,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         corrects_codes = (
             None if corrects is None else _correct_codes(corrects, code_of, len(y_list))
         )
+        self.corrects_ = corrects_codes
         self.novelty_ = None
         if dm is not None:
             self.novelty_ = NoveltyTest(

@@ -23,8 +23,10 @@ One UTF-8 JSON object on one line (keys sorted, no spaces, ASCII, a final ``\\n`
 * ``data``: ``X`` (the training states, a list of rows of finite numbers), ``classes`` (the
   actions in the order of ``classes_``), ``kind`` (``"str"``, ``"int"``, ``"float"``, ``"bool"``
   or ``"enum"``), ``enum`` (the enum class of enum actions, else null; actions are then written
-  by their member names), ``y`` (each state's action as an index into ``classes``) and
-  ``feature_names_in`` (a list of str, or null).
+  by their member names), ``y`` (each state's action as an index into ``classes``),
+  ``feature_names_in`` (a list of str, or null), ``groups`` (each state's trial, or null) and,
+  only for a policy fitted with ``corrects`` (a learner's), ``corrects`` (the action each
+  demonstration corrected as an index into ``classes``, -1 for none).
 * ``rng``: the state of the policy's stream of choices (``choice_rng_``) when saved, so the
   loaded policy draws the same next choices; null when it is not numpy's default PCG64.
 * ``fingerprint``: ``label_names``, ``thresholds``, ``option_classes`` (``[name, n_points]``
@@ -118,6 +120,9 @@ ALLOWED_ENUMS: dict[str, str] = {
 
 _KEYS = ("data", "fingerprint", "format", "policy", "rng", "sha256", "version", "written_by")
 _DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "groups", "kind", "y")
+# Written only for a policy fitted with ``corrects`` (a learner's), so that every other file
+# reads as before.
+_OPTIONAL_DATA_KEYS = ("corrects",)
 _PRINT_KEYS = (
     "decisions",
     "label_names",
@@ -432,6 +437,13 @@ def _training_data(policy: ConfidencePolicy) -> tuple[NDArray[np.float64], list[
     return X, y
 
 
+def _corrects(policy: ConfidencePolicy) -> list[int] | None:
+    """The actions the policy's demonstrations corrected, as indices into its classes (-1: none;
+    ``None``: fitted without them)."""
+    corrects = getattr(policy, "corrects_", None)
+    return None if corrects is None else [int(c) for c in corrects]
+
+
 def _groups(policy: ConfidencePolicy) -> list[int] | None:
     """The trials the policy was fitted with, as plain ints (``None`` without)."""
     groups = getattr(policy, "groups_", None)
@@ -445,11 +457,12 @@ def _rebuild(
     names: Any,
     decoder: _Decoder,
     groups: list[int] | None = None,
+    corrects: list[Hashable | None] | None = None,
 ) -> ConfidencePolicy:
     policy = decoder.value(spec, "policy")
     if type(policy) is not ConfidencePolicy:
         raise _Refused("policy", "the spec is not a choicelfd.ConfidencePolicy")
-    policy.fit(X, y, groups=groups)
+    policy.fit(X, y, groups=groups, corrects=corrects)
     if names is not None:
         policy.feature_names_in_ = np.asarray(names, dtype=object)
     return policy
@@ -530,12 +543,23 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
         "y": [code[a] for a in y],
         "groups": _groups(policy),
     }
+    corrects = _corrects(policy)
+    if corrects is not None:
+        data["corrects"] = corrects
     states = _probe_states(X)
     fingerprint = _fingerprint(policy, X, states)
     # Rebuild it as load_policy will, from the data as they will be read back.
     decoder = _Decoder(enum_cls)
     actions = _decode_classes(data, decoder)
-    again = _rebuild(spec, X, [actions[c] for c in data["y"]], names, decoder, data["groups"])
+    again = _rebuild(
+        spec,
+        X,
+        [actions[c] for c in data["y"]],
+        names,
+        decoder,
+        data["groups"],
+        _corrected_actions(corrects, actions),
+    )
     diff = _difference(fingerprint, _fingerprint(again, X, states))
     if diff is not None:
         raise ValueError(
@@ -637,15 +661,23 @@ def _read(path: Path) -> dict[str, Any]:
     for key, keys in (("data", _DATA_KEYS), ("fingerprint", _PRINT_KEYS)):
         if type(obj[key]) is not dict:
             raise _Refused(key, f"is {_short(obj[key])}, expected an object")
-        _keys(obj[key], keys, key)
+        _keys(obj[key], keys, key, _OPTIONAL_DATA_KEYS if key == "data" else ())
     return obj
 
 
-def _keys(obj: dict[str, Any], expected: tuple[str, ...], what: str) -> None:
+def _corrected_actions(
+    corrects: list[int] | None, actions: list[Hashable]
+) -> list[Hashable | None] | None:
+    return None if corrects is None else [None if c < 0 else actions[c] for c in corrects]
+
+
+def _keys(
+    obj: dict[str, Any], expected: tuple[str, ...], what: str, optional: tuple[str, ...] = ()
+) -> None:
     for key in expected:
         if key not in obj:
             raise _Refused("", f"{what} has no field {key!r}")
-    extra = sorted(set(obj) - set(expected))
+    extra = sorted(set(obj) - set(expected) - set(optional))
     if extra:
         raise _Refused("", f"{what} has an unknown field {_short(extra[0])}")
 
@@ -743,9 +775,25 @@ def load_policy(
             raise _Refused("data.y", f"expected indices into data.classes (0..{len(actions) - 1})")
         names = _optional_list(data, "feature_names_in", X.shape[1], str, "strings")
         groups = _optional_list(data, "groups", X.shape[0], int, "trial numbers")
+        corrects = _optional_list(
+            {"corrects": data.get("corrects")}, "corrects", X.shape[0], int, "action indices"
+        )
+        if corrects is not None and not all(-1 <= c < len(actions) for c in corrects):
+            raise _Refused(
+                "data.corrects",
+                f"expected indices into data.classes (0..{len(actions) - 1}) or -1 (none)",
+            )
         _check_fingerprint(fp, X.shape[1])
         try:
-            policy = _rebuild(obj["policy"], X, [actions[c] for c in y], names, decoder, groups)
+            policy = _rebuild(
+                obj["policy"],
+                X,
+                [actions[c] for c in y],
+                names,
+                decoder,
+                groups,
+                _corrected_actions(corrects, actions),
+            )
         except _Refused:
             raise
         except (TypeError, ValueError) as exc:
