@@ -178,6 +178,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         The distance test, the mean nearest-neighbour distance, the neighbour rules' view.
     groups_ : ndarray of shape (n_samples,) or None
         The trials given to :meth:`fit`.
+    corrects_ : ndarray of int, shape (n_samples,), or None
+        ``fit(corrects=)`` as indices into ``classes_`` (-1: the demonstration corrected
+        nothing, or an action never demonstrated).
     scale_ : ndarray of shape (n_features,) or None
         The features' scales (``scale="std"``): states are divided by them.
     n_features_in_, feature_names_in_ : int, ndarray of str
@@ -318,10 +321,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 f"groups must give one trial per state ({X.shape[0]}); got shape "
                 f"{self.groups_.shape}"
             )
-        corrects_codes = (
+        self.corrects_ = (
             None if corrects is None else _correct_codes(corrects, code_of, len(y_list))
         )
-        self.corrects_ = corrects_codes
         self.novelty_ = None
         if dm is not None:
             self.novelty_ = NoveltyTest(
@@ -357,7 +359,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 cache=cache,
                 seed=seed,
                 trials=self.groups_,
-                corrects=corrects_codes,
+                corrects=self.corrects_,
             )
 
         # Every action keeps a label of its own, even one whose points all went into option

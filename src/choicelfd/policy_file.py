@@ -693,8 +693,9 @@ def _states(X: Any) -> NDArray[np.float64]:
 
 
 def _optional_list(data: dict[str, Any], key: str, n: int, kind: type, what: str) -> Any:
-    """``data[key]``: null, or a list of ``n`` values of exactly type ``kind``."""
-    value = data[key]
+    """``data[key]``: null (or absent, for an optional field), or a list of ``n`` values of
+    exactly type ``kind``."""
+    value = data.get(key)
     if value is not None and (
         type(value) is not list or len(value) != n or not all(type(v) is kind for v in value)
     ):
@@ -775,9 +776,7 @@ def load_policy(
             raise _Refused("data.y", f"expected indices into data.classes (0..{len(actions) - 1})")
         names = _optional_list(data, "feature_names_in", X.shape[1], str, "strings")
         groups = _optional_list(data, "groups", X.shape[0], int, "trial numbers")
-        corrects = _optional_list(
-            {"corrects": data.get("corrects")}, "corrects", X.shape[0], int, "action indices"
-        )
+        corrects = _optional_list(data, "corrects", X.shape[0], int, "action indices")
         if corrects is not None and not all(-1 <= c < len(actions) for c in corrects):
             raise _Refused(
                 "data.corrects",
