@@ -12,7 +12,19 @@ from choicelfd.commitment import NoReverse
 from choicelfd.options import Algorithm1Options
 from choicelfd.policy import ConfidencePolicy
 
-__all__ = ["paper_policy"]
+__all__ = ["LIBRARY_PARTS", "library_parts", "paper_policy"]
+
+#: The parts of the library's default :class:`~choicelfd.ConfidencePolicy` that differ from
+#: the paper's method (``choicelfd reproduce --method library`` puts them on
+#: :func:`paper_policy`; the commitment stays the paper's).
+LIBRARY_PARTS: tuple[str, ...] = (
+    "options",
+    "choice",
+    "novel",
+    "classifier",
+    "scale",
+    "novelty_quantile",
+)
 
 
 def paper_policy(**overrides: Any) -> ConfidencePolicy:
@@ -51,3 +63,30 @@ def paper_policy(**overrides: Any) -> ConfidencePolicy:
         novelty_quantile=None,
     )
     return policy.set_params(**overrides) if overrides else policy
+
+
+def library_parts(**options: Any) -> tuple[tuple[str, Any], ...]:
+    """The library's default parts (:data:`LIBRARY_PARTS`) as ``(name, value)`` pairs.
+
+    Parameters
+    ----------
+    **options
+        Parameters of the default option finder to change
+        (:class:`~choicelfd.InseparableOptions`, for instance ``confirm=None``).
+
+    Returns
+    -------
+    tuple of (str, value)
+        Fresh objects: ``Table1Config(policy_params=...)`` and
+        :meth:`~choicelfd.ConfidencePolicy.set_params` accept them as they are.
+
+    Examples
+    --------
+    >>> from choicelfd.presets import library_parts
+    >>> dict(library_parts(confirm=None))["options"]
+    InseparableOptions(confirm=None)
+    """
+    parts = ConfidencePolicy().get_params(deep=False)
+    if options:
+        parts["options"].set_params(**options)
+    return tuple((name, parts[name]) for name in LIBRARY_PARTS)

@@ -11,9 +11,13 @@ from choicelfd.experiments.research import (
     CONFIRM_SEEDS,
     DEV_SEEDS,
     FRESH_SEEDS,
+    FIDELITY_KEYS,
     METHODS,
+    MethodResult,
     aggregate,
     load_rows,
+    markdown,
+    plot_fidelity,
     plot_frontier,
     run_study,
     save,
@@ -58,6 +62,62 @@ def test_study_rows_round_trip_and_plot(tmp_path: Path) -> None:
     assert rows == aggregate(results)
     png = plot_frontier({"seed 0": rows}, tmp_path / "frontier.png")
     assert png.stat().st_size > 10_000
+    # the held-out trials ran (Table1Config's default): every row carries both arms' fidelity
+    for r in json.loads(path.read_text()):
+        for k in ("invalid", "heldout_wrong", "heldout_wrong_tolerated", "recall"):
+            assert 0.0 <= r[f"ce_{k}"] <= 1.0 and 0.0 <= r[f"opt_{k}"] <= 1.0, k
+        # a lenient teacher tolerates what is valid: more wrong by the strict count
+        assert r["opt_heldout_wrong_tolerated"] <= r["opt_heldout_wrong"]
+    png = plot_fidelity({"seed 0": rows}, tmp_path / "fidelity.png")
+    assert png.stat().st_size > 10_000
+
+
+def test_the_library_method_is_the_library_default() -> None:
+    """'library' is ``reproduce --method library``: every default part but the commitment."""
+    policy = Table1Config(policy_params=METHODS["library"]).policy("CE-Opt", 0)
+    defaults = ConfidencePolicy().get_params(deep=False)
+    for name in ("options", "choice", "novel", "classifier", "scale", "novelty_quantile"):
+        assert repr(getattr(policy, name)) == repr(defaults[name]), name
+    # each variant changes one thing of the finder, and nothing else
+    variants = {m: dict(p) for m, p in METHODS.items() if m.startswith("library, ")}
+    assert variants
+    base = dict(METHODS["library"])
+    for m, parts in variants.items():
+        assert {k for k in parts if repr(parts[k]) != repr(base[k])} == {"options"}, m
+
+
+def _row(method: str, seed: int, n: int, precision: float | None) -> MethodResult:
+    fidelity = {"precision_tolerated": {"mean": precision}} if precision is not None else {}
+    arm = {
+        "n": n,
+        "complete_rate": 1.0,
+        "behavioural_complete_rate": 1.0,
+        "total": {"mean": 20.0},
+        "closed_loop_success": {"mean": 1.0},
+        "final_wrong": {"mean": 0.0},
+        "misclassified": 0.0,
+        "options": {},
+        "fidelity": fidelity,
+    }
+    return MethodResult(method, seed, "lenient", {"CE": arm, "CE-Opt": arm})
+
+
+def test_fidelity_is_averaged_over_the_rows_that_have_it(tmp_path: Path) -> None:
+    # seed 1 weighs 3 orders, seed 2 one; seed 3 offered no choice (precision undefined)
+    results = [_row("m", 1, 3, 1.0), _row("m", 2, 1, 0.6), _row("m", 3, 4, None)]
+    (row,) = aggregate(results)
+    assert row["opt_precision_tolerated"] == pytest.approx(0.9)
+    assert row["opt_recall"] is None  # no row measured it
+    assert "0.90" in markdown([row]) and "recall (CE-Opt)" in markdown([row])
+    # rows written before the study measured fidelity still load, and print without it
+    raw = [r.row() for r in results]
+    for r in raw:
+        for k in FIDELITY_KEYS:
+            del r[f"ce_{k}"], r[f"opt_{k}"]
+    (tmp_path / "old.json").write_text(json.dumps(raw))
+    (old,) = load_rows(tmp_path / "old.json")
+    assert old["opt_precision_tolerated"] is None
+    assert "recall" not in markdown([old])
 
 
 def test_unknown_method_is_refused_by_name() -> None:

@@ -180,10 +180,6 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
     return run_reproduce
 
 
-#: The parameters ``--method library`` takes from the library's default ConfidencePolicy.
-_LIBRARY_PARAMS = ("options", "choice", "novel", "classifier", "scale", "novelty_quantile")
-
-
 def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
     """The policy parts of ``--method`` and the flags that override single parts.
 
@@ -193,13 +189,12 @@ def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
     """
     from choicelfd import choice
     from choicelfd.options import Algorithm1Options, InseparableOptions
-    from choicelfd.policy import ConfidencePolicy
+    from choicelfd.presets import library_parts
 
     params: dict[str, object] = {}
     library = args.method == "library"
     if library:
-        defaults = ConfidencePolicy().get_params(deep=False)
-        params = {name: defaults[name] for name in _LIBRARY_PARAMS}
+        params = dict(library_parts())
     split = None if args.option_split is None else args.option_split == "yes"
     if args.option_members == "inseparable":
         params["options"] = InseparableOptions(split=library if split is None else split)

@@ -5,8 +5,12 @@ Every method is a set of parts of :func:`~choicelfd.paper_policy` passed to *bot
 :class:`~choicelfd.classifiers.adaptive.AdaptiveGMMClassifier` changes CE too, and CE stays an
 honest baseline). For each method and library seed the study runs the Table I protocol and keeps,
 per arm: the strict complete rate, the behavioural complete rate, the demonstrations, the final
-pass's wrong autonomous share and the closed-loop success. :func:`plot_frontier` draws complete
-rate against closed-loop success (``docs/figures/frontier.png``).
+pass's wrong autonomous share, the closed-loop success and the choice-set fidelity on held-out
+teacher trials (precision of the offered choices against the oracle's valid and tolerated
+actions, recall, invalid offers, held-out wrong actions: :data:`FIDELITY_KEYS`).
+:func:`plot_frontier` draws complete rate against closed-loop success
+(``docs/figures/frontier.png``), :func:`plot_fidelity` precision against both
+(``docs/figures/fidelity_frontier.png``).
 
 Development seeds and confirmation seeds are kept apart (:data:`DEV_SEEDS`, :data:`CONFIRM_SEEDS`,
 :data:`FRESH_SEEDS`): methods and their parameters were chosen on the first and only reported on
@@ -35,13 +39,16 @@ from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.experiments.runner import progress_bar
 from choicelfd.experiments.table1 import Table1Config, run_table1
 from choicelfd.options import Algorithm1Options, InseparableOptions
+from choicelfd.presets import library_parts
 
 __all__ = [
     "CONFIRM_SEEDS",
     "DEV_SEEDS",
+    "FIDELITY_KEYS",
     "FRESH_SEEDS",
     "METHODS",
     "MethodResult",
+    "plot_fidelity",
     "plot_frontier",
     "run_study",
 ]
@@ -104,7 +111,34 @@ METHODS: dict[str, Params] = {
     "split, novelty 1.5": (*_split(), ("distance_multiplier", 1.5)),
     "literal + adaptive GMM": _ADAPT,
     "inseparable + adaptive GMM": (*_INSEP, *_ADAPT),
+    # The library's whole default (``reproduce --method library``: scaled features, the classifier
+    # chosen by cross-validation, the between-trial novelty radius), then its option finder with
+    # one piece of evidence changed at a time.
+    "library": library_parts(),
+    "library, confirm=None": library_parts(confirm=None),
+    "library, forest only": library_parts(confirm="forest"),
+    "library, same place only": library_parts(confirm="coincide"),
+    "library, no corrections": library_parts(corrections=False),
+    "library, local test alone": library_parts(confirm=None, corrections=False),
+    "library, not split": library_parts(split=False),
 }
+
+#: The choice-set fidelity figures a row carries per arm, from
+#: :data:`~choicelfd.experiments.table1.FIDELITY` (``None`` when the run skipped the held-out
+#: trials, or no final policy offered a choice: precision has no denominator).
+FIDELITY_KEYS: dict[str, str] = {
+    "precision": "precision",
+    "precision_tolerated": "precision_tolerated",
+    "recall": "recall",
+    "invalid": "invalid_offer_share",
+    "heldout_wrong": "wrong_share",
+    "heldout_wrong_tolerated": "wrong_share_tolerated",
+}
+
+
+def _fidelity(arm: Mapping[str, Any], key: str) -> float | None:
+    value = arm.get("fidelity", {}).get(FIDELITY_KEYS[key], {}).get("mean")
+    return None if value is None or not np.isfinite(value) else float(value)
 
 
 @dataclass(frozen=True)
@@ -136,6 +170,11 @@ class MethodResult:
             "opt_wrong": opt["final_wrong"]["mean"],
             "opt_misclassified": opt["misclassified"],
             "opt_options": opt["options"],
+            **{
+                f"{p}_{k}": _fidelity(a, k)
+                for p, a in (("ce", ce), ("opt", opt))
+                for k in FIDELITY_KEYS
+            },
         }
 
 
@@ -231,25 +270,53 @@ def aggregate(results: Sequence[MethodResult]) -> list[dict[str, Any]]:
         row: dict[str, Any] = {"method": m, "seeds": [r["seed"] for r in rs], "n": int(w.sum())}
         for k in keys:
             row[k] = float(np.average([r[k] for r in rs], weights=w))
+        for k in (f"{p}_{f}" for p in ("ce", "opt") for f in FIDELITY_KEYS):
+            # Rows written before the study measured fidelity, or runs that skipped it, lack it.
+            have = [(r[k], n) for r, n in zip(rs, w, strict=True) if r.get(k) is not None]
+            row[k] = (
+                float(np.average([v for v, _ in have], weights=[n for _, n in have]))
+                if have
+                else None
+            )
         rows.append(row)
     return rows
 
 
+def _num(value: float | None, fmt: str) -> str:
+    return "–" if value is None else format(value, fmt)
+
+
 def markdown(rows: Sequence[Mapping[str, Any]]) -> str:
-    """The aggregated rows as a Markdown table."""
+    """The aggregated rows as a Markdown table (fidelity columns where the rows have them)."""
+    fidelity = any(r.get("opt_precision_tolerated") is not None for r in rows)
     head = (
         "| method | complete CE | complete CE-Opt | behavioural CE / CE-Opt | demos CE / CE-Opt "
         "| closed-loop CE / CE-Opt | wrong autonomous CE / CE-Opt | misclassified (CE-Opt) |"
     )
-    lines = [head, "|" + "---|" * 8]
+    if fidelity:
+        head += (
+            " precision vs valid / tolerated (CE-Opt) | recall (CE-Opt) "
+            "| steps offering an invalid action (CE-Opt) "
+            "| held-out wrong, strict / lenient (CE-Opt) |"
+        )
+    lines = [head, "|" + "---|" * (12 if fidelity else 8)]
     for r in rows:
-        lines.append(
+        line = (
             f"| {r['method']} | {r['ce_complete']:.0%} | {r['opt_complete']:.0%} | "
             f"{r['ce_behavioural']:.0%} / {r['opt_behavioural']:.0%} | "
             f"{r['ce_total']:.1f} / {r['opt_total']:.1f} | "
             f"{r['ce_success']:.0%} / {r['opt_success']:.0%} | "
             f"{r['ce_wrong']:.1%} / {r['opt_wrong']:.1%} | {r['opt_misclassified']:.1f} |"
         )
+        if fidelity:
+            line += (
+                f" {_num(r.get('opt_precision'), '.2f')} / "
+                f"{_num(r.get('opt_precision_tolerated'), '.2f')} | "
+                f"{_num(r.get('opt_recall'), '.2f')} | {_num(r.get('opt_invalid'), '.1%')} | "
+                f"{_num(r.get('opt_heldout_wrong'), '.1%')} / "
+                f"{_num(r.get('opt_heldout_wrong_tolerated'), '.1%')} |"
+            )
+        lines.append(line)
     return "\n".join(lines)
 
 
@@ -323,6 +390,92 @@ def plot_frontier(
     return path
 
 
+#: The methods :func:`plot_fidelity` names; the others are drawn unlabelled.
+FIDELITY_HIGHLIGHT: tuple[str, ...] = (
+    "literal",
+    "split",
+    "library",
+    "library, confirm=None",
+    "library, local test alone",
+)
+
+#: :func:`plot_fidelity`'s panels: the figure against precision, its axis label and target.
+_FIDELITY_PANELS: tuple[tuple[str, str, float], ...] = (
+    ("opt_complete", "strictly complete (every threshold 0)", 0.8),
+    ("opt_success", "closed-loop success of the final policies", 0.95),
+    ("opt_recall", "recall (several valid: several offered)", 0.8),
+)
+
+
+def plot_fidelity(
+    rows_by_set: Mapping[str, Sequence[Mapping[str, Any]]],
+    path: str | Path,
+    highlight: Sequence[str] = FIDELITY_HIGHLIGHT,
+) -> Path:
+    """Choice-set precision (CE-Opt, against the tolerated set) against completeness,
+    closed-loop success and recall: one point per method and seed set.
+
+    Rows without fidelity (written before the study measured it, or run without held-out
+    trials) and methods whose final policies never offered a choice (precision undefined) are
+    left out. Dotted lines: the targets (precision 0.9; complete 0.8, alone 0.95, recall 0.8).
+    """
+    import matplotlib
+
+    matplotlib.use("Agg")
+    import matplotlib.pyplot as plt
+
+    fig, axes = plt.subplots(1, len(_FIDELITY_PANELS), figsize=(15, 5.2))
+    markers = ("o", "s", "^", "D", "v", "P")
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    for n, ((label, rows), mk) in enumerate(zip(rows_by_set.items(), markers, strict=False)):
+        colour = colours[n % len(colours)]
+        rows = [r for r in rows if r.get("opt_precision_tolerated") is not None]
+        for ax, (key, _, _) in zip(axes, _FIDELITY_PANELS, strict=True):
+            rest = [r for r in rows if r["method"] not in highlight]
+            ax.scatter(
+                [r["opt_precision_tolerated"] for r in rest],
+                [r[key] for r in rest],
+                marker=mk,
+                s=18,
+                color=colour,
+                alpha=0.45,
+                label=f"{label}: other settings",
+            )
+            named = [r for r in rows if r["method"] in highlight]
+            ax.scatter(
+                [r["opt_precision_tolerated"] for r in named],
+                [r[key] for r in named],
+                marker=mk,
+                s=70,
+                color=colour,
+                edgecolors="k",
+                label=f"{label}: named methods",
+            )
+            for r in named:
+                ax.annotate(
+                    r["method"],
+                    (r["opt_precision_tolerated"], r[key]),
+                    fontsize=7,
+                    xytext=(4, 3),
+                    textcoords="offset points",
+                )
+    for ax, (_, ylabel, target) in zip(axes, _FIDELITY_PANELS, strict=True):
+        ax.axvline(0.9, ls=":", c="g")
+        ax.axhline(target, ls=":", c="g")
+        ax.set_xlabel("precision of the offered choices (CE-Opt, against the tolerated set)")
+        ax.set_ylabel(ylabel)
+        ax.set_xlim(-0.02, 1.02)
+        ax.set_ylim(-0.02, 1.02)
+    axes[0].legend(fontsize=7, loc="lower left")
+    fig.suptitle("Option classes against the task's valid actions (held-out teacher trials)")
+    fig.tight_layout()
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fig.savefig(path, dpi=120)
+    plt.close(fig)
+    return path
+
+
 def load_rows(path: str | Path) -> list[dict[str, Any]]:
     """Read the per-seed rows :func:`save` wrote and aggregate them by method."""
     raw = json.loads(Path(path).read_text())
@@ -341,6 +494,9 @@ def _arms_of_row(r: Mapping[str, Any]) -> dict[str, dict[str, Any]]:
             "final_wrong": {"mean": r[f"{prefix}_wrong"]},
             "misclassified": r["opt_misclassified"],
             "options": r["opt_options"] if prefix == "opt" else {},
+            "fidelity": {
+                name: {"mean": r.get(f"{prefix}_{key}")} for key, name in FIDELITY_KEYS.items()
+            },
         }
 
     return {"CE": arm("ce"), "CE-Opt": arm("opt")}
@@ -395,6 +551,12 @@ def add_study_options(sub: Any) -> Any:
         "--plot", default=None, help="save the frontier plot to this PNG (needs matplotlib)"
     )
     p.add_argument(
+        "--fidelity-plot",
+        default=None,
+        help="save the precision frontier (precision against completeness, closed-loop success "
+        "and recall) to this PNG (needs matplotlib)",
+    )
+    p.add_argument(
         "--from",
         dest="from_json",
         action="append",
@@ -411,10 +573,11 @@ def add_study_options(sub: Any) -> Any:
 
 
 def _run_study_options(args: Any) -> int:
-    if args.plot:
-        from choicelfd._extras import require
+    for flag, value in (("--plot", args.plot), ("--fidelity-plot", args.fidelity_plot)):
+        if value:
+            from choicelfd._extras import require
 
-        require("matplotlib", "--plot")  # before the runs, not after them
+            require("matplotlib", flag)  # before the runs, not after them
     if args.from_json:
         sets = {}
         for item in args.from_json:
@@ -425,6 +588,8 @@ def _run_study_options(args: Any) -> int:
             print(f"## {label}\n\n{markdown(sets[label])}\n")
         if args.plot:
             print(f"wrote {plot_frontier(sets, args.plot)}")
+        if args.fidelity_plot:
+            print(f"wrote {plot_fidelity(sets, args.fidelity_plot)}")
         return 0
     methods = None if args.methods is None else [m.strip() for m in args.methods.split(";")]
     try:
@@ -446,4 +611,6 @@ def _run_study_options(args: Any) -> int:
         print(f"wrote {save(results, args.out)}")
     if args.plot:
         print(f"wrote {plot_frontier({args.strictness: rows}, args.plot)}")
+    if args.fidelity_plot:
+        print(f"wrote {plot_fidelity({args.strictness: rows}, args.fidelity_plot)}")
     return 0
