@@ -123,3 +123,25 @@ def test_fidelity_is_averaged_over_the_rows_that_have_it(tmp_path: Path) -> None
 def test_unknown_method_is_refused_by_name() -> None:
     with pytest.raises(ValueError, match="no such method"):
         run_study(["no such method"], [0], evaluations=1)
+
+
+def test_whole_library_rows(monkeypatch: pytest.MonkeyPatch) -> None:
+    """Every demonstration of a small library, each method's CE-Opt policy judged held out."""
+    from functools import partial
+
+    from choicelfd.experiments import research
+
+    monkeypatch.setattr(research, "Table1Config", partial(Table1Config, trials=6))
+    rows = research.run_whole_library(["literal", "library"], [1], heldout_episodes=2)
+    assert [r["method"] for r in rows] == ["literal", "library"]
+    lib = Table1Config(seed=1, trials=6).record()
+    for r in rows:
+        assert r["n"] == lib.n_steps and r["seed"] == 1 and r["inconsistency"] == 1.0
+        assert r["option_share"] == pytest.approx(sum(r["options"].values()) / r["n"])
+        assert r["steps"] > 0 and 0.0 <= r["invalid_offer_share"] <= 1.0
+    text = research.whole_library_markdown(rows)
+    assert text.count("\n") == 3 and "| library | 1 | 1 |" in text
+    with pytest.raises(ValueError, match="heldout_episodes must be a positive int"):
+        research.run_whole_library(["literal"], [1], heldout_episodes=0)
+    with pytest.raises(ValueError, match="'nope' is unknown"):
+        research.run_whole_library(["nope"], [1])

@@ -51,6 +51,7 @@ __all__ = [
     "plot_fidelity",
     "plot_frontier",
     "run_study",
+    "run_whole_library",
 ]
 
 logger = logging.getLogger(__name__)
@@ -244,6 +245,103 @@ def run_study(
             bar.update()
     bar.close()
     return out
+
+
+def run_whole_library(
+    methods: Sequence[str] | None = None,
+    seeds: Sequence[int] = DEV_SEEDS,
+    *,
+    inconsistency: float = 1.0,
+    heldout_episodes: int = 20,
+) -> list[dict[str, Any]]:
+    """Each method's option classes with every demonstration the teacher gave: no CE protocol.
+
+    The CE-Opt policy of each method is fitted on the whole recorded library of each seed
+    (every step of every trial, the trials as ``groups``, no corrections: a recording has
+    none) and judged on the same held-out trials as the Table I protocol's final policies.
+    What it finds there is what the method makes of the evidence; the Table I protocol's
+    final policies hold only the demonstrations the robot asked for.
+
+    Parameters
+    ----------
+    methods : sequence of str, optional
+        Keys of :data:`METHODS`; all by default.
+    seeds : sequence of int, default DEV_SEEDS
+    inconsistency : float, default 1.0
+        The recording teacher's (0: a consistent teacher, with no choice of its own).
+    heldout_episodes : int, default 20
+
+    Returns
+    -------
+    list of dict
+        Per method and seed: ``method``, ``seed``, ``inconsistency``, ``n`` (demonstrations),
+        ``option_share`` (of the demonstrations in an option class), ``options`` (name: points)
+        and the :class:`~choicelfd.tasks.ChoiceFidelity` figures.
+    """
+    from choicelfd.tasks import run_on_teacher
+
+    names = list(METHODS) if methods is None else list(methods)
+    for m in names:
+        if m not in METHODS:
+            raise ValueError(f"method {m!r} is unknown; expected one of {list(METHODS)}")
+    _check_count(heldout_episodes, "heldout_episodes")
+    rows = []
+    for seed in seeds:
+        base = Table1Config(seed=int(seed), inconsistency=inconsistency)
+        library = base.record()
+        X = np.array([s.state for t in library for s in t.steps], dtype=np.float64)
+        y = [s.action for t in library for s in t.steps]
+        trials = np.array([i for i, t in enumerate(library) for _ in t.steps])
+        task = base.heldout_task(library)
+        for m in names:
+            cfg = Table1Config(
+                seed=int(seed), inconsistency=inconsistency, policy_params=METHODS[m]
+            )
+            policy = cfg.policy("CE-Opt", int(seed)).fit(X, y, groups=trials)
+            _, fidelity = run_on_teacher(policy, task, heldout_episodes, cfg.heldout_seed())
+            assert fidelity is not None  # a policy was given
+            options = {o.name: len(o.indices) for o in policy.option_classes_}
+            rows.append(
+                {
+                    "method": m,
+                    "seed": int(seed),
+                    "inconsistency": float(inconsistency),
+                    "n": len(y),
+                    "option_share": sum(options.values()) / len(y),
+                    "options": options,
+                    **{k: _finite(v) for k, v in fidelity.to_dict().items()},
+                }
+            )
+            logger.info("whole library, %s seed %d: %s", m, seed, rows[-1])
+    return rows
+
+
+def _check_count(value: Any, name: str) -> None:
+    if isinstance(value, bool) or not isinstance(value, (int, np.integer)) or value < 1:
+        raise ValueError(f"{name} must be a positive int; got {value!r}")
+
+
+def _finite(value: Any) -> Any:
+    return None if isinstance(value, float) and not np.isfinite(value) else value
+
+
+def whole_library_markdown(rows: Sequence[Mapping[str, Any]]) -> str:
+    """:func:`run_whole_library`'s rows as a Markdown table, one line per method and seed."""
+    lines = [
+        "| method | seed | teacher inconsistency | demonstrations | in option classes "
+        "| precision vs valid / tolerated | recall | steps offering an invalid action "
+        "| held-out wrong, strict / lenient |",
+        "|" + "---|" * 9,
+    ]
+    for r in rows:
+        lines.append(
+            f"| {r['method']} | {r['seed']} | {r['inconsistency']:g} | {r['n']} | "
+            f"{r['option_share']:.1%} | {_num(r['precision'], '.2f')} / "
+            f"{_num(r['precision_tolerated'], '.2f')} | {_num(r['recall'], '.2f')} | "
+            f"{_num(r['invalid_offer_share'], '.1%')} | {_num(r['wrong_share'], '.1%')} / "
+            f"{_num(r['wrong_share_tolerated'], '.1%')} |"
+        )
+    return "\n".join(lines)
 
 
 def aggregate(results: Sequence[MethodResult]) -> list[dict[str, Any]]:
@@ -551,6 +649,18 @@ def add_study_options(sub: Any) -> Any:
         "--plot", default=None, help="save the frontier plot to this PNG (needs matplotlib)"
     )
     p.add_argument(
+        "--whole-library",
+        action="store_true",
+        help="instead of the Table I protocol, fit each method's CE-Opt policy on every "
+        "demonstration of each seed's library and judge it on the held-out trials",
+    )
+    p.add_argument(
+        "--inconsistency",
+        type=float,
+        default=1.0,
+        help="with --whole-library: the recording teacher's inconsistency (0: consistent)",
+    )
+    p.add_argument(
         "--fidelity-plot",
         default=None,
         help="save the precision frontier (precision against completeness, closed-loop success "
@@ -596,6 +706,15 @@ def _run_study_options(args: Any) -> int:
         seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
     except ValueError:
         raise ValueError(f"--seeds expects comma-separated integers; got {args.seeds!r}") from None
+    if args.whole_library:
+        rows_w = run_whole_library(methods, seeds, inconsistency=args.inconsistency)
+        print(whole_library_markdown(rows_w))
+        if args.out:
+            path = Path(args.out)
+            path.parent.mkdir(parents=True, exist_ok=True)
+            path.write_text(json.dumps(rows_w, indent=1))
+            print(f"wrote {path}")
+        return 0
     results = run_study(
         methods,
         seeds,
