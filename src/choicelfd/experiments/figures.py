@@ -68,6 +68,7 @@ def plot_policy_map(
     extent: tuple[tuple[float, float], tuple[float, float]] = _EXTENT,
     resolution: int = 160,
     title: str | None = None,
+    oracle: bool = False,
 ) -> Axes:
     """Draw a policy over the obstacle domain's state space, like the paper's Fig. 3, 4 and 6.
 
@@ -86,6 +87,12 @@ def plot_policy_map(
     resolution : int, default 160
         Grid cells along the longer side.
     title : str, optional
+    oracle : bool, default False
+        Outline where the oracle of valid actions (:func:`~choicelfd.envs.valid_actions`, at
+        each grid position taken as the true one) accepts several actions: before any sidestep
+        (F, L or R in the avoidance band; L or R close to the post, solid) and once committed
+        to a side (that side or F, dashed). The policy never reads it; it shows how far the
+        option classes are from the task's own choices.
 
     Returns
     -------
@@ -169,6 +176,8 @@ def plot_policy_map(
                 zorder=5,
                 bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75},
             )
+    if oracle:
+        handles += _oracle_regions(ax, grid, xs, ys)
     if X is not None and y is not None:
         X = np.asarray(X, dtype=float)
         letters = np.array([_letters([a]) for a in y])
@@ -197,6 +206,50 @@ def plot_policy_map(
     if title:
         ax.set_title(title, fontsize=9)
     return ax
+
+
+def _oracle_regions(ax: Axes, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> list[Any]:
+    """Outline the oracle's multi-valid regions on ``grid``; return their legend handles.
+
+    Before a sidestep: F, L or R (the avoidance band) and L or R (close to the post), solid.
+    Once committed, the region where F or the committed side is valid is the same for either
+    side: one dotted outline. Positions inside the post's contact zone are left out.
+    """
+    from matplotlib.lines import Line2D
+
+    from choicelfd.envs import Action, collides, valid_actions
+    from choicelfd.plotting import _REGION_STYLE
+
+    def keys(side: Action | None) -> np.ndarray:
+        return np.array(
+            [
+                "" if collides(p) else "".join(sorted(a.name for a in valid_actions(p, side)))
+                for p in grid
+            ]
+        )
+
+    free, committed = keys(None), keys(Action.L)
+    regions = (
+        (free == "FLR", _REGION_STYLE["FLR"], "valid F, L or R (before a sidestep)"),
+        (free == "LR", _REGION_STYLE["LR"], "valid L or R (before a sidestep)"),
+        (committed == "FL", ("black", ":"), "valid F or the committed side"),
+    )
+    handles: list[Any] = []
+    for sel, (colour, style), label in regions:
+        if not sel.any():
+            continue
+        ax.contour(
+            ys,
+            xs,
+            sel.reshape(xs.size, ys.size).astype(float),
+            levels=[0.5],
+            colors=[colour],
+            linestyles=[style],
+            linewidths=1.4,
+            zorder=2.5,
+        )
+        handles.append(Line2D([], [], color=colour, ls=style, label=label))
+    return handles
 
 
 def _describe(e: Evaluation) -> str:
@@ -366,9 +419,19 @@ def write_figures(result: Table1Result, out: str | Path, *, dpi: int = 120) -> l
         )
         for ax, e in zip(axes[0], chosen, strict=True):
             plot_policy_map(
-                e.policy, ax, X=e.states, y=e.actions, mode="option", title=_describe(e)
+                e.policy,
+                ax,
+                X=e.states,
+                y=e.actions,
+                mode="option",
+                title=_describe(e),
+                oracle=True,
             )
-        fig.suptitle("Fig. 6: CE-Opt policies with different option classes", fontsize=10)
+        fig.suptitle(
+            "Fig. 6: CE-Opt policies with different option classes; outlined, where the task's "
+            "oracle accepts several actions (evaluation only)",
+            fontsize=10,
+        )
         save(fig, "fig6_option_maps.png")
     fig, ax = plt.subplots(figsize=(5.2, 6.6), layout="constrained")
     plot_library(result.library, ax)  # type: ignore[arg-type]  # the obstacle domain's
