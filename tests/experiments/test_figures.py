@@ -6,8 +6,8 @@ import numpy as np
 import pytest
 
 from choicelfd import ConfidencePolicy
-from choicelfd.teachers import record_library
 from choicelfd.envs.domain import AVOID_FAR, AVOID_NEAR, SAFE_CLEARANCE
+from choicelfd.teachers import record_library
 
 plt = pytest.importorskip("matplotlib.pyplot")
 

@@ -10,8 +10,8 @@ import pytest
 from choicelfd.experiments.research import (
     CONFIRM_SEEDS,
     DEV_SEEDS,
-    FRESH_SEEDS,
     FIDELITY_KEYS,
+    FRESH_SEEDS,
     METHODS,
     MethodResult,
     aggregate,
