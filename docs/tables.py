@@ -44,6 +44,35 @@ ABLATIONS: tuple[tuple[str, tuple[str, ...]], ...] = (
 )
 
 
+#: The fidelity study's seed sets (``study-options`` rows with choice-set fidelity).
+FIDELITY_SETS: dict[str, str] = {
+    "1–3 (8)": "fidelity_dev.json",
+    "0 (20)": "fidelity_seed0.json",
+    "50–54 (4)": "fidelity_fresh.json",
+}
+
+#: The fidelity table: a row's label and its study method.
+FIDELITY_ROWS: tuple[tuple[str, str], ...] = (
+    ("literal Algorithm 1 (the paper's)", "literal"),
+    ("inseparable, split, neighbours, on the paper's features", "split"),
+    ("**library default** (`--method library`)", "library"),
+    ("library, no confirmation (`confirm=None`)", "library, confirm=None"),
+    ("library, the forest's test alone (`confirm='forest'`)", "library, forest only"),
+    ("library, the same-place test alone (`confirm='coincide'`)", "library, same place only"),
+    ("library, corrections not read (`corrections=False`)", "library, no corrections"),
+    ("library, the local test alone", "library, local test alone"),
+)
+
+#: The whole-library rows (``study-options --whole-library``) and how the README heads them.
+WHOLE_SETS: dict[str, str] = {
+    "1–3": "whole_library_dev.json",
+    "0": "whole_library_seed0.json",
+    "50–54": "whole_library_fresh.json",
+    "1–3, consistent": "whole_library_consistent_dev.json",
+    "50–54, consistent": "whole_library_consistent_fresh.json",
+}
+
+
 def load_sets(figures: Path = FIGURES) -> dict[str, dict[str, dict[str, Any]]]:
     """Per seed set: the aggregated rows of each method (``research.load_rows``)."""
     return {
@@ -115,10 +144,80 @@ def _demos(sets: Mapping[str, Mapping[str, Mapping[str, Any]]], methods: Sequenc
     return " / ".join(parts)
 
 
+def fidelity_table(figures: Path = FIGURES) -> str:
+    """Per method and seed set: CE-Opt's held-out precision against the tolerated set, recall,
+    strict completeness, success alone and demonstrations (Table I protocol)."""
+    sets = {
+        label: {r["method"]: r for r in load_rows(figures / name)}
+        for label, name in FIDELITY_SETS.items()
+    }
+    lines = [
+        "| method | " + " | ".join(sets) + " |",
+        "|---" * (len(sets) + 1) + "|",
+    ]
+    for label, method in FIDELITY_ROWS:
+        cells = []
+        for rows in sets.values():
+            r = rows.get(method)
+            if r is None:
+                cells.append("–")
+                continue
+            p = r["opt_precision_tolerated"]
+            cells.append(
+                f"{'–' if p is None else f'{p:.2f}'} / {r['opt_recall']:.2f} / "
+                f"{_pct(r['opt_complete'])} / {_pct(r['opt_success'])} / {r['opt_total']:.1f}"
+            )
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    ce = [rows["library"] for rows in sets.values()]
+    lines.append(
+        "| CE with the library's parts (no option class) | "
+        + " | ".join(
+            f"– / {r['ce_recall']:.2f} / {_pct(r['ce_complete'])} / {_pct(r['ce_success'])} / "
+            f"{r['ce_total']:.1f}"
+            for r in ce
+        )
+        + " |"
+    )
+    return "\n".join(lines)
+
+
+def whole_library_table(figures: Path = FIGURES) -> str:
+    """Per method: the whole-library fits' precision against the valid / tolerated set,
+    recall and share of the demonstrations in option classes, per seed set (seed means)."""
+    import json
+
+    sets = {label: json.loads((figures / name).read_text()) for label, name in WHOLE_SETS.items()}
+    methods = list(dict.fromkeys(r["method"] for rows in sets.values() for r in rows))
+    lines = ["| method | " + " | ".join(sets) + " |", "|---" * (len(sets) + 1) + "|"]
+    for m in methods:
+        cells = []
+        for rows in sets.values():
+            rs = [r for r in rows if r["method"] == m]
+
+            def mean(key: str, rs: list[dict[str, Any]] = rs) -> str:
+                vals = [r[key] for r in rs if r[key] is not None]
+                return f"{sum(vals) / len(vals):.2f}" if vals else "–"
+
+            share = sum(r["option_share"] for r in rs) / len(rs) if rs else None
+            cells.append(
+                "–"
+                if not rs
+                else f"{mean('precision')} / {mean('precision_tolerated')} / {mean('recall')} "
+                f"/ {share:.0%}"
+            )
+        lines.append(f"| {m} | " + " | ".join(cells) + " |")
+    return "\n".join(lines)
+
+
 def tables(figures: Path = FIGURES) -> dict[str, str]:
     """Every generated table, by name."""
     sets = load_sets(figures)
-    return {"methods": methods_table(sets), "ablations": ablation_table(sets)}
+    return {
+        "methods": methods_table(sets),
+        "ablations": ablation_table(sets),
+        "fidelity": fidelity_table(figures),
+        "whole library": whole_library_table(figures),
+    }
 
 
 if __name__ == "__main__":  # pragma: no cover

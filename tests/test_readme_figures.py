@@ -24,7 +24,7 @@ def _tables_module():
     return module
 
 
-@pytest.mark.parametrize("name", ["methods", "ablations"])
+@pytest.mark.parametrize("name", ["methods", "ablations", "fidelity", "whole library"])
 def test_study_tables_are_generated_from_the_committed_rows(name: str) -> None:
     table = _tables_module().tables()[name]
     assert table in README, f"README's {name} table differs from `python docs/tables.py`"

@@ -513,59 +513,67 @@ def plot_fidelity(
     """Choice-set precision (CE-Opt, against the tolerated set) against completeness,
     closed-loop success and recall: one point per method and seed set.
 
-    Rows without fidelity (written before the study measured it, or run without held-out
-    trials) and methods whose final policies never offered a choice (precision undefined) are
-    left out. Dotted lines: the targets (precision 0.9; complete 0.8, alone 0.95, recall 0.8).
+    The methods in ``highlight`` each have a colour; every other method and setting is a small
+    grey point. The marker is the seed set. Rows without fidelity (written before the study
+    measured it, or run without held-out trials) and methods whose final policies never offered
+    a choice (precision undefined) are left out. Dotted lines: the targets (precision 0.9;
+    complete 0.8, alone 0.95, recall 0.8).
     """
     import matplotlib
 
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
+    from matplotlib.lines import Line2D
 
-    fig, axes = plt.subplots(1, len(_FIDELITY_PANELS), figsize=(15, 5.2))
+    fig, axes = plt.subplots(1, len(_FIDELITY_PANELS), figsize=(15, 5.4))
     markers = ("o", "s", "^", "D", "v", "P")
-    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
-    for n, ((label, rows), mk) in enumerate(zip(rows_by_set.items(), markers, strict=False)):
-        colour = colours[n % len(colours)]
-        rows = [r for r in rows if r.get("opt_precision_tolerated") is not None]
-        for ax, (key, _, _) in zip(axes, _FIDELITY_PANELS, strict=True):
-            rest = [r for r in rows if r["method"] not in highlight]
-            ax.scatter(
-                [r["opt_precision_tolerated"] for r in rest],
-                [r[key] for r in rest],
-                marker=mk,
-                s=18,
-                color=colour,
-                alpha=0.45,
-                label=f"{label}: other settings",
-            )
-            named = [r for r in rows if r["method"] in highlight]
-            ax.scatter(
-                [r["opt_precision_tolerated"] for r in named],
-                [r[key] for r in named],
-                marker=mk,
-                s=70,
-                color=colour,
-                edgecolors="k",
-                label=f"{label}: named methods",
-            )
-            for r in named:
-                ax.annotate(
-                    r["method"],
-                    (r["opt_precision_tolerated"], r[key]),
-                    fontsize=7,
-                    xytext=(4, 3),
-                    textcoords="offset points",
+    cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    colours = {m: cycle[i % len(cycle)] for i, m in enumerate(highlight)}
+    points: list[tuple[float, dict[str, float]]] = []
+    for (_, rows), mk in zip(rows_by_set.items(), markers, strict=False):
+        for r in rows:
+            if r.get("opt_precision_tolerated") is None:
+                continue
+            named = r["method"] in colours
+            for ax, (key, _, _) in zip(axes, _FIDELITY_PANELS, strict=True):
+                ax.scatter(
+                    [r["opt_precision_tolerated"]],
+                    [r[key]],
+                    marker=mk,
+                    s=70 if named else 22,
+                    color=colours.get(r["method"], "#999999"),
+                    edgecolors="k" if named else "none",
+                    alpha=1.0 if named else 0.6,
+                    zorder=3 if named else 2,
                 )
-    for ax, (_, ylabel, target) in zip(axes, _FIDELITY_PANELS, strict=True):
+            points.append((r["opt_precision_tolerated"], {k: r[k] for k, _, _ in _FIDELITY_PANELS}))
+    lo = min((p for p, _ in points), default=0.0)
+    for n, (ax, (key, ylabel, target)) in enumerate(zip(axes, _FIDELITY_PANELS, strict=True)):
         ax.axvline(0.9, ls=":", c="g")
         ax.axhline(target, ls=":", c="g")
         ax.set_xlabel("precision of the offered choices (CE-Opt, against the tolerated set)")
         ax.set_ylabel(ylabel)
-        ax.set_xlim(-0.02, 1.02)
-        ax.set_ylim(-0.02, 1.02)
-    axes[0].legend(fontsize=7, loc="lower left")
-    fig.suptitle("Option classes against the task's valid actions (held-out teacher trials)")
+        ax.set_xlim(max(0.0, lo - 0.05), 1.01)
+        ys = [v[key] for _, v in points]
+        ax.set_ylim(max(0.0, min(ys, default=0.0) - 0.05) if n == 1 else -0.02, 1.02)
+        ax.grid(alpha=0.3)
+    method_handles = [
+        Line2D([], [], marker="o", ls="", color=c, markeredgecolor="k", label=m)
+        for m, c in colours.items()
+    ]
+    method_handles.append(
+        Line2D([], [], marker="o", ls="", color="#999999", label="other settings")
+    )
+    set_handles = [
+        Line2D([], [], marker=mk, ls="", color="white", markeredgecolor="k", label=label)
+        for label, mk in zip(rows_by_set, markers, strict=False)
+    ]
+    axes[0].legend(handles=method_handles, fontsize=7, loc="lower left", title="method")
+    axes[2].legend(handles=set_handles, fontsize=7, loc="upper left", title="seed set")
+    fig.suptitle(
+        "Option classes against the task's valid actions (CE-Opt final policies, Table I "
+        "protocol, held-out teacher trials; dotted: the targets)"
+    )
     fig.tight_layout()
     path = Path(path)
     path.parent.mkdir(parents=True, exist_ok=True)
