@@ -127,6 +127,52 @@ def test_one_query_gives_the_trees_neighbours(rng, n, d, ties):
         np.testing.assert_array_equal(np.sqrt(squared_distances(X[idx], q)), dist)
 
 
+@pytest.mark.parametrize(("d", "ties"), [(1, False), (2, False), (2, True), (3, False)])
+def test_the_cubes_give_the_trees_nearest_distance_to_the_bit(rng, d, ties):
+    """The cube index answers the nearest distance within the threshold as the tree does;
+    beyond it (novel) the query asks the tree, so the distance is the tree's everywhere."""
+    from choicelfd.confidence import _Cubes
+
+    X = _points(rng, 5000, d, ties)
+    test = NoveltyTest(X, 2.0)
+    test._cols, test._cubes = None, _Cubes(X, test.threshold)
+    tree = cKDTree(X)
+    h = test.threshold
+    # states near demonstrations, on the cubes' edges, exactly the threshold away along a
+    # feature, just outside the data's box and far from everything
+    edges = X[:50].copy()
+    edges[:, 0] = np.floor(edges[:, 0] / h) * h
+    at_h = X[50:100].copy()
+    at_h[:, -1] += h
+    outside = X.min(axis=0) - rng.uniform(0, 1.5 * h, size=(50, d))
+    states = np.vstack(
+        [X[100:150], X[150:200] + rng.normal(scale=h, size=(50, d)), edges, at_h, outside]
+    )
+    states = np.vstack([states, rng.normal(size=(50, d)) * 500])
+    within = 0
+    for q in states:
+        query = test.query(q, 12)
+        want_d, want_i = tree.query(q, k=12)
+        assert query.distance == want_d[0], q
+        within += want_d[0] <= h
+        dist, idx = query.nearest()
+        np.testing.assert_array_equal(dist, want_d)
+        if not ties:  # with ties, which of equally near points is the tree's choice
+            assert set(idx.tolist()) == set(np.atleast_1d(want_i).tolist())
+    assert 100 < within < len(states)  # both paths were taken
+
+
+def test_cubes_are_kept_only_where_they_index(rng):
+    from choicelfd.confidence import _Cubes
+
+    X = _points(rng, 5000, 2, ties=False)
+    assert _Cubes.fits(X, 1.0)
+    assert not _Cubes.fits(X[:100], 1.0)  # few points: the scan
+    assert not _Cubes.fits(np.hstack([X, X]), 1.0)  # four features: 81 neighbours
+    assert not _Cubes.fits(X, 0.0) and not _Cubes.fits(X, float("inf"))
+    assert not _Cubes.fits(X * 1e300, 1e-300)  # cube numbers past 62 bits
+
+
 def test_novelty_test_reads_the_mean_from_the_table(rng):
     X = _points(rng, 400, 8, ties=False)
     table = nearest_neighbours(X, 1)
@@ -192,3 +238,27 @@ def test_streamed_classification_equals_the_posterior_path(rng):
         ref = policy.classify(states)
     np.testing.assert_array_equal(res.label, ref.label)
     np.testing.assert_allclose(res.confidence, ref.confidence, rtol=1e-9, atol=1e-12)
+
+
+def test_a_policy_decides_the_same_with_the_cubes(rng):
+    from choicelfd.confidence import _Cubes
+    from choicelfd.datasets import make_random_band
+
+    X, y = make_random_band(2500, 2500, random_state=3)[:2]
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    test = policy.novelty_
+    test._cols = None
+    spread = X.std(axis=0) * test.threshold  # the threshold, in the states' own units
+    states = np.vstack(
+        [
+            X[:200] + rng.normal(size=(200, 2)) * spread,
+            X[200:300],
+            X.max(axis=0) + rng.uniform(0, 50, size=(50, 2)) * spread,
+        ]
+    )
+    test._cubes = None
+    want = [policy.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(states)]
+    test._cubes = _Cubes(np.asarray(test.tree.data), test.threshold)  # the scaled states
+    got = [policy.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(states)]
+    assert got == want
+    assert {d.reason for d in got} >= {"novel", "confident"}

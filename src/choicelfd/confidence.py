@@ -13,7 +13,9 @@ Pure functions over any policy classifier's output ``(label, confidence, boundar
 
 from __future__ import annotations
 
+import math
 import time
+from bisect import bisect_left, bisect_right
 from collections.abc import Hashable, Sequence
 from typing import TYPE_CHECKING
 
@@ -220,6 +222,121 @@ _TREE_BEYOND = 4_000_000
 _QUERY_ROWS = 1 << 18
 
 
+# The cube index of NoveltyTest.query serves states of at most _CELL_DIMS features (a state's
+# neighbouring cubes number 3^d) from at least _CELL_MIN points (below, the scan is cheaper).
+_CELL_DIMS = 3
+_CELL_MIN = 4096
+# The cubes' side is the threshold widened by this much: a demonstration within the threshold
+# then lies, whatever the rounding of the divisions, in the state's own cube or a neighbour.
+_CELL_WIDEN = 1e-6
+
+
+class _Cubes:
+    """The demonstrations binned in cubes of side ``h`` (the novelty threshold), sorted by cube.
+
+    The one question a decision asks of the novelty test is the nearest demonstration's
+    distance, and it only matters exactly when that distance is within the threshold (beyond
+    it the state is novel and the k nearest are asked for anyway). A demonstration within ``h``
+    of a state lies in the state's cube or one of its neighbours; in row-major order the three
+    neighbours along the last feature are consecutive, so the candidates are ``3^(d-1)`` runs
+    of the sorted points. A KD-tree query costs 35-70 µs on this project's machine whatever the
+    number of points, and a numpy version of this lookup 86-90 µs (a dozen array calls on a
+    few points); in plain Python, on the few points near the state, it costs a few µs
+    (``make bench``: decide with 10k-100k 2-D demonstrations). The squared distances are
+    summed in cKDTree's order (:mod:`choicelfd._distances`: below four features, left to
+    right), so they are the tree's to the bit. Chosen per policy by timing both, like the scan
+    (:meth:`NoveltyTest._scan_is_faster`).
+    """
+
+    __slots__ = ("_dims", "_h", "_ids", "_lead", "_lo", "_points", "_strides")
+
+    def __init__(self, X: NDArray[np.float64], h: float) -> None:
+        d = X.shape[1]
+        self._h = h * (1.0 + _CELL_WIDEN)
+        lo = X.min(axis=0)
+        # Shifted by one so that every neighbour of an occupied cube has an index >= 0, and one
+        # empty layer past the largest: a neighbour index off the end of a row lands in an empty
+        # cube of the next or previous row, never on another cube's points.
+        cell = np.floor((X - lo) / self._h).astype(np.int64) + 1
+        dims = cell.max(axis=0) + 2
+        strides = np.ones(d, dtype=np.int64)
+        for j in range(d - 2, -1, -1):
+            strides[j] = strides[j + 1] * dims[j + 1]
+        ids = cell @ strides
+        order = np.argsort(ids, kind="stable")
+        self._lo = lo.tolist()
+        self._dims = dims.tolist()
+        self._strides = strides.tolist()
+        self._ids = ids[order].tolist()
+        self._points = [tuple(p) for p in X[order].tolist()]
+        lead = np.zeros(1, dtype=np.int64)
+        for j in range(d - 1):
+            lead = (lead[:, None] + np.array([-1, 0, 1]) * strides[j]).ravel()
+        self._lead = lead.tolist()
+
+    @staticmethod
+    def fits(X: NDArray[np.float64], h: float) -> bool:
+        """Whether cubes of side ``h`` can index ``X`` (few features, a finite positive side
+        and cube numbers that fit in 62 bits)."""
+        n, d = X.shape
+        if not (1 <= d <= _CELL_DIMS and n >= _CELL_MIN and np.isfinite(h) and h > 0):
+            return False
+        with np.errstate(over="ignore"):  # a span past float range is no index either
+            span = (X.max(axis=0) - X.min(axis=0)) / h + 3.0
+            return bool(np.all(np.isfinite(span)) and float(np.prod(span)) < 2.0**62)
+
+    def nearest_d2(self, x: NDArray[np.float64]) -> float:
+        """The squared distance of ``x`` to its nearest demonstration if that lies within the
+        side ``h``; else a value beyond ``h**2`` (``inf`` when no demonstration is near)."""
+        xs = x.tolist()
+        base = 0
+        for v, lo, dim, stride in zip(xs, self._lo, self._dims, self._strides, strict=True):
+            c = math.floor((v - lo) / self._h) + 1
+            if c < 0 or c > dim - 1:
+                return math.inf  # farther than h from every demonstration along one feature
+            base += c * stride
+        ids, points = self._ids, self._points
+        runs = []
+        for lead in self._lead:
+            first = bisect_left(ids, base + lead - 1)
+            runs.append(points[first : bisect_right(ids, base + lead + 1, first)])
+        return _NEAREST_D2[len(xs)](xs, runs)
+
+
+# The smallest squared distance from a state to points, in cKDTree's order of operations
+# (below four features: the squared differences summed left to right), per number of features.
+def _nearest_d2_1(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float:
+    (x0,) = xs
+    return min(((p0 - x0) * (p0 - x0) for run in runs for (p0,) in run), default=math.inf)
+
+
+def _nearest_d2_2(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float:
+    x0, x1 = xs
+    best = math.inf
+    for run in runs:
+        for p0, p1 in run:
+            a, b = p0 - x0, p1 - x1
+            s = a * a + b * b
+            if s < best:
+                best = s
+    return best
+
+
+def _nearest_d2_3(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float:
+    x0, x1, x2 = xs
+    best = math.inf
+    for run in runs:
+        for p0, p1, p2 in run:
+            a, b, c = p0 - x0, p1 - x1, p2 - x2
+            s = a * a + b * b + c * c
+            if s < best:
+                best = s
+    return best
+
+
+_NEAREST_D2 = {1: _nearest_d2_1, 2: _nearest_d2_2, 3: _nearest_d2_3}
+
+
 class NoveltyTest:
     """Request a demonstration for states far from all data: ``distance > multiplier * d_mean``.
 
@@ -295,10 +412,16 @@ class NoveltyTest:
         # Whether a tree query for one neighbour is much cheaper than for twelve (many
         # dimensions): then a query asks for one first and for k only when they are needed.
         self._nearest_first = False
+        # The cube index, where it answers a state's nearest distance faster than the tree.
+        self._cubes: _Cubes | None = None
         if n > 0 and n * d <= _TREE_BEYOND:
             self._cols = np.array(X.T, dtype=np.float64, order="C")
             if n * (d + 4) > _SCAN_BUDGET and not self._scan_is_faster(X):
                 self._cols = None
+        if self._cols is None and self._tree is not None and _Cubes.fits(X, self.threshold):
+            cubes = _Cubes(X, self.threshold)
+            if self._cubes_are_faster(X, cubes):
+                self._cubes = cubes
 
     @property
     def tree(self) -> cKDTree | None:
@@ -335,6 +458,33 @@ class NoveltyTest:
             best[name] = min(rounds)
         self._nearest_first = best["tree"] > 2.0 * best["one"]
         return best["scan"] < best["tree"]
+
+    def _cubes_are_faster(self, X: NDArray[np.float64], cubes: _Cubes, k: int = 12) -> bool:
+        """Time the cube index and the tree query a decision would make instead, on a few
+        demonstrations (best of two rounds each)."""
+        probes = X[np.linspace(0, X.shape[0] - 1, 8).astype(np.intp)]
+        tree = self._tree
+        assert tree is not None
+        kk = 1 if self._nearest_first else min(k, X.shape[0])
+
+        def search() -> None:
+            for p in probes:
+                tree.query(p, k=kk)
+
+        def look_up() -> None:
+            for p in probes:
+                cubes.nearest_d2(p)
+
+        best = {}
+        for name, fn in (("tree", search), ("cubes", look_up)):
+            fn()
+            rounds = []
+            for _ in range(2):
+                t0 = time.perf_counter()
+                fn()
+                rounds.append(time.perf_counter() - t0)
+            best[name] = min(rounds)
+        return best["cubes"] < best["tree"]
 
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:
         """Distance from each row of ``X`` to its nearest demonstrated state.
@@ -415,7 +565,15 @@ class NearestQuery:
         if test._cols is not None and k >= 1:
             self._d2 = squared_distances_cols(test._cols, x)
             self.distance = float(np.sqrt(self._d2.min()))
-        elif test._tree is None:
+            return
+        if test._cubes is not None and k >= 1:
+            # The nearest distance from the cubes when it is within the threshold (the k
+            # nearest, if asked for, from the tree); beyond it, the tree as below.
+            distance = float(np.sqrt(test._cubes.nearest_d2(x)))
+            if distance <= test.threshold:
+                self.distance = distance
+                return
+        if test._tree is None:
             self.distance = float("inf")
             self._result = (np.full(1, np.inf), np.zeros(1, dtype=np.intp))
         elif test._nearest_first and k > 1:  # the k neighbours only when asked for
