@@ -201,6 +201,7 @@ def run_study(
     closed_loop_episodes: int = 20,
     jobs: int = 2,
     progress: bool | None = None,
+    inconsistency: float = 1.0,
 ) -> list[MethodResult]:
     """Run the Table I protocol for each method and library seed.
 
@@ -217,6 +218,8 @@ def run_study(
     progress : bool or None, default None
         Report the runs done on standard error (see
         :func:`~choicelfd.experiments.runner.progress_bar`).
+    inconsistency : float, default 1.0
+        The recording teacher's (0: a consistent teacher, with no choice of its own).
 
     Returns
     -------
@@ -236,6 +239,7 @@ def run_study(
                 evaluations=evaluations,
                 strictness=strictness,
                 closed_loop_episodes=closed_loop_episodes,
+                inconsistency=inconsistency,
                 policy_params=METHODS[m],
             )
             library = cfg.record() if library is None else library
@@ -666,7 +670,7 @@ def add_study_options(sub: Any) -> Any:
         "--inconsistency",
         type=float,
         default=1.0,
-        help="with --whole-library: the recording teacher's inconsistency (0: consistent)",
+        help="the recording teacher's inconsistency (1: the paper's teacher, 0: consistent)",
     )
     p.add_argument(
         "--fidelity-plot",
@@ -731,6 +735,7 @@ def _run_study_options(args: Any) -> int:
         closed_loop_episodes=args.closed_loop_episodes,
         jobs=args.jobs,
         progress=not args.no_progress,
+        inconsistency=args.inconsistency,
     )
     rows = aggregate(results)
     print(markdown(rows))
