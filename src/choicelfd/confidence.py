@@ -16,7 +16,7 @@ from __future__ import annotations
 import math
 import time
 from bisect import bisect_left, bisect_right
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -337,6 +337,20 @@ def _nearest_d2_3(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float
 _NEAREST_D2 = {1: _nearest_d2_1, 2: _nearest_d2_2, 3: _nearest_d2_3}
 
 
+def _best_times(runs: dict[str, Callable[[], None]]) -> dict[str, float]:
+    """Each run's best time of two rounds, after one to warm up (in seconds)."""
+    best = {}
+    for name, fn in runs.items():
+        fn()
+        rounds = []
+        for _ in range(2):
+            t0 = time.perf_counter()
+            fn()
+            rounds.append(time.perf_counter() - t0)
+        best[name] = min(rounds)
+    return best
+
+
 class NoveltyTest:
     """Request a demonstration for states far from all data: ``distance > multiplier * d_mean``.
 
@@ -447,15 +461,7 @@ class NoveltyTest:
             for p in probes:
                 tree.query(p, k=1)
 
-        best = {}
-        for name, fn in (("scan", scan), ("tree", search), ("one", search_one)):
-            fn()
-            rounds = []
-            for _ in range(2):
-                t0 = time.perf_counter()
-                fn()
-                rounds.append(time.perf_counter() - t0)
-            best[name] = min(rounds)
+        best = _best_times({"scan": scan, "tree": search, "one": search_one})
         self._nearest_first = best["tree"] > 2.0 * best["one"]
         return best["scan"] < best["tree"]
 
@@ -475,15 +481,7 @@ class NoveltyTest:
             for p in probes:
                 cubes.nearest_d2(p)
 
-        best = {}
-        for name, fn in (("tree", search), ("cubes", look_up)):
-            fn()
-            rounds = []
-            for _ in range(2):
-                t0 = time.perf_counter()
-                fn()
-                rounds.append(time.perf_counter() - t0)
-            best[name] = min(rounds)
+        best = _best_times({"tree": search, "cubes": look_up})
         return best["cubes"] < best["tree"]
 
     def distance(self, X: ArrayLike, *, exact: bool = True) -> NDArray[np.float64]:

@@ -192,6 +192,15 @@ def _summ(res: Any) -> dict[str, dict[str, Any]]:
     return arms
 
 
+def _method_names(methods: Sequence[str] | None) -> list[str]:
+    """``methods`` (all of :data:`METHODS` for ``None``), each checked to be one of them."""
+    names = list(METHODS) if methods is None else list(methods)
+    for m in names:
+        if m not in METHODS:
+            raise ValueError(f"method {m!r} is unknown; expected one of {list(METHODS)}")
+    return names
+
+
 def run_study(
     methods: Sequence[str] | None = None,
     seeds: Sequence[int] = DEV_SEEDS,
@@ -225,10 +234,7 @@ def run_study(
     -------
     list of MethodResult
     """
-    names = list(METHODS) if methods is None else list(methods)
-    for m in names:
-        if m not in METHODS:
-            raise ValueError(f"method {m!r} is unknown; expected one of {list(METHODS)}")
+    names = _method_names(methods)
     out = []
     bar = progress_bar(len(seeds) * len(names), "study-options (method x seed)", progress)
     for seed in seeds:
@@ -284,10 +290,7 @@ def run_whole_library(
     """
     from choicelfd.tasks import run_on_teacher
 
-    names = list(METHODS) if methods is None else list(methods)
-    for m in names:
-        if m not in METHODS:
-            raise ValueError(f"method {m!r} is unknown; expected one of {list(METHODS)}")
+    names = _method_names(methods)
     _check_count(heldout_episodes, "heldout_episodes")
     rows = []
     for seed in seeds:
