@@ -262,3 +262,27 @@ def test_a_policy_decides_the_same_with_the_cubes(rng):
     got = [policy.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(states)]
     assert got == want
     assert {d.reason for d in got} >= {"novel", "confident"}
+
+
+def test_a_pickled_novelty_test_rebuilds_its_cubes(rng):
+    import pickle
+
+    from choicelfd.confidence import _Cubes
+
+    X = _points(rng, 5000, 2, ties=False)
+    test = NoveltyTest(X, 2.0)
+    test._cols, test._cubes = None, _Cubes(X, test.threshold)
+    plain = NoveltyTest(X, 2.0)
+    plain._cols, plain._cubes = None, None
+    data = pickle.dumps(test)
+    assert len(data) < len(pickle.dumps(plain)) + 1000  # the index is not stored
+    loaded = pickle.loads(data)
+    assert loaded._cubes is not None and pickle.loads(pickle.dumps(plain))._cubes is None
+    for q in X[:20] + 0.1:
+        assert loaded.query(q, 12).distance == test.query(q, 12).distance
+    # a test pickled before the index existed loads without one
+    old = plain.__dict__.copy()
+    del old["_cubes"]
+    revived = NoveltyTest.__new__(NoveltyTest)
+    revived.__setstate__(old)
+    assert revived._cubes is None and revived.query(X[0], 3).distance == 0.0

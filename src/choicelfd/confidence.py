@@ -15,7 +15,6 @@ from __future__ import annotations
 
 import math
 import time
-from bisect import bisect_left, bisect_right
 from collections.abc import Callable, Hashable, Sequence
 from typing import TYPE_CHECKING
 
@@ -267,12 +266,15 @@ class _Cubes:
         self._lo = lo.tolist()
         self._dims = dims.tolist()
         self._strides = strides.tolist()
-        self._ids = ids[order].tolist()
-        self._points = [tuple(p) for p in X[order].tolist()]
+        # Arrays, 24 bytes a point in 2-D (Python lists of the same would take about 150): only
+        # the few runs near a state become Python floats, at each lookup.
+        self._ids = ids[order]
+        self._points = np.array(X[order], dtype=np.float64)
         lead = np.zeros(1, dtype=np.int64)
         for j in range(d - 1):
             lead = (lead[:, None] + np.array([-1, 0, 1]) * strides[j]).ravel()
-        self._lead = lead.tolist()
+        # The first id of each run and the first id past it, searched for in one call.
+        self._lead = np.concatenate([lead - 1, lead + 2])
 
     @staticmethod
     def fits(X: NDArray[np.float64], h: float) -> bool:
@@ -295,22 +297,21 @@ class _Cubes:
             if c < 0 or c > dim - 1:
                 return math.inf  # farther than h from every demonstration along one feature
             base += c * stride
-        ids, points = self._ids, self._points
-        runs = []
-        for lead in self._lead:
-            first = bisect_left(ids, base + lead - 1)
-            runs.append(points[first : bisect_right(ids, base + lead + 1, first)])
+        bounds = self._ids.searchsorted(self._lead + base).tolist()
+        half = len(bounds) // 2
+        points = self._points
+        runs = [points[a:b].tolist() for a, b in zip(bounds[:half], bounds[half:], strict=True)]
         return _NEAREST_D2[len(xs)](xs, runs)
 
 
 # The smallest squared distance from a state to points, in cKDTree's order of operations
 # (below four features: the squared differences summed left to right), per number of features.
-def _nearest_d2_1(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float:
+def _nearest_d2_1(xs: list[float], runs: list[list[list[float]]]) -> float:
     (x0,) = xs
     return min(((p0 - x0) * (p0 - x0) for run in runs for (p0,) in run), default=math.inf)
 
 
-def _nearest_d2_2(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float:
+def _nearest_d2_2(xs: list[float], runs: list[list[list[float]]]) -> float:
     x0, x1 = xs
     best = math.inf
     for run in runs:
@@ -322,7 +323,7 @@ def _nearest_d2_2(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float
     return best
 
 
-def _nearest_d2_3(xs: list[float], runs: list[list[tuple[float, ...]]]) -> float:
+def _nearest_d2_3(xs: list[float], runs: list[list[list[float]]]) -> float:
     x0, x1, x2 = xs
     best = math.inf
     for run in runs:
@@ -464,6 +465,21 @@ class NoveltyTest:
         best = _best_times({"scan": scan, "tree": search, "one": search_one})
         self._nearest_first = best["tree"] > 2.0 * best["one"]
         return best["scan"] < best["tree"]
+
+    def __getstate__(self) -> dict[str, object]:
+        # The cube index is rebuilt from the tree's points on loading (a few ms for 20k
+        # demonstrations), not stored: it would add 24 bytes a demonstration to every pickle.
+        state = self.__dict__.copy()
+        state["_cubes"] = self._cubes is not None
+        return state
+
+    def __setstate__(self, state: dict[str, object]) -> None:
+        kept = bool(state.pop("_cubes", False))  # a test pickled before the index had none
+        self.__dict__.update(state)
+        tree = self._tree
+        self._cubes = (
+            _Cubes(np.asarray(tree.data), self.threshold) if kept and tree is not None else None
+        )
 
     def _cubes_are_faster(self, X: NDArray[np.float64], cubes: _Cubes, k: int = 12) -> bool:
         """Time the cube index and the tree query a decision would make instead, on a few
