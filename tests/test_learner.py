@@ -196,3 +196,36 @@ def test_a_seeded_learner_seeds_a_policy_that_has_no_seed_of_its_own() -> None:
     ]
     own = run(CBALearner(ConfidencePolicy(random_state=7), BandTeacher(5), random_state=3), 2)
     assert own.policy_.random_state == 7
+
+
+def test_reset_starts_a_new_trial_for_a_caller_that_only_demonstrates() -> None:
+    """The teaching console executes actions itself and reports only demonstrations."""
+    learner = CBALearner(ConfidencePolicy(random_state=0), actions=["F", "L"])
+    learner.reset()
+    assert learner.trial_ == 0  # nothing happened in trial 0: it is still trial 0
+    learner.demonstrate([0.0, 0.0], "F")
+    learner.reset()
+    learner.demonstrate([1.0, 0.0], "L")
+    learner.reset()
+    learner.reset()
+    assert learner.trials_ == [0, 1] and learner.trial_ == 2
+
+
+def test_add_demonstrations_takes_trials_and_corrections() -> None:
+    learner = CBALearner(ConfidencePolicy(random_state=0), actions=["F", "L"])
+    X = [[0.0, 0.0], [0.1, 0.0], [1.0, 0.0], [1.1, 0.0]]
+    learner.add_demonstrations(
+        X, ["F", "F", "L", "L"], [3, 3, 5, 5], corrects=[None, None, "F", None]
+    )
+    assert learner.trials_ == [3, 3, 5, 5] and learner.trial_ == 6  # goes on after them
+    assert learner.corrects_ == [None, None, "F", None]
+    assert [s.value for s in learner.sources_] == ["ce", "ce", "cd", "ce"]
+    assert (learner.n_ce_, learner.n_cd_) == (3, 1)
+    assert learner.policy_.corrects_.tolist() == [-1, -1, 0, -1]
+    for corrects, match in (
+        (["F"], "corrects must have one entry per demonstration"),
+        ([None, "Jump"], "corrects\\[1\\] 'Jump' is not one of the allowed actions"),
+    ):
+        with pytest.raises(ValueError, match=match):
+            learner.add_demonstrations([[2.0, 0.0], [2.1, 0.0]], ["F", "L"], corrects=corrects)
+        assert learner.n_demonstrations == 4 and learner.corrects_[-1] is None  # nothing stored

@@ -209,8 +209,14 @@ class CBALearner:
     # -- the loop ------------------------------------------------------------------------------
 
     def reset(self) -> None:
-        """Start a new trial: forget the previous action and reset the teacher if it can."""
-        if self.records_ and self.records_[-1].trial == self.trial_:
+        """Start a new trial: forget the previous action and reset the teacher if it can.
+
+        The trial number moves on when the trial that ends holds a step or a demonstration
+        (a caller that executes actions itself and only reports demonstrations, as the teaching
+        console does, starts trials with this too).
+        """
+        ran = bool(self.records_) and self.records_[-1].trial == self.trial_
+        if ran or (self._trials and self._trials[-1] == self.trial_):
             self.trial_ += 1
         self.episode_.reset()
         reset = getattr(self.teacher, "reset", None)
@@ -276,12 +282,20 @@ class CBALearner:
             self.n_cd_ += 1
 
     def add_demonstrations(
-        self, X: ArrayLike, y: Iterable[Hashable], trials: Iterable[int] | None = None
+        self,
+        X: ArrayLike,
+        y: Iterable[Hashable],
+        trials: Iterable[int] | None = None,
+        *,
+        corrects: Iterable[Hashable | None] | None = None,
     ) -> None:
-        """Store many demonstrations at once (CE) and retrain once, e.g. to resume a session.
+        """Store many demonstrations at once and retrain once, e.g. to resume a session.
 
         ``trials`` gives the trial each was given in (as :meth:`demonstrate` records it); by
-        default they are all of the current trial.
+        default they are all of the current trial. Given, the learner goes on in a trial after
+        all of them. ``corrects`` names, for each demonstration that was a correction, the
+        robot's action it replaced (``None`` for one the robot asked for), as
+        :meth:`demonstrate` takes it; by default every demonstration was asked for.
         """
         X = np.asarray(X, dtype=np.float64)
         y = list(y)
@@ -292,15 +306,21 @@ class CBALearner:
         groups = [self.trial_] * len(y) if trials is None else [int(t) for t in trials]
         if len(groups) != len(y):
             raise ValueError(f"trials must have one entry per demonstration ({len(y)})")
+        replaced = [None] * len(y) if corrects is None else list(corrects)
+        if len(replaced) != len(y):
+            raise ValueError(f"corrects must have one entry per demonstration ({len(y)})")
         states = [self._check_state(row) for row in X]
-        for i, a in enumerate(y):
+        for i, (a, c) in enumerate(zip(y, replaced, strict=True)):
             self._check_action(a, f"y[{i}]")
+            if c is not None:
+                self._check_action(c, f"corrects[{i}]")
+        sources = [Source.CE if c is None else Source.CD for c in replaced]
         n0 = len(self._states)
         self._states.extend(states)
         self._actions.extend(y)
-        self._sources.extend([Source.CE] * len(y))
+        self._sources.extend(sources)
         self._trials.extend(groups)
-        self._corrects.extend([None] * len(y))
+        self._corrects.extend(replaced)
         try:
             self._retrain()
         except Exception:
@@ -309,7 +329,11 @@ class CBALearner:
             raise
         if states:
             self._n_features = states[0].size
-        self.n_ce_ += len(states)
+        n_cd = sources.count(Source.CD)
+        self.n_ce_ += len(states) - n_cd
+        self.n_cd_ += n_cd
+        if trials is not None and groups:
+            self.trial_ = max(self.trial_, max(groups) + 1)
 
     def _retrain(self) -> None:
         policy = clone(self.policy)

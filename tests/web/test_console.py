@@ -118,6 +118,46 @@ def test_a_restarted_console_resumes_the_same_policy(session_path: Path) -> None
     )
 
 
+def _partition(labels: list[int]) -> list[int]:
+    """Trial numbers renamed in order of first appearance (only which demonstrations share a
+    trial matters to the policy)."""
+    first: dict[int, int] = {}
+    return [first.setdefault(t, len(first)) for t in labels]
+
+
+def test_the_learner_knows_each_demonstrations_trial_and_correction(session_path: Path) -> None:
+    """Trials and corrections reach the policy live and on resuming alike: the between-trial
+    novelty radius and the option classes' same-place and corrections tests read them."""
+    store = SessionStore(session_path, seed=2)
+    console = TeachingConsole(store)
+    teach(console, 120, correct_every=9)
+    learner = console.learner
+    stored = store.demonstrations()
+    steps = {s.id: s for s in store.steps()}
+    want_trials = [steps[d.step].trial for d in stored]
+    assert len(set(want_trials)) > 1  # the robot asked in more than one trial
+    assert _partition(learner.trials_) == _partition(want_trials)
+    cds = [i for i, d in enumerate(stored) if d.source == "cd"]
+    assert cds and all(learner.corrects_[i] == steps[stored[i].step].policy_action for i in cds)
+    assert all(c is None for i, c in enumerate(learner.corrects_) if i not in cds)
+    assert learner.n_cd_ == len(cds)
+    store.close()
+
+    again = TeachingConsole(SessionStore(session_path, seed=2))
+    assert _partition(again.learner.trials_) == _partition(learner.trials_)
+    assert again.learner.corrects_ == learner.corrects_
+    assert again.learner.n_cd_ == learner.n_cd_ and again.learner.n_ce_ == learner.n_ce_
+    # the next trial's demonstrations are a new trial's, after every stored one
+    teach(again, 40)
+    n = len(learner.trials_)
+    assert set(again.learner.trials_[n:]).isdisjoint(again.learner.trials_[:n])
+    resumed = again.store.policy()
+    X = np.array([[800.0, 0.0], [300.0, 50.0], [1500.0, -200.0]])
+    assert [d.action for d in map(resumed.decide, X)] == [
+        d.action for d in map(again.learner.policy_.decide, X)
+    ]
+
+
 def test_switching_option_classes_is_stored_and_refits(session_path: Path) -> None:
     console = TeachingConsole(SessionStore(session_path, seed=0))
     teach(console, 40)

@@ -213,7 +213,10 @@ class _Turns:
     def _learner_actions(self) -> list[Any]:
         raise NotImplementedError
 
-    def _training_data(self) -> tuple[NDArray[np.float64], list[Any]]:
+    def _training_data(
+        self,
+    ) -> tuple[NDArray[np.float64], list[Any], list[int], list[Any | None]]:
+        """The stored demonstrations: states, actions, trials, the actions corrections replaced."""
         raise NotImplementedError
 
     def _parse(self, value: Any) -> Any:
@@ -284,9 +287,12 @@ class _Turns:
             actions=self._learner_actions(),
             random_state=self.store.seed,
         )
-        X, y = self._training_data()
+        X, y, trials, corrects = self._training_data()
         if y:
-            learner.add_demonstrations(X, y)
+            # Each demonstration's trial and correction as it was given, so that the resumed
+            # policy is the one the teacher left (the between-trial novelty radius, the option
+            # classes' same-place and corrections tests read them).
+            learner.add_demonstrations(X, y, trials, corrects=corrects)
             logger.info("resumed the policy from %d stored demonstrations", len(y))
         return learner
 
@@ -318,6 +324,7 @@ class _Turns:
         n = self.store.next_trial()
         seed = int(np.random.SeedSequence(self.store.seed, spawn_key=(n,)).generate_state(1)[0])
         trial = self.store.begin_trial(seed)
+        self._learner.reset()  # the demonstrations from here on are another trial's
         self._trial, self._t, self._outcome = trial, 0, None
         self._start(seed)
         self._request = None
@@ -450,7 +457,7 @@ class _Turns:
                 self.store.correct_step(last.id, self._stored(act))
                 if reopen:
                     self.store.reopen_trial(trial)
-                self._learner.demonstrate(last.state, act, Source.CD)
+                self._learner.demonstrate(last.state, act, Source.CD, corrects=last.action)
 
         self._durably(store_and_learn)
         logger.info(
@@ -668,9 +675,12 @@ class TeachingConsole(_Turns):
     def _learner_actions(self) -> list[Any]:
         return list(Action)
 
-    def _training_data(self) -> tuple[NDArray[np.float64], list[Any]]:
+    def _training_data(
+        self,
+    ) -> tuple[NDArray[np.float64], list[Any], list[int], list[Any | None]]:
         X, y = self.store.training_data()
-        return X, list(y)
+        trials, corrects = self.store.training_context()
+        return X, list(y), trials, list(corrects)
 
     def _parse(self, value: Any) -> Action:
         return parse_action(value)

@@ -758,6 +758,19 @@ class _SessionFile:
             out.append((fields, tuple(r[9:])))
         return out
 
+    def _demonstration_context(self) -> tuple[list[int], list[str | None]]:
+        """For each demonstration, in the learner's order: the trial it was given in, and for a
+        correction the stored name of the robot's action it replaced (``None`` otherwise).
+
+        A demonstration whose step is missing (a damaged file) counts as a trial of its own.
+        """
+        rows = self._db.execute(
+            "SELECT s.trial, d.source, s.policy_action FROM demonstrations AS d "
+            "LEFT JOIN steps AS s ON s.id = d.step ORDER BY d.id"
+        ).fetchall()
+        trials = [int(t) if t is not None else -1 - i for i, (t, _, _) in enumerate(rows)]
+        return trials, [pol if src == "cd" else None for _, src, pol in rows]
+
     def _demonstration_rows(self) -> list[Any]:
         """``demonstrations`` rows: id, step, the state columns, action, source."""
         cols = ", ".join(("id", "step", *self._state_columns, "action", "source"))
@@ -941,12 +954,20 @@ class SessionStore(_SessionFile):
         X = np.array([d.state for d in demos], dtype=np.float64).reshape(-1, 2)
         return X, [d.action for d in demos]
 
+    def training_context(self) -> tuple[list[int], list[Action | None]]:
+        """What the learner knew of each demonstration besides ``(X, y)``: its trial, and for a
+        correction the robot's action it replaced (``trials`` and ``corrects`` of
+        :meth:`CBALearner.add_demonstrations`)."""
+        trials, corrects = self._demonstration_context()
+        return trials, [None if c is None else Action[c] for c in corrects]
+
     def policy(self) -> ConfidencePolicy | None:
         """The session's trained policy, as the console acts with it; ``None`` before any answer.
 
         The console's policy (:func:`~choicelfd.web.console.make_policy`: option classes as the
         session has them, its seed) fitted on every stored demonstration in the order the
-        learner received them, which is what a console started on this file resumes. The
+        learner received them, with the trial of each and the robot's action each correction
+        replaced, which is what a console started on this file resumes. The
         result is the console's :attr:`CBALearner.policy_ <choicelfd.CBALearner>`: run it alone
         with ``policy.episode()``, or share it with :func:`choicelfd.save_policy`.
         """
@@ -959,7 +980,8 @@ class SessionStore(_SessionFile):
         learner = CBALearner(
             make_policy(self.options, self.seed), actions=list(Action), random_state=self.seed
         )
-        learner.add_demonstrations(X, y)
+        trials, corrects = self.training_context()
+        learner.add_demonstrations(X, y, trials, corrects=corrects)
         return learner.policy_
 
     # -- export ----------------------------------------------------------------------------------

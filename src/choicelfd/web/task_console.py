@@ -236,9 +236,13 @@ class TaskConsole(_Turns):
     def _learner_actions(self) -> list[Any]:
         return list(self.task.actions)
 
-    def _training_data(self) -> tuple[NDArray[np.float64], list[Any]]:
+    def _training_data(
+        self,
+    ) -> tuple[NDArray[np.float64], list[Any], list[int], list[Any | None]]:
         X, names = self.store.training_data()
-        return X, [self._action_of[n] for n in names]
+        trials, corrects = self.store.training_context()
+        replaced = [None if c is None else self._action_of[c] for c in corrects]
+        return X, [self._action_of[n] for n in names], trials, replaced
 
     @property
     def env(self) -> gym.Env:

@@ -416,6 +416,11 @@ class TaskSessionStore(_SessionFile):
         X = np.array([d.state for d in demos], dtype=np.float64)
         return X, [d.action for d in demos]
 
+    def training_context(self) -> tuple[list[int], list[str | None]]:
+        """Each demonstration's trial, and for a correction the name of the robot's action it
+        replaced (``None`` otherwise); map the names as those of :meth:`training_data`."""
+        return self._demonstration_context()
+
 
 def session_domain(path: str | os.PathLike[str]) -> str | None:
     """The domain of an existing session file (``"obstacle"`` for version 1), without locking it.
