@@ -49,6 +49,7 @@ FIDELITY_SETS: dict[str, str] = {
     "1–3 (8)": "fidelity_dev.json",
     "0 (20)": "fidelity_seed0.json",
     "50–54 (4)": "fidelity_fresh.json",
+    "60 (20)": "fidelity_fresh60.json",
 }
 
 #: The fidelity table: a row's label and its study method.
