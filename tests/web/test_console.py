@@ -130,7 +130,11 @@ def test_the_learner_knows_each_demonstrations_trial_and_correction(session_path
     novelty radius and the option classes' same-place and corrections tests read them."""
     store = SessionStore(session_path, seed=2)
     console = TeachingConsole(store)
-    teach(console, 120, correct_every=9)
+    st = teach(console, 60, correct_every=9)
+    while st["phase"] != "ready" or not st["counts"]["demonstrations"]:
+        st = teach(console, 1)
+    console.set_options(False)  # a refit during a trial: its next demonstrations stay in it
+    teach(console, 60, correct_every=9)
     learner = console.learner
     stored = store.demonstrations()
     steps = {s.id: s for s in store.steps()}

@@ -294,6 +294,10 @@ class _Turns:
             # classes' same-place and corrections tests read them).
             learner.add_demonstrations(X, y, trials, corrects=corrects)
             logger.info("resumed the policy from %d stored demonstrations", len(y))
+        if self._trial is not None:
+            # Rebuilt during a trial (options switched, a failed store): its next
+            # demonstrations join the ones it has given so far, as on resuming from the file.
+            learner.trial_ = self._trial
         return learner
 
     @property
