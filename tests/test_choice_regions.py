@@ -222,10 +222,13 @@ def test_coincident_radius_is_half_a_step_within_a_trial() -> None:
     assert coincident_radius(X[:2], [0, 1]) == 0.0  # no trial of two distinct states
 
 
-@pytest.mark.parametrize(("n", "d", "n_codes"), [(30, 2, 2), (400, 3, 4), (300, 9, 3), (60, 1, 2)])
+@pytest.mark.parametrize(
+    ("n", "d", "n_codes"), [(30, 2, 2), (400, 3, 4), (300, 9, 3), (60, 1, 2), (5000, 2, 3)]
+)
 def test_out_of_bag_votes_built_lean_equal_the_forests(n, d, n_codes):
-    # The fast path builds the trees through scikit-learn's tree builder; the reference path
-    # asks RandomForestClassifier itself. The same numbers to the bit, NaN rows included.
+    # The fast path builds the trees through scikit-learn's tree builder (in threads for the
+    # 5,000 points); the reference path asks RandomForestClassifier itself. The same numbers to
+    # the bit, NaN rows included.
     import warnings
 
     from sklearn.ensemble import RandomForestClassifier

@@ -23,6 +23,8 @@ finds a gradient. The local k-NN test of :mod:`choicelfd.separability` reads bot
 
 from __future__ import annotations
 
+import os
+from concurrent.futures import ThreadPoolExecutor
 from itertools import combinations
 from typing import Any
 
@@ -353,10 +355,10 @@ def _bagged_oob(
     max_features = max(1, int(np.sqrt(d)))  # max_features="sqrt"
     most = np.iinfo(np.int32).max
     forest_rng = check_random_state(seed)
-    oob = np.zeros((n, classes.size))
-    count = np.zeros(n, dtype=np.int64)
-    for _ in range(n_estimators):
-        tree_seed = forest_rng.randint(most)  # _set_random_states: one draw per tree
+    # _set_random_states: one draw per tree, in order, whoever builds the trees
+    tree_seeds = [forest_rng.randint(most) for _ in range(n_estimators)]
+
+    def grow(tree_seed: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
         drawn = np.asarray(np.random.RandomState(tree_seed).randint(0, n, n), dtype=np.int32)
         weight = np.bincount(drawn, minlength=n).astype(np.float64)
         splitter = BestSplitter(
@@ -368,10 +370,31 @@ def _bagged_oob(
         proba = tree.predict(X32[out]).reshape(out.size, -1)[:, : classes.size]
         norm = proba.sum(axis=1)[:, None]
         norm[norm == 0.0] = 1.0
-        oob[out] += proba / norm
+        return out, proba / norm
+
+    # scikit-learn builds and applies a tree without the GIL, so many points' trees grow in
+    # threads (as its forest's n_jobs does); the sums below stay in tree order, so the votes are
+    # the same to the bit. Ten trees on 20,000 obstacle states: 0.23 s in one thread, 0.12 s in
+    # two (measured here); below _OOB_THREADS_FROM points a thread costs more than it saves.
+    workers = min(n_estimators, os.cpu_count() or 1, _OOB_THREADS)
+    if workers > 1 and n * d >= _OOB_THREADS_FROM:
+        with ThreadPoolExecutor(workers) as pool:
+            grown = list(pool.map(grow, tree_seeds))
+    else:
+        grown = [grow(s) for s in tree_seeds]
+    oob = np.zeros((n, classes.size))
+    count = np.zeros(n, dtype=np.int64)
+    for out, share in grown:
+        oob[out] += share
         count[out] += 1
     count[count == 0] = 1
     return oob / count[:, None], classes
+
+
+#: Most threads :func:`_bagged_oob` grows its trees in, and the size of the data
+#: (points x features) from which it uses more than one.
+_OOB_THREADS = 4
+_OOB_THREADS_FROM = 8192
 
 
 def coincident_radius(X: ArrayLike, trials: ArrayLike) -> float:
