@@ -296,9 +296,8 @@ def run_whole_library(
     for seed in seeds:
         base = Table1Config(seed=int(seed), inconsistency=inconsistency)
         library = base.record()
-        X = np.array([s.state for t in library for s in t.steps], dtype=np.float64)
+        X, trials = library.states, library.trial_indices
         y = [s.action for t in library for s in t.steps]
-        trials = np.array([i for i, t in enumerate(library) for _ in t.steps])
         task = base.heldout_task(library)
         for m in names:
             cfg = Table1Config(
@@ -536,11 +535,12 @@ def plot_fidelity(
     markers = ("o", "s", "^", "D", "v", "P")
     cycle = plt.rcParams["axes.prop_cycle"].by_key()["color"]
     colours = {m: cycle[i % len(cycle)] for i, m in enumerate(highlight)}
-    points: list[tuple[float, dict[str, float]]] = []
-    for (_, rows), mk in zip(rows_by_set.items(), markers, strict=False):
+    kept = [
+        [r for r in rows if r.get("opt_precision_tolerated") is not None]
+        for rows in rows_by_set.values()
+    ]
+    for rows, mk in zip(kept, markers, strict=False):
         for r in rows:
-            if r.get("opt_precision_tolerated") is None:
-                continue
             named = r["method"] in colours
             for ax, (key, _, _) in zip(axes, _FIDELITY_PANELS, strict=True):
                 ax.scatter(
@@ -553,15 +553,15 @@ def plot_fidelity(
                     alpha=1.0 if named else 0.6,
                     zorder=3 if named else 2,
                 )
-            points.append((r["opt_precision_tolerated"], {k: r[k] for k, _, _ in _FIDELITY_PANELS}))
-    lo = min((p for p, _ in points), default=0.0)
+    points = [r for rows in kept for r in rows]
+    lo = min((r["opt_precision_tolerated"] for r in points), default=0.0)
     for n, (ax, (key, ylabel, target)) in enumerate(zip(axes, _FIDELITY_PANELS, strict=True)):
         ax.axvline(0.9, ls=":", c="g")
         ax.axhline(target, ls=":", c="g")
         ax.set_xlabel("precision of the offered choices (CE-Opt, against the tolerated set)")
         ax.set_ylabel(ylabel)
         ax.set_xlim(max(0.0, lo - 0.05), 1.01)
-        ys = [v[key] for _, v in points]
+        ys = [r[key] for r in points]
         ax.set_ylim(max(0.0, min(ys, default=0.0) - 0.05) if n == 1 else -0.02, 1.02)
         ax.grid(alpha=0.3)
     method_handles = [
