@@ -314,3 +314,50 @@ def test_bad_corrections_are_refused_by_name() -> None:
         ConfidencePolicy().fit(X, y, corrects=[["L"]] + [None] * (len(y) - 1))
     with pytest.raises(TypeError, match=r"corrects must be a sequence"):
         ConfidencePolicy().fit(X, y, corrects="L")
+
+
+def test_a_retrain_reads_the_forest_it_grew_beside_the_option_free_fit(monkeypatch) -> None:
+    # A cache whose last fit read the out-of-bag votes has the next fit grow them in a thread
+    # (InseparableOptions.prepare) while the mixtures are fitted: the policy is the one fitted
+    # without a cache, the thread's votes are the ones read, and votes started for other
+    # arrays are never read.
+    import threading
+
+    import choicelfd.options as options_module
+    from choicelfd.classifiers._cache import FitCache
+
+    X, y, _ = make_random_band(400, 400, random_state=3)
+    monkeypatch.setattr(options_module, "_PREFETCH_FROM", 100)
+    grown: list[tuple[int, str]] = []
+    real = options_module.out_of_bag_votes
+
+    def counted(*args, **kwargs):
+        grown.append((len(args[0]), threading.current_thread().name))
+        return real(*args, **kwargs)
+
+    monkeypatch.setattr(options_module, "out_of_bag_votes", counted)
+    kw = {"random_state": 0, "classifier": None}
+    cache = FitCache()
+    ConfidencePolicy(**kw).fit(X[:-1], y[:-1], fit_cache=cache)
+    assert cache.read_votes and cache.pending_votes is None
+    fitted = ConfidencePolicy(**kw).fit(X, y, fit_cache=cache)
+    assert cache.pending_votes is None and cache.read_votes
+    (first, here), (second, there) = grown  # one forest each, the second in the thread
+    assert (first, second) == (len(X) - 1, len(X))
+    assert here == threading.current_thread().name and there.startswith("choicelfd-forest")
+    plain = ConfidencePolicy(**kw).fit(X, y)
+    assert fitted.label_names_ == plain.label_names_
+    assert [o.indices.tolist() for o in fitted.option_classes_] == [
+        o.indices.tolist() for o in plain.option_classes_
+    ]
+    np.testing.assert_array_equal(fitted.thresholds_, plain.thresholds_)
+
+    class Unread:
+        def result(self):
+            raise AssertionError("votes started for other arrays were read")
+
+    codes = np.zeros(len(X), dtype=np.intp)
+    codes[200:] = 1
+    cache.pending_votes = (X.copy(), codes, 0, Unread())
+    np.testing.assert_array_equal(options_module._votes(X, codes, 0, cache), real(X, codes, seed=0))
+    assert cache.pending_votes is None

@@ -20,6 +20,7 @@ action label is a set of one, an option class ``O-A`` is the set ``A``.
 from __future__ import annotations
 
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
 from itertools import chain
 from numbers import Integral, Real
@@ -480,6 +481,14 @@ class OptionFinder(BaseEstimator):
         (:func:`~choicelfd.separability.nearest_neighbours`)."""
         return 1
 
+    def prepare(
+        self, X: Points, codes: Codes, *, seed: int | None = 0, cache: FitCache | None = None
+    ) -> None:
+        """Start, before the policy fits its option-free classifier, work that :meth:`find`
+        will read and that depends on the demonstrations alone (``find`` gets the same ``X``,
+        ``codes``, ``seed`` and ``cache``). The default starts nothing; whatever is started
+        gives ``find`` the same result it would compute itself."""
+
     def _one_pass(self, fit_data: FitData) -> OnePass:
         """``one_pass(earlier, fit)``: the option groups of one pass, given the points of earlier
         passes' option classes and the current fit."""
@@ -666,6 +675,31 @@ class InseparableOptions(OptionFinder):
     def neighbours(self) -> int:
         return int(self.k)
 
+    def prepare(
+        self, X: Points, codes: Codes, *, seed: int | None = 0, cache: FitCache | None = None
+    ) -> None:
+        """Grow the confirmation's out-of-bag forest in a thread beside the option-free fit.
+
+        Only with a cache whose last fit read the forest (a retrain that will most likely
+        read it again) and from ``_PREFETCH_FROM`` point-features: scikit-learn grows a tree
+        without the GIL, so the forest and the mixtures' EM share the machine's cores. The
+        votes are the same (:func:`~choicelfd.choice_regions.out_of_bag_votes` of the same
+        arguments); a fit that finds no candidate leaves them unread.
+        """
+        if cache is None:
+            return
+        wanted, cache.read_votes = cache.read_votes, False
+        if not wanted or X.size < _PREFETCH_FROM or "forest" not in _CONFIRM[self.confirm]:
+            return
+        # A pool of its own each time (shut down at once: its thread ends with the forest),
+        # so that a process forked from this one never inherits a pool whose thread it lacks.
+        pool = ThreadPoolExecutor(1, thread_name_prefix="choicelfd-forest")
+        try:
+            future = pool.submit(out_of_bag_votes, X, codes, seed=seed)
+        finally:
+            pool.shutdown(wait=False)
+        cache.pending_votes = (X, codes, seed, future)
+
     def _one_pass(self, fit_data: FitData) -> OnePass:
         X, codes, radius, cache = fit_data.X, fit_data.codes, fit_data.radius, fit_data.cache
         seed, trials = fit_data.seed, fit_data.trials
@@ -690,7 +724,7 @@ class InseparableOptions(OptionFinder):
                 evidence = _CONFIRM[self.confirm]
                 gathered.append(
                     (
-                        out_of_bag_votes(X, codes, seed=seed) if "forest" in evidence else None,
+                        _votes(X, codes, seed, cache) if "forest" in evidence else None,
                         _same_place(X, trials) if "coincide" in evidence else None,
                     )
                 )
@@ -726,6 +760,25 @@ class InseparableOptions(OptionFinder):
             )
 
         return one_pass
+
+
+#: Point-features (demonstrations x features) from which InseparableOptions.prepare grows the
+#: forest beside the option-free fit (below, a thread costs more than the forest).
+_PREFETCH_FROM = 8192
+
+
+def _votes(X: Points, codes: Codes, seed: int | None, cache: FitCache | None) -> NDArray:
+    """The out-of-bag votes of ``X``, ``codes``: the ones ``prepare`` started for these very
+    arrays, else computed here."""
+    if cache is None:
+        return out_of_bag_votes(X, codes, seed=seed)
+    cache.read_votes = True
+    pending, cache.pending_votes = cache.pending_votes, None
+    if pending is not None:
+        px, pcodes, pseed, future = pending
+        if px is X and pcodes is codes and pseed == seed:
+            return future.result()
+    return out_of_bag_votes(X, codes, seed=seed)
 
 
 def action_shares(

@@ -345,6 +345,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 X, y_codes, seed=seed, cache=cache
             )
         refit = partial(fit_labels, classifier, X, seed=seed, cache=cache)
+        if self.options is not None and len(actions) > 1:
+            self.options.prepare(X, y_codes, seed=seed, cache=cache)
         base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes

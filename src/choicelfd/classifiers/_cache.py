@@ -71,6 +71,11 @@ class FitCache:
         #: The nearest-neighbour table of the last fit's demonstrations (one slot, updated the
         #: same way; see :func:`choicelfd.separability.nearest_neighbours`).
         self.neighbours: Any = None
+        #: Whether the last fit read the option finder's out-of-bag votes, and the votes a
+        #: finder's ``prepare`` started for this fit (see
+        #: :meth:`choicelfd.options.InseparableOptions.prepare`).
+        self.read_votes = False
+        self.pending_votes: Any = None
 
     def __len__(self) -> int:
         return len(self._entries)
