@@ -288,3 +288,88 @@ def test_a_large_batch_classifies_as_one_thread_does(rng, monkeypatch):
     for name in serial.__dataclass_fields__:
         np.testing.assert_array_equal(getattr(overlapped, name), getattr(serial, name))
     assert np.isinf(serial.distance).any() and np.isfinite(serial.distance).any()
+
+
+def test_warm_started_em_matches_gaussian_mixture_from_the_same_start(rng):
+    from choicelfd.classifiers._em import fit_mixture_from
+
+    for _ in range(8):
+        n, k = int(rng.integers(60, 400)), int(rng.integers(2, 5))
+        X = rng.normal(size=(n, 3)) * rng.uniform(0.5, 200, 3) + rng.uniform(-900, 900, 3)
+        start = fit_full_mixture(
+            X[: n // 2], k, reg_covar=1e-6, n_init=1, max_iter=100, tol=1e-3, seed=1
+        )
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gm = GaussianMixture(
+                k,
+                weights_init=start.weights,
+                means_init=start.means,
+                precisions_init=np.linalg.inv(start.covariances),
+                random_state=0,
+            ).fit(X)
+        fit = fit_mixture_from(
+            X, start.weights, start.means, start.covariances, reg_covar=1e-6, max_iter=100, tol=1e-3
+        )
+        assert fit.n_iter == gm.n_iter_
+        np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
+        np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
+        np.testing.assert_allclose(fit.covariances, gm.covariances_, rtol=1e-7)
+        assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+
+
+def test_checkpoints_grow_by_a_quarter():
+    from choicelfd.classifiers.gmm import _checkpoint
+
+    assert _checkpoint(8, 8) is None and _checkpoint(3, 8) is None
+    assert _checkpoint(9, 8) == 8 and _checkpoint(10, 8) == 8 and _checkpoint(11, 8) == 10
+    assert [_checkpoint(n, 512) for n in (640, 641, 800, 801)] == [512, 640, 640, 800]
+    assert _checkpoint(3, 2) == 2 and _checkpoint(4, 2) == 3  # at least one point more
+
+
+def _warm_policy(m: int = 40) -> ConfidencePolicy:
+    return ConfidencePolicy(classifier=GMMClassifier(warm_start_from=m), random_state=3)
+
+
+def test_warm_started_fits_are_the_same_fast_and_straightforward(rng):
+    # The warm start takes its own path through both builds (the vectorised EM from the
+    # checkpoint's mixture, GaussianMixture with weights_init/means_init/precisions_init).
+    X, y = make_random_band(150, 200, random_state=np.random.default_rng(20081))[:2]
+    assert max(np.unique(y, return_counts=True)[1]) > 100  # a label warm-started twice
+    fast = _warm_policy().fit(X, y)
+    with reference_path():
+        ref = _warm_policy().fit(X, y)
+    _assert_same_policy(fast, ref)
+    cold = ConfidencePolicy(classifier=None, random_state=3).fit(X, y)
+    moved = [
+        not np.array_equal(a.means, b.means)
+        for a, b in zip(fast.classifier_.mixtures_, cold.classifier_.mixtures_, strict=False)
+        if a.n_components > 1 and a.n_components == b.n_components
+    ]
+    assert any(moved)  # another start than k-means: another optimum, if a near one
+
+
+def test_a_warm_started_fit_is_a_function_of_its_points(rng):
+    # Retrained after every demonstration with a cache, or fitted once on all of them: the
+    # same policy to the bit (the checkpoints are prefixes of each label's points).
+    X, y = make_random_band(150, 200, random_state=np.random.default_rng(7))[:2]
+    order = np.random.default_rng(1).permutation(len(X))
+    X, y = X[order], y[order]
+    cache = FitCache()
+    for n in range(len(X) - 30, len(X) + 1):
+        looped = _warm_policy().fit(X[:n], y[:n], fit_cache=cache)
+    once = _warm_policy().fit(X, y)
+    assert looped.label_names_ == once.label_names_
+    np.testing.assert_array_equal(looped.train_labels_, once.train_labels_)
+    np.testing.assert_array_equal(looped.thresholds_, once.thresholds_)
+    for a, b in zip(looped.classifier_.mixtures_, once.classifier_.mixtures_, strict=True):
+        np.testing.assert_array_equal(a.means, b.means)
+        np.testing.assert_array_equal(a.covariances, b.covariances)
+
+
+def test_warm_start_from_is_checked():
+    from sklearn.utils._param_validation import InvalidParameterError
+
+    X, y = make_separable(40, random_state=0)
+    with pytest.raises(InvalidParameterError, match="warm_start_from"):
+        GMMClassifier(warm_start_from=1).fit(X, y)

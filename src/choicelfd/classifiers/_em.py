@@ -33,7 +33,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.utils import check_random_state
 
-__all__ = ["MixtureFit", "fit_full_mixture", "kmeans_labels"]
+__all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"]
 
 _LOG_2PI = np.log(2.0 * np.pi)
 _EPS10 = 10 * np.finfo(np.float64).eps
@@ -203,6 +203,51 @@ def _log_norm(wlp: NDArray[np.float64]) -> NDArray[np.float64]:
     return top + np.log(np.exp(wlp - top).sum(axis=0))
 
 
+def _run_em(
+    X: NDArray[np.float64],
+    X_t: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    means: NDArray[np.float64],
+    prec_chol: NDArray[np.float64],
+    *,
+    reg_covar: float,
+    max_iter: int,
+    tol: float,
+) -> tuple[float, tuple[NDArray, NDArray, NDArray, NDArray, int]]:
+    """EM from the given parameters until the mean log-likelihood moves less than ``tol``
+    (``GaussianMixture``'s loop): the last lower bound and (weights, means, covariances,
+    precision factors, iterations)."""
+    cov = np.empty((0,))
+    lower_bound = -np.inf
+    n_iter = 0
+    for n_iter in range(1, max_iter + 1):  # noqa: B007 - n_iter is read after the loop
+        previous = lower_bound
+        wlp = _weighted_log_prob(X_t, weights, means, prec_chol)
+        log_norm = _log_norm(wlp)
+        with np.errstate(under="ignore"):
+            resp = np.exp(wlp - log_norm)
+        nk, means, cov = _m_step(X, resp, reg_covar)
+        weights = nk / nk.sum()
+        prec_chol = _precision_cholesky(cov)
+        lower_bound = float(log_norm.mean())
+        if abs(lower_bound - previous) < tol:
+            break
+    return lower_bound, (weights, means, cov, prec_chol, n_iter)
+
+
+def _scored(
+    X_t: NDArray[np.float64], best: tuple[NDArray, NDArray, NDArray, NDArray, int]
+) -> MixtureFit:
+    """The fit ``best`` with its BIC on the points ``X_t`` (d, n), as ``GaussianMixture.bic``."""
+    weights, means, cov, prec_chol, n_iter = best
+    d, n = X_t.shape
+    k = weights.shape[0]
+    score = float(_log_norm(_weighted_log_prob(X_t, weights, means, prec_chol)).mean())
+    n_params = int(k * d * (d + 1) / 2.0 + k * d + k - 1)
+    bic = -2.0 * score * n + n_params * np.log(n)
+    return MixtureFit(weights=weights, means=means, covariances=cov, bic=bic, n_iter=n_iter)
+
+
 def fit_full_mixture(
     X: NDArray[np.float64],
     n_components: int,
@@ -250,27 +295,45 @@ def fit_full_mixture(
         nk, means, cov = _m_step(X, resp, reg_covar)
         weights = nk / n
         prec_chol = _precision_cholesky(cov)
-        lower_bound = -np.inf
-        n_iter = 0
-        for n_iter in range(1, max_iter + 1):  # noqa: B007 - n_iter is read after the loop
-            previous = lower_bound
-            wlp = _weighted_log_prob(X_t, weights, means, prec_chol)
-            log_norm = _log_norm(wlp)
-            with np.errstate(under="ignore"):
-                resp = np.exp(wlp - log_norm)
-            nk, means, cov = _m_step(X, resp, reg_covar)
-            weights = nk / nk.sum()
-            prec_chol = _precision_cholesky(cov)
-            lower_bound = float(log_norm.mean())
-            if abs(lower_bound - previous) < tol:
-                break
+        lower_bound, run = _run_em(
+            X, X_t, weights, means, prec_chol, reg_covar=reg_covar, max_iter=max_iter, tol=tol
+        )
         if lower_bound > max_lower_bound or max_lower_bound == -np.inf:
             max_lower_bound = lower_bound
-            best = (weights, means, cov, prec_chol, n_iter)
+            best = run
     assert best is not None
-    weights, means, cov, prec_chol, n_iter = best
-    score = float(_log_norm(_weighted_log_prob(X_t, weights, means, prec_chol)).mean())
-    d = X.shape[1]
-    n_params = int(n_components * d * (d + 1) / 2.0 + n_components * d + n_components - 1)
-    bic = -2.0 * score * n + n_params * np.log(n)
-    return MixtureFit(weights=weights, means=means, covariances=cov, bic=bic, n_iter=n_iter)
+    return _scored(X_t, best)
+
+
+def fit_mixture_from(
+    X: NDArray[np.float64],
+    weights: NDArray[np.float64],
+    means: NDArray[np.float64],
+    covariances: NDArray[np.float64],
+    *,
+    reg_covar: float,
+    max_iter: int,
+    tol: float,
+) -> MixtureFit:
+    """EM on ``X`` from the given mixture, as ``GaussianMixture(weights_init=weights,
+    means_init=means, precisions_init=inv(covariances))`` computes it (its k-means, which
+    those parameters override, is not run).
+
+    Raises
+    ------
+    ValueError
+        When a component's covariance is not positive definite.
+    """
+    X_t = np.ascontiguousarray(X.T)
+    prec_chol = _precision_cholesky(np.asarray(covariances, dtype=np.float64))
+    _, run = _run_em(
+        X,
+        X_t,
+        np.asarray(weights, dtype=np.float64),
+        np.asarray(means, dtype=np.float64),
+        prec_chol,
+        reg_covar=reg_covar,
+        max_iter=max_iter,
+        tol=tol,
+    )
+    return _scored(X_t, run)

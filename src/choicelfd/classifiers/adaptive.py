@@ -69,6 +69,7 @@ class AdaptiveGMMClassifier(GMMClassifier):
         n_init: int = 1,
         max_iter: int = 100,
         tol: float = 1e-3,
+        warm_start_from: int | None = None,
         random_state: int | np.random.RandomState | None = None,
     ) -> None:
         super().__init__(
@@ -81,6 +82,7 @@ class AdaptiveGMMClassifier(GMMClassifier):
             n_init=n_init,
             max_iter=max_iter,
             tol=tol,
+            warm_start_from=warm_start_from,
             random_state=random_state,
         )
         self.adapt_max_components = adapt_max_components

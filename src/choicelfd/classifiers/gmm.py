@@ -25,7 +25,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from choicelfd.classifiers._cache import FitCache, points_key
-from choicelfd.classifiers._em import fit_full_mixture
+from choicelfd.classifiers._em import fit_full_mixture, fit_mixture_from
 from choicelfd.classifiers._fast import ComponentTable, fast_enabled
 
 __all__ = ["GMMClassifier", "LabelMixture", "fit_label_mixture"]
@@ -109,6 +109,7 @@ def fit_label_mixture(
     tol: float,
     seed: int,
     cache: FitCache | None = None,
+    warm_start_from: int | None = None,
 ) -> LabelMixture:
     """Fit the mixture of one label, choosing its number of components by BIC.
 
@@ -120,6 +121,10 @@ def fit_label_mixture(
     components are looked up by the label's points and settings before they are fitted. They
     are fitted by :func:`~choicelfd.classifiers._em.fit_full_mixture`, which computes what
     ``GaussianMixture`` computes about 3x faster (outside ``_fast.reference_path()``).
+
+    With ``warm_start_from`` (an int), a label of more points than that starts each
+    candidate's EM from the same candidate fitted on its first points instead of from
+    k-means (:func:`_checkpoint`); see :class:`GMMClassifier`.
     """
     n, d = X.shape
     mean, cov = _shrunk_gaussian(X, prior_cov, prior_strength)
@@ -131,16 +136,83 @@ def fit_label_mixture(
         bic=-2.0 * _gaussian_loglik(X, mean, cov) + n_params_1 * np.log(n),
     )
     k_max = min(max_components, n // max(min_points_per_component, 1))
-    fast = fast_enabled()
-    points = points_key(X) if fast and cache is not None and k_max >= 2 else None
+    fitter = _Candidates(
+        reg_covar, n_init, max_iter, tol, seed, cache if fast_enabled() else None, warm_start_from
+    )
     for k in range(2, k_max + 1):
-        if fast:
-            candidate = _fast_candidate(X, k, reg_covar, n_init, max_iter, tol, seed, cache, points)
-            if candidate is None:  # GaussianMixture would have raised: stop, as below
-                break
-            if candidate.bic < best.bic:
-                best = candidate
-            continue
+        candidate = fitter.fit(X, k)
+        if candidate is None:  # GaussianMixture would have raised: stop
+            break
+        if candidate.bic < best.bic:
+            best = candidate
+    return best
+
+
+def _checkpoint(n: int, first: int) -> int | None:
+    """The largest of ``first``, then each previous one plus a quarter, below ``n``; ``None``
+    when ``n <= first``. A label's points up to it are a prefix the label keeps while it
+    grows by up to a quarter, so a retrain after one more demonstration finds its fit again.
+    """
+    if n <= first:
+        return None
+    c = first
+    while (nxt := c + max(c // 4, 1)) < n:
+        c = nxt
+    return c
+
+
+class _Candidates:
+    """The ``k``-component candidates of one label's fit: from the cache, the vectorised EM
+    (fast path) or ``GaussianMixture`` (reference path), cold or warm-started."""
+
+    def __init__(
+        self,
+        reg_covar: float,
+        n_init: int,
+        max_iter: int,
+        tol: float,
+        seed: int,
+        cache: FitCache | None,
+        warm_start_from: int | None,
+    ) -> None:
+        self.settings = (reg_covar, n_init, max_iter, tol, seed)
+        self.cache = cache
+        self.first = warm_start_from
+        self._keys: dict[int, tuple[bytes, tuple[int, ...]]] = {}  # prefix length -> key
+
+    def fit(self, X: NDArray[np.float64], k: int) -> LabelMixture | None:
+        """The candidate of ``k`` components on ``X`` (a prefix of the label's points)."""
+        start = None if self.first is None else _checkpoint(X.shape[0], self.first)
+        key = None
+        if self.cache is not None:
+            n = X.shape[0]
+            if n not in self._keys:
+                self._keys[n] = points_key(X)
+            key = (self._keys[n], k, *self.settings, start and self.first)
+            found, value = self.cache.get(key)
+            if found:
+                return value
+        candidate = None
+        if start is not None:
+            init = self.fit(X[:start], k)
+            if init is not None:
+                candidate = self._fit_from(X, init)
+        if candidate is None:  # cold, or a warm start that failed
+            candidate = self._fit_cold(X, k)
+        if key is not None:
+            self.cache.put(key, candidate)  # type: ignore[union-attr]
+        return candidate
+
+    def _fit_cold(self, X: NDArray[np.float64], k: int) -> LabelMixture | None:
+        reg_covar, n_init, max_iter, tol, seed = self.settings
+        if fast_enabled():
+            try:
+                fit = fit_full_mixture(
+                    X, k, reg_covar=reg_covar, n_init=n_init, max_iter=max_iter, tol=tol, seed=seed
+                )
+            except ValueError:
+                return None
+            return LabelMixture(fit.weights, fit.means, fit.covariances, fit.bic, fit.n_iter)
         gm = GaussianMixture(
             n_components=k,
             covariance_type="full",
@@ -150,58 +222,52 @@ def fit_label_mixture(
             tol=tol,
             random_state=seed,
         )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
+        return _sklearn_fit(gm, X)
+
+    def _fit_from(self, X: NDArray[np.float64], init: LabelMixture) -> LabelMixture | None:
+        reg_covar, _, max_iter, tol, seed = self.settings
+        if fast_enabled():
             try:
-                gm.fit(X)
-            except ValueError:  # e.g. fewer distinct points than components
-                break
-        bic = float(gm.bic(X))
-        if bic < best.bic:
-            best = LabelMixture(
-                weights=gm.weights_.copy(),
-                means=gm.means_.copy(),
-                covariances=gm.covariances_.copy(),
-                bic=bic,
-                n_iter=int(gm.n_iter_),
-            )
-    return best
+                fit = fit_mixture_from(
+                    X,
+                    init.weights,
+                    init.means,
+                    init.covariances,
+                    reg_covar=reg_covar,
+                    max_iter=max_iter,
+                    tol=tol,
+                )
+            except ValueError:
+                return None
+            return LabelMixture(fit.weights, fit.means, fit.covariances, fit.bic, fit.n_iter)
+        gm = GaussianMixture(
+            n_components=init.n_components,
+            covariance_type="full",
+            reg_covar=reg_covar,
+            max_iter=max_iter,
+            tol=tol,
+            random_state=seed,
+            weights_init=init.weights,
+            means_init=init.means,
+            precisions_init=np.linalg.inv(init.covariances),
+        )
+        return _sklearn_fit(gm, X)
 
 
-def _fast_candidate(
-    X: NDArray[np.float64],
-    k: int,
-    reg_covar: float,
-    n_init: int,
-    max_iter: int,
-    tol: float,
-    seed: int,
-    cache: FitCache | None,
-    points: tuple[bytes, tuple[int, ...]] | None,
-) -> LabelMixture | None:
-    """The ``k``-component candidate from the cache or the vectorised EM; None if it fails."""
-    key = None
-    if cache is not None and points is not None:
-        key = (points, k, reg_covar, n_init, max_iter, tol, seed)
-        found, value = cache.get(key)
-        if found:
-            return value
-    try:
-        fit = fit_full_mixture(
-            X, k, reg_covar=reg_covar, n_init=n_init, max_iter=max_iter, tol=tol, seed=seed
-        )
-        candidate: LabelMixture | None = LabelMixture(
-            weights=fit.weights,
-            means=fit.means,
-            covariances=fit.covariances,
-            bic=fit.bic,
-            n_iter=fit.n_iter,
-        )
-    except ValueError:
-        candidate = None
-    if key is not None:
-        cache.put(key, candidate)  # type: ignore[union-attr]
-    return candidate
+def _sklearn_fit(gm: GaussianMixture, X: NDArray[np.float64]) -> LabelMixture | None:
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        try:
+            gm.fit(X)
+        except ValueError:  # e.g. fewer distinct points than components
+            return None
+    return LabelMixture(
+        weights=gm.weights_.copy(),
+        means=gm.means_.copy(),
+        covariances=gm.covariances_.copy(),
+        bic=float(gm.bic(X)),
+        n_iter=int(gm.n_iter_),
+    )
 
 
 def data_scale(X: NDArray[np.float64]) -> float:
@@ -275,6 +341,18 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         positive definite in floating point); ``reg_covar_`` is the value used.
     n_init, max_iter, tol
         Passed to ``GaussianMixture`` for the candidates with two or more components.
+    warm_start_from : int or None, default=None
+        ``None``: every candidate's EM starts from k-means, as ``GaussianMixture``'s does.
+        An int ``m``: a label of more than ``m`` points starts each candidate's EM from the
+        same candidate fitted on its first ``c`` points instead, ``c`` the largest of ``m``,
+        ``m + m // 4``, ... below its count (that fit warm-started the same way, down to a
+        cold fit on ``m`` points). The fit is still a function of the label's points, the
+        same whether refitted from a file or after every demonstration, but it is another
+        local optimum than the cold fit's: on the obstacle demonstrations the parameters
+        moved by 1e-5 to 1e-2 of their size, and the BIC by less than the gap between numbers
+        of components. A retrain after one more demonstration then runs a few EM iterations
+        where the cold fit runs k-means and 4-25 (README, "Performance"). For sessions of
+        thousands of demonstrations; labels of at most ``m`` points are fitted as without it.
     random_state : int, RandomState instance or None, default=None
         Seeds the mixture initialisations.
 
@@ -323,6 +401,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         "n_init": [Interval(Integral, 1, None, closed="left")],
         "max_iter": [Interval(Integral, 1, None, closed="left")],
         "tol": [Interval(Real, 0, None, closed="left")],
+        "warm_start_from": [Interval(Integral, 2, None, closed="left"), None],
         "random_state": ["random_state"],
     }
 
@@ -338,6 +417,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         n_init: int = 1,
         max_iter: int = 100,
         tol: float = 1e-3,
+        warm_start_from: int | None = None,
         random_state: int | np.random.RandomState | None = None,
     ) -> None:
         self.max_components = max_components
@@ -349,6 +429,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         self.n_init = n_init
         self.max_iter = max_iter
         self.tol = tol
+        self.warm_start_from = warm_start_from
         self.random_state = random_state
 
     def __sklearn_tags__(self):
@@ -434,6 +515,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
             "n_init": self.n_init,
             "max_iter": self.max_iter,
             "tol": self.tol,
+            "warm_start_from": self.warm_start_from,
         }
 
     def _set_mixtures(self, mixtures: list[LabelMixture], class_prior: NDArray) -> None:
