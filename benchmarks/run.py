@@ -65,7 +65,7 @@ from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
-from choicelfd import ConfidencePolicy, ProbabilisticClassifier
+from choicelfd import ConfidencePolicy, GMMClassifier, ProbabilisticClassifier
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import reference_path
 from choicelfd.classifiers._forest import CompiledForest
@@ -151,6 +151,26 @@ def policy(**kw: Any) -> ConfidencePolicy:
     return ConfidencePolicy(random_state=0, **kw)
 
 
+#: Label size from which the grid's warm-started arm starts each EM from the label's first
+#: points (``GMMClassifier(warm_start_from=WARM_FROM)``).
+WARM_FROM = 512
+
+
+def warm_policy() -> ConfidencePolicy:
+    """:func:`policy` with its mixtures warm-started (``warm_start_from=WARM_FROM``)."""
+    return policy(classifier=GMMClassifier(warm_start_from=WARM_FROM))
+
+
+def decisions_agree(a: ConfidencePolicy, b: ConfidencePolicy, states: np.ndarray) -> float:
+    """Share of ``states`` on which both policies give the same label (an action or an
+    option class) for the same reason (confident, low confidence, novel)."""
+    same = 0
+    for s in states:
+        da, db = a.decide(s), b.decide(s)
+        same += (da.label, da.reason) == (db.label, db.reason)
+    return same / len(states)
+
+
 def same_policy(a: ConfidencePolicy, b: ConfidencePolicy) -> bool:
     """Same labels, option classes, training labels and misclassified points; thresholds to 1e-9."""
     return (
@@ -163,17 +183,23 @@ def same_policy(a: ConfidencePolicy, b: ConfidencePolicy) -> bool:
     )
 
 
-def update_times(X: np.ndarray, y: list[Any], n: int, updates: int) -> tuple[list[float], Any]:
+def update_times(
+    X: np.ndarray,
+    y: list[Any],
+    n: int,
+    updates: int,
+    make: Callable[[], ConfidencePolicy] = policy,
+) -> tuple[list[float], Any]:
     """Seconds of each retrain at n, n+1, ... demonstrations, and the policy fitted at n.
 
-    As in ``CBALearner``: every retrain fits a fresh clone of the policy on all the data so far,
-    handed the fit cache the previous retrains filled.
+    As in ``CBALearner``: every retrain fits a fresh clone of the policy (``make()``) on all
+    the data so far, handed the fit cache the previous retrains filled.
     """
     cache = FitCache()
-    policy().fit(X[: n - 1], y[: n - 1], fit_cache=cache)
+    make().fit(X[: n - 1], y[: n - 1], fit_cache=cache)
     times, fits = [], []
     for m in range(n, n + updates):
-        p = policy()
+        p = make()
         t, fitted = timed(lambda p=p, m=m: p.fit(X[:m], y[:m], fit_cache=cache))
         times.append(t)
         fits.append(fitted)
@@ -365,48 +391,77 @@ def bench_grid(
 ) -> bool:
     line("## Grid over features d and demonstrations N (both arms in this process)")
     line(
-        "| d | N | straightforward build s | fast update s (median) | speed-up | same policy | "
+        "Update: the exact default (the same policy as the straightforward build). Warm: "
+        f"`GMMClassifier(warm_start_from={WARM_FROM})`, checked against its own straightforward "
+        "build (GaussianMixture started from the same mixtures); 'as cold' is the share of "
+        "demonstrated states on which it gives the exact policy's label for the same reason."
+    )
+    line(
+        "| d | N | straightforward build s | update s (median) | speed-up | same policy | "
+        "warm update s | warm speed-up | warm same | warm as cold | "
         "decide µs | predict_proba µs | floor µs | decide vs predict_proba | decide / floor |"
     )
-    line("|---:|---:|---:|---:|---:|:---:|---:|---:|---:|---:|---:|")
-    ok_update = ok_decide = True
-    slopes = {}
+    line("|---:|---:|---:|---:|---:|:---:|---:|---:|:---:|---:|---:|---:|---:|---:|---:|")
+    ok_decide = True
+    missed: list[str] = []
+    missed_warm: list[str] = []
+    slopes, slopes_warm = {}, {}
     for d in dims:
         X = embed(X2, d)
-        rows = []
+        rows, rows_warm = [], []
         for n in sizes:
             updates = 3 if n >= 10000 or quick else 5
             with reference_path():
                 t_ref, ref = timed(lambda n=n, X=X: policy().fit(X[:n], y[:n]))
+                warm_ref = warm_policy().fit(X[:n], y[:n])
             times, looped = update_times(X, y, n, updates)
-            t_upd = statistics.median(times)
-            same = same_policy(looped, ref)
+            warm_times, warm = update_times(X, y, n, updates, warm_policy)
+            t_upd, t_warm = statistics.median(times), statistics.median(warm_times)
+            same, warm_same = same_policy(looped, ref), same_policy(warm, warm_ref)
+            probes = X[np.random.default_rng(4).integers(0, n, 300)]
+            agree = decisions_agree(warm, looped, probes)
             t_dec, t_sk, t_floor = decide_times(looped, X[:n], 300 if quick else 1000)
-            speed = t_ref / t_upd
+            speed, speed_warm = t_ref / t_upd, t_ref / t_warm
             need = 8.0 if d == 2 else 4.0 if d == 32 else 0.0
-            ok_update &= speed >= 5.0 and same
+            if not (speed >= 5.0 and same):
+                missed.append(f"d={d} N={n}")
+            if not (speed_warm >= 5.0 and warm_same):
+                missed_warm.append(f"d={d} N={n}")
             ok_decide &= t_sk / t_dec >= need and t_dec / t_floor <= 2.5
             rows.append((n, t_upd))
+            rows_warm.append((n, t_warm))
             line(
                 f"| {d} | {n} | {t_ref:.3f} | {t_upd:.4f} | {speed:.1f}x | "
-                f"{'yes' if same else 'NO'} | {t_dec:.1f} | {t_sk:.1f} | {t_floor:.1f} | "
-                f"{t_sk / t_dec:.1f}x | {t_dec / t_floor:.2f} |"
+                f"{'yes' if same else 'NO'} | {t_warm:.4f} | {speed_warm:.1f}x | "
+                f"{'yes' if warm_same else 'NO'} | {agree:.1%} | {t_dec:.1f} | {t_sk:.1f} | "
+                f"{t_floor:.1f} | {t_sk / t_dec:.1f}x | {t_dec / t_floor:.2f} |"
             )
         slopes[d] = math.log(rows[-1][1] / rows[0][1]) / math.log(rows[-1][0] / rows[0][0])
-    for d, slope in slopes.items():
-        line(f"d = {d}: update grows as N^{slope:.2f} from N={sizes[0]} to N={sizes[-1]}")
-    ok_growth = all(s <= 1.2 for s in slopes.values())
+        slopes_warm[d] = math.log(rows_warm[-1][1] / rows_warm[0][1]) / math.log(
+            rows_warm[-1][0] / rows_warm[0][0]
+        )
+    for d in slopes:
+        line(
+            f"d = {d}: update grows as N^{slopes[d]:.2f} (warm N^{slopes_warm[d]:.2f}) from "
+            f"N={sizes[0]} to N={sizes[-1]}"
+        )
+    ok_update, ok_warm = not missed, not missed_warm
+    ok_growth = all(s <= 1.2 for s in [*slopes.values(), *slopes_warm.values()])
     line(
         "target: update at least 5x the straightforward build, same policy, at every point -> "
-        f"{verdict(ok_update)}"
+        f"{verdict(ok_update)}" + (f" (missed at {', '.join(missed)})" if missed else "")
     )
-    line(f"target: update growth exponent <= 1.2 at every d -> {verdict(ok_growth)}")
+    line(
+        f"target: the same with warm_start_from={WARM_FROM} -> {verdict(ok_warm)}"
+        + (f" (missed at {', '.join(missed_warm)})" if missed_warm else "")
+    )
+    line(f"target: update growth exponent <= 1.2 at every d, both arms -> {verdict(ok_growth)}")
     line(
         "target: decide >= 8x predict_proba at d = 2, >= 4x at d = 32, within 2.5x of the "
         f"floor everywhere -> {verdict(ok_decide)}"
     )
     line()
-    return ok_update and ok_growth and ok_decide
+    return ok_update and ok_warm and ok_growth and ok_decide
 
 
 def bench_decide_large(X: np.ndarray, y: list[Any], n: int) -> bool:
