@@ -34,7 +34,7 @@ from scipy.spatial import cKDTree
 from scipy.stats import binom, chi2
 
 from choicelfd.classifiers._fast import fast_enabled
-from choicelfd.separability import _among, _components_within
+from choicelfd.separability import _among, _components_within, _distinct
 
 __all__ = [
     "choice_groups",
@@ -194,7 +194,7 @@ def _region_choices(
     pairwise inseparable actions is an option (largest first), holding the points of its pairs'
     conflicts not already in an earlier option.
     """
-    acts = np.unique(codes[region])
+    acts = _distinct(codes[region])
     if region.size <= min_size or acts.size < 2:
         return []
     nb_codes = codes[nb[region]]
@@ -207,7 +207,7 @@ def _region_choices(
                 (own == b) & (nb_codes == a).any(axis=1)
             )
         test = region[sel]
-        if test.size <= min_size or np.unique(codes[test]).size < 2:
+        if test.size <= min_size or _distinct(codes[test]).size < 2:
             continue
         majority = np.bincount(codes[test]).max() / test.size
         if majority**test.size > alpha:
@@ -237,7 +237,7 @@ def _pairwise_options(
     for subset in cliques:
         pts = np.unique(np.concatenate([pair_points[p] for p in combinations(subset, 2)]))
         pts = pts[~used[pts]]
-        present = frozenset(int(a) for a in np.unique(codes[pts]))
+        present = frozenset(_distinct(codes[pts]).tolist())
         if pts.size > min_size and len(present) > 1:
             out.append((pts, present))
             used[pts] = True

@@ -305,6 +305,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
         seed = seed_of(self.random_state)
         cache = FitCache() if fit_cache is None else fit_cache
+        if self.options is not None and len(actions) > 1:
+            # what the option finder reads of the demonstrations alone, begun before the rest
+            self.options.prepare(X, y_codes, seed=seed, cache=cache)
 
         self.n_features_in_ = X.shape[1]
         self.classes_ = action_array(actions)
@@ -345,8 +348,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 X, y_codes, seed=seed, cache=cache
             )
         refit = partial(fit_labels, classifier, X, seed=seed, cache=cache)
-        if self.options is not None and len(actions) > 1:
-            self.options.prepare(X, y_codes, seed=seed, cache=cache)
         base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes
