@@ -349,8 +349,8 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         cold fit on ``m`` points). The fit is still a function of the label's points, the
         same whether refitted from a file or after every demonstration, but it is another
         local optimum than the cold fit's: on the obstacle demonstrations the parameters
-        moved by 1e-5 to 1e-2 of their size, and the BIC by less than the gap between numbers
-        of components. A retrain after one more demonstration then runs a few EM iterations
+        mostly moved by 1e-5 to 1e-2 of their size, and a label may choose another number of
+        components. A retrain after one more demonstration then runs a few EM iterations
         where the cold fit runs k-means and 4-25 (README, "Performance"). For sessions of
         thousands of demonstrations; labels of at most ``m`` points are fitted as without it.
     random_state : int, RandomState instance or None, default=None
