@@ -337,3 +337,34 @@ def test_a_retrained_policy_equals_one_fitted_from_scratch() -> None:
         assert warm.label_names_ == cold.label_names_
         np.testing.assert_array_equal(warm.train_labels_, cold.train_labels_)
         np.testing.assert_array_equal(warm.misclassified_, cold.misclassified_)
+
+
+def test_distinct_codes_and_components_equal_numpys() -> None:
+    # The option finder's counting and splitting helpers give what np.unique and a mask per
+    # component give (negative codes take np.unique itself).
+    from scipy.sparse import coo_matrix
+    from scipy.sparse.csgraph import connected_components
+
+    from choicelfd.separability import _components_within, _distinct
+
+    rng = np.random.default_rng(5)
+    for values in (np.array([2, 0, 2, 5]), np.array([-1, 3, -1]), np.array([], dtype=np.intp)):
+        np.testing.assert_array_equal(_distinct(values), np.unique(values))
+    for _ in range(100):
+        n = int(rng.integers(1, 200))
+        nb = rng.integers(0, n, size=(n, 4))
+        nb[:, 0] = np.arange(n)
+        idx = np.sort(rng.choice(n, size=int(rng.integers(0, n + 1)), replace=False))
+        pos = np.full(n, -1)
+        pos[idx] = np.arange(idx.size)
+        rows = np.repeat(np.arange(idx.size), 4)
+        cols = pos[nb[idx]].ravel()
+        keep = (cols >= 0) & (cols != rows)
+        graph = coo_matrix(
+            (np.ones(int(keep.sum())), (rows[keep], cols[keep])), shape=(idx.size, idx.size)
+        )
+        comp = connected_components(graph, directed=False)[1] if idx.size else idx
+        want = sorted((idx[comp == c] for c in np.unique(comp)), key=lambda g: int(g.min()))
+        got = _components_within(nb, idx)
+        assert len(got) == len(want)
+        assert all(np.array_equal(a, b) for a, b in zip(got, want, strict=True))
