@@ -361,3 +361,32 @@ def test_a_retrain_reads_the_forest_it_grew_beside_the_option_free_fit(monkeypat
     cache.pending_votes = (X.copy(), codes, 0, Unread())
     np.testing.assert_array_equal(options_module._votes(X, codes, 0, cache), real(X, codes, seed=0))
     assert cache.pending_votes is None
+
+
+def test_coincident_points_are_counted_as_ball_by_ball() -> None:
+    # The same-place count from all pairs at once equals one ball query per point.
+    from scipy.spatial import cKDTree
+
+    from choicelfd.choice_regions import _coincident
+
+    def per_point(X, codes, trial, pts, radius):
+        if pts.size < 2:
+            return 0
+        reach = radius * (1 + 1e-9) + 1e-12 * max(1.0, float(np.abs(X[pts]).max()))
+        near = cKDTree(X[pts]).query_ball_point(X[pts], reach)
+        lab, tri = codes[pts], trial[pts]
+        return sum(
+            bool(((lab[js] != lab[i]) & (tri[js] != tri[i])).any())
+            for i, js in enumerate(np.asarray(js, dtype=np.intp) for js in near)
+        )
+
+    rng = np.random.default_rng(8)
+    for case in range(120):
+        n = int(rng.integers(1, 300))
+        X = rng.uniform(0, 10, (n, int(rng.integers(1, 4))))
+        if case % 3 == 0:
+            X = np.round(X)  # states that recur exactly
+        codes, trial = rng.integers(0, 3, n), rng.integers(0, 6, n)
+        pts = np.sort(rng.choice(n, size=int(rng.integers(0, n + 1)), replace=False))
+        radius = float(rng.choice([0.0, 0.3, 1.0]))
+        assert _coincident(X, codes, trial, pts, radius) == per_point(X, codes, trial, pts, radius)

@@ -548,11 +548,15 @@ def _coincident(
     if pts.size < 2:
         return 0
     reach = radius * (1 + 1e-9) + 1e-12 * max(1.0, float(np.abs(X[pts]).max()))
-    near = cKDTree(X[pts]).query_ball_point(X[pts], reach)
+    # Every pair within reach at once (the ball of each point, less itself, as pairs), rather
+    # than one ball query and a Python step per point.
+    pairs = cKDTree(X[pts]).query_pairs(reach, output_type="ndarray")
+    if not pairs.size:
+        return 0
+    i, j = pairs[:, 0], pairs[:, 1]
     lab, tri = codes[pts], trial[pts]
-    count = 0
-    for i, js in enumerate(near):
-        js = np.asarray(js, dtype=np.intp)
-        if ((lab[js] != lab[i]) & (tri[js] != tri[i])).any():
-            count += 1
-    return count
+    shown = (lab[i] != lab[j]) & (tri[i] != tri[j])
+    hit = np.zeros(pts.size, dtype=bool)
+    hit[i[shown]] = True
+    hit[j[shown]] = True
+    return int(hit.sum())
