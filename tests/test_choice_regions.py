@@ -361,6 +361,13 @@ def test_a_retrain_reads_the_forest_it_grew_beside_the_option_free_fit(monkeypat
     cache.pending_votes = (X.copy(), codes, 0, Unread())
     np.testing.assert_array_equal(options_module._votes(X, codes, 0, cache), real(X, codes, seed=0))
     assert cache.pending_votes is None
+    # The straightforward build starts no thread: it computes the votes where it reads them.
+    from choicelfd.classifiers._fast import reference_path
+
+    cache.read_votes = True
+    with reference_path():
+        options_module.InseparableOptions().prepare(X, codes, seed=0, cache=cache)
+    assert cache.pending_votes is None
 
 
 def test_coincident_points_are_counted_as_ball_by_ball() -> None:

@@ -19,6 +19,7 @@ action label is a set of one, an option class ``O-A`` is the set ``A``.
 
 from __future__ import annotations
 
+import contextvars
 from collections.abc import Callable, Hashable, Iterable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -43,6 +44,7 @@ from choicelfd.choice_regions import (
     out_of_bag_votes,
 )
 from choicelfd.classifiers._cache import FitCache
+from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import (
     classify_training_labels,
     policy_classifier,
@@ -691,11 +693,15 @@ class InseparableOptions(OptionFinder):
         wanted, cache.read_votes = cache.read_votes, False
         if not wanted or X.size < _PREFETCH_FROM or "forest" not in _CONFIRM[self.confirm]:
             return
+        if not fast_enabled():  # the straightforward build computes it where it reads it
+            return
         # A pool of its own each time (shut down at once: its thread ends with the forest),
-        # so that a process forked from this one never inherits a pool whose thread it lacks.
+        # so that a process forked from this one never inherits a pool whose thread it lacks;
+        # the forest runs in this context (a new thread would start from a fresh one).
         pool = ThreadPoolExecutor(1, thread_name_prefix="choicelfd-forest")
         try:
-            future = pool.submit(out_of_bag_votes, X, codes, seed=seed)
+            context = contextvars.copy_context()
+            future = pool.submit(context.run, out_of_bag_votes, X, codes, seed=seed)
         finally:
             pool.shutdown(wait=False)
         cache.pending_votes = (X, codes, seed, future)
