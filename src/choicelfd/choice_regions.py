@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.stats import binom, chi2
 
+from choicelfd._random import seeded
 from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.separability import _among, _components_within, _distinct
 
@@ -354,15 +355,15 @@ def _bagged_oob(
     n_classes = np.array([classes.size], dtype=np.intp)
     max_features = max(1, int(np.sqrt(d)))  # max_features="sqrt"
     most = np.iinfo(np.int32).max
-    forest_rng = check_random_state(seed)
+    forest_rng = seeded(seed, "forest") if isinstance(seed, int) else check_random_state(seed)
     # _set_random_states: one draw per tree, in order, whoever builds the trees
     tree_seeds = [forest_rng.randint(most) for _ in range(n_estimators)]
 
     def grow(tree_seed: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-        drawn = np.asarray(np.random.RandomState(tree_seed).randint(0, n, n), dtype=np.int32)
+        drawn = np.asarray(seeded(tree_seed, "bootstrap").randint(0, n, n), dtype=np.int32)
         weight = np.bincount(drawn, minlength=n).astype(np.float64)
         splitter = BestSplitter(
-            Gini(1, n_classes), max_features, 1, 0.0, np.random.RandomState(tree_seed), None
+            Gini(1, n_classes), max_features, 1, 0.0, seeded(tree_seed, "splitter"), None
         )
         tree = Tree(d, n_classes, 1)
         DepthFirstTreeBuilder(splitter, 2, 1, 0.0, most, 0.0).build(tree, X32, y, weight, None)

@@ -33,6 +33,8 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.utils import check_random_state
 
+from choicelfd._random import seeded
+
 __all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"]
 
 _LOG_2PI = np.log(2.0 * np.pi)
@@ -284,7 +286,7 @@ def fit_full_mixture(
             f"Expected n_samples >= n_components but got n_components = {n_components}, "
             f"n_samples = {n}"
         )
-    random_state = check_random_state(seed)
+    random_state = seeded(seed, "mixture") if isinstance(seed, int) else check_random_state(seed)
     best: tuple[NDArray, NDArray, NDArray, NDArray, int] | None = None
     max_lower_bound = -np.inf
     X_t = np.ascontiguousarray(X.T)

@@ -24,6 +24,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd._random import seeded
 from choicelfd.classifiers._cache import FitCache, points_key
 from choicelfd.classifiers._em import fit_full_mixture, fit_mixture_from
 from choicelfd.classifiers._fast import ComponentTable, fast_enabled
@@ -463,7 +464,8 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         Xv, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
         self.classes_, y_codes = np.unique(y, return_inverse=True)
-        rng = check_random_state(self.random_state)
+        rs = self.random_state
+        rng = seeded(rs, "classifier") if isinstance(rs, int) else check_random_state(rs)
         seed = int(rng.randint(np.iinfo(np.int32).max))
         self.reg_covar_ = regularisation(self.reg_covar, Xv)
         settings = self._label_settings(Xv)

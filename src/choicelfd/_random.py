@@ -1,0 +1,37 @@
+"""Seeded legacy random streams without numpy's cost of making one.
+
+``np.random.RandomState(seed)`` first seeds a new ``MT19937`` from the operating system's
+entropy and then reseeds it from ``seed``: about 0.15-0.2 ms on this project's machine, of
+which the reseeding is 2 µs (measured). A retrain makes about thirty (one per tree of the
+confirmation's forest and two more per tree for its bootstrap and splitter, one per mixture
+fit), 4-5 ms of a 50-100 ms retrain at 200-2,000 demonstrations. :func:`seeded` reseeds one
+stream kept per thread and slot instead: ``RandomState.seed(seed)`` is the same state as
+``RandomState(seed)``, so every draw is the same.
+"""
+
+from __future__ import annotations
+
+import threading
+from collections.abc import Hashable
+
+import numpy as np
+
+__all__ = ["seeded"]
+
+_LOCAL = threading.local()
+
+
+def seeded(seed: int, slot: Hashable = 0) -> np.random.RandomState:
+    """``np.random.RandomState(seed)``: this thread's stream of ``slot``, reseeded.
+
+    The next call with the same slot in the same thread reseeds the same object, so a caller
+    must be done with it by then (each slot serves one use at a time).
+    """
+    pool: dict[Hashable, np.random.RandomState] | None = getattr(_LOCAL, "pool", None)
+    if pool is None:
+        pool = _LOCAL.pool = {}
+    stream = pool.get(slot)
+    if stream is None:
+        stream = pool[slot] = np.random.RandomState()
+    stream.seed(seed)
+    return stream
