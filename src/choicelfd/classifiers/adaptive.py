@@ -13,18 +13,16 @@ and both arms of the experiment (CE and CE-Opt) use it, so the comparison stays 
 
 from __future__ import annotations
 
-import warnings
 from numbers import Integral
 from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
 from sklearn.utils._param_validation import Interval
 
 from choicelfd.classifiers._cache import FitCache
-from choicelfd.classifiers.gmm import GMMClassifier, LabelMixture
+from choicelfd.classifiers.gmm import GMMClassifier, LabelMixture, fitted_mixture
 
 __all__ = ["AdaptiveGMMClassifier"]
 
@@ -151,16 +149,4 @@ class AdaptiveGMMClassifier(GMMClassifier):
             tol=self.tol,
             random_state=(self._base_seed() * 1_000_003 + seed) % (2**31),
         )
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            try:
-                gm.fit(X)
-            except ValueError:
-                return None
-        return LabelMixture(
-            weights=gm.weights_.copy(),
-            means=gm.means_.copy(),
-            covariances=gm.covariances_.copy(),
-            bic=float(gm.bic(X)),
-            n_iter=int(gm.n_iter_),
-        )
+        return fitted_mixture(gm, X)

@@ -223,7 +223,7 @@ class _Candidates:
             tol=tol,
             random_state=seed,
         )
-        return _sklearn_fit(gm, X)
+        return fitted_mixture(gm, X)
 
     def _fit_from(self, X: NDArray[np.float64], init: LabelMixture) -> LabelMixture | None:
         reg_covar, _, max_iter, tol, seed = self.settings
@@ -252,10 +252,11 @@ class _Candidates:
             means_init=init.means,
             precisions_init=np.linalg.inv(init.covariances),
         )
-        return _sklearn_fit(gm, X)
+        return fitted_mixture(gm, X)
 
 
-def _sklearn_fit(gm: GaussianMixture, X: NDArray[np.float64]) -> LabelMixture | None:
+def fitted_mixture(gm: GaussianMixture, X: NDArray[np.float64]) -> LabelMixture | None:
+    """``gm`` fitted on ``X`` as a :class:`LabelMixture` (``None`` where it refuses the data)."""
     with warnings.catch_warnings():
         warnings.simplefilter("ignore", ConvergenceWarning)
         try:
