@@ -15,8 +15,9 @@ import threading
 from collections.abc import Hashable
 
 import numpy as np
+from sklearn.utils import check_random_state
 
-__all__ = ["seeded"]
+__all__ = ["random_state", "seeded"]
 
 _LOCAL = threading.local()
 
@@ -35,3 +36,10 @@ def seeded(seed: int, slot: Hashable = 0) -> np.random.RandomState:
         stream = pool[slot] = np.random.RandomState()
     stream.seed(seed)
     return stream
+
+
+def random_state(seed: object, slot: Hashable = 0) -> np.random.RandomState:
+    """``sklearn.utils.check_random_state(seed)``, by :func:`seeded` for an int seed."""
+    if isinstance(seed, int):
+        return seeded(seed, slot)
+    return check_random_state(seed)

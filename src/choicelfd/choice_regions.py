@@ -33,6 +33,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.stats import binom, chi2
 
+from choicelfd._random import random_state as legacy_state
 from choicelfd._random import seeded
 from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.separability import _among, _components_within, _distinct
@@ -346,7 +347,6 @@ def _bagged_oob(
     from sklearn.tree._criterion import Gini
     from sklearn.tree._splitter import BestSplitter
     from sklearn.tree._tree import DepthFirstTreeBuilder, Tree
-    from sklearn.utils import check_random_state
 
     X32 = np.ascontiguousarray(X, dtype=np.float32)
     classes, encoded = np.unique(codes, return_inverse=True)
@@ -355,7 +355,7 @@ def _bagged_oob(
     n_classes = np.array([classes.size], dtype=np.intp)
     max_features = max(1, int(np.sqrt(d)))  # max_features="sqrt"
     most = np.iinfo(np.int32).max
-    forest_rng = seeded(seed, "forest") if isinstance(seed, int) else check_random_state(seed)
+    forest_rng = legacy_state(seed, "forest")
     # _set_random_states: one draw per tree, in order, whoever builds the trees
     tree_seeds = [forest_rng.randint(most) for _ in range(n_estimators)]
 

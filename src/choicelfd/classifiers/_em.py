@@ -31,9 +31,8 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.utils import check_random_state
 
-from choicelfd._random import seeded
+from choicelfd._random import random_state as legacy_state
 
 __all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"]
 
@@ -286,7 +285,7 @@ def fit_full_mixture(
             f"Expected n_samples >= n_components but got n_components = {n_components}, "
             f"n_samples = {n}"
         )
-    random_state = seeded(seed, "mixture") if isinstance(seed, int) else check_random_state(seed)
+    random_state = legacy_state(seed, "mixture")
     best: tuple[NDArray, NDArray, NDArray, NDArray, int] | None = None
     max_lower_bound = -np.inf
     X_t = np.ascontiguousarray(X.T)

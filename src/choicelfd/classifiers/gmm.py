@@ -19,14 +19,13 @@ from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
-from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from choicelfd._random import seeded
+from choicelfd._random import random_state as legacy_state
 from choicelfd.classifiers._cache import FitCache, points_key
-from choicelfd.classifiers._em import fit_full_mixture, fit_mixture_from
+from choicelfd.classifiers._em import MixtureFit, fit_full_mixture, fit_mixture_from
 from choicelfd.classifiers._fast import ComponentTable, fast_enabled
 
 __all__ = ["GMMClassifier", "LabelMixture", "fit_label_mixture"]
@@ -189,7 +188,8 @@ class _Candidates:
             n = X.shape[0]
             if n not in self._keys:
                 self._keys[n] = points_key(X)
-            key = (self._keys[n], k, *self.settings, start and self.first)
+            warm = None if start is None else self.first  # cold and warm fits differ
+            key = (self._keys[n], k, *self.settings, warm)
             found, value = self.cache.get(key)
             if found:
                 return value
@@ -213,7 +213,7 @@ class _Candidates:
                 )
             except ValueError:
                 return None
-            return LabelMixture(fit.weights, fit.means, fit.covariances, fit.bic, fit.n_iter)
+            return _from_em(fit)
         gm = GaussianMixture(
             n_components=k,
             covariance_type="full",
@@ -240,7 +240,7 @@ class _Candidates:
                 )
             except ValueError:
                 return None
-            return LabelMixture(fit.weights, fit.means, fit.covariances, fit.bic, fit.n_iter)
+            return _from_em(fit)
         gm = GaussianMixture(
             n_components=init.n_components,
             covariance_type="full",
@@ -253,6 +253,10 @@ class _Candidates:
             precisions_init=np.linalg.inv(init.covariances),
         )
         return fitted_mixture(gm, X)
+
+
+def _from_em(fit: MixtureFit) -> LabelMixture:
+    return LabelMixture(fit.weights, fit.means, fit.covariances, fit.bic, fit.n_iter)
 
 
 def fitted_mixture(gm: GaussianMixture, X: NDArray[np.float64]) -> LabelMixture | None:
@@ -465,8 +469,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         Xv, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
         self.classes_, y_codes = np.unique(y, return_inverse=True)
-        rs = self.random_state
-        rng = seeded(rs, "classifier") if isinstance(rs, int) else check_random_state(rs)
+        rng = legacy_state(self.random_state, "classifier")
         seed = int(rng.randint(np.iinfo(np.int32).max))
         self.reg_covar_ = regularisation(self.reg_covar, Xv)
         settings = self._label_settings(Xv)
