@@ -97,6 +97,13 @@ def _assert_same_policy(fast: ConfidencePolicy, ref: ConfidencePolicy) -> None:
             np.testing.assert_allclose(pa, pb, rtol=1e-7, atol=1e-12 * np.abs(pb).max())
 
 
+def assert_same_covariances(fit, gm):
+    """Each component's covariance to a relative 1e-7, entries whose exact value is 0 (a
+    one-point component's off-diagonal) to rounding of that component's scale."""
+    for mine, theirs in zip(fit.covariances, gm.covariances_, strict=True):
+        np.testing.assert_allclose(mine, theirs, rtol=1e-7, atol=1e-12 * np.abs(theirs).max())
+
+
 def test_vectorised_em_matches_gaussian_mixture(rng):
     for _ in range(12):
         n, k = int(rng.integers(8, 300)), int(rng.integers(2, 5))
@@ -109,7 +116,25 @@ def test_vectorised_em_matches_gaussian_mixture(rng):
         assert fit.n_iter == gm.n_iter_
         np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
         np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
-        np.testing.assert_allclose(fit.covariances, gm.covariances_, rtol=1e-7)
+        assert_same_covariances(fit, gm)
+        assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+
+
+@pytest.mark.parametrize("d", [8, 32])
+def test_vectorised_em_matches_gaussian_mixture_in_many_features(rng, d):
+    for _ in range(4):
+        n, k = int(rng.integers(4 * d, 600)), int(rng.integers(2, 5))
+        centres = rng.normal(scale=rng.uniform(1, 50), size=(k, d)) + rng.uniform(-900, 900, d)
+        X = centres[rng.integers(0, k, n)] + rng.normal(size=(n, d)) * rng.uniform(0.1, 5, d)
+        seed = int(rng.integers(1 << 30))
+        with warnings.catch_warnings():
+            warnings.simplefilter("ignore", ConvergenceWarning)
+            gm = GaussianMixture(k, random_state=seed).fit(X)
+        fit = fit_full_mixture(X, k, reg_covar=1e-6, n_init=1, max_iter=100, tol=1e-3, seed=seed)
+        assert fit.n_iter == gm.n_iter_
+        np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
+        np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
+        assert_same_covariances(fit, gm)
         assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
 
 
@@ -314,7 +339,7 @@ def test_warm_started_em_matches_gaussian_mixture_from_the_same_start(rng):
         assert fit.n_iter == gm.n_iter_
         np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
         np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
-        np.testing.assert_allclose(fit.covariances, gm.covariances_, rtol=1e-7)
+        assert_same_covariances(fit, gm)
         assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
 
 

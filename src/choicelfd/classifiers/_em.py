@@ -11,7 +11,8 @@ components in Python and goes through its array-API and ``scipy.linalg`` wrapper
 which for the small data of a policy (tens to thousands of points, 2-4 components, 2 features)
 costs more than the arithmetic itself; ``KMeans.fit`` alone spends ~1.5 ms in input validation,
 thread-pool set-up and its Cython kernels' wrappers for a few hundred points. Here each step is
-a few whole-array numpy calls.
+a few whole-array numpy calls, on the label's points centred on their mean (which only makes
+the whitened residuals more exact than scikit-learn's ``X U - mu U``).
 
 Measured on this project's machine (2 cores shared with other jobs, scikit-learn 1.9.1, one
 BLAS thread; 300 obstacle-domain states, 4 components, 11 EM iterations): a whole fit takes
@@ -31,6 +32,7 @@ from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
+from scipy.linalg import lapack
 
 from choicelfd._random import random_state as legacy_state
 
@@ -38,6 +40,8 @@ __all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"
 
 _LOG_2PI = np.log(2.0 * np.pi)
 _EPS10 = 10 * np.finfo(np.float64).eps
+#: Most features for which k-means sums its clusters feature by feature (:func:`_cluster_sums`).
+_BINCOUNT_UP_TO = 4
 
 
 @dataclass(frozen=True, eq=False)
@@ -85,9 +89,37 @@ def _kmeans_plusplus(
     return centers
 
 
-def _assign(X: NDArray[np.float64], centers: NDArray[np.float64]) -> NDArray[np.intp]:
-    """Nearest centre of each point, by ``|c|^2 - 2 x.c`` as sklearn's Lloyd kernel (first min)."""
-    return np.argmin(np.einsum("ij,ij->i", centers, centers) - 2.0 * (X @ centers.T), axis=1)
+def _assign(X_t: NDArray[np.float64], centers: NDArray[np.float64]) -> NDArray[np.intp]:
+    """Nearest centre of each point of ``X_t`` (d, n), by ``|c|^2 - 2 x.c`` as sklearn's Lloyd
+    kernel, the first of equal ones.
+
+    The first minimum row by row (a strict ``<`` against the best so far), not ``argmin``
+    along the short axis, which numpy runs point by point: 0.26 against 0.75 ms for 16,967
+    points and 2 centres, 0.70 against 0.95 ms for 4 (measured).
+    """
+    scores = np.einsum("ij,ij->i", centers, centers)[:, None] - 2.0 * (centers @ X_t)
+    best = scores[0].copy()
+    labels = np.zeros(X_t.shape[1], dtype=np.intp)
+    for j in range(1, scores.shape[0]):
+        closer = scores[j] < best
+        np.copyto(labels, j, where=closer)
+        np.minimum(best, scores[j], out=best)
+    return labels
+
+
+def _cluster_sums(
+    X: NDArray[np.float64], X_t: NDArray[np.float64], labels: NDArray[np.intp], k: int
+) -> NDArray:
+    """The sum of each cluster's points (``X``, and ``X_t`` its transpose), shape (k, d).
+
+    Feature by feature with ``bincount`` in up to :data:`_BINCOUNT_UP_TO` features, else one
+    matrix product with the clusters' indicator rows: 22 µs against 153 µs for 846 points in
+    32 features, 4 clusters; 9 µs against 5 µs in 2 features (measured). Either sums in
+    another order than scikit-learn's chunked kernel, which differs by rounding only.
+    """
+    if X.shape[1] <= _BINCOUNT_UP_TO:
+        return np.stack([np.bincount(labels, col, minlength=k) for col in X_t], axis=1)
+    return (labels == np.arange(k)[:, None]).astype(np.float64) @ X
 
 
 def kmeans_labels(
@@ -100,18 +132,17 @@ def kmeans_labels(
     or the centres move less than ``tol`` times the mean feature variance, with scikit-learn's
     relocation of empty clusters to the points farthest from their centres.
     """
-    n, d = X.shape
+    n = X.shape[0]
     tol = float(np.mean(np.var(X, axis=0)) * tol)
     X = X - X.mean(axis=0)
+    X_t = np.ascontiguousarray(X.T)
     centers = _kmeans_plusplus(X, k, np.einsum("ij,ij->i", X, X), random_state)
     labels_old: NDArray[np.intp] = np.full(n, -1, dtype=np.intp)
     strict = False
     for _ in range(300):
-        labels = _assign(X, centers)
+        labels = _assign(X_t, centers)
         counts = np.bincount(labels, minlength=k).astype(np.float64)
-        sums = np.empty((k, d))
-        for j in range(d):  # bincount sums in point order, as sklearn's single-thread kernel
-            sums[:, j] = np.bincount(labels, X[:, j], minlength=k)
+        sums = _cluster_sums(X, X_t, labels, k)
         empty = np.flatnonzero(counts == 0)
         if empty.size:
             far_dist = ((X - centers[labels]) ** 2).sum(axis=1)
@@ -134,30 +165,55 @@ def kmeans_labels(
             break
         labels_old = labels
     if not strict:
-        labels = _assign(X, centers)
+        labels = _assign(X_t, centers)
     return labels
 
 
 # The EM below keeps per-component arrays as (k, n), components first: numpy reduces over a
 # leading axis of a few rows about 10x faster than over a trailing axis of a few columns
 # (measured: max over a (13, 32768) array 0.14 ms, over (32768, 13) 1.4 ms), and such
-# reductions are most of an E step.
+# reductions are most of an E step. It works on the label's points centred on their mean
+# (:class:`_Centred`); the means it returns are moved back.
+
+
+@dataclass(frozen=True, eq=False)
+class _Centred:
+    """A label's points centred on their mean, in the three layouts the EM reads."""
+
+    centre: NDArray[np.float64]
+    X: NDArray[np.float64]  # (n, d)
+    X_t: NDArray[np.float64]  # (d, n)
+    ones_t: NDArray[np.float64]  # (d + 1, n): X_t over a row of ones
+
+    @classmethod
+    def of(cls, X: NDArray[np.float64]) -> _Centred:
+        centre = X.mean(axis=0)
+        Xc = X - centre
+        n, d = Xc.shape
+        ones_t = np.empty((d + 1, n))
+        ones_t[:d] = Xc.T
+        ones_t[d] = 1.0
+        return cls(centre=centre, X=Xc, X_t=ones_t[:d], ones_t=ones_t)
 
 
 def _m_step(
-    X: NDArray[np.float64], resp: NDArray[np.float64], reg_covar: float
+    data: _Centred, resp: NDArray[np.float64], reg_covar: float
 ) -> tuple[NDArray[np.float64], NDArray[np.float64], NDArray[np.float64]]:
     """Counts, means and covariances from responsibilities ``resp`` of shape (k, n)."""
     nk = resp.sum(axis=1) + _EPS10
-    means = (resp @ X) / nk[:, None]
+    means = (resp @ data.X) / nk[:, None]
     k, d = means.shape
     cov = np.empty((k, d, d))
-    # One BLAS product per component, scikit-learn's own formula: a batched product over a
-    # (k, d, n) array of residuals and its transposed view measured 1.6x slower at d = 16-32
-    # (2.9 ms against 1.8 ms per M step, 4 components, 1,000 points) and no faster at d = 2.
+    # scikit-learn's formula, one product per component's weighted residuals, feature-major:
+    # 0.06 against 0.12 ms per M step with 846 points in 2 features, 0.58 against 1.94 ms with
+    # 16,967 points, 3.7 against 6.1 ms with 16,967 in 8 features, 0.67 against 0.53 ms with
+    # 846 in 32 (4 components, measured against the point-major residuals). The second
+    # moments less the means' outer products would take one product for all components, but
+    # lose the small variances of a component far from the label's mean (a relative error of
+    # eps * |mean|^2 / variance, 1e-5 on a two-point component in the tests).
     for j in range(k):
-        diff = X - means[j]
-        cov[j] = (resp[j] * diff.T) @ diff
+        diff = data.X_t - means[j][:, None]
+        cov[j] = (diff * resp[j]) @ diff.T
         cov[j] /= nk[j]
     cov[:, np.arange(d), np.arange(d)] += reg_covar
     return nk, means, cov
@@ -172,28 +228,33 @@ def _precision_cholesky(cov: NDArray[np.float64]) -> NDArray[np.float64]:
             "Fitting the mixture model failed because some components have ill-defined "
             "empirical covariance (for instance caused by singleton or collapsed samples)."
         ) from None
-    # inv(L) is LAPACK's gesv against the identity, as solve(L, I) is, without the broadcast
-    # identity's copy: 12 µs against 44 µs for four 2x2 factors (measured).
-    return np.linalg.inv(chol).transpose(0, 2, 1)
+    # The inverse of each triangular factor (LAPACK's trtri, as scikit-learn's
+    # solve_triangular against the identity): 93 µs against 239 µs for numpy's batched
+    # general inverse of four 32x32 factors, the same 19 µs for four 2x2 (measured).
+    prec = np.empty_like(chol)
+    for j, factor in enumerate(chol):
+        prec[j] = lapack.dtrtri(factor, lower=1)[0].T
+    return prec
 
 
 def _weighted_log_prob(
-    X_t: NDArray[np.float64],
+    ones_t: NDArray[np.float64],
     weights: NDArray[np.float64],
     means: NDArray[np.float64],
     prec_chol: NDArray[np.float64],
 ) -> NDArray[np.float64]:
-    """log(w_j N_j(x)) for every component and point of ``X_t`` (d, n), shape (k, n)."""
-    d = X_t.shape[0]
+    """log(w_j N_j(x)) for every component and point; ``ones_t`` is (d + 1, n), the points
+    over a row of ones (:class:`_Centred`). Shape (k, n)."""
+    d = ones_t.shape[0] - 1
     k = means.shape[0]
-    # Whitened residuals U_j^T x - U_j^T mu_j of all components from one matrix product, and
-    # their squared norms from a second one with a block-summing matrix.
-    whiten_t = prec_chol.transpose(0, 2, 1).reshape(k * d, d)
-    shift = np.einsum("kd,kde->ke", means, prec_chol).reshape(k * d, 1)
-    z = whiten_t @ X_t
-    z -= shift
+    # Whitened residuals U_j^T x - U_j^T mu_j of all components from one matrix product (the
+    # shift rides on the row of ones), their squared norms summed block by block.
+    whiten = np.empty((k, d, d + 1))
+    whiten[:, :, :d] = prec_chol.transpose(0, 2, 1)
+    whiten[:, :, d] = -np.einsum("kd,kde->ke", means, prec_chol)
+    z = whiten.reshape(k * d, d + 1) @ ones_t
     z *= z
-    maha = np.repeat(np.eye(k), d, axis=1) @ z
+    maha = z.reshape(k, d, -1).sum(axis=1)
     log_det = np.log(np.diagonal(prec_chol, axis1=1, axis2=2)).sum(axis=1)
     return (-0.5 * d * _LOG_2PI + log_det + np.log(weights))[:, None] - 0.5 * maha
 
@@ -205,8 +266,7 @@ def _log_norm(wlp: NDArray[np.float64]) -> NDArray[np.float64]:
 
 
 def _run_em(
-    X: NDArray[np.float64],
-    X_t: NDArray[np.float64],
+    data: _Centred,
     weights: NDArray[np.float64],
     means: NDArray[np.float64],
     prec_chol: NDArray[np.float64],
@@ -223,11 +283,11 @@ def _run_em(
     n_iter = 0
     for n_iter in range(1, max_iter + 1):  # noqa: B007 - n_iter is read after the loop
         previous = lower_bound
-        wlp = _weighted_log_prob(X_t, weights, means, prec_chol)
+        wlp = _weighted_log_prob(data.ones_t, weights, means, prec_chol)
         log_norm = _log_norm(wlp)
         with np.errstate(under="ignore"):
             resp = np.exp(wlp - log_norm)
-        nk, means, cov = _m_step(X, resp, reg_covar)
+        nk, means, cov = _m_step(data, resp, reg_covar)
         weights = nk / nk.sum()
         prec_chol = _precision_cholesky(cov)
         lower_bound = float(log_norm.mean())
@@ -236,17 +296,18 @@ def _run_em(
     return lower_bound, (weights, means, cov, prec_chol, n_iter)
 
 
-def _scored(
-    X_t: NDArray[np.float64], best: tuple[NDArray, NDArray, NDArray, NDArray, int]
-) -> MixtureFit:
-    """The fit ``best`` with its BIC on the points ``X_t`` (d, n), as ``GaussianMixture.bic``."""
+def _scored(data: _Centred, best: tuple[NDArray, NDArray, NDArray, NDArray, int]) -> MixtureFit:
+    """The fit ``best`` with its BIC on the points, as ``GaussianMixture.bic``; its means
+    moved back from the centred points."""
     weights, means, cov, prec_chol, n_iter = best
-    d, n = X_t.shape
+    n, d = data.X.shape
     k = weights.shape[0]
-    score = float(_log_norm(_weighted_log_prob(X_t, weights, means, prec_chol)).mean())
+    score = float(_log_norm(_weighted_log_prob(data.ones_t, weights, means, prec_chol)).mean())
     n_params = int(k * d * (d + 1) / 2.0 + k * d + k - 1)
     bic = -2.0 * score * n + n_params * np.log(n)
-    return MixtureFit(weights=weights, means=means, covariances=cov, bic=bic, n_iter=n_iter)
+    return MixtureFit(
+        weights=weights, means=means + data.centre, covariances=cov, bic=bic, n_iter=n_iter
+    )
 
 
 def fit_full_mixture(
@@ -288,22 +349,22 @@ def fit_full_mixture(
     random_state = legacy_state(seed, "mixture")
     best: tuple[NDArray, NDArray, NDArray, NDArray, int] | None = None
     max_lower_bound = -np.inf
-    X_t = np.ascontiguousarray(X.T)
+    data = _Centred.of(X)
     for _ in range(n_init):
         labels = kmeans_labels(X, n_components, random_state)
         resp = np.zeros((n_components, n))
         resp[labels, np.arange(n)] = 1.0
-        nk, means, cov = _m_step(X, resp, reg_covar)
+        nk, means, cov = _m_step(data, resp, reg_covar)
         weights = nk / n
         prec_chol = _precision_cholesky(cov)
         lower_bound, run = _run_em(
-            X, X_t, weights, means, prec_chol, reg_covar=reg_covar, max_iter=max_iter, tol=tol
+            data, weights, means, prec_chol, reg_covar=reg_covar, max_iter=max_iter, tol=tol
         )
         if lower_bound > max_lower_bound or max_lower_bound == -np.inf:
             max_lower_bound = lower_bound
             best = run
     assert best is not None
-    return _scored(X_t, best)
+    return _scored(data, best)
 
 
 def fit_mixture_from(
@@ -325,16 +386,15 @@ def fit_mixture_from(
     ValueError
         When a component's covariance is not positive definite.
     """
-    X_t = np.ascontiguousarray(X.T)
+    data = _Centred.of(X)
     prec_chol = _precision_cholesky(np.asarray(covariances, dtype=np.float64))
     _, run = _run_em(
-        X,
-        X_t,
+        data,
         np.asarray(weights, dtype=np.float64),
-        np.asarray(means, dtype=np.float64),
+        np.asarray(means, dtype=np.float64) - data.centre,
         prec_chol,
         reg_covar=reg_covar,
         max_iter=max_iter,
         tol=tol,
     )
-    return _scored(X_t, run)
+    return _scored(data, run)
