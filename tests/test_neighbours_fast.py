@@ -8,6 +8,7 @@ duplicated points included; one decision's query gives the tree's neighbours.
 from __future__ import annotations
 
 import itertools
+from dataclasses import replace
 
 import numpy as np
 import pytest
@@ -286,3 +287,63 @@ def test_a_pickled_novelty_test_rebuilds_its_cubes(rng):
     revived = NoveltyTest.__new__(NoveltyTest)
     revived.__setstate__(old)
     assert revived._cubes is None and revived.query(X[0], 3).distance == 0.0
+
+
+def test_a_held_layout_is_kept_without_timing(rng, monkeypatch):
+    X = _points(rng, 6000, 2, ties=False)
+    timed = NoveltyTest(X, 2.0)
+    layout = timed.layout
+    assert (layout.n_samples, layout.n_features) == (6000, 2)
+    assert layout.scan == (timed._cols is not None)
+    assert layout.cubes == (timed._cubes is not None)
+
+    def never(*args, **kwargs):
+        raise AssertionError("a held layout is not timed again")
+
+    monkeypatch.setattr(NoveltyTest, "_scan_is_faster", never)
+    monkeypatch.setattr(NoveltyTest, "_cubes_are_faster", never)
+    for scan, cubes in [(True, False), (False, True), (False, False)]:
+        given = replace(layout, scan=scan, cubes=cubes, nearest_first=False)
+        kept = NoveltyTest(X[:5800], 2.0, layout=given)  # within an eighth
+        assert (kept._cols is not None, kept._cubes is not None) == (scan, cubes)
+        assert kept.layout == replace(given, n_samples=5800)
+        plain = NoveltyTest(X[:5800], 2.0, layout=replace(given, scan=True, cubes=False))
+        for q in X[:30] + 0.05:
+            assert kept.query(q, 12).distance == plain.query(q, 12).distance
+
+
+@pytest.mark.parametrize("n, d", [(5000, 2), (6000, 3)])
+def test_a_layout_that_does_not_hold_is_timed_again(rng, monkeypatch, n, d):
+    X = _points(rng, 6000, 2, ties=False)
+    layout = NoveltyTest(X, 2.0).layout
+    assert not layout.holds_for(n, d) and layout.holds_for(6700, 2)
+    calls = []
+    monkeypatch.setattr(
+        NoveltyTest, "_scan_is_faster", lambda self, X, k=12: calls.append(1) or False
+    )
+    Y = _points(rng, n, d, ties=False)
+    NoveltyTest(Y, 2.0, layout=layout)
+    assert calls
+
+
+def test_a_retrain_keeps_the_last_fits_layout(monkeypatch):
+    from choicelfd.datasets import make_random_band
+
+    X, y = make_random_band(3000, 3000, random_state=3)[:2]
+    cache = FitCache()
+    first = ConfidencePolicy(random_state=0).fit(X[:-1], y[:-1], fit_cache=cache)
+    assert cache.query_layout == first.novelty_.layout
+    monkeypatch.setattr(NoveltyTest, "_scan_is_faster", lambda *a, **k: pytest.fail("timed"))
+    monkeypatch.setattr(NoveltyTest, "_cubes_are_faster", lambda *a, **k: pytest.fail("timed"))
+    again = ConfidencePolicy(random_state=0).fit(X, y, fit_cache=cache)
+    assert again.novelty_.layout.n_samples == X.shape[0]
+
+
+def test_a_novelty_test_pickled_without_a_layout_rebuilds_it(rng):
+    X = _points(rng, 5000, 2, ties=False)
+    test = NoveltyTest(X, 2.0)
+    old = test.__getstate__()
+    del old["_layout"]
+    revived = NoveltyTest.__new__(NoveltyTest)
+    revived.__setstate__(old)
+    assert revived.layout == test.layout

@@ -16,6 +16,7 @@ from __future__ import annotations
 import math
 import time
 from collections.abc import Callable, Hashable, Sequence
+from dataclasses import dataclass
 from typing import TYPE_CHECKING
 
 import numpy as np
@@ -352,6 +353,27 @@ def _best_times(runs: dict[str, Callable[[], None]]) -> dict[str, float]:
     return best
 
 
+@dataclass(frozen=True)
+class QueryLayout:
+    """How a :class:`NoveltyTest` answers a state's nearest distance, as it chose by timing.
+
+    A retrain hands the last fit's layout to the next test (``layout=``): with as many
+    features and within an eighth as many demonstrations, the choice stands without being
+    timed again (15-20 ms a retrain with 20,000 demonstrations; measured). Only the time of a
+    query depends on it, never its answer.
+    """
+
+    n_samples: int
+    n_features: int
+    scan: bool
+    nearest_first: bool
+    cubes: bool
+
+    def holds_for(self, n: int, d: int) -> bool:
+        """Whether the choice carries over to ``n`` demonstrations in ``d`` features."""
+        return d == self.n_features and abs(n - self.n_samples) * 8 <= self.n_samples
+
+
 class NoveltyTest:
     """Request a demonstration for states far from all data: ``distance > multiplier * d_mean``.
 
@@ -379,6 +401,9 @@ class NoveltyTest:
         closer together than a new trial comes, the more so the more dimensions).
     groups : array-like of shape (n_samples,), optional
         The trial of each demonstration, for ``quantile``; without it each point is its own.
+    layout : QueryLayout, optional
+        An earlier test's choice of how to answer queries (:attr:`layout`), kept where it
+        holds (:meth:`QueryLayout.holds_for`) instead of timed again.
 
     Attributes
     ----------
@@ -400,6 +425,7 @@ class NoveltyTest:
         neighbours: NeighbourTable | None = None,
         quantile: float | None = None,
         groups: ArrayLike | None = None,
+        layout: QueryLayout | None = None,
     ) -> None:
         X = np.asarray(X, dtype=np.float64)
         if neighbours is not None and not neighbours.matches(X):
@@ -429,19 +455,44 @@ class NoveltyTest:
         self._nearest_first = False
         # The cube index, where it answers a state's nearest distance faster than the tree.
         self._cubes: _Cubes | None = None
+        if layout is not None and not layout.holds_for(n, d):
+            layout = None
         if n > 0 and n * d <= _TREE_BEYOND:
             self._cols = np.array(X.T, dtype=np.float64, order="C")
-            if n * (d + 4) > _SCAN_BUDGET and not self._scan_is_faster(X):
-                self._cols = None
-        if self._cols is None and self._tree is not None and _Cubes.fits(X, self.threshold):
+            if n * (d + 4) > _SCAN_BUDGET:
+                if layout is not None:
+                    self._nearest_first = layout.nearest_first
+                    scan = layout.scan
+                else:
+                    scan = self._scan_is_faster(X)
+                if not scan:
+                    self._cols = None
+        if (
+            self._cols is None
+            and self._tree is not None
+            and (layout is None or layout.cubes)
+            and _Cubes.fits(X, self.threshold)
+        ):
             cubes = _Cubes(X, self.threshold)
-            if self._cubes_are_faster(X, cubes):
+            if layout is not None or self._cubes_are_faster(X, cubes):
                 self._cubes = cubes
+        self._layout = QueryLayout(
+            n_samples=n,
+            n_features=d,
+            scan=self._cols is not None,
+            nearest_first=self._nearest_first,
+            cubes=self._cubes is not None,
+        )
 
     @property
     def tree(self) -> cKDTree | None:
         """The KD-tree over the demonstrated states (``None`` without any)."""
         return self._tree
+
+    @property
+    def layout(self) -> QueryLayout:
+        """How this test answers queries (scan, tree or cube index), for the next retrain."""
+        return self._layout
 
     def _scan_is_faster(self, X: NDArray[np.float64], k: int = 12) -> bool:
         """Time a scan and a tree query for a few demonstrations (best of two rounds each)."""
@@ -480,6 +531,14 @@ class NoveltyTest:
         self._cubes = (
             _Cubes(np.asarray(tree.data), self.threshold) if kept and tree is not None else None
         )
+        if "_layout" not in state:  # pickled before the layout was kept
+            self._layout = QueryLayout(
+                n_samples=self.n_samples,
+                n_features=0 if tree is None else int(tree.m),
+                scan=self._cols is not None,
+                nearest_first=self._nearest_first,
+                cubes=self._cubes is not None,
+            )
 
     def _cubes_are_faster(self, X: NDArray[np.float64], cubes: _Cubes, k: int = 12) -> bool:
         """Time the cube index and the tree query a decision would make instead, on a few

@@ -330,8 +330,14 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.novelty_ = None
         if dm is not None:
             self.novelty_ = NoveltyTest(
-                X, dm, neighbours=table, quantile=self.novelty_quantile, groups=groups
+                X,
+                dm,
+                neighbours=table,
+                quantile=self.novelty_quantile,
+                groups=groups,
+                layout=cache.query_layout,
             )
+            cache.query_layout = self.novelty_.layout
         self.spacing_ = float(table.mean_distance)
         tree = table.tree if self.novelty_ is None else self.novelty_.tree
         if tree is None:  # a table updated point by point holds none

@@ -76,6 +76,9 @@ class FitCache:
         #: :meth:`choicelfd.options.InseparableOptions.prepare`).
         self.read_votes = False
         self.pending_votes: Any = None
+        #: How the last fit's novelty test answers queries (a
+        #: :class:`~choicelfd.confidence.QueryLayout`, kept by the next fit where it holds).
+        self.query_layout: Any = None
 
     def __len__(self) -> int:
         return len(self._entries)
