@@ -20,8 +20,10 @@ from choicelfd import (
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.datasets import make_choice_band, make_random_band, make_separable
 from choicelfd.separability import (
+    SplitMemo,
     inseparable_mask,
     local_separability,
+    neighbourhood_components,
     restrict_throughout,
     split_region,
 )
@@ -197,6 +199,75 @@ def test_split_region_ends_and_keeps_points_of_the_region() -> None:
     idx = np.concatenate([g for g, _ in groups])
     assert len(np.unique(idx)) == len(idx)  # no point in two options
     assert {frozenset({0, 1}), frozenset({0, 2})} <= {a for _, a in groups}
+
+
+def _same_groups(a, b) -> bool:
+    return len(a) == len(b) and all(
+        np.array_equal(ia, ib) and sa == sb for (ia, sa), (ib, sb) in zip(a, b, strict=True)
+    )
+
+
+def _patches(seed: int) -> tuple[np.ndarray, np.ndarray]:
+    """Four patches far apart along a strip, each a random choice of F and L or of F and R."""
+    rng = np.random.default_rng(seed)
+    X = np.column_stack([rng.uniform(0, 4, 320), rng.uniform(0, 2, 320)])
+    patch = np.arange(320) % 4
+    X[:, 0] += 12.0 * patch
+    side = np.where(patch % 2 == 0, "L", "R")
+    y = np.where(rng.integers(0, 2, 320).astype(bool), "F", side).astype(object)
+    return X, y
+
+
+def test_the_split_memo_gives_split_region_and_finds_what_read_the_same() -> None:
+    X, y = _patches(0)
+    codes = np.select([y == "F", y == "L"], [0, 1], 2)
+    sep = local_separability(X, codes, k=12)
+    members = sep.inseparable(0.05)
+    regions = neighbourhood_components(sep.near, members | (codes == 2))
+    assert len(regions) >= 2
+    first = SplitMemo()
+    for r in regions:
+        assert _same_groups(
+            first.split(r, codes, sep.near, members, 0.5, 3),
+            split_region(r, codes, sep.near, members, 0.5, 3),
+        )
+    assert first.hits == 0 and len(first) == len(regions)
+    # The next fit finds every region that reads the same; a changed action near one region
+    # (a neighbour's code) is split anew.
+    changed = codes.copy()
+    outside = np.setdiff1d(sep.near[regions[0]].ravel(), regions[0])
+    moved = outside[0] if outside.size else regions[0][0]
+    changed[moved] = (changed[moved] + 1) % 3
+    again = SplitMemo(first)
+    for r in regions:
+        assert _same_groups(
+            again.split(r, changed, sep.near, members, 0.5, 3),
+            split_region(r, changed, sep.near, members, 0.5, 3),
+        )
+    touched = sum(bool(np.isin(moved, sep.near[r]).any()) for r in regions)
+    assert touched >= 1 and again.hits == len(regions) - touched
+    # another setting is another split; a memo holds only what its own fit used
+    third = SplitMemo(again)
+    third.split(regions[0], changed, sep.near, members, None, 3)
+    assert third.hits == 0 and len(third) == 1
+
+
+def test_a_retrain_through_the_split_memo_equals_a_fresh_fit() -> None:
+    from choicelfd.classifiers._cache import FitCache
+
+    X, y = _patches(1)
+    cache = FitCache()
+    make = lambda: ConfidencePolicy(  # noqa: E731
+        options=InseparableOptions(split=True), random_state=0, **RAW
+    )
+    make().fit(X[:-1], y[:-1], fit_cache=cache)
+    retrained = make().fit(X, y, fit_cache=cache)
+    assert cache.split_memo.hits > 0
+    fresh = make().fit(X, y)
+    assert [o.indices.tolist() for o in retrained.option_classes_] == [
+        o.indices.tolist() for o in fresh.option_classes_
+    ]
+    assert np.array_equal(retrained.train_labels_, fresh.train_labels_)
 
 
 def test_neighbour_weights_follow_the_nearest_demonstrations() -> None:

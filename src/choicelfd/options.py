@@ -52,6 +52,7 @@ from choicelfd.classifiers.adapter import (
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.confidence import boundary_thresholds, compatibility_matrix
 from choicelfd.separability import (
+    SplitMemo,
     inseparable_groups,
     local_separability,
     neighbour_geometry,
@@ -719,6 +720,10 @@ class InseparableOptions(OptionFinder):
         if cache is not None:
             cache.geometry = geometry
         separability = local_separability(X, codes, self.k, reach, geometry=geometry)
+        # The regions' splits, found again where a region reads what it read last retrain.
+        split_memo = SplitMemo(None if cache is None else cache.split_memo)
+        if cache is not None:
+            cache.split_memo = split_memo
         # The evidence the confirmation reads depends on the fit's data only: gathered once,
         # at the first pass that finds candidates, for every pass.
         gathered: list[tuple[NDArray[np.float64] | None, float | None]] = []
@@ -762,6 +767,7 @@ class InseparableOptions(OptionFinder):
                     extra=earlier,
                     absorb=fit.misclassified if self.absorb else None,
                     split=bool(self.split),
+                    split_memo=split_memo,
                 )
             )
 

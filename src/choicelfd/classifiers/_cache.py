@@ -79,6 +79,8 @@ class FitCache:
         #: How the last fit's novelty test answers queries (a
         #: :class:`~choicelfd.confidence.QueryLayout`, kept by the next fit where it holds).
         self.query_layout: Any = None
+        #: The last fit's region splits (a :class:`~choicelfd.separability.SplitMemo`).
+        self.split_memo: Any = None
 
     def __len__(self) -> int:
         return len(self._entries)
