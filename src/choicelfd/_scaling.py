@@ -21,6 +21,8 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
+from choicelfd._columns import column_var
+
 __all__ = ["feature_scale"]
 
 
@@ -49,8 +51,7 @@ def feature_scale(X: NDArray[np.float64]) -> NDArray[np.float64]:
     if X.shape[0] < 2:
         return np.ones(X.shape[1])
     # std of the centred data in two passes: a large common offset does not swamp the spread
-    centred = X - X.mean(axis=0)
-    sd = np.sqrt(np.mean(centred * centred, axis=0))
+    sd = np.sqrt(column_var(X))
     scale = np.ones(X.shape[1])
     spread = np.isfinite(sd) & (sd > np.finfo(np.float64).tiny)
     scale[spread] = np.exp2(np.round(np.log2(sd[spread])))

@@ -23,6 +23,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from choicelfd._columns import column_max, column_min
 from choicelfd._distances import squared_distances_cols
 
 if TYPE_CHECKING:
@@ -253,12 +254,12 @@ class _Cubes:
     def __init__(self, X: NDArray[np.float64], h: float) -> None:
         d = X.shape[1]
         self._h = h * (1.0 + _CELL_WIDEN)
-        lo = X.min(axis=0)
+        lo = column_min(X)
         # Shifted by one so that every neighbour of an occupied cube has an index >= 0, and one
         # empty layer past the largest: a neighbour index off the end of a row lands in an empty
         # cube of the next or previous row, never on another cube's points.
         cell = np.floor((X - lo) / self._h).astype(np.int64) + 1
-        dims = cell.max(axis=0) + 2
+        dims = column_max(cell) + 2
         strides = np.ones(d, dtype=np.int64)
         for j in range(d - 2, -1, -1):
             strides[j] = strides[j + 1] * dims[j + 1]
@@ -285,7 +286,7 @@ class _Cubes:
         if not (1 <= d <= _CELL_DIMS and n >= _CELL_MIN and np.isfinite(h) and h > 0):
             return False
         with np.errstate(over="ignore"):  # a span past float range is no index either
-            span = (X.max(axis=0) - X.min(axis=0)) / h + 3.0
+            span = (column_max(X) - column_min(X)) / h + 3.0
             return bool(np.all(np.isfinite(span)) and float(np.prod(span)) < 2.0**62)
 
     def nearest_d2(self, x: NDArray[np.float64]) -> float:

@@ -34,6 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
 
+from choicelfd._columns import column_mean, column_var
 from choicelfd._random import random_state as legacy_state
 
 __all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"]
@@ -133,8 +134,8 @@ def kmeans_labels(
     relocation of empty clusters to the points farthest from their centres.
     """
     n = X.shape[0]
-    tol = float(np.mean(np.var(X, axis=0)) * tol)
-    X = X - X.mean(axis=0)
+    tol = float(np.mean(column_var(X)) * tol)
+    X = X - column_mean(X)
     X_t = np.ascontiguousarray(X.T)
     centers = _kmeans_plusplus(X, k, np.einsum("ij,ij->i", X, X), random_state)
     labels_old: NDArray[np.intp] = np.full(n, -1, dtype=np.intp)
@@ -187,7 +188,7 @@ class _Centred:
 
     @classmethod
     def of(cls, X: NDArray[np.float64]) -> _Centred:
-        centre = X.mean(axis=0)
+        centre = column_mean(X)
         Xc = X - centre
         n, d = Xc.shape
         ones_t = np.empty((d + 1, n))

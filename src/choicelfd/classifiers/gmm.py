@@ -23,6 +23,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd._columns import column_mean, column_var
 from choicelfd._random import random_state as legacy_state
 from choicelfd.classifiers._cache import FitCache, points_key
 from choicelfd.classifiers._em import MixtureFit, fit_full_mixture, fit_mixture_from
@@ -79,7 +80,7 @@ def _shrunk_gaussian(
     Gaussian (or scikit-learn's ``GaussianMixture``) cannot fit.
     """
     n = X.shape[0]
-    mean = X.mean(axis=0)
+    mean = column_mean(X)
     diff = X - mean
     scatter = diff.T @ diff
     cov = (scatter + prior_strength * prior_cov) / (n + prior_strength)
@@ -278,7 +279,7 @@ def fitted_mixture(gm: GaussianMixture, X: NDArray[np.float64]) -> LabelMixture 
 
 def data_scale(X: NDArray[np.float64]) -> float:
     """The mean per-feature variance of ``X`` (1 when it has no spread)."""
-    var = float(X.var(axis=0).mean()) if X.shape[0] > 1 else 0.0
+    var = float(column_var(X).mean()) if X.shape[0] > 1 else 0.0
     return var if var > 0 else 1.0
 
 
@@ -307,7 +308,7 @@ def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: floa
     Per feature, the variance of all training points; a feature with no spread takes the mean
     variance of the others (or 1 when no feature has spread, as with a single demonstration).
     """
-    var = X.var(axis=0) if X.shape[0] > 1 else np.zeros(X.shape[1])
+    var = column_var(X) if X.shape[0] > 1 else np.zeros(X.shape[1])
     spread = var > 0
     var = np.where(spread, var, var[spread].mean()) if spread.any() else np.ones_like(var)
     return np.diag(prior_scale * var + reg_covar)
@@ -484,12 +485,12 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
     def _check_degenerate(self, X: NDArray[np.float64], y_codes: NDArray[np.intp]) -> None:
         """Flag (and log) a fit in which a label has no spread along some feature."""
-        spread = X.var(axis=0) > self.reg_covar_
+        spread = column_var(X) > self.reg_covar_
         flat = [
             str(self.classes_[c])
             for c in range(len(self.classes_))
             if (y_codes == c).sum() > 1
-            and (X[y_codes == c].var(axis=0)[spread] <= self.reg_covar_).any()
+            and (column_var(X[y_codes == c])[spread] <= self.reg_covar_).any()
         ]
         self.degenerate_ = bool(flat)
         if flat:
