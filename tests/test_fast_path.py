@@ -104,20 +104,24 @@ def assert_same_covariances(fit, gm):
         np.testing.assert_allclose(mine, theirs, rtol=1e-7, atol=1e-12 * np.abs(theirs).max())
 
 
+def assert_em_matches_gaussian_mixture(X, k, seed):
+    """fit_full_mixture and GaussianMixture on ``X``: the same iterations, the same fit."""
+    with warnings.catch_warnings():
+        warnings.simplefilter("ignore", ConvergenceWarning)
+        gm = GaussianMixture(k, random_state=seed).fit(X)
+    fit = fit_full_mixture(X, k, reg_covar=1e-6, n_init=1, max_iter=100, tol=1e-3, seed=seed)
+    assert fit.n_iter == gm.n_iter_
+    np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
+    np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
+    assert_same_covariances(fit, gm)
+    assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+
+
 def test_vectorised_em_matches_gaussian_mixture(rng):
     for _ in range(12):
         n, k = int(rng.integers(8, 300)), int(rng.integers(2, 5))
         X = rng.normal(size=(n, 2)) * rng.uniform(0.5, 200, 2) + rng.uniform(-900, 900, 2)
-        seed = int(rng.integers(1 << 30))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            gm = GaussianMixture(k, random_state=seed).fit(X)
-        fit = fit_full_mixture(X, k, reg_covar=1e-6, n_init=1, max_iter=100, tol=1e-3, seed=seed)
-        assert fit.n_iter == gm.n_iter_
-        np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
-        np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
-        assert_same_covariances(fit, gm)
-        assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+        assert_em_matches_gaussian_mixture(X, k, int(rng.integers(1 << 30)))
 
 
 @pytest.mark.parametrize("d", [8, 32])
@@ -126,16 +130,7 @@ def test_vectorised_em_matches_gaussian_mixture_in_many_features(rng, d):
         n, k = int(rng.integers(4 * d, 600)), int(rng.integers(2, 5))
         centres = rng.normal(scale=rng.uniform(1, 50), size=(k, d)) + rng.uniform(-900, 900, d)
         X = centres[rng.integers(0, k, n)] + rng.normal(size=(n, d)) * rng.uniform(0.1, 5, d)
-        seed = int(rng.integers(1 << 30))
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", ConvergenceWarning)
-            gm = GaussianMixture(k, random_state=seed).fit(X)
-        fit = fit_full_mixture(X, k, reg_covar=1e-6, n_init=1, max_iter=100, tol=1e-3, seed=seed)
-        assert fit.n_iter == gm.n_iter_
-        np.testing.assert_allclose(fit.weights, gm.weights_, rtol=1e-7)
-        np.testing.assert_allclose(fit.means, gm.means_, rtol=1e-7)
-        assert_same_covariances(fit, gm)
-        assert fit.bic == pytest.approx(gm.bic(X), rel=1e-9)
+        assert_em_matches_gaussian_mixture(X, k, int(rng.integers(1 << 30)))
 
 
 def test_vectorised_em_with_several_inits_matches(rng):
