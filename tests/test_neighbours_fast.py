@@ -343,7 +343,7 @@ def test_a_novelty_test_pickled_without_a_layout_rebuilds_it(rng):
     X = _points(rng, 5000, 2, ties=False)
     test = NoveltyTest(X, 2.0)
     old = test.__getstate__()
-    del old["_layout"]
+    old.pop("_layout", None)  # a state pickled before the layout
     revived = NoveltyTest.__new__(NoveltyTest)
     revived.__setstate__(old)
     assert revived.layout == test.layout

@@ -477,13 +477,6 @@ class NoveltyTest:
             cubes = _Cubes(X, self.threshold)
             if layout is not None or self._cubes_are_faster(X, cubes):
                 self._cubes = cubes
-        self._layout = QueryLayout(
-            n_samples=n,
-            n_features=d,
-            scan=self._cols is not None,
-            nearest_first=self._nearest_first,
-            cubes=self._cubes is not None,
-        )
 
     @property
     def tree(self) -> cKDTree | None:
@@ -493,7 +486,13 @@ class NoveltyTest:
     @property
     def layout(self) -> QueryLayout:
         """How this test answers queries (scan, tree or cube index), for the next retrain."""
-        return self._layout
+        return QueryLayout(
+            n_samples=self.n_samples,
+            n_features=0 if self._tree is None else int(self._tree.m),
+            scan=self._cols is not None,
+            nearest_first=self._nearest_first,
+            cubes=self._cubes is not None,
+        )
 
     def _scan_is_faster(self, X: NDArray[np.float64], k: int = 12) -> bool:
         """Time a scan and a tree query for a few demonstrations (best of two rounds each)."""
@@ -532,14 +531,6 @@ class NoveltyTest:
         self._cubes = (
             _Cubes(np.asarray(tree.data), self.threshold) if kept and tree is not None else None
         )
-        if "_layout" not in state:  # pickled before the layout was kept
-            self._layout = QueryLayout(
-                n_samples=self.n_samples,
-                n_features=0 if tree is None else int(tree.m),
-                scan=self._cols is not None,
-                nearest_first=self._nearest_first,
-                cubes=self._cubes is not None,
-            )
 
     def _cubes_are_faster(self, X: NDArray[np.float64], cubes: _Cubes, k: int = 12) -> bool:
         """Time the cube index and the tree query a decision would make instead, on a few

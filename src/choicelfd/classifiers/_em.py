@@ -133,10 +133,25 @@ def kmeans_labels(
     or the centres move less than ``tol`` times the mean feature variance, with scikit-learn's
     relocation of empty clusters to the points farthest from their centres.
     """
+    X_c = X - column_mean(X)
+    return _lloyd(X_c, np.ascontiguousarray(X_c.T), k, random_state, _kmeans_tol(X, tol))
+
+
+def _kmeans_tol(X: NDArray[np.float64], tol: float = 1e-4) -> float:
+    """k-means' stopping shift: ``tol`` times the mean feature variance of ``X``."""
+    return float(np.mean(column_var(X)) * tol)
+
+
+def _lloyd(
+    X: NDArray[np.float64],
+    X_t: NDArray[np.float64],
+    k: int,
+    random_state: np.random.RandomState,
+    tol: float,
+) -> NDArray[np.intp]:
+    """:func:`kmeans_labels` of the centred points ``X`` (and ``X_t``, their transpose),
+    stopping at the absolute shift ``tol``."""
     n = X.shape[0]
-    tol = float(np.mean(column_var(X)) * tol)
-    X = X - column_mean(X)
-    X_t = np.ascontiguousarray(X.T)
     centers = _kmeans_plusplus(X, k, np.einsum("ij,ij->i", X, X), random_state)
     labels_old: NDArray[np.intp] = np.full(n, -1, dtype=np.intp)
     strict = False
@@ -350,9 +365,10 @@ def fit_full_mixture(
     random_state = legacy_state(seed, "mixture")
     best: tuple[NDArray, NDArray, NDArray, NDArray, int] | None = None
     max_lower_bound = -np.inf
-    data = _Centred.of(X)
+    data = _Centred.of(X)  # k-means centres the points the same way: it reads these
+    kmeans_tol = _kmeans_tol(X)
     for _ in range(n_init):
-        labels = kmeans_labels(X, n_components, random_state)
+        labels = _lloyd(data.X, data.X_t, n_components, random_state, kmeans_tol)
         resp = np.zeros((n_components, n))
         resp[labels, np.arange(n)] = 1.0
         nk, means, cov = _m_step(data, resp, reg_covar)
