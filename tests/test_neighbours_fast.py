@@ -163,6 +163,97 @@ def test_the_cubes_give_the_trees_nearest_distance_to_the_bit(rng, d, ties):
     assert 100 < within < len(states)  # both paths were taken
 
 
+def _bounded_tree_distance(X: np.ndarray, states: np.ndarray, threshold: float) -> np.ndarray:
+    """The novelty test's batch distance as the bounded tree search alone gives it."""
+    bound = np.nextafter(max(threshold, float(np.sqrt(np.finfo(float).tiny))), np.inf)
+    want = cKDTree(X).query(states, k=1, distance_upper_bound=bound)[0]
+    want[want > threshold] = np.inf
+    return want
+
+
+@pytest.mark.parametrize(
+    ("d", "ties", "n"), [(1, False, 300), (2, False, 954), (2, True, 200), (3, False, 3000)]
+)
+def test_a_batch_from_the_cubes_is_the_bounded_trees_to_the_bit(rng, d, ties, n, monkeypatch):
+    """Blocks of states answered from the cubes' points give the bounded tree search's
+    distances: within the threshold to the bit, beyond it inf; from any number of points."""
+    import choicelfd.confidence as confidence
+
+    monkeypatch.setattr(confidence, "_BATCH_ROWS", 256)  # several blocks, a ragged last one
+    monkeypatch.setattr(confidence, "_BATCH_PAIRS", 1 << 20)  # the cubes answer every block
+    X = _points(rng, n, d, ties)
+    test = NoveltyTest(X, 2.0)
+    h = test.threshold
+    edges = X[:50].copy()
+    edges[:, 0] = np.floor(edges[:, 0] / h) * h
+    at_h = X[50:100].copy()
+    at_h[:, -1] += h
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    states = np.vstack(
+        [
+            X[100:150],
+            X[:50] + rng.normal(scale=h, size=(50, d)),
+            edges,
+            at_h,
+            rng.uniform(lo - 3 * h, hi + 3 * h, size=(2000, d)),
+            rng.normal(size=(50, d)) * 1e6,
+        ]
+    )
+    got = test.distance(states, exact=False)
+    assert test._batch_cubes() is not None  # the cubes answered
+    want = _bounded_tree_distance(X, states, h)
+    np.testing.assert_array_equal(got, want)
+    assert 100 < np.isfinite(want).sum() < len(states)  # near and novel states both
+
+
+def test_a_batch_goes_to_the_tree_where_the_cubes_do_not_pay(rng, monkeypatch):
+    """Too many candidates a state (a threshold spanning the data) from some block on, or
+    more features than the cubes index: the tree answers, with the same distances."""
+    import choicelfd.confidence as confidence
+
+    X = _points(rng, 500, 2, ties=False)
+    near = X[:100] + rng.normal(scale=0.01, size=(100, 2))
+    states = np.vstack([rng.normal(size=(3000, 2)) * 400, near])  # sparse, then dense
+    wide = NoveltyTest(X, 40.0)
+    assert wide._batch_cubes().nearest_d2_many(near) is None  # every point a candidate
+    monkeypatch.setattr(confidence, "_BATCH_ROWS", 512)
+    calls = []
+    search = confidence.NoveltyTest._distance_from_cubes
+
+    def spy(self, *args):
+        calls.append(search(self, *args))
+        return calls[-1]
+
+    monkeypatch.setattr(confidence.NoveltyTest, "_distance_from_cubes", spy)
+    np.testing.assert_array_equal(
+        wide.distance(states, exact=False), _bounded_tree_distance(X, states, wide.threshold)
+    )
+    assert 0 < calls[-1] < len(states)  # the cubes answered the first blocks, the tree the rest
+    four = NoveltyTest(np.hstack([X, X]), 2.0)
+    assert four._batch_cubes() is None
+    # exact distances never come from the cubes
+    test = NoveltyTest(X, 2.0)
+    np.testing.assert_array_equal(test.distance(states), cKDTree(X).query(states, k=1)[0])
+
+
+def test_a_pickled_novelty_test_leaves_its_batch_cubes_behind(rng):
+    import pickle
+
+    X = _points(rng, 500, 2, ties=False)
+    test = NoveltyTest(X, 2.0)
+    states = rng.normal(size=(100, 2)) * 40
+    first = test.distance(states, exact=False)
+    assert test._batch is not None
+    loaded = pickle.loads(pickle.dumps(test))
+    assert loaded._batch is None  # rebuilt on the first batch
+    np.testing.assert_array_equal(loaded.distance(states, exact=False), first)
+    old = test.__getstate__()
+    del old["_batch"]  # a test pickled before the batch cubes
+    revived = NoveltyTest.__new__(NoveltyTest)
+    revived.__setstate__(old)
+    np.testing.assert_array_equal(revived.distance(states, exact=False), first)
+
+
 def test_cubes_are_kept_only_where_they_index(rng):
     from choicelfd.confidence import _Cubes
 

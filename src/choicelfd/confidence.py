@@ -230,6 +230,17 @@ _CELL_MIN = 4096
 # The cubes' side is the threshold widened by this much: a demonstration within the threshold
 # then lies, whatever the rounding of the divisions, in the state's own cube or a neighbour.
 _CELL_WIDEN = 1e-6
+# NoveltyTest.distance answers a batch (exact=False) from the cubes, in whole-array operations,
+# _BATCH_ROWS states at a time (larger blocks' temporaries cost more in fresh pages than they
+# save in calls: 0.38-0.50 s for 10^6 states in blocks of 4,096-16,384, 0.75-0.82 s in blocks
+# of 65,536), while they list at most _BATCH_CUBES cubes (or 8 a point) and a block's states
+# have at most _BATCH_PAIRS candidate points each on average. Measured per state, one thread,
+# cubes / bounded tree: 0.31 / 0.90 µs at 1.2 candidates, 0.54 / 0.97 at 4.7, 2.13 / 0.80 at
+# 18 (954 obstacle states, 2 features); 0.66 / 1.11 at 1.1, 1.25 / 1.35 at 8.5, 4.80 / 1.58 at
+# 69 (5,000 normal points, 3 features); the two break even near 8 to 16.
+_BATCH_CUBES = 1 << 22
+_BATCH_PAIRS = 8
+_BATCH_ROWS = 1 << 13
 
 
 class _Cubes:
@@ -249,7 +260,17 @@ class _Cubes:
     (:meth:`NoveltyTest._scan_is_faster`).
     """
 
-    __slots__ = ("_dims", "_h", "_ids", "_lead", "_lo", "_points", "_strides")
+    __slots__ = (
+        "_columns",
+        "_dims",
+        "_h",
+        "_ids",
+        "_lead",
+        "_lo",
+        "_points",
+        "_starts",
+        "_strides",
+    )
 
     def __init__(self, X: NDArray[np.float64], h: float) -> None:
         d = X.shape[1]
@@ -277,13 +298,79 @@ class _Cubes:
             lead = (lead[:, None] + np.array([-1, 0, 1]) * strides[j]).ravel()
         # The first id of each run and the first id past it, searched for in one call.
         self._lead = np.concatenate([lead - 1, lead + 2])
+        self._starts: tuple[int, NDArray[np.intp]] | None = None
+        self._columns: NDArray[np.float64] | None = None  # the sorted points feature by feature
+
+    def list_cubes(self) -> bool:
+        """List where each cube's run of sorted points starts, for every cube number a state's
+        neighbourhood can reach, for :meth:`nearest_d2_many`; ``False`` where there are too
+        many cubes to list."""
+        if self._starts is None:
+            pad = int(sum(self._strides))  # a neighbour one step below along every feature
+            n_cubes = int(np.prod(self._dims))
+            if n_cubes + 2 * pad > max(_BATCH_CUBES, 8 * self._ids.shape[0]):
+                return False
+            first = -pad
+            numbers = np.arange(first, n_cubes + pad + 2, dtype=np.int64)
+            self._starts = (first, self._ids.searchsorted(numbers).astype(np.intp))
+            self._columns = np.ascontiguousarray(self._points.T)
+        return True
+
+    def nearest_d2_many(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
+        """:meth:`nearest_d2` of every row of ``X`` (m, d) in whole-array operations, or
+        ``None`` where the cubes are too many to list or hold too many points for it to pay
+        (more than :data:`_BATCH_PAIRS` candidates a state on average: the tree is faster).
+
+        Each state's candidates are the runs of its neighbouring cubes, gathered into one
+        array of (state, point) pairs; their squared distances are summed in cKDTree's order
+        and reduced to each state's smallest.
+        """
+        if not self.list_cubes() or self._starts is None or self._columns is None:
+            return None
+        first, starts = self._starts
+        m, d = X.shape
+        base = np.full(m, -first, dtype=np.int64)
+        inside = np.ones(m, dtype=bool)
+        for j in range(d):
+            c = np.floor((X[:, j] - self._lo[j]) / self._h) + 1.0
+            inside &= (c >= 0) & (c <= self._dims[j] - 1)  # NaN falls outside
+            base += np.where(inside, c, 0.0).astype(np.int64) * self._strides[j]
+        half = self._lead.shape[0] // 2
+        cube = base[:, None] + self._lead[None, :half]  # (m, runs)
+        lo_run = starts.take(cube)
+        cube += 3
+        hi_run = starts.take(cube)
+        lengths = hi_run - lo_run
+        lengths[~inside] = 0  # beyond h of every point along some feature
+        lengths = lengths.ravel()
+        total = int(lengths.sum())
+        if total > _BATCH_PAIRS * m:
+            return None
+        # The position of each pair's point: its run's start, counted on from the pair's
+        # place in the array of all pairs; and the state of each pair.
+        offsets = np.cumsum(lengths) - lengths
+        pos = np.repeat(lo_run.ravel() - offsets, lengths) + np.arange(total)
+        per_run = lengths.reshape(m, -1)
+        counts = per_run[:, 0].copy()
+        for r in range(1, per_run.shape[1]):
+            counts += per_run[:, r]
+        state = np.repeat(np.arange(m), counts)
+        d2 = np.zeros(total)
+        for j in range(d):  # left to right: cKDTree's order below four features
+            diff = self._columns[j].take(pos)
+            diff -= np.ascontiguousarray(X[:, j]).take(state)
+            diff *= diff
+            d2 += diff  # 0 + s is s: the first feature's square as it is
+        out = np.full(m, np.inf)
+        np.minimum.at(out, state, d2)
+        return out
 
     @staticmethod
-    def fits(X: NDArray[np.float64], h: float) -> bool:
-        """Whether cubes of side ``h`` can index ``X`` (few features, a finite positive side
-        and cube numbers that fit in 62 bits)."""
+    def fits(X: NDArray[np.float64], h: float, min_points: int = _CELL_MIN) -> bool:
+        """Whether cubes of side ``h`` can index ``X`` (few features, at least ``min_points``
+        points, a finite positive side and cube numbers that fit in 62 bits)."""
         n, d = X.shape
-        if not (1 <= d <= _CELL_DIMS and n >= _CELL_MIN and np.isfinite(h) and h > 0):
+        if not (1 <= d <= _CELL_DIMS and n >= max(min_points, 1) and np.isfinite(h) and h > 0):
             return False
         with np.errstate(over="ignore"):  # a span past float range is no index either
             span = (column_max(X) - column_min(X)) / h + 3.0
@@ -456,6 +543,8 @@ class NoveltyTest:
         self._nearest_first = False
         # The cube index, where it answers a state's nearest distance faster than the tree.
         self._cubes: _Cubes | None = None
+        # The cube index of batch distances: None until the first batch, False where none fits.
+        self._batch: _Cubes | bool | None = None
         if layout is not None and not layout.holds_for(n, d):
             layout = None
         if n > 0 and n * d <= _TREE_BEYOND:
@@ -517,15 +606,47 @@ class NoveltyTest:
         self._nearest_first = best["tree"] > 2.0 * best["one"]
         return best["scan"] < best["tree"]
 
+    def _distance_from_cubes(
+        self, X: NDArray[np.float64], cubes: _Cubes, out: NDArray[np.float64]
+    ) -> int:
+        """Fill ``out`` with the nearest distances of the first states of ``X`` from the cubes,
+        as the bounded tree search gives them (to the bit within the threshold), and return
+        how many: the tree answers the rest, from the first block whose states have too many
+        candidates on (:data:`_BATCH_PAIRS`)."""
+        for i in range(0, X.shape[0], _BATCH_ROWS):
+            block = X[i : i + _BATCH_ROWS]
+            d2 = cubes.nearest_d2_many(block)
+            if d2 is None:
+                return i
+            out[i : i + block.shape[0]] = np.sqrt(d2)
+        return X.shape[0]
+
+    def _batch_cubes(self) -> _Cubes | None:
+        """The cube index for batches of states (built on the first, from any number of
+        points), or ``None`` where cubes cannot index the demonstrations."""
+        if self._batch is None:
+            cubes = self._cubes
+            tree = self._tree
+            if cubes is None and tree is not None:
+                points = np.asarray(tree.data)
+                if _Cubes.fits(points, self.threshold, min_points=1):
+                    cubes = _Cubes(points, self.threshold)
+            # Listed now, not inside the first block's timing.
+            listed = cubes is not None and cubes.list_cubes()
+            self._batch = cubes if listed else False
+        return self._batch if isinstance(self._batch, _Cubes) else None
+
     def __getstate__(self) -> dict[str, object]:
         # The cube index is rebuilt from the tree's points on loading (a few ms for 20k
         # demonstrations), not stored: it would add 24 bytes a demonstration to every pickle.
         state = self.__dict__.copy()
         state["_cubes"] = self._cubes is not None
+        state["_batch"] = None
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
         kept = bool(state.pop("_cubes", False))  # a test pickled before the index had none
+        state.setdefault("_batch", None)
         self.__dict__.update(state)
         tree = self._tree
         self._cubes = (
@@ -557,7 +678,10 @@ class NoveltyTest:
         With ``exact=False`` a distance beyond the threshold comes back as ``inf`` (those up to
         it exactly, 0 included, as ``decide`` computes them): all the
         novelty test needs, and a bounded KD-tree search prunes most of the tree (0.69 s ->
-        0.39 s for 10^6 states against the 954-point obstacle library, measured here).
+        0.39 s for 10^6 states against the 954-point obstacle library, measured here). In at
+        most three features the candidates then lie in a state's own cube of side the
+        threshold or its neighbours, and whole blocks of states are answered from those
+        cubes' points (:meth:`_Cubes.nearest_d2_many`) where that is faster than the tree.
         """
         X = np.atleast_2d(np.asarray(X, dtype=np.float64))
         if self._tree is None:
@@ -566,15 +690,14 @@ class NoveltyTest:
         # so a distance equal to the threshold (not novel) is still returned exactly, and keep
         # it where its square is not 0 (a threshold of 0: duplicated states only).
         bound = np.inf if exact else np.nextafter(max(self.threshold, _MIN_BOUND), np.inf)
-        if X.shape[0] <= _QUERY_ROWS:
-            out = self._tree.query(X, k=1, distance_upper_bound=bound)[0]
-        else:
-            out = np.empty(X.shape[0])
-            for i in range(0, X.shape[0], _QUERY_ROWS):
-                block = X[i : i + _QUERY_ROWS]
-                out[i : i + block.shape[0]] = self._tree.query(
-                    block, k=1, distance_upper_bound=bound
-                )[0]
+        out = np.empty(X.shape[0])
+        cubes = None if exact else self._batch_cubes()
+        done = 0 if cubes is None else self._distance_from_cubes(X, cubes, out)
+        # The rest from the tree, _QUERY_ROWS states a query.
+        for i in range(done, X.shape[0], _QUERY_ROWS):
+            block = X[i : i + _QUERY_ROWS]
+            dist, _ = self._tree.query(block, k=1, distance_upper_bound=bound)
+            out[i : i + block.shape[0]] = dist
         if not exact:
             out[out > self.threshold] = np.inf
         return out
