@@ -171,30 +171,50 @@ class ComponentTable:
         sq = zz[:, 0].copy()
         for i in range(1, zz.shape[1]):
             sq += zz[:, i]
-        log_dens = self.offset[:, None] - 0.5 * sq  # (K, n)
+        sq *= -0.5
+        sq += self.offset[:, None]
+        log_dens = sq  # (K, n): offset - |z|^2 / 2, the same number, in place
         # Densities relative to each state's largest, so the largest is exactly 1 and sums >= 1.
         # Below -700 a term is under 1e-304, far below rounding of a sum >= 1; flooring it there
         # keeps np.exp off its slow subnormal path (about half of the terms on a policy map):
         # 0.20 s -> 0.14 s per 10^6 states with 15 components, measured on this machine.
         rel = log_dens - log_dens.max(axis=0)
         np.maximum(rel, _EXP_FLOOR, out=rel)
-        dens = np.exp(rel)
+        dens = np.exp(rel, out=rel)
         per_class = self.indicator.T @ dens  # (C, n)
         total = per_class.sum(axis=0)
         # First maximum over the labels, then over the predicted label's components, as
-        # argmax would pick them, by running comparisons along the short axis.
+        # argmax would pick them, by running comparisons along the short axis; the masked
+        # copies write in place where boolean indexing gathered and scattered (the whole
+        # selection 0.26 -> 0.18-0.20 s per 10^6 states with 11 components in 5 labels,
+        # measured here).
         pred = np.zeros(n, dtype=np.intp)
         best = per_class[0].copy()
+        better = np.empty(n, dtype=bool)
         for c in range(1, n_classes):
-            better = per_class[c] > best
-            pred[better] = c
+            np.greater(per_class[c], best, out=better)
+            np.copyto(pred, c, where=better)
             np.maximum(best, per_class[c], out=best)
-        cls = self.component_class
+        # Within each label its first densest component, then the predicted label's. The
+        # predicted label holds a component of density > 0 (its sum is at least the densest
+        # component's 1), so starting from its first component picks what the reference picks.
         boundary = np.zeros(n, dtype=np.intp)
-        top = np.full(n, -np.inf)
-        for j in range(k):
-            better = (pred == cls[j]) & (log_dens[j] > top)
-            boundary[better] = j
-            top[better] = log_dens[j][better]
+        own = np.empty(n, dtype=bool)
+        top = np.empty(n)
+        arg = np.empty(n, dtype=np.intp)
+        for c, comps in enumerate(self.class_components):
+            if comps.shape[0] == 0:
+                continue
+            np.equal(pred, c, out=own)
+            if comps.shape[0] == 1:
+                np.copyto(boundary, comps[0], where=own)
+                continue
+            np.copyto(top, log_dens[comps[0]])
+            arg.fill(comps[0])
+            for j in comps[1:]:
+                np.greater(log_dens[j], top, out=better)
+                np.copyto(arg, j, where=better)
+                np.maximum(top, log_dens[j], out=top)
+            np.copyto(boundary, arg, where=own)
         confidence = best / total if self.posterior else dens[boundary, np.arange(n)] / total
         return (per_class / total).T if posterior else None, pred, confidence, boundary
