@@ -135,6 +135,25 @@ def per_call(fn: Callable[[], Any], calls: int, repeats: int = 5) -> float:
     return best
 
 
+def per_call_side_by_side(
+    states: np.ndarray, fns: dict[str, Callable[[np.ndarray], Any]], repeats: int = 5
+) -> dict[str, float]:
+    """Seconds per state of each ``fn`` over ``states``: each one's best of ``repeats`` loops,
+    the loops taken in turn (fn 1, fn 2, ..., fn 1, ...) so that every ``fn`` meets the same
+    phases of a shared machine; a ratio of two of them is then not one phase against another.
+    """
+    for fn in fns.values():
+        fn(states[0])
+    best = dict.fromkeys(fns, math.inf)
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            t0 = time.perf_counter()
+            for x in states:
+                fn(x)
+            best[name] = min(best[name], (time.perf_counter() - t0) / len(states))
+    return best
+
+
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
     t0 = time.perf_counter()
     out = fn()
@@ -220,9 +239,11 @@ def bench_decide(X: np.ndarray, y: list[Any], calls: int) -> bool:
     states = X[rng.integers(0, X.shape[0], calls)]
     gm = GaussianMixture(4, random_state=0).fit(X)
     fitted = policy().fit(X, y)
+    t = per_call_side_by_side(
+        states, {"sk": lambda x: gm.predict_proba(x[None, :]), "fast": fitted.decide}
+    )
+    t_sk, t_fast = t["sk"], t["fast"]
     it = itertools.cycle(states)
-    t_sk = per_call(lambda: gm.predict_proba(next(it)[None, :]), calls)
-    t_fast = per_call(lambda: fitted.decide(next(it)), calls)
     with reference_path():
         t_ref = per_call(lambda: fitted.decide(next(it)), max(calls // 4, 50))
     ratio = t_sk / t_fast
@@ -379,11 +400,12 @@ def decide_times(fitted: ConfidencePolicy, X: np.ndarray, calls: int) -> tuple[f
     states = X[np.random.default_rng(3).integers(0, X.shape[0], calls)]
     gm = GaussianMixture(4, random_state=0).fit(X[:2000])
     floor = floor_decide(fitted, X)
-    it = itertools.cycle(states)
-    t_sk = per_call(lambda: gm.predict_proba(next(it)[None, :]), calls, repeats=3)
-    t_dec = per_call(lambda: fitted.decide(next(it)), calls, repeats=3)
-    t_floor = per_call(lambda: floor(next(it)), calls, repeats=3)
-    return t_dec * 1e6, t_sk * 1e6, t_floor * 1e6
+    t = per_call_side_by_side(
+        states,
+        {"sk": lambda x: gm.predict_proba(x[None, :]), "decide": fitted.decide, "floor": floor},
+        repeats=3,
+    )
+    return t["decide"] * 1e6, t["sk"] * 1e6, t["floor"] * 1e6
 
 
 def bench_grid(
