@@ -154,6 +154,20 @@ def per_call_side_by_side(
     return best
 
 
+def cpu_ticks() -> tuple[int, int] | None:
+    """(steal, all) CPU ticks since boot from /proc/stat, or None off Linux.
+
+    Steal is the time this machine's virtual CPUs waited while the host ran other guests: on a
+    shared machine it is what moves a run's timings from one run to the next.
+    """
+    try:
+        with open("/proc/stat") as f:
+            fields = [int(v) for v in f.readline().split()[1:]]
+    except (OSError, ValueError):
+        return None
+    return (fields[7] if len(fields) > 7 else 0), sum(fields[:8])
+
+
 def timed(fn: Callable[[], Any]) -> tuple[float, Any]:
     t0 = time.perf_counter()
     out = fn()
@@ -640,8 +654,13 @@ def main(argv: list[str] | None = None) -> int:
         "forest": lambda: bench_forest(args.quick),
         "memory": lambda: bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
     }
+    ticks = cpu_ticks()
     with threadpool_limits(limits=args.threads):
         results = [run() for name, run in cases.items() if name in only]
+    after = cpu_ticks()
+    if ticks is not None and after is not None and after[1] > ticks[1]:
+        steal = (after[0] - ticks[0]) / (after[1] - ticks[1])
+        line(f"CPU steal time during the run (the host's other guests): {steal:.1%}")
     line(
         f"all targets met: {'yes' if all(results) else 'NO'} "
         f"({time.perf_counter() - t0:.0f} s in all)"
