@@ -231,6 +231,14 @@ def test_a_batch_goes_to_the_tree_where_the_cubes_do_not_pay(rng, monkeypatch):
     assert 0 < calls[-1] < len(states)  # the cubes answered the first blocks, the tree the rest
     four = NoveltyTest(np.hstack([X, X]), 2.0)
     assert four._batch_cubes() is None
+    # two far-apart clusters: too many cubes between them to list their starts
+    spread = np.vstack([rng.uniform(0, 1, size=(500, 2)), rng.uniform(1e4, 1e4 + 1, (500, 2))])
+    far = NoveltyTest(spread, 2.0)
+    assert far._batch_cubes() is None
+    probes = np.vstack([spread[:50] + 0.01, rng.uniform(0, 1, size=(50, 2))])
+    np.testing.assert_array_equal(
+        far.distance(probes, exact=False), _bounded_tree_distance(spread, probes, far.threshold)
+    )
     # exact distances never come from the cubes
     test = NoveltyTest(X, 2.0)
     np.testing.assert_array_equal(test.distance(states), cKDTree(X).query(states, k=1)[0])

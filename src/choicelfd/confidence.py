@@ -233,12 +233,13 @@ _CELL_WIDEN = 1e-6
 # NoveltyTest.distance answers a batch (exact=False) from the cubes, in whole-array operations,
 # _BATCH_ROWS states at a time (larger blocks' temporaries cost more in fresh pages than they
 # save in calls: 0.38-0.50 s for 10^6 states in blocks of 4,096-16,384, 0.75-0.82 s in blocks
-# of 65,536), while they list at most _BATCH_CUBES cubes (or 8 a point) and a block's states
-# have at most _BATCH_PAIRS candidate points each on average. Measured per state, one thread,
+# of 65,536), while they list at most _BATCH_CUBES cubes or 8 a point (the list of where each
+# cube's points start, 8 bytes a cube, is kept beside the test) and a block's states have at
+# most _BATCH_PAIRS candidate points each on average. Measured per state, one thread,
 # cubes / bounded tree: 0.31 / 0.90 µs at 1.2 candidates, 0.54 / 0.97 at 4.7, 2.13 / 0.80 at
 # 18 (954 obstacle states, 2 features); 0.66 / 1.11 at 1.1, 1.25 / 1.35 at 8.5, 4.80 / 1.58 at
 # 69 (5,000 normal points, 3 features); the two break even near 8 to 16.
-_BATCH_CUBES = 1 << 22
+_BATCH_CUBES = 1 << 20
 _BATCH_PAIRS = 8
 _BATCH_ROWS = 1 << 13
 
