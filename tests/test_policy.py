@@ -209,6 +209,8 @@ def test_bad_states_are_refused_and_unfitted_policy_says_so():
         policy.decide([0.0, np.nan])
     with pytest.raises(ValueError, match="fitted with 2"):
         policy.classify([[0.0, 0.0, 1.0]])
+    with pytest.raises(ValueError, match="X is empty: at least one state"):
+        policy.classify(np.empty((0, 2)))
 
 
 def test_commitment_survives_forward_steps_and_no_reverse_never_turns_back():

@@ -128,7 +128,9 @@ def check_float_matrix(X: ArrayLike, name: str, n_features: int | None = None) -
             f"{name} must be 2-D, of shape (n_samples, n_features); got shape {arr.shape}"
         )
     if arr.shape[0] == 0:
-        raise ValueError(f"{name} is empty: at least one demonstration is needed")
+        # Without n_features the rows are demonstrations to fit; with it, states to classify.
+        what = "demonstration" if n_features is None else "state"
+        raise ValueError(f"{name} is empty: at least one {what} is needed")
     if n_features is not None and arr.shape[1] != n_features:
         raise ValueError(
             f"{name} has {arr.shape[1]} features per state, but the policy was fitted "
