@@ -440,7 +440,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         if self.novelty_ is not None and X.shape[0] >= _OVERLAP_ROWS and fast_enabled():
             # A large batch (a policy map) searches the nearest demonstrations in a second
             # thread while this one runs the classifier: both release the GIL, and the answer
-            # is the same. 10^6 states: 1.26 s -> 0.89-0.99 s on 2 cores (make bench).
+            # is the same. 10^6 states: 1.26 s -> 0.89-0.99 s on 2 cores (make bench); with the
+            # search from the cube index, 1.04-1.10 s in one thread, 0.60-0.69 s in two.
             pool = ThreadPoolExecutor(max_workers=1)
             search = pool.submit(self.novelty_.distance, X, exact=False)
             pool.shutdown(wait=False)
