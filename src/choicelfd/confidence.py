@@ -262,14 +262,13 @@ class _Cubes:
     """
 
     __slots__ = (
-        "_columns",
         "_dims",
         "_h",
         "_ids",
         "_lead",
+        "_listing",
         "_lo",
         "_points",
-        "_starts",
         "_strides",
     )
 
@@ -299,23 +298,23 @@ class _Cubes:
             lead = (lead[:, None] + np.array([-1, 0, 1]) * strides[j]).ravel()
         # The first id of each run and the first id past it, searched for in one call.
         self._lead = np.concatenate([lead - 1, lead + 2])
-        self._starts: tuple[int, NDArray[np.intp]] | None = None
-        self._columns: NDArray[np.float64] | None = None  # the sorted points feature by feature
+        self._listing: tuple[int, NDArray[np.intp], NDArray[np.float64]] | None = None
 
-    def list_cubes(self) -> bool:
-        """List where each cube's run of sorted points starts, for every cube number a state's
-        neighbourhood can reach, for :meth:`nearest_d2_many`; ``False`` where there are too
-        many cubes to list."""
-        if self._starts is None:
+    def listing(self) -> tuple[int, NDArray[np.intp], NDArray[np.float64]] | None:
+        """What :meth:`nearest_d2_many` reads, made on the first call: the number of the first
+        listed cube, where each cube's run of sorted points starts (for every cube number a
+        state's neighbourhood can reach, and one past the last) and the sorted points feature
+        by feature; ``None`` where there are too many cubes to list."""
+        if self._listing is None:
             pad = int(sum(self._strides))  # a neighbour one step below along every feature
             n_cubes = int(np.prod(self._dims))
             if n_cubes + 2 * pad > max(_BATCH_CUBES, 8 * self._ids.shape[0]):
-                return False
+                return None
             first = -pad
             numbers = np.arange(first, n_cubes + pad + 2, dtype=np.int64)
-            self._starts = (first, self._ids.searchsorted(numbers).astype(np.intp))
-            self._columns = np.ascontiguousarray(self._points.T)
-        return True
+            starts = self._ids.searchsorted(numbers).astype(np.intp)
+            self._listing = (first, starts, np.ascontiguousarray(self._points.T))
+        return self._listing
 
     def nearest_d2_many(self, X: NDArray[np.float64]) -> NDArray[np.float64] | None:
         """:meth:`nearest_d2` of every row of ``X`` (m, d) in whole-array operations, or
@@ -326,9 +325,10 @@ class _Cubes:
         array of (state, point) pairs; their squared distances are summed in cKDTree's order
         and reduced to each state's smallest.
         """
-        if not self.list_cubes() or self._starts is None or self._columns is None:
+        listing = self.listing()
+        if listing is None:
             return None
-        first, starts = self._starts
+        first, starts, columns = listing
         m, d = X.shape
         base = np.full(m, -first, dtype=np.int64)
         inside = np.ones(m, dtype=bool)
@@ -358,7 +358,7 @@ class _Cubes:
         state = np.repeat(np.arange(m), counts)
         d2 = np.zeros(total)
         for j in range(d):  # left to right: cKDTree's order below four features
-            diff = self._columns[j].take(pos)
+            diff = columns[j].take(pos)
             diff -= np.ascontiguousarray(X[:, j]).take(state)
             diff *= diff
             d2 += diff  # 0 + s is s: the first feature's square as it is
@@ -633,7 +633,7 @@ class NoveltyTest:
                 if _Cubes.fits(points, self.threshold, min_points=1):
                     cubes = _Cubes(points, self.threshold)
             # Listed now, not inside the first block's timing.
-            listed = cubes is not None and cubes.list_cubes()
+            listed = cubes is not None and cubes.listing() is not None
             self._batch = cubes if listed else False
         return self._batch if isinstance(self._batch, _Cubes) else None
 
