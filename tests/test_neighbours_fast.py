@@ -128,6 +128,90 @@ def test_one_query_gives_the_trees_neighbours(rng, n, d, ties):
         np.testing.assert_array_equal(np.sqrt(squared_distances(X[idx], q)), dist)
 
 
+@pytest.mark.parametrize(("d", "ties"), [(2, False), (2, True), (3, False), (8, False)])
+def test_an_eager_query_answers_as_the_others_do(rng, d, ties):
+    """A query told its neighbours will be read asks for them at once: the same distance and
+    neighbours as the scan, the tree, the nearest-first tree and the cube index give."""
+    from choicelfd.confidence import _Cubes
+
+    X = _points(rng, 5000, d, ties)
+    tests = []
+    for cols, first, cubes in [
+        (np.ascontiguousarray(X.T), False, False),
+        (None, False, False),
+        (None, True, False),
+        (None, True, True),
+        (None, False, True),
+    ]:
+        if cubes and d > 3:
+            continue
+        test = NoveltyTest(X, 2.0)
+        test._cols, test._nearest_first = cols, first
+        test._cubes = _Cubes(X, test.threshold) if cubes else None
+        tests.append(test)
+    tree = cKDTree(X)
+    h = tests[0].threshold
+    states = np.vstack([X[:20], X[20:40] + rng.normal(scale=h, size=(20, d)), X[:5] + 50 * h])
+    for q in states:
+        want_d, want_i = tree.query(q, k=12)
+        for test in tests:
+            for eager in (False, True):
+                query = test.query(q, 12, eager=eager)
+                assert query.distance == want_d[0]
+                dist, idx = query.nearest()
+                np.testing.assert_array_equal(dist, want_d)
+                if not ties:
+                    assert set(idx.tolist()) == set(want_i.tolist())
+
+
+@pytest.mark.parametrize(
+    ("share", "want"),
+    [
+        (0.0, (False, True, False)),  # the distance alone: one tree query for one neighbour
+        (0.3, (False, True, False)),
+        (0.9, (True, True, False)),  # most read neighbours: the scan gives both at once
+    ],
+)
+def test_the_layout_weighs_decisions_by_the_share_that_reads_neighbours(
+    rng, monkeypatch, share, want
+):
+    import choicelfd.confidence as confidence
+
+    X = _points(rng, 5000, 2, ties=False)
+    times = {"scan": 4.0, "scan_k": 5.0, "tree": 6.0, "one": 2.0, "cubes": 3.0}
+    monkeypatch.setattr(confidence, "_best_times", lambda runs: {r: times[r] for r in runs})
+    test = NoveltyTest(X, 2.0, neighbour_share=share)
+    test._cols = np.ascontiguousarray(X.T)
+    assert test._time_layout(X, None) == want
+    # the cube index answers the distance alone cheaper than a scan, dearer than one search
+    cubes = confidence._Cubes(X, test.threshold)
+    times["one"] = 3.5
+    chosen = test._time_layout(X, cubes)
+    assert chosen == ((False, True, True) if share < 0.5 else (True, True, False))
+
+
+def test_the_policy_times_its_queries_for_its_option_classes():
+    from choicelfd.choice import ClassShares
+    from choicelfd.datasets import make_random_band
+
+    X, y = make_random_band(3000, 3000, random_state=3)[:2]
+    policy = ConfidencePolicy(random_state=0).fit(X, y)
+    assert policy.option_classes_
+    members = np.isin(policy.train_labels_, list(policy._option_of_label))
+    assert policy.novelty_.layout.neighbour_share == pytest.approx(members.mean())
+    shares = ConfidencePolicy(random_state=0, choice=ClassShares()).fit(X, y)
+    assert shares.novelty_.layout.neighbour_share == 0.0
+    with pytest.raises(ValueError, match="neighbour_share"):
+        NoveltyTest(X, 2.0, neighbour_share=1.5)
+
+
+def test_a_layout_holds_while_the_share_that_reads_neighbours_stays(rng):
+    X = _points(rng, 6000, 2, ties=False)
+    layout = NoveltyTest(X, 2.0, neighbour_share=0.2).layout
+    assert layout.holds_for(6000, 2, 0.24) and layout.holds_for(6000, 2, 0.16)
+    assert not layout.holds_for(6000, 2, 0.3) and not layout.holds_for(6000, 2, 0.0)
+
+
 @pytest.mark.parametrize(("d", "ties"), [(1, False), (2, False), (2, True), (3, False)])
 def test_the_cubes_give_the_trees_nearest_distance_to_the_bit(rng, d, ties):
     """The cube index answers the nearest distance within the threshold as the tree does;
@@ -399,7 +483,7 @@ def test_a_held_layout_is_kept_without_timing(rng, monkeypatch):
     def never(*args, **kwargs):
         raise AssertionError("a held layout is not timed again")
 
-    monkeypatch.setattr(NoveltyTest, "_scan_is_faster", never)
+    monkeypatch.setattr(NoveltyTest, "_time_layout", never)
     monkeypatch.setattr(NoveltyTest, "_cubes_are_faster", never)
     for scan, cubes in [(True, False), (False, True), (False, False)]:
         given = replace(layout, scan=scan, cubes=cubes, nearest_first=False)
@@ -418,7 +502,9 @@ def test_a_layout_that_does_not_hold_is_timed_again(rng, monkeypatch, n, d):
     assert not layout.holds_for(n, d) and layout.holds_for(6700, 2)
     calls = []
     monkeypatch.setattr(
-        NoveltyTest, "_scan_is_faster", lambda self, X, k=12: calls.append(1) or False
+        NoveltyTest,
+        "_time_layout",
+        lambda self, X, cubes, k=12: calls.append(1) or (False, False, False),
     )
     Y = _points(rng, n, d, ties=False)
     NoveltyTest(Y, 2.0, layout=layout)
@@ -432,7 +518,7 @@ def test_a_retrain_keeps_the_last_fits_layout(monkeypatch):
     cache = FitCache()
     first = ConfidencePolicy(random_state=0).fit(X[:-1], y[:-1], fit_cache=cache)
     assert cache.query_layout == first.novelty_.layout
-    monkeypatch.setattr(NoveltyTest, "_scan_is_faster", lambda *a, **k: pytest.fail("timed"))
+    monkeypatch.setattr(NoveltyTest, "_time_layout", lambda *a, **k: pytest.fail("timed"))
     monkeypatch.setattr(NoveltyTest, "_cubes_are_faster", lambda *a, **k: pytest.fail("timed"))
     again = ConfidencePolicy(random_state=0).fit(X, y, fit_cache=cache)
     assert again.novelty_.layout.n_samples == X.shape[0]
@@ -446,3 +532,4 @@ def test_a_novelty_test_pickled_without_a_layout_rebuilds_it(rng):
     revived = NoveltyTest.__new__(NoveltyTest)
     revived.__setstate__(old)
     assert revived.layout == test.layout
+

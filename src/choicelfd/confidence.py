@@ -217,6 +217,9 @@ _MIN_BOUND = float(np.sqrt(np.finfo(np.float64).tiny))
 # points in 2-D) the scan won everywhere measured, and timing would cost more than it saves.
 _SCAN_BUDGET = 10_000
 _TREE_BEYOND = 4_000_000
+# A retrain keeps the last layout while the share of decisions that read neighbours moves by
+# at most this much (QueryLayout.holds_for).
+_SHARE_HOLDS = 0.05
 
 # Rows per KD-tree query in NoveltyTest.distance: its (rows,) distance and index arrays stay
 # near 4 MiB whatever the batch, and only the distances are kept.
@@ -258,7 +261,7 @@ class _Cubes:
     (``make bench``: decide with 10k-100k 2-D demonstrations). The squared distances are
     summed in cKDTree's order (:mod:`choicelfd._distances`: below four features, left to
     right), so they are the tree's to the bit. Chosen per policy by timing both, like the scan
-    (:meth:`NoveltyTest._scan_is_faster`).
+    (:meth:`NoveltyTest._time_layout`).
     """
 
     __slots__ = (
@@ -457,10 +460,17 @@ class QueryLayout:
     scan: bool
     nearest_first: bool
     cubes: bool
+    neighbour_share: float = 0.0
 
-    def holds_for(self, n: int, d: int) -> bool:
-        """Whether the choice carries over to ``n`` demonstrations in ``d`` features."""
-        return d == self.n_features and abs(n - self.n_samples) * 8 <= self.n_samples
+    def holds_for(self, n: int, d: int, neighbour_share: float = 0.0) -> bool:
+        """Whether the choice carries over to ``n`` demonstrations in ``d`` features, with
+        ``neighbour_share`` of the decisions reading the nearest demonstrations (within 0.05
+        of the share it was timed for)."""
+        return (
+            d == self.n_features
+            and abs(n - self.n_samples) * 8 <= self.n_samples
+            and abs(neighbour_share - self.neighbour_share) <= _SHARE_HOLDS
+        )
 
 
 class NoveltyTest:
@@ -493,6 +503,11 @@ class NoveltyTest:
     layout : QueryLayout, optional
         An earlier test's choice of how to answer queries (:attr:`layout`), kept where it
         holds (:meth:`QueryLayout.holds_for`) instead of timed again.
+    neighbour_share : float, default=0.0
+        The share of decisions expected to read the ``k`` nearest demonstrations as well as the
+        nearest distance (a policy passes the share of its demonstrations in option classes
+        whose choice rule reads neighbours). The ways of answering a query are timed and
+        weighed by it; only the time depends on it, never the answer.
 
     Attributes
     ----------
@@ -515,8 +530,12 @@ class NoveltyTest:
         quantile: float | None = None,
         groups: ArrayLike | None = None,
         layout: QueryLayout | None = None,
+        neighbour_share: float = 0.0,
     ) -> None:
         X = np.asarray(X, dtype=np.float64)
+        if not 0.0 <= neighbour_share <= 1.0:
+            raise ValueError(f"neighbour_share must be in [0, 1]; got {neighbour_share!r}")
+        self._neighbour_share = float(neighbour_share)
         if neighbours is not None and not neighbours.matches(X):
             raise ValueError("neighbours must be the nearest-neighbour table of X")
         if tree is None and neighbours is not None:
@@ -546,27 +565,29 @@ class NoveltyTest:
         self._cubes: _Cubes | None = None
         # The cube index of batch distances: None until the first batch, False where none fits.
         self._batch: _Cubes | bool | None = None
-        if layout is not None and not layout.holds_for(n, d):
+        if layout is not None and not layout.holds_for(n, d, self._neighbour_share):
             layout = None
-        if n > 0 and n * d <= _TREE_BEYOND:
-            self._cols = np.array(X.T, dtype=np.float64, order="C")
-            if n * (d + 4) > _SCAN_BUDGET:
-                if layout is not None:
-                    self._nearest_first = layout.nearest_first
-                    scan = layout.scan
-                else:
-                    scan = self._scan_is_faster(X)
-                if not scan:
-                    self._cols = None
+        # The cube index, built where it could be chosen.
+        cubes = None
         if (
-            self._cols is None
-            and self._tree is not None
+            self._tree is not None
             and (layout is None or layout.cubes)
             and _Cubes.fits(X, self.threshold)
         ):
             cubes = _Cubes(X, self.threshold)
-            if layout is not None or self._cubes_are_faster(X, cubes):
-                self._cubes = cubes
+        if n > 0 and n * d <= _TREE_BEYOND:
+            self._cols = np.array(X.T, dtype=np.float64, order="C")
+            if n * (d + 4) > _SCAN_BUDGET:
+                if layout is not None:
+                    scan, self._nearest_first = layout.scan, layout.nearest_first
+                    by_cubes = layout.cubes
+                else:
+                    scan, self._nearest_first, by_cubes = self._time_layout(X, cubes)
+                if not scan:
+                    self._cols = None
+                    self._cubes = cubes if by_cubes else None
+        elif cubes is not None and (layout is not None or self._cubes_are_faster(X, cubes)):
+            self._cubes = cubes
 
     @property
     def tree(self) -> cKDTree | None:
@@ -582,16 +603,31 @@ class NoveltyTest:
             scan=self._cols is not None,
             nearest_first=self._nearest_first,
             cubes=self._cubes is not None,
+            neighbour_share=self._neighbour_share,
         )
 
-    def _scan_is_faster(self, X: NDArray[np.float64], k: int = 12) -> bool:
-        """Time a scan and a tree query for a few demonstrations (best of two rounds each)."""
-        probes = X[np.linspace(0, X.shape[0] - 1, 4).astype(np.intp)]
+    def _time_layout(
+        self, X: NDArray[np.float64], cubes: _Cubes | None, k: int = 12
+    ) -> tuple[bool, bool, bool]:
+        """Time the ways of answering a query on a few demonstrations (best of two rounds
+        each) and keep the one a decision costs least by: (scan, nearest first, cubes).
+
+        Decisions are weighed as ``neighbour_share`` of them read the ``k`` nearest
+        demonstrations as well as the nearest distance. A scan answers both at once (the ``k``
+        by partitioning its distances). The tree answers the distance alone with one query,
+        for one neighbour when it asks for the nearest first, and the ``k`` with one query for
+        them (``NoveltyTest.query(eager=True)``); the cube index answers the distance alone.
+        """
+        probes = X[np.linspace(0, X.shape[0] - 1, 8).astype(np.intp)]
         cols, tree = self._cols, self._tree
         assert cols is not None and tree is not None
         kk = min(k, X.shape[0] - 1)
 
         def scan() -> None:
+            for p in probes:
+                squared_distances_cols(cols, p).min()
+
+        def scan_k() -> None:
             for p in probes:
                 squared_distances_cols(cols, p).argpartition(kk)
 
@@ -603,9 +639,25 @@ class NoveltyTest:
             for p in probes:
                 tree.query(p, k=1)
 
-        best = _best_times({"scan": scan, "tree": search, "one": search_one})
-        self._nearest_first = best["tree"] > 2.0 * best["one"]
-        return best["scan"] < best["tree"]
+        runs = {"scan": scan, "scan_k": scan_k, "tree": search, "one": search_one}
+        if cubes is not None:
+
+            def look_up() -> None:
+                for p in probes:
+                    cubes.nearest_d2(p)
+
+            runs["cubes"] = look_up
+        t = _best_times(runs)
+        share = self._neighbour_share
+        cost = {
+            "scan": (1.0 - share) * t["scan"] + share * t["scan_k"],
+            "tree": t["tree"],
+            "nearest_first": (1.0 - share) * t["one"] + share * t["tree"],
+        }
+        if cubes is not None:
+            cost["cubes"] = (1.0 - share) * t["cubes"] + share * t["tree"]
+        best = min(cost, key=cost.__getitem__)
+        return best == "scan", cost["nearest_first"] < cost["tree"], best == "cubes"
 
     def _distance_from_cubes(
         self, X: NDArray[np.float64], cubes: _Cubes, out: NDArray[np.float64]
@@ -648,6 +700,7 @@ class NoveltyTest:
     def __setstate__(self, state: dict[str, object]) -> None:
         kept = bool(state.pop("_cubes", False))  # a test pickled before the index had none
         state.setdefault("_batch", None)
+        state.setdefault("_neighbour_share", 0.0)  # a test pickled before the share
         self.__dict__.update(state)
         tree = self._tree
         self._cubes = (
@@ -716,8 +769,12 @@ class NoveltyTest:
         """
         return self.query(x, k).nearest()
 
-    def query(self, x: NDArray[np.float64], k: int = 1) -> NearestQuery:
+    def query(self, x: NDArray[np.float64], k: int = 1, *, eager: bool = False) -> NearestQuery:
         """One state's nearest demonstrations, for the distance and up to ``k`` neighbours.
+
+        ``eager`` says the ``k`` neighbours will be read: a test that would answer the distance
+        first (from the cube index, or a tree query for one neighbour) asks the tree for the
+        ``k`` at once, and reads the distance from them.
 
         For few points one ``cKDTree.query`` is mostly call overhead, so while
         ``n_samples * (n_features + 4) <= 10,000`` the points are scanned (feature by feature,
@@ -727,7 +784,7 @@ class NoveltyTest:
         between, whichever of the two was faster on a few demonstrations when the test was
         built (measurements at ``_SCAN_BUDGET``; ``make bench``). The answer is the same.
         """
-        return NearestQuery(self, x, min(int(k), self.n_samples))
+        return NearestQuery(self, x, min(int(k), self.n_samples), eager=eager)
 
     def is_novel(self, distance: ArrayLike) -> NDArray[np.bool_]:
         """Whether each distance exceeds the threshold."""
@@ -747,13 +804,19 @@ class NearestQuery:
 
     __slots__ = ("_d2", "_k", "_result", "_test", "_x", "distance")
 
-    def __init__(self, test: NoveltyTest, x: NDArray[np.float64], k: int) -> None:
+    def __init__(
+        self, test: NoveltyTest, x: NDArray[np.float64], k: int, *, eager: bool = False
+    ) -> None:
         self._test, self._x, self._k = test, x, k
         self._result: tuple[NDArray[np.float64], NDArray[np.intp]] | None = None
         self._d2: NDArray[np.float64] | None = None
         if test._cols is not None and k >= 1:
             self._d2 = squared_distances_cols(test._cols, x)
             self.distance = float(np.sqrt(self._d2.min()))
+            return
+        if eager and k > 1 and test._tree is not None:  # the k neighbours will be read
+            self._result = self._tree_query(k)
+            self.distance = float(self._result[0][0])
             return
         if test._cubes is not None and k >= 1:
             # The nearest distance from the cubes when it is within the threshold (the k

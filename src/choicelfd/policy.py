@@ -317,7 +317,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         wanted = 1 if self.options is None else int(self.options.neighbours())
         table = nearest_neighbours(X, wanted, cache.neighbours)
         cache.neighbours = table
-        dm = self.distance_multiplier
         self.groups_ = None if groups is None else np.asarray(groups)
         if self.groups_ is not None and self.groups_.shape != (X.shape[0],):
             raise ValueError(
@@ -327,19 +326,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.corrects_ = (
             None if corrects is None else _correct_codes(corrects, code_of, len(y_list))
         )
-        self.novelty_ = None
-        if dm is not None:
-            self.novelty_ = NoveltyTest(
-                X,
-                dm,
-                neighbours=table,
-                quantile=self.novelty_quantile,
-                groups=groups,
-                layout=cache.query_layout,
-            )
-            cache.query_layout = self.novelty_.layout
         self.spacing_ = float(table.mean_distance)
-        tree = table.tree if self.novelty_ is None else self.novelty_.tree
+        tree = table.tree
         if tree is None:  # a table updated point by point holds none
             tree = cKDTree(X)
         self.neighbourhood_ = Neighbourhood(
@@ -396,11 +384,33 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._actions = list(actions)
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
+        self.novelty_ = None
+        if self.distance_multiplier is not None:
+            # Built once the option classes are known: the test times its ways of answering a
+            # query against the share of decisions that read the nearest demonstrations too.
+            self.novelty_ = NoveltyTest(
+                X,
+                self.distance_multiplier,
+                tree,
+                neighbours=table,
+                quantile=self.novelty_quantile,
+                groups=groups,
+                layout=cache.query_layout,
+                neighbour_share=self._neighbour_share(train, option_labels),
+            )
+            cache.query_layout = self.novelty_.layout
         self._prepare_decide()
         logger.debug(
             "fitted %d points: %s, complete=%s", len(X), self.label_names_, self.is_complete_
         )
         return self
+
+    def _neighbour_share(self, train: NDArray[np.intp], option_labels: list[int]) -> float:
+        """The share of demonstrations whose decision reads their nearest demonstrations: those
+        in an option class, where the choice rule reads neighbours."""
+        if not option_labels or self.choice.neighbours() < 1 or train.size == 0:
+            return 0.0
+        return float(np.isin(train, option_labels).mean())
 
     def _prepare_decide(self) -> None:
         """Precompute what the single-state path of decide() looks up (see decide)."""
@@ -550,7 +560,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             distance, novel = float("inf"), False
         else:
             if fast:  # one query for the novelty test and the neighbour weights
-                query = self.novelty_.query(x1, self._query_k)
+                # a state in an option class whose rule reads neighbours asks for them at once
+                eager = k in self._option_of_label and self.choice.neighbours() > 0
+                query = self.novelty_.query(x1, self._query_k, eager=eager)
                 distance = query.distance
             else:
                 distance = float(self.novelty_.distance(x)[0])
