@@ -167,9 +167,9 @@ def test_an_eager_query_answers_as_the_others_do(rng, d, ties):
 @pytest.mark.parametrize(
     ("share", "want"),
     [
-        (0.0, (False, True, False)),  # the distance alone: one tree query for one neighbour
-        (0.3, (False, True, False)),
-        (0.9, (True, True, False)),  # most read neighbours: the scan gives both at once
+        (0.0, (False, False)),  # the distance alone: one tree query for the nearest
+        (0.3, (False, False)),
+        (0.9, (True, False)),  # most read neighbours: the scan gives both at once
     ],
 )
 def test_the_layout_weighs_decisions_by_the_share_that_reads_neighbours(
@@ -187,7 +187,7 @@ def test_the_layout_weighs_decisions_by_the_share_that_reads_neighbours(
     cubes = confidence._Cubes(X, test.threshold)
     times["one"] = 3.5
     chosen = test._time_layout(X, cubes)
-    assert chosen == ((False, True, True) if share < 0.5 else (True, True, False))
+    assert chosen == ((False, True) if share < 0.5 else (True, False))
 
 
 def test_the_policy_times_its_queries_for_its_option_classes():
@@ -504,7 +504,7 @@ def test_a_layout_that_does_not_hold_is_timed_again(rng, monkeypatch, n, d):
     monkeypatch.setattr(
         NoveltyTest,
         "_time_layout",
-        lambda self, X, cubes, k=12: calls.append(1) or (False, False, False),
+        lambda self, X, cubes, k=12: calls.append(1) or (False, False),
     )
     Y = _points(rng, n, d, ties=False)
     NoveltyTest(Y, 2.0, layout=layout)

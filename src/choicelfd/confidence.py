@@ -558,9 +558,10 @@ class NoveltyTest:
         n, d = X.shape
         # The points feature by feature, for the scan of query().
         self._cols: NDArray[np.float64] | None = None
-        # Whether a tree query for one neighbour is much cheaper than for twelve (many
-        # dimensions): then a query asks for one first and for k only when they are needed.
-        self._nearest_first = False
+        # Whether a query the tree answers asks for the nearest first and for k only when they
+        # are read. One neighbour costs the tree no more than k, and a decision known to read
+        # the k asks for them at once (eager), so it does (QueryLayout keeps it).
+        self._nearest_first = True
         # The cube index, where it answers a state's nearest distance faster than the tree.
         self._cubes: _Cubes | None = None
         # The cube index of batch distances: None until the first batch, False where none fits.
@@ -582,7 +583,7 @@ class NoveltyTest:
                     scan, self._nearest_first = layout.scan, layout.nearest_first
                     by_cubes = layout.cubes
                 else:
-                    scan, self._nearest_first, by_cubes = self._time_layout(X, cubes)
+                    scan, by_cubes = self._time_layout(X, cubes)
                 if not scan:
                     self._cols = None
                     self._cubes = cubes if by_cubes else None
@@ -608,15 +609,15 @@ class NoveltyTest:
 
     def _time_layout(
         self, X: NDArray[np.float64], cubes: _Cubes | None, k: int = 12
-    ) -> tuple[bool, bool, bool]:
+    ) -> tuple[bool, bool]:
         """Time the ways of answering a query on a few demonstrations (best of two rounds
-        each) and keep the one a decision costs least by: (scan, nearest first, cubes).
+        each) and keep the one a decision costs least by: (scan, cubes).
 
         Decisions are weighed as ``neighbour_share`` of them read the ``k`` nearest
         demonstrations as well as the nearest distance. A scan answers both at once (the ``k``
-        by partitioning its distances). The tree answers the distance alone with one query,
-        for one neighbour when it asks for the nearest first, and the ``k`` with one query for
-        them (``NoveltyTest.query(eager=True)``); the cube index answers the distance alone.
+        by partitioning its distances). The tree answers the distance alone with one query for
+        the nearest, and the ``k`` with one query for them (``NoveltyTest.query(eager=True)``);
+        the cube index answers the distance alone.
         """
         probes = X[np.linspace(0, X.shape[0] - 1, 8).astype(np.intp)]
         cols, tree = self._cols, self._tree
@@ -651,13 +652,12 @@ class NoveltyTest:
         share = self._neighbour_share
         cost = {
             "scan": (1.0 - share) * t["scan"] + share * t["scan_k"],
-            "tree": t["tree"],
-            "nearest_first": (1.0 - share) * t["one"] + share * t["tree"],
+            "tree": (1.0 - share) * t["one"] + share * t["tree"],
         }
         if cubes is not None:
             cost["cubes"] = (1.0 - share) * t["cubes"] + share * t["tree"]
         best = min(cost, key=cost.__getitem__)
-        return best == "scan", cost["nearest_first"] < cost["tree"], best == "cubes"
+        return best == "scan", best == "cubes"
 
     def _distance_from_cubes(
         self, X: NDArray[np.float64], cubes: _Cubes, out: NDArray[np.float64]
@@ -796,10 +796,11 @@ class NearestQuery:
 
     Made by :meth:`NoveltyTest.query`. :attr:`distance` is the nearest one's distance;
     :meth:`nearest` the ``k`` nearest, sorted, partitioned from the same scan or read from the
-    same tree query. Where a tree search for ``k`` costs more than twice one for a single
-    neighbour (measured when the test is built; in 16-32 features on the obstacle states it
-    cost 3-6x), the tree is asked for the nearest first and for ``k`` only if :meth:`nearest`
-    is called (an option class or a novel state), so most decisions pay for one neighbour.
+    same tree query. The tree is asked for the nearest first and for ``k`` only if
+    :meth:`nearest` is called (a novel state), so most decisions pay for one neighbour (in
+    16-32 features on the obstacle states a search for twelve cost 3-6x one for the nearest); a
+    query made ``eager`` (a state in an option class whose rule reads neighbours) asks for the
+    ``k`` at once.
     """
 
     __slots__ = ("_d2", "_k", "_result", "_test", "_x", "distance")
