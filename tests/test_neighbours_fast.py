@@ -532,4 +532,3 @@ def test_a_novelty_test_pickled_without_a_layout_rebuilds_it(rng):
     revived = NoveltyTest.__new__(NoveltyTest)
     revived.__setstate__(old)
     assert revived.layout == test.layout
-
