@@ -205,6 +205,32 @@ def test_the_policy_times_its_queries_for_its_option_classes():
         NoveltyTest(X, 2.0, neighbour_share=1.5)
 
 
+def test_a_layout_chosen_later_answers_the_same_before_and_after(rng, monkeypatch):
+    X = _points(rng, 6000, 2, ties=False)
+    test = NoveltyTest(X, 2.0, neighbour_share=None)
+    states = np.vstack([X[:10] + 0.01, rng.normal(size=(10, 2)) * 60])
+    before = [(test.query(q, 12).distance, test.query(q, 12).nearest()[0]) for q in states]
+    assert test._cols is not None  # it scans until the choice is made
+    calls = []
+    monkeypatch.setattr(
+        NoveltyTest,
+        "_time_layout",
+        lambda self, X, cubes, k=12: calls.append(cubes is not None) or (False, True),
+    )
+    test.choose_layout(0.3)
+    assert calls == [True] and test._cols is None and test._cubes is not None
+    assert test.layout.neighbour_share == 0.3
+    for q, (dist, near) in zip(states, before, strict=True):
+        for eager in (False, True):
+            query = test.query(q, 12, eager=eager)
+            assert query.distance == dist
+            np.testing.assert_array_equal(query.nearest()[0], near)
+    with pytest.raises(ValueError, match="chosen already"):
+        test.choose_layout(0.3)
+    with pytest.raises(ValueError, match="neighbour_share"):
+        NoveltyTest(X, 2.0, neighbour_share=None).choose_layout(-0.1)
+
+
 def test_a_layout_holds_while_the_share_that_reads_neighbours_stays(rng):
     X = _points(rng, 6000, 2, ties=False)
     layout = NoveltyTest(X, 2.0, neighbour_share=0.2).layout

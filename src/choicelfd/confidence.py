@@ -445,6 +445,11 @@ def _best_times(runs: dict[str, Callable[[], None]]) -> dict[str, float]:
     return best
 
 
+def _check_share(share: float) -> None:
+    if not 0.0 <= share <= 1.0:
+        raise ValueError(f"neighbour_share must be in [0, 1]; got {share!r}")
+
+
 @dataclass(frozen=True)
 class QueryLayout:
     """How a :class:`NoveltyTest` answers a state's nearest distance, as it chose by timing.
@@ -503,11 +508,12 @@ class NoveltyTest:
     layout : QueryLayout, optional
         An earlier test's choice of how to answer queries (:attr:`layout`), kept where it
         holds (:meth:`QueryLayout.holds_for`) instead of timed again.
-    neighbour_share : float, default=0.0
+    neighbour_share : float or None, default=0.0
         The share of decisions expected to read the ``k`` nearest demonstrations as well as the
         nearest distance (a policy passes the share of its demonstrations in option classes
         whose choice rule reads neighbours). The ways of answering a query are timed and
-        weighed by it; only the time depends on it, never the answer.
+        weighed by it; only the time depends on it, never the answer. ``None`` leaves the
+        choice to :meth:`choose_layout`.
 
     Attributes
     ----------
@@ -530,12 +536,12 @@ class NoveltyTest:
         quantile: float | None = None,
         groups: ArrayLike | None = None,
         layout: QueryLayout | None = None,
-        neighbour_share: float = 0.0,
+        neighbour_share: float | None = 0.0,
     ) -> None:
         X = np.asarray(X, dtype=np.float64)
-        if not 0.0 <= neighbour_share <= 1.0:
-            raise ValueError(f"neighbour_share must be in [0, 1]; got {neighbour_share!r}")
-        self._neighbour_share = float(neighbour_share)
+        if neighbour_share is not None:
+            _check_share(neighbour_share)
+        self._neighbour_share = 0.0
         if neighbours is not None and not neighbours.matches(X):
             raise ValueError("neighbours must be the nearest-neighbour table of X")
         if tree is None and neighbours is not None:
@@ -566,7 +572,8 @@ class NoveltyTest:
         self._cubes: _Cubes | None = None
         # The cube index of batch distances: None until the first batch, False where none fits.
         self._batch: _Cubes | bool | None = None
-        if layout is not None and not layout.holds_for(n, d, self._neighbour_share):
+        # The layout's share is checked when the share is known (choose_layout).
+        if layout is not None and not layout.holds_for(n, d, layout.neighbour_share):
             layout = None
         # The cube index, built where it could be chosen.
         cubes = None
@@ -576,19 +583,48 @@ class NoveltyTest:
             and _Cubes.fits(X, self.threshold)
         ):
             cubes = _Cubes(X, self.threshold)
+        # Between a scan and the tree (or cubes), the choice waits for the share of decisions
+        # that read neighbours; until it is made, queries scan (the same answers).
+        self._pending: tuple[NDArray[np.float64], QueryLayout | None, _Cubes | None] | None = None
+        self._chosen = False
         if n > 0 and n * d <= _TREE_BEYOND:
             self._cols = np.array(X.T, dtype=np.float64, order="C")
             if n * (d + 4) > _SCAN_BUDGET:
-                if layout is not None:
-                    scan, self._nearest_first = layout.scan, layout.nearest_first
-                    by_cubes = layout.cubes
-                else:
-                    scan, by_cubes = self._time_layout(X, cubes)
-                if not scan:
-                    self._cols = None
-                    self._cubes = cubes if by_cubes else None
+                self._pending = (X, layout, cubes)
         elif cubes is not None and (layout is not None or self._cubes_are_faster(X, cubes)):
             self._cubes = cubes
+        if neighbour_share is not None:
+            self.choose_layout(neighbour_share)
+
+    def choose_layout(self, neighbour_share: float) -> None:
+        """Choose how queries are answered, for decisions of which ``neighbour_share`` read
+        the nearest demonstrations too (see ``neighbour_share``); a test made with
+        ``neighbour_share=None`` waits for this call (a policy makes it once its option
+        classes are known, and builds the test before them, beside the option finder's forest).
+        """
+        if self._chosen:
+            raise ValueError(
+                "this novelty test's layout is chosen already (made with a neighbour_share)"
+            )
+        _check_share(neighbour_share)
+        self._chosen = True
+        self._neighbour_share = float(neighbour_share)
+        if self._pending is None:
+            return
+        X, layout, cubes = self._pending
+        self._pending = None
+        n, d = X.shape
+        if layout is not None and not layout.holds_for(n, d, self._neighbour_share):
+            layout = None
+        if layout is not None:
+            scan, self._nearest_first, by_cubes = layout.scan, layout.nearest_first, layout.cubes
+        else:
+            if cubes is None and self._tree is not None and _Cubes.fits(X, self.threshold):
+                cubes = _Cubes(X, self.threshold)
+            scan, by_cubes = self._time_layout(X, cubes)
+        if not scan:
+            self._cols = None
+            self._cubes = cubes if by_cubes else None
 
     @property
     def tree(self) -> cKDTree | None:
@@ -695,12 +731,15 @@ class NoveltyTest:
         state = self.__dict__.copy()
         state["_cubes"] = self._cubes is not None
         state["_batch"] = None
+        state["_pending"] = None  # a choice still to make: the test keeps scanning
         return state
 
     def __setstate__(self, state: dict[str, object]) -> None:
         kept = bool(state.pop("_cubes", False))  # a test pickled before the index had none
         state.setdefault("_batch", None)
         state.setdefault("_neighbour_share", 0.0)  # a test pickled before the share
+        state.setdefault("_pending", None)
+        state.setdefault("_chosen", True)
         self.__dict__.update(state)
         tree = self._tree
         self._cubes = (

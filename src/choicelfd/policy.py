@@ -330,6 +330,20 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         tree = table.tree
         if tree is None:  # a table updated point by point holds none
             tree = cKDTree(X)
+        self.novelty_ = None
+        if self.distance_multiplier is not None:
+            # Built now, beside the option finder's forest; how it answers queries is chosen
+            # once the option classes are known (choose_layout, below).
+            self.novelty_ = NoveltyTest(
+                X,
+                self.distance_multiplier,
+                tree,
+                neighbours=table,
+                quantile=self.novelty_quantile,
+                groups=groups,
+                layout=cache.query_layout,
+                neighbour_share=None,
+            )
         self.neighbourhood_ = Neighbourhood(
             tree, y_codes, list(actions), self.spacing_, dict(code_of)
         )
@@ -384,20 +398,10 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._actions = list(actions)
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
-        self.novelty_ = None
-        if self.distance_multiplier is not None:
-            # Built once the option classes are known: the test times its ways of answering a
-            # query against the share of decisions that read the nearest demonstrations too.
-            self.novelty_ = NoveltyTest(
-                X,
-                self.distance_multiplier,
-                tree,
-                neighbours=table,
-                quantile=self.novelty_quantile,
-                groups=groups,
-                layout=cache.query_layout,
-                neighbour_share=self._neighbour_share(train, option_labels),
-            )
+        if self.novelty_ is not None:
+            # Its ways of answering a query weighed by the share of decisions that read the
+            # nearest demonstrations too.
+            self.novelty_.choose_layout(self._neighbour_share(train, option_labels))
             cache.query_layout = self.novelty_.layout
         self._prepare_decide()
         logger.debug(
