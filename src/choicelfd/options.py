@@ -103,6 +103,25 @@ def label_name(label: frozenset[Hashable], order: Sequence[Hashable]) -> str:
     return option_name(label, order)
 
 
+def draw_by_weights(
+    acts: Sequence[Hashable], p: Sequence[float], total: float, rng: np.random.Generator
+) -> Hashable:
+    """One of ``acts``, drawn with probability ``p / total`` (positive ``total``).
+
+    ``rng.choice(len(acts), p=p / total)``, step by step: the same sequential cumulative sum,
+    the same single ``rng.random()`` and the same search (side="right"), so the same draw to
+    the bit (tested), in plain floats: 1.5 µs where ``choice`` takes 7 (its checks on ``p``
+    dominate one draw of a few actions).
+    """
+    cdf, run = [], 0.0
+    for w in p:
+        run += w / total
+        cdf.append(run)
+    u = rng.random()
+    last = cdf[-1]
+    return acts[sum(c / last <= u for c in cdf)]
+
+
 @dataclass(frozen=True, eq=False)
 class OptionClass:
     """A region where several actions were demonstrated and any of them may be taken.
@@ -174,17 +193,7 @@ class OptionClass:
         total = sum(p)
         if not total > 0:
             p, total = [1.0] * len(acts), float(len(acts))
-        # ``rng.choice(len(acts), p=p / total)``, step by step: the same sequential cumulative
-        # sum, the same single ``rng.random()`` and the same search (side="right"), so the same
-        # draw to the bit (tested), in plain floats: 1.5 µs where ``choice`` takes 7 (its checks
-        # on ``p`` dominate one draw of a few actions).
-        cdf, run = [], 0.0
-        for w in p:
-            run += w / total
-            cdf.append(run)
-        u = rng.random()
-        last = cdf[-1]
-        return acts[sum(c / last <= u for c in cdf)]
+        return draw_by_weights(acts, p, total, rng)
 
     def __reduce__(self) -> tuple[Any, ...]:
         # A mappingproxy does not pickle: the weights travel as a dict and are wrapped again, so

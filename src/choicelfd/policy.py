@@ -69,6 +69,7 @@ from choicelfd.options import (
     OptionClass,
     OptionFinder,
     action_shares,
+    draw_by_weights,
     fit_labels,
     label_name,
 )
@@ -667,14 +668,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         if not total > 0:  # no neighbour weighs in: the class-wide shares
             return self._option_of_label[k].choose(rng)
         p = [v / total for v in w]
-        total = sum(p)
-        cdf, run = [], 0.0
-        for v in p:
-            run += v / total
-            cdf.append(run)
-        u = rng.random()
-        last = cdf[-1]
-        return acts[sum(c / last <= u for c in cdf)]
+        return draw_by_weights(acts, p, sum(p), rng)
 
     def _base_label(self, X: NDArray[np.float64]) -> NDArray[np.intp]:
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
