@@ -69,7 +69,6 @@ from choicelfd.options import (
     OptionClass,
     OptionFinder,
     action_shares,
-    draw_by_weights,
     fit_labels,
     label_name,
 )
@@ -432,7 +431,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._option_cdf = {k: opt.cdf() for k, opt in self._option_of_label.items()}
         # For the default rule (exactly NeighbourShares: a subclass may weigh otherwise), each
         # option label's actions in the order its draw reads them and their codes in the
-        # neighbourhood's shares: decide() draws with them in place (_draw_by_neighbours).
+        # neighbourhood's shares: decide() draws with them in place (NeighbourShares.draw_at).
         near = self.neighbourhood_
         self._near_draw = (
             {
@@ -596,11 +595,14 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         else:
             choices = self.labels_[k]
             option = self._option_of_label.get(k)
-            near = getattr(self, "_near_draw", None) if fast and commitment is None else None
+            near = self._near_draw if fast and commitment is None else None
             if option is None:
                 action = next(iter(choices))
             elif near is not None:
-                action = self._draw_by_neighbours(k, near[k], x1, query, rng)
+                picker = self.choice_rng_ if rng is None else rng
+                drawn = self.choice.draw_at(self, *near[k], x1, query, picker)
+                # no neighbour weighs in: the class-wide shares, as option_at gives them
+                action = option.choose(picker) if drawn is None else drawn
             else:
                 option, class_wide = self.choice.option_at(self, option, x, query)
                 fast = fast and class_wide
@@ -646,29 +648,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             acts, cdf = self._option_cdf[k]
             return acts[int(cdf.searchsorted(rng.random(), side="right"))], choices
         return option.choose(rng), choices
-
-    def _draw_by_neighbours(
-        self,
-        k: int,
-        near: tuple[list[Hashable], list[int]],
-        x1: NDArray[np.float64],
-        query: NearestQuery | None,
-        rng: np.random.Generator | None,
-    ) -> Hashable:
-        """The action drawn in option label ``k`` by its neighbours' shares, free of any
-        commitment: ``NeighbourShares.option_at`` and ``OptionClass.choose`` step by step, in
-        plain floats, without the reweighted class they build (the same action from the same
-        stream, tested; 43-50 against 58-73 µs of a decision in an option class, shares
-        included, measured with 1k and 10k demonstrations)."""
-        rng = self.choice_rng_ if rng is None else rng
-        acts, codes = near
-        share = self.neighbourhood_.shares(x1, self.choice.k, query).tolist()
-        w = [share[c] for c in codes]
-        total = sum(w)
-        if not total > 0:  # no neighbour weighs in: the class-wide shares
-            return self._option_of_label[k].choose(rng)
-        p = [v / total for v in w]
-        return draw_by_weights(acts, p, sum(p), rng)
 
     def _base_label(self, X: NDArray[np.float64]) -> NDArray[np.intp]:
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
