@@ -369,6 +369,11 @@ class _Cubes:
         np.minimum.at(out, state, d2)
         return out
 
+    @classmethod
+    def of(cls, X: NDArray[np.float64], h: float, min_points: int = _CELL_MIN) -> _Cubes | None:
+        """The cube index of ``X`` with side ``h``, or ``None`` where it does not :meth:`fits`."""
+        return cls(X, h) if cls.fits(X, h, min_points) else None
+
     @staticmethod
     def fits(X: NDArray[np.float64], h: float, min_points: int = _CELL_MIN) -> bool:
         """Whether cubes of side ``h`` can index ``X`` (few features, at least ``min_points``
@@ -577,12 +582,8 @@ class NoveltyTest:
             layout = None
         # The cube index, built where it could be chosen.
         cubes = None
-        if (
-            self._tree is not None
-            and (layout is None or layout.cubes)
-            and _Cubes.fits(X, self.threshold)
-        ):
-            cubes = _Cubes(X, self.threshold)
+        if self._tree is not None and (layout is None or layout.cubes):
+            cubes = _Cubes.of(X, self.threshold)
         # Between a scan and the tree (or cubes), the choice waits for the share of decisions
         # that read neighbours; until it is made, queries scan (the same answers).
         self._pending: tuple[NDArray[np.float64], QueryLayout | None, _Cubes | None] | None = None
@@ -619,8 +620,8 @@ class NoveltyTest:
         if layout is not None:
             scan, self._nearest_first, by_cubes = layout.scan, layout.nearest_first, layout.cubes
         else:
-            if cubes is None and self._tree is not None and _Cubes.fits(X, self.threshold):
-                cubes = _Cubes(X, self.threshold)
+            if cubes is None and self._tree is not None:
+                cubes = _Cubes.of(X, self.threshold)
             scan, by_cubes = self._time_layout(X, cubes)
         if not scan:
             self._cols = None
@@ -717,9 +718,7 @@ class NoveltyTest:
             cubes = self._cubes
             tree = self._tree
             if cubes is None and tree is not None:
-                points = np.asarray(tree.data)
-                if _Cubes.fits(points, self.threshold, min_points=1):
-                    cubes = _Cubes(points, self.threshold)
+                cubes = _Cubes.of(np.asarray(tree.data), self.threshold, min_points=1)
             # Listed now, not inside the first block's timing.
             listed = cubes is not None and cubes.listing() is not None
             self._batch = cubes if listed else False
