@@ -6,6 +6,10 @@ autosummary, numpydoc) of ``choicelfd.__all__`` and of its subpackages' ``__all_
 
 from __future__ import annotations
 
+import re
+from typing import Any
+
+import choicelfd
 from choicelfd import __version__
 
 project = "choicelfd"
@@ -38,7 +42,10 @@ myst_enable_extensions = ["colon_fence"]
 # The API reference: a page per public object, members as their module's __all__ lists them.
 autosummary_generate = True
 autosummary_ignore_module_all = False
-autodoc_default_options = {"members": True, "inherited-members": False, "show-inheritance": True}
+# A subpackage's page links the names it shares with the top level instead of documenting
+# them twice.
+autosummary_context = {"top_level": [n for n in choicelfd.__all__ if not n.startswith("_")]}
+autodoc_default_options = {"members": True, "show-inheritance": True}
 autodoc_typehints = "none"  # numpydoc's Parameters sections carry the types
 autodoc_member_order = "bysource"
 autoclass_content = "class"
@@ -60,3 +67,21 @@ html_theme_options = {
     "sidebar_width": "250px",
 }
 html_sidebars = {"**": ["about.html", "navigation.html", "relations.html", "searchbox.html"]}
+
+
+def _skip_member(
+    app: object, what: str, name: str, obj: object, skip: bool, options: object
+) -> bool:
+    """Leave out scikit-learn's generated metadata-routing setters (``set_fit_request`` ...).
+
+    scikit-learn adds them to every estimator class with a descriptor; they are its machinery,
+    documented there, not this library's API.
+    """
+    return skip or bool(_SK_REQUEST.fullmatch(name))
+
+
+_SK_REQUEST = re.compile(r"set_\w+_request")
+
+
+def setup(app: Any) -> None:
+    app.connect("autodoc-skip-member", _skip_member)

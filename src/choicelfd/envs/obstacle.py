@@ -63,7 +63,7 @@ _BAND_COLOUR = (236, 236, 226)
 class ObstacleAvoidanceEnv(gym.Env[NDArray[np.float32], np.int64]):
     """A small humanoid walks past a post, sidestepping it left or right.
 
-    ## Description
+    .. rubric:: Description
 
     The domain of Chernova & Veloso (IROS 2008), section III: a Sony QRIO humanoid is taught to
     navigate around a coloured post in its path. Each action moves the robot about 10 cm; the
@@ -77,20 +77,22 @@ class ObstacleAvoidanceEnv(gym.Env[NDArray[np.float32], np.int64]):
     unit and physical reason: step 100 mm, post radius 50 mm, QRIO half-width 135 mm and half-depth
     95 mm, so contact when ``|x| < 145`` and ``|y| < 185``; a teacher passes at ``|y| >= 235``.
 
-    ## Action Space
+    .. rubric:: Action Space
 
     ``Discrete(3)``, named by :class:`~choicelfd.envs.Action`:
 
-    | Num | Action | Displacement (mm)  |
-    |-----|--------|--------------------|
-    | 0   | F      | ``x -= 100``       |
-    | 1   | L      | ``y += 100``       |
-    | 2   | R      | ``y -= 100``       |
+    ===  ======  =================
+    Num  Action  Displacement (mm)
+    ===  ======  =================
+    0    F       ``x -= 100``
+    1    L       ``y += 100``
+    2    R       ``y -= 100``
+    ===  ======  =================
 
     Each displacement gets Gaussian actuation noise, ``actuation_noise x 100`` mm standard
     deviation both along and across the step.
 
-    ## Observation Space
+    .. rubric:: Observation Space
 
     ``Box(-10000, 10000, (2,), float32)``: the noisy estimate of ``(x, y)`` in mm. The noise is
     Gaussian, independent per coordinate, with standard deviation ``SENSOR_NOISE_FLOOR +
@@ -101,33 +103,33 @@ class ObstacleAvoidanceEnv(gym.Env[NDArray[np.float32], np.int64]):
     committed side, :func:`~choicelfd.envs.valid_actions`), ``"committed_side"`` (``Action.L``,
     ``Action.R`` or ``None``), ``"passed"`` and ``"collided"``.
 
-    ## Rewards
+    .. rubric:: Rewards
 
     +1 on the step that passes the post, -1 on a collision, 0 otherwise. The task is binary
     (success without collision), so the return is the success indicator; the interactive learner
     does not use the reward at all.
 
-    ## Starting State
+    .. rubric:: Starting State
 
     ``x`` uniform in [1200, 1600] mm, ``y`` uniform in [-50, 50] mm (ALGORITHM.md section 7): the
     robot is put down "in front of" the post, 2-6 steps before the avoidance band.
 
-    ## Episode End
+    .. rubric:: Episode End
 
     Terminated when the robot is past the post (``x < -145`` mm, its whole body beyond the post's
     far edge) or collides (``|x| < 145`` and ``|y| < 185`` mm). Truncated by the registered time
     limit, 60 steps: three times a teacher's 17-22 steps, so a learner's detours fit, while an
     oscillating policy is stopped.
 
-    ## Arguments
+    .. rubric:: Arguments
 
-    ```python
-    import gymnasium as gym
-    import choicelfd.envs
+    .. code-block:: python
 
-    env = gym.make("choicelfd/ObstacleAvoidance-v0", sensor_noise=0.03, actuation_noise=0.1,
-                   render_mode="rgb_array")
-    ```
+        import gymnasium as gym
+        import choicelfd.envs
+
+        env = gym.make("choicelfd/ObstacleAvoidance-v0", sensor_noise=0.03, actuation_noise=0.1,
+                       render_mode="rgb_array")
 
     * ``sensor_noise``: vision noise per unit of distance (default 0.03); 0 with a zero floor gives
       a noise-free observation (``sensor_noise_floor=0``).
@@ -135,7 +137,7 @@ class ObstacleAvoidanceEnv(gym.Env[NDArray[np.float32], np.int64]):
     * ``actuation_noise``: step noise as a fraction of the step (default 0.1).
     * ``render_mode``: ``None`` or ``"rgb_array"`` (post, robot and trajectory, drawn with numpy).
 
-    ## Version History
+    .. rubric:: Version History
 
     * v0: initial version.
     """
