@@ -28,7 +28,7 @@ source_suffix = {".md": "markdown", ".rst": "restructuredtext"}
 root_doc = "index"
 # figures/ and measurements/ hold committed results (tables, JSON, images) that the pages link
 # or include; they are not pages of their own.
-exclude_patterns = ["_build", "figures", "measurements", "results.md"]
+exclude_patterns = ["_build", "figures", "measurements"]
 templates_path = ["_templates"]
 
 # The console's JSON API page is written separately; its toctree entry is a glob, so the site
