@@ -1,4 +1,4 @@
-"""The README's Python examples run as written, and print what the README says they print."""
+"""The Python examples of the README and the user guide run as written, and print what they say."""
 
 from __future__ import annotations
 
@@ -8,8 +8,16 @@ from pathlib import Path
 
 import pytest
 
-README = Path(__file__).resolve().parents[1] / "README.md"
-BLOCKS = re.findall(r"```python\n(.*?)```", README.read_text(encoding="utf-8"), flags=re.S)
+ROOT = Path(__file__).resolve().parents[1]
+#: The pages whose ``python`` blocks are examples: the README and the user guide's pages.
+PAGES = (ROOT / "README.md", ROOT / "docs" / "quickstart.md", ROOT / "docs" / "policies.md")
+BLOCKS = [
+    (page, i, block)
+    for page in PAGES
+    for i, block in enumerate(
+        re.findall(r"```python\n(.*?)```", page.read_text(encoding="utf-8"), flags=re.S)
+    )
+]
 
 
 def _expected(block: str) -> list[tuple[str, str]]:
@@ -26,13 +34,18 @@ def _expected(block: str) -> list[tuple[str, str]]:
     return out
 
 
-@pytest.mark.parametrize("block", BLOCKS, ids=[f"block{i}" for i in range(len(BLOCKS))])
-def test_readme_example_runs_and_matches(block):
+@pytest.mark.parametrize(
+    ("page", "index", "block"),
+    BLOCKS,
+    ids=[f"{page.stem}-block{i}" for page, i, _ in BLOCKS],
+)
+def test_example_runs_and_matches(page: Path, index: int, block: str) -> None:
     namespace: dict = {}
-    exec(compile(block, str(README), "exec"), namespace)
+    exec(compile(block, f"{page}:python block {index}", "exec"), namespace)
     for expr, value in _expected(block):
         assert repr(eval(expr, namespace)) == repr(ast.literal_eval(value)), expr
 
 
-def test_readme_has_examples():
-    assert len(BLOCKS) >= 2
+@pytest.mark.parametrize("page", PAGES, ids=[p.stem for p in PAGES])
+def test_page_has_examples(page: Path) -> None:
+    assert any(p == page for p, _, _ in BLOCKS)
