@@ -1,9 +1,13 @@
-"""The README's study tables, generated from the committed rows in docs/figures/frontier_*.json.
+"""The generated tables of the README and the docs, from the committed result files.
+
+The README's results table comes from the two Table I runs ``choicelfd reproduce`` wrote into
+docs/figures/table1.json (the paper's method) and docs/figures/library/table1.json
+(``--method library``); the study tables of docs/research/option-methods.md from the rows in
+docs/figures/frontier_*.json, fidelity_*.json and whole_library_*.json.
 
 Run from the repository root: ``.venv/bin/python docs/tables.py`` prints every table; paste a
-changed one into the README. ``tests/test_readme_figures.py`` checks that the README holds each
-table exactly as generated here, and that its Table I tables are those of the committed
-``table1.md`` files, so every figure in a table has one source.
+changed one into its page. ``tests/test_readme_figures.py`` checks that the README and the page
+hold each table exactly as generated here, so every figure in a table has one source.
 """
 
 from __future__ import annotations
@@ -17,7 +21,13 @@ from choicelfd.experiments.table1 import PAPER
 
 FIGURES = Path(__file__).resolve().parent / "figures"
 
-#: The seed sets, as the README heads them, and their rows.
+#: The README's results table: a row label per committed Table I run (``table1.json``).
+TABLE1_RUNS: dict[str, str] = {
+    "the paper's method (`choicelfd reproduce`)": "table1.json",
+    "the library's default (`--method library`)": "library/table1.json",
+}
+
+#: The seed sets, as the option-methods page heads them, and their rows.
 SETS: dict[str, str] = {
     "1–3 (8)": "frontier_dev.json",
     "0 (20)": "frontier_seed0.json",
@@ -64,7 +74,7 @@ FIDELITY_ROWS: tuple[tuple[str, str], ...] = (
     ("library, the local test alone", "library, local test alone"),
 )
 
-#: The whole-library rows (``study-options --whole-library``) and how the README heads them.
+#: The whole-library rows (``study-options --whole-library``) and how the page heads them.
 WHOLE_SETS: dict[str, str] = {
     "1–3": "whole_library_dev.json",
     "0": "whole_library_seed0.json",
@@ -210,10 +220,49 @@ def whole_library_table(figures: Path = FIGURES) -> str:
     return "\n".join(lines)
 
 
+def _mean_sd(d: Mapping[str, float], digits: int = 1) -> str:
+    return f"{d['mean']:.{digits}f} ± {d['std']:.{digits}f}"
+
+
+def results_table(figures: Path = FIGURES) -> str:
+    """The README's one results table: the paper's Table I beside the two committed runs.
+
+    Per arm: strictly complete, demonstrations (total, requests CE, corrections CD, in regions of
+    equivalent choice OR) and success alone, from each run's ``table1.json``.
+    """
+    import json
+
+    lines = [
+        "| | arm | strictly complete | demonstrations | requests (CE) | corrections (CD) "
+        "| in choice regions (OR) | success alone |",
+        "|---|---|---|---|---|---|---|---|",
+    ]
+    for arm in ("CE", "CE-Opt"):
+        paper = PAPER[arm]
+        lines.append(
+            f"| {'the paper (IROS 2008)' if arm == 'CE' else ''} | {arm} | "
+            f"{_pct(paper['complete_rate'])} | {_mean_sd(paper['total'], 0)} | "
+            f"{_mean_sd(paper['ce'], 0 if arm == 'CE' else 1)} | {_mean_sd(paper['cd'], 0)} | "
+            f"{_mean_sd(paper['or'], 0)} | – |"
+        )
+    for label, name in TABLE1_RUNS.items():
+        doc = json.loads((figures / name).read_text(encoding="utf-8"))
+        for arm in ("CE", "CE-Opt"):
+            a = doc["arms"][arm]
+            alone = a["closed_loop_success"]
+            lines.append(
+                f"| {label if arm == 'CE' else ''} | {arm} | {_pct(a['complete_rate'])} | "
+                f"{_mean_sd(a['total'])} | {_mean_sd(a['ce'])} | {_mean_sd(a['cd'])} | "
+                f"{_mean_sd(a['or'])} | {100 * alone['mean']:.0f}% ± {100 * alone['std']:.0f} |"
+            )
+    return "\n".join(lines).replace("|  |", "| |")
+
+
 def tables(figures: Path = FIGURES) -> dict[str, str]:
     """Every generated table, by name."""
     sets = load_sets(figures)
     return {
+        "results": results_table(figures),
         "methods": methods_table(sets),
         "ablations": ablation_table(sets),
         "fidelity": fidelity_table(figures),
