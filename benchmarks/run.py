@@ -40,7 +40,9 @@ one thread for both arms (``--threads``): on a shared 2-core machine scikit-lear
 otherwise loses 10-20x to thread contention, which would measure the machine, not the code.
 
 Run: ``python benchmarks/run.py`` or ``make bench`` (several minutes here; ``--quick`` for a
-smoke run). Exits 1 when a target is missed.
+smoke run). Exits 1 when a target is missed. A full run also writes one table of every target,
+what was measured and whether it was met, to ``docs/figures/bench.md``, which the documentation's
+Performance page includes (``--table PATH`` writes it elsewhere, ``--table ''`` not at all).
 """
 
 from __future__ import annotations
@@ -48,6 +50,7 @@ from __future__ import annotations
 import argparse
 import itertools
 import math
+import os
 import platform
 import statistics
 import sys
@@ -55,6 +58,7 @@ import time
 import tracemalloc
 import warnings
 from collections.abc import Callable
+from pathlib import Path
 from typing import Any
 
 import numpy as np
@@ -78,6 +82,35 @@ DECIDE_LARGE_N = 100_000
 FOREST_TREES = (50, 100)
 FOREST_N = (300, 3000)
 FOREST_D = (3, 10)
+
+#: Where a full run writes its table of targets (``--table``).
+TABLE = Path(__file__).resolve().parents[1] / "docs" / "figures" / "bench.md"
+
+#: One row per target, in the order the cases run: (what, target, measured, met).
+SUMMARY: list[tuple[str, str, str, bool]] = []
+
+
+def summary(what: str, target: str, measured: str, ok: bool) -> None:
+    """Keep one row of the table of targets (:func:`write_table`)."""
+    SUMMARY.append((what, target, measured, ok))
+
+
+def write_table(path: Path, caption: str) -> None:
+    """The table of targets as Markdown: what was measured, its target, the figure, met or not."""
+    lines = [
+        caption,
+        "",
+        "| measured | target | this run | met |",
+        "|---|---|---|:---:|",
+        *(f"| {w} | {t} | {m} | {'yes' if ok else '**no**'} |" for w, t, m, ok in SUMMARY),
+    ]
+    path.write_text("\n".join(lines) + "\n", encoding="utf-8")
+
+
+def _span(values: list[float], fmt: str) -> str:
+    """``lo–hi`` of ``values`` in ``fmt`` (one figure when they round alike)."""
+    lo, hi = format(min(values), fmt), format(max(values), fmt)
+    return lo if lo == hi else f"{lo}–{hi}"
 
 
 def demonstrations(n: int, seed: int = 0) -> tuple[np.ndarray, list[Any]]:
@@ -272,6 +305,13 @@ def bench_decide(X: np.ndarray, y: list[Any], calls: int) -> bool:
     line(f"| decide(), fast path | {t_fast * 1e6:.1f} | {ratio:.1f}x |")
     ok = ratio >= 8.0
     line(f"target: decide at least 8x faster than predict_proba -> {ratio:.1f}x {verdict(ok)}")
+    summary(
+        f"one decision, {X.shape[0]} demonstrations: `decide` against "
+        "`GaussianMixture.predict_proba` on one sample",
+        "≥ 8x",
+        f"{ratio:.1f}x ({t_fast * 1e6:.0f} against {t_sk * 1e6:.0f} µs)",
+        ok,
+    )
     line()
     return ok
 
@@ -294,6 +334,14 @@ def bench_update(X: np.ndarray, y: list[Any], sizes: tuple[int, ...], updates: i
         # The cold fit and the retrain at n in the loop must both equal the reference fit at n.
         same = same_policy(cold, ref) and same_policy(looped, ref)
         ok &= speed >= 5.0 and same
+        summary(
+            f"retrain after one demonstration, N = {n:,} (options on), against the "
+            "straightforward build",
+            "≥ 5x, the same policy",
+            f"{speed:.1f}x ({t_upd:.3f} against {t_ref:.3f} s)"
+            + ("" if same else ", **not the same policy**"),
+            speed >= 5.0 and same,
+        )
         line(
             f"| {n} | {t_ref:.3f} | {t_cold:.3f} | {t_upd:.4f} | {speed:.1f}x | "
             f"{'yes' if same else 'NO'} |"
@@ -329,6 +377,13 @@ def bench_batch(X: np.ndarray, y: list[Any], n_states: int) -> bool:
         f"thread beside it) | {t_fast - t_clf:.3f} |"
     )
     ok = t_fast < 1.0 and same
+    summary(
+        f"`ConfidencePolicy.classify` on {n_states:,} states",
+        "< 1 s, the same labels",
+        f"{t_fast:.2f} s (straightforward {t_ref:.2f} s)"
+        + ("" if same else ", **not the same labels**"),
+        ok,
+    )
     line(f"same labels and confidences as the reference: {'yes' if same else 'NO'}")
     line(f"target: 10^6 states in under a second -> {t_fast:.2f} s {verdict(ok)}")
     line()
@@ -365,6 +420,12 @@ def bench_scaling(
     growth = statistics.median(norm[n] for n in top) / statistics.median(norm[n] for n in mid)
     slope = math.log(rows[-1][1] / rows[0][1]) / math.log(rows[-1][0] / rows[0][0])
     ok = growth <= 1.5
+    summary(
+        f"retrain time from N = {rows[0][0]:,} to {rows[-1][0]:,} demonstrations",
+        "no worse than N log N",
+        f"{_span([t for _, t in rows], '.3f')} s, log-log slope {slope:.2f}",
+        ok,
+    )
     line(f"log-log slope of the update time from N={rows[0][0]} to N={rows[-1][0]}: {slope:.2f}")
     line(
         f"update time / (N log N), large N over mid N: {growth:.2f} "
@@ -439,6 +500,10 @@ def bench_grid(
     )
     line("|---:|---:|---:|---:|---:|:---:|---:|---:|:---:|---:|---:|---:|---:|---:|---:|")
     ok_decide = True
+    speeds: list[float] = []
+    speeds_warm: list[float] = []
+    ratios: dict[int, list[float]] = {d: [] for d in dims}
+    floors: list[float] = []
     missed: list[str] = []
     missed_warm: list[str] = []
     slopes, slopes_warm = {}, {}
@@ -464,6 +529,10 @@ def bench_grid(
             if not (speed_warm >= 5.0 and warm_same):
                 missed_warm.append(f"d={d} N={n}")
             ok_decide &= t_sk / t_dec >= need and t_dec / t_floor <= 2.5
+            speeds.append(speed)
+            speeds_warm.append(speed_warm)
+            ratios[d].append(t_sk / t_dec)
+            floors.append(t_dec / t_floor)
             rows.append((n, t_upd))
             rows_warm.append((n, t_warm))
             line(
@@ -492,6 +561,33 @@ def bench_grid(
         + (f" (missed at {', '.join(missed_warm)})" if missed_warm else "")
     )
     line(f"target: update growth exponent <= 1.2 at every d, both arms -> {verdict(ok_growth)}")
+    grid = f"d = {', '.join(map(str, dims))} by N = {', '.join(f'{n:,}' for n in sizes)}"
+    summary(
+        f"retrain after one demonstration, {grid}",
+        "≥ 5x at every point, the same policy",
+        f"{_span(speeds, '.1f')}x" + (f"; missed at {', '.join(missed)}" if missed else ""),
+        ok_update,
+    )
+    summary(
+        f"the same, warm-started (`GMMClassifier(warm_start_from={WARM_FROM})`)",
+        "≥ 5x at every point, the same policy as its own straightforward build",
+        f"{_span(speeds_warm, '.1f')}x"
+        + (f"; missed at {', '.join(missed_warm)}" if missed_warm else ""),
+        ok_warm,
+    )
+    summary(
+        f"growth of the retrain from N = {sizes[0]:,} to {sizes[-1]:,}, exact / warm",
+        "≤ N^1.2 at every d",
+        ", ".join(f"d = {d}: N^{slopes[d]:.2f} / N^{slopes_warm[d]:.2f}" for d in slopes),
+        ok_growth,
+    )
+    summary(
+        f"one decision, {grid}: `decide` against `predict_proba`, and against the numpy floor",
+        "≥ 8x at d = 2, ≥ 4x at d = 32, ≤ 2.5x the floor everywhere",
+        "; ".join(f"d = {d}: {_span(r, '.1f')}x" for d, r in ratios.items())
+        + f"; {_span(floors, '.2f')}x the floor",
+        ok_decide,
+    )
     line(
         "target: decide >= 8x predict_proba at d = 2, >= 4x at d = 32, within 2.5x of the "
         f"floor everywhere -> {verdict(ok_decide)}"
@@ -512,6 +608,12 @@ def bench_decide_large(X: np.ndarray, y: list[Any], n: int) -> bool:
         f"{t_floor:.1f} µs"
     )
     ok = t_sk / t_dec >= 8.0 and t_dec / t_floor <= 2.5
+    summary(
+        f"one decision, {n:,} demonstrations (d = {X.shape[1]})",
+        "≥ 8x `predict_proba`, ≤ 2.5x the floor",
+        f"{t_sk / t_dec:.1f}x ({t_dec:.0f} µs), {t_dec / t_floor:.2f}x the floor",
+        ok,
+    )
     line(
         f"target: decide >= 8x predict_proba ({t_sk / t_dec:.1f}x) and within 2.5x of the "
         f"floor ({t_dec / t_floor:.2f}) -> {verdict(ok)}"
@@ -540,6 +642,8 @@ def bench_forest(quick: bool) -> bool:
     line("|---:|---:|---:|---:|---:|---:|---:|---:|---:|:---:|")
     calls = 100 if quick else 500
     ok = True
+    forest_speeds: list[float] = []
+    slowest = 0.0
     for trees, n, d in itertools.product(FOREST_TREES, FOREST_N, FOREST_D):
         X, y = axis_rules(n, d)
         rf = RandomForestClassifier(trees, random_state=0).fit(X, y)
@@ -557,6 +661,8 @@ def bench_forest(quick: bool) -> bool:
         t_clf = per_call(lambda w=wrapped, it=it: w.classify_one(next(it)), calls)
         speed = t_sk / t_one
         ok &= same and speed >= 10.0 and max(t_one, t_clf) < 1e-3
+        forest_speeds.append(speed)
+        slowest = max(slowest, t_one, t_clf)
         line(
             f"| {trees} | {n} | {d} | {compiled.value.shape[0]} | {compiled.depth} | "
             f"{t_sk * 1e6:.0f} | {t_one * 1e6:.0f} | {t_clf * 1e6:.0f} | {speed:.0f}x | "
@@ -565,6 +671,13 @@ def bench_forest(quick: bool) -> bool:
     line(
         "target: identical probabilities, compiled at least 10x faster than predict_proba and "
         f"under 1 ms per state -> {verdict(ok)}"
+    )
+    summary(
+        f"one state through a random forest of {' and '.join(map(str, FOREST_TREES))} trees: "
+        "the compiled trees against scikit-learn's `predict_proba`",
+        "identical, ≥ 10x, < 1 ms",
+        f"{_span(forest_speeds, '.0f')}x, at most {slowest * 1e6:.0f} µs",
+        ok,
     )
     line()
     return ok
@@ -596,6 +709,12 @@ def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     )
     line(f"same outputs as the per-block posterior path (10^6 states): {'yes' if same else 'NO'}")
     ok = peak < 600 and same
+    summary(
+        f"`classify` on {n_states:,} states, peak traced memory",
+        "< 600 MiB, the same outputs",
+        f"{peak:.0f} MiB ({t:.1f} s traced)" + ("" if same else ", **not the same outputs**"),
+        ok,
+    )
     line(f"target: peak traced memory under 600 MiB -> {peak:.0f} MiB {verdict(ok)}")
     line()
     return ok
@@ -620,6 +739,11 @@ def main(argv: list[str] | None = None) -> int:
         type=int,
         default=5000,
         help="largest N at which the scaling table also times the reference build",
+    )
+    ap.add_argument(
+        "--table",
+        default=None,
+        help=f"write the table of targets here (default after a full run: {TABLE}; '' for none)",
     )
     args = ap.parse_args(argv)
     warnings.simplefilter("ignore", ConvergenceWarning)
@@ -658,13 +782,24 @@ def main(argv: list[str] | None = None) -> int:
     with threadpool_limits(limits=args.threads):
         results = [run() for name, run in cases.items() if name in only]
     after = cpu_ticks()
+    steal = None
     if ticks is not None and after is not None and after[1] > ticks[1]:
         steal = (after[0] - ticks[0]) / (after[1] - ticks[1])
         line(f"CPU steal time during the run (the host's other guests): {steal:.1%}")
-    line(
-        f"all targets met: {'yes' if all(results) else 'NO'} "
-        f"({time.perf_counter() - t0:.0f} s in all)"
-    )
+    seconds = time.perf_counter() - t0
+    line(f"all targets met: {'yes' if all(results) else 'NO'} ({seconds:.0f} s in all)")
+    table = args.table
+    if table is None and not args.quick and not args.only:
+        table = str(TABLE)
+    if table:
+        steal_text = "" if steal is None else f", CPU steal {steal:.1%}"
+        write_table(
+            Path(table),
+            f"`make bench` on python {platform.python_version()}, numpy {np.__version__}, "
+            f"scikit-learn {sklearn.__version__}, {platform.machine()}, {os.cpu_count()} CPUs, "
+            f"{args.threads} BLAS thread(s); {seconds:.0f} s in all{steal_text}.",
+        )
+        line(f"wrote {table}")
     return 0 if all(results) else 1
 
 
