@@ -2,9 +2,7 @@
 
 numpy reduces a C-ordered ``(n, d)`` array over axis 0 row by row, with an inner loop ``d``
 long: for the few features of a policy's states that is far slower than one BLAS product with
-a vector of ones, or than one strided pass per feature. Measured on this project's machine:
-``X.sum(axis=0)`` 242 µs against 12 µs for 10,000 states in 2 features and 708 against 80 µs
-for 20,000 in 8; ``X.min(axis=0)`` 874 against 61 µs (feature by feature) for 20,000 in 2. A
+a vector of ones, or than one strided pass per feature (measured: docs/performance.md). A
 retrain takes such reductions a few dozen times (k-means, the mixtures' scales and priors, the
 cube index). The product sums in another order than numpy's, which differs by rounding only.
 """
@@ -17,7 +15,7 @@ from numpy.typing import NDArray
 __all__ = ["column_max", "column_mean", "column_min", "column_sum", "column_var"]
 
 #: Features up to which a minimum or maximum is taken feature by feature (beyond, numpy's
-#: reduction over axis 0 was the faster: 1.9 against 4.2 ms for 20,000 states in 32 features).
+#: reduction over axis 0 is the faster; measured: docs/performance.md).
 _BY_FEATURE_UP_TO = 16
 
 

@@ -83,7 +83,7 @@ def check_actions(y: Sequence[Any], name: str) -> None:
     """Refuse actions that are None, NaN, unhashable, or equal though of different kinds."""
     # Actions of one type that cannot be NaN (the usual case: all strings, all ints) pass when
     # they hash: nothing below can refuse them. One pass in C instead of the loop's per-action
-    # checks, which cost 160-190 ms of every retrain at 20,000 demonstrations (measured).
+    # checks (measured: docs/performance.md).
     kinds = set(map(type, y))
     if len(kinds) == 1:
         (only,) = kinds

@@ -1,12 +1,11 @@
 """Seeded legacy random streams without numpy's cost of making one.
 
 ``np.random.RandomState(seed)`` first seeds a new ``MT19937`` from the operating system's
-entropy and then reseeds it from ``seed``: about 0.15-0.2 ms on this project's machine, of
-which the reseeding is 2 µs (measured). A retrain makes about thirty (one per tree of the
-confirmation's forest and two more per tree for its bootstrap and splitter, one per mixture
-fit), 4-5 ms of a 50-100 ms retrain at 200-2,000 demonstrations. :func:`seeded` reseeds one
-stream kept per thread and slot instead: ``RandomState.seed(seed)`` is the same state as
-``RandomState(seed)``, so every draw is the same.
+entropy and then reseeds it from ``seed``, and the first step is most of its cost. A retrain
+makes about thirty (one per tree of the confirmation's forest and two more per tree for its
+bootstrap and splitter, one per mixture fit; measured: docs/performance.md). :func:`seeded`
+reseeds one stream kept per thread and slot instead: ``RandomState.seed(seed)`` is the same
+state as ``RandomState(seed)``, so every draw is the same.
 """
 
 from __future__ import annotations

@@ -93,7 +93,7 @@ class ActionClassifier:
         est = self.estimator_
         if isinstance(est, GMMClassifier) and X.shape[1] == self.n_features_in_:
             # the states come from the task's own feature function: skip scikit-learn's
-            # validation (4 ms a call against 40 us for the posterior), as ConfidencePolicy does
+            # validation, as ConfidencePolicy does (measured: docs/performance.md)
             proba = est.classify_codes(np.ascontiguousarray(X))[0]
         else:
             proba = np.asarray(est.predict_proba(X), dtype=np.float64)

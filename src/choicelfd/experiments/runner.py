@@ -42,8 +42,8 @@ def _single_threaded(fn: Callable[[T], R], task: T) -> R:
     """Run ``fn(task)`` with one BLAS thread.
 
     The policy fits many tiny (2 x 2) linear-algebra problems; a multi-threaded BLAS spends far
-    more time waking its threads than computing, and on a busy machine it was measured 70 times
-    slower. Parallelism comes from running tasks side by side instead.
+    more time waking its threads than computing (measured: docs/performance.md). Parallelism
+    comes from running tasks side by side instead.
     """
     from threadpoolctl import threadpool_limits
 

@@ -71,8 +71,8 @@ class SimulatedTeacher:
         actions (the other side, an early or late sidestep). Lenient is the
         default because it is what the paper's Corrective Demonstration is for, "indicates to the
         robot that the wrong action was selected" (section IV-B): a teacher who thinks left and
-        right equally good does not overrule one with the other. ALGORITHM.md section 7 measured a
-        strict teacher at 5x the paper's corrections.
+        right equally good does not overrule one with the other (measured:
+        docs/reproduction.md).
     inconsistency : float in [0, 1], default 1.0
         How arbitrary the teacher's choices are. 1 is the paper's teacher: avoidance distance
         uniform over the whole 0.5-1 m band and a fair coin for the side. 0 is a perfectly
