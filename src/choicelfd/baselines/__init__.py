@@ -1,7 +1,8 @@
 """Interactive-imitation baselines and a teacher-effort benchmark, on any task.
 
-Behavioural cloning, DAgger, HG-DAgger, ThriftyDAgger-style gating and Confident Execution
-(single fixed threshold or one per decision boundary, with or without option classes) taught
+Behavioural cloning, DAgger, HG-DAgger, ThriftyDAgger-style gating, a KnowNo-style conformal
+gate and Confident Execution (single fixed threshold or one per decision boundary, with or
+without option classes) taught
 in one harness (:func:`teach`) with the same classifier family, their teacher effort counted
 the same way (:mod:`choicelfd.baselines.effort`), and :func:`run_benchmark` comparing them.
 """
@@ -15,15 +16,23 @@ from choicelfd.baselines.methods import (
     METHODS,
     BehaviouralCloning,
     ConfidentExecution,
+    ConformalGate,
     DAgger,
+    Deployment,
     HGDAgger,
     Method,
     TeachingRun,
     ThriftyDAgger,
+    evaluate_deployed,
     make_method,
     teach,
 )
-from choicelfd.baselines.models import ActionClassifier, BaggedEnsemble, SingleThresholdPolicy
+from choicelfd.baselines.models import (
+    ActionClassifier,
+    BaggedEnsemble,
+    CodeClassifier,
+    SingleThresholdPolicy,
+)
 
 __all__ = [
     "DOMAINS",
@@ -32,8 +41,11 @@ __all__ = [
     "ActionClassifier",
     "BaggedEnsemble",
     "BehaviouralCloning",
+    "CodeClassifier",
     "ConfidentExecution",
+    "ConformalGate",
     "DAgger",
+    "Deployment",
     "Effort",
     "HGDAgger",
     "Method",
@@ -42,6 +54,7 @@ __all__ = [
     "TeachingRun",
     "ThriftyDAgger",
     "count_effort",
+    "evaluate_deployed",
     "load_domain",
     "make_method",
     "run_benchmark",

@@ -13,6 +13,8 @@ The methods (each a :class:`Method`; :data:`METHODS` names them):
 - :class:`DAgger`: the teacher labels every visited state, a mixture of teacher and robot acts;
 - :class:`HGDAgger`: the robot acts, the teacher takes over when it would not accept its action;
 - :class:`ThriftyDAgger`: the robot asks when novelty or risk exceeds a quantile threshold;
+- :class:`ConformalGate`: the robot asks unless its conformal prediction set holds one action
+  (KnowNo);
 - :class:`ConfidentExecution`: Confidence-Based Autonomy (the paper's loop,
   :class:`~choicelfd.CBALearner`), with one threshold per decision boundary or a single fixed
   one, with or without option classes.
@@ -22,12 +24,17 @@ The first four fit the same classifier as Confident Execution. By default
 with ``model="policy"`` they act with Confident Execution's own policy without its gate (a
 :class:`~choicelfd.ConfidencePolicy` without option classes, which in a state far from every
 label takes the nearest labels' action), so that only the gating and labelling differ.
+
+After teaching, :func:`evaluate_deployed` puts a method's final policy to work with its own gate
+(:meth:`Method.deployment`): on held-out starts it acts alone where its gate lets it and the
+teacher acts where it asks, and the oracle judges the steps it took alone.
 """
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
+from numbers import Real
 from typing import Any
 
 import numpy as np
@@ -35,9 +42,15 @@ from numpy.typing import NDArray
 from scipy.spatial import cKDTree
 from sklearn.base import clone
 
+from choicelfd._extras import require
 from choicelfd.baselines.effort import Effort, count_effort, total_effort
 from choicelfd.baselines.gate import QuantileGate
-from choicelfd.baselines.models import ActionClassifier, BaggedEnsemble, SingleThresholdPolicy
+from choicelfd.baselines.models import (
+    ActionClassifier,
+    BaggedEnsemble,
+    CodeClassifier,
+    SingleThresholdPolicy,
+)
 from choicelfd.data.records import Source
 from choicelfd.learner import CBALearner
 from choicelfd.policy import ConfidencePolicy
@@ -49,13 +62,16 @@ __all__ = [
     "BehaviouralCloning",
     "Checkpoint",
     "ConfidentExecution",
+    "ConformalGate",
     "DAgger",
+    "Deployment",
     "EpisodeRecord",
     "HGDAgger",
     "Method",
     "TeachingRun",
     "ThriftyDAgger",
     "evaluate_alone",
+    "evaluate_deployed",
     "make_method",
     "teach",
 ]
@@ -177,9 +193,72 @@ class Method:
         """The method's own figures (JSON-able)."""
         return {}
 
+    def deployment(self, rng: np.random.Generator) -> Deployment | None:
+        """The policy learned so far at work with the method's own gate (``None``: no policy).
+
+        By default the robot acts alone at every step (a method without a gate); ``rng`` draws
+        among an option class's actions.
+        """
+        policy = self.policy()
+        return None if policy is None else PolicyDeployment(policy, rng)
+
     def label(self, x: NDArray[np.float64], action: Hashable) -> None:
         self.X.append(np.array(x, dtype=np.float64))
         self.y.append(action)
+
+
+class Deployment:
+    """A learned policy at work and no longer learning: at each step it acts alone or asks.
+
+    :meth:`step` returns the action executed at a state and whether the robot chose it alone;
+    where it asks, the teacher's demonstration is executed, and nothing is learned from it.
+    """
+
+    def start(self) -> None:
+        """A new episode begins."""
+
+    def step(self, x: NDArray[np.float64], teacher: Any) -> tuple[Hashable, bool]:
+        """The action executed at ``x`` and whether the robot took it alone."""
+        raise NotImplementedError
+
+    def executed(self, action: Hashable) -> None:
+        """``action`` was executed (after :meth:`step`)."""
+
+
+class PolicyDeployment(Deployment):
+    """A fitted policy at work: a :class:`~choicelfd.ConfidencePolicy` or any ``predict``.
+
+    A :class:`~choicelfd.ConfidencePolicy` keeps its commitment through an episode; with
+    ``gated`` the robot asks where its decision is not autonomous (Confident Execution's gate),
+    otherwise it takes the policy's action everywhere, as a classifier does.
+    """
+
+    def __init__(self, policy: Any, rng: np.random.Generator, *, gated: bool = False) -> None:
+        self.policy = policy
+        self.gated = gated
+        self._episode = policy.episode(rng) if isinstance(policy, ConfidencePolicy) else None
+
+    def start(self) -> None:
+        if self._episode is not None:
+            self._episode.reset()
+
+    def propose(self, x: NDArray[np.float64]) -> tuple[Hashable, bool]:
+        """The policy's action at ``x`` and whether its own gate lets it act alone there."""
+        if self._episode is not None:
+            d = self._episode.decide(x)
+            return d.action, d.autonomous
+        a = self.policy.predict(x[None, :])[0]
+        return (a.item() if isinstance(a, np.generic) else a), True
+
+    def step(self, x: NDArray[np.float64], teacher: Any) -> tuple[Hashable, bool]:
+        action, alone = self.propose(x)
+        if self.gated and not alone:
+            return teacher.demonstrate(x), False
+        return action, True
+
+    def executed(self, action: Hashable) -> None:
+        if self._episode is not None:
+            self._episode.executed(action)
 
 
 class _Aggregating(Method):
@@ -626,6 +705,222 @@ class ThriftyDAgger(_Warmed):
             "risk_threshold": self.risk_gate.threshold if self.risk else None,
         }
 
+    def deployment(self, rng: np.random.Generator) -> Deployment | None:
+        """The final gates at work: their thresholds, risk estimates and hand-back frozen."""
+        return None if self.model is None else _ThriftyDeployment(self, rng)
+
+
+class _ThriftyDeployment(PolicyDeployment):
+    """ThriftyDAgger's switching (:meth:`ThriftyDAgger.act`) without learning or recalibrating."""
+
+    def __init__(self, method: ThriftyDAgger, rng: np.random.Generator) -> None:
+        super().__init__(method.model, rng)
+        self.method = method
+
+    def start(self) -> None:
+        super().start()
+        self.in_control = False
+
+    def step(self, x: NDArray[np.float64], teacher: Any) -> tuple[Hashable, bool]:
+        m = self.method
+        proposal, _ = self.propose(x)
+        if not self.in_control:
+            risk = 1.0 - m.safety(x, m._index[proposal]) if m.risk else 0.0
+            if not (m.novelty_gate.opens(m.novelty_of(x)) or (m.risk and m.risk_gate.opens(risk))):
+                return proposal, True
+            self.in_control = True
+        a = teacher.demonstrate(x)
+        safe = not m.risk or m.safety(x, m._index[proposal]) >= m.back_threshold
+        if proposal == a and safe:
+            self.in_control = False
+        return a, False
+
+
+class ConformalGate(_Warmed):
+    """A KnowNo-style conformal gate: the robot asks unless its prediction set holds one action.
+
+    KnowNo (Ren et al., CoRL 2023, "Robots that ask for help") builds the conformal prediction
+    set of the robot's options at level ``1 - alpha`` and asks for help whenever the set holds
+    more than one. Here, after ``warmup`` trials the teacher performs, the robot builds at each
+    state the set of actions at level ``1 - alpha`` with MAPIE's ``CrossConformalClassifier``
+    over the classifier every other method fits
+    (:class:`~choicelfd.baselines.models.CodeClassifier`). It acts with the set's one action;
+    it asks when the set holds several actions (it cannot tell which is meant) or none (with
+    ``"lac"``: no action is probable enough, the state is unlike the labelled ones). The
+    teacher's answer is labelled, and the sets are rebuilt after every episode, as the other
+    aggregating methods refit.
+
+    **Calibration while labels arrive only where the robot asks.** Conformal sets need scores of
+    labelled states the classifier did not fit. The only labels are the teacher's: the warm-up
+    trials and the states where the robot asked (and, with ``correct``, its corrections). The
+    gate does not set a share of them aside for calibration: every label costs the teacher
+    effort that is being measured, and a held-out label is one the classifier never learns
+    from. It scores every label out of fold instead (cross-conformal: ``folds`` folds, the
+    classifier refitted without each). The folds are contiguous in the order the labels arrived,
+    not shuffled: consecutive states of a trial are near-duplicates, and a label scored by a
+    model that saw its neighbours would look easier than a new state is. Sets at a new state
+    average the fold models' probabilities (``aggregation="mean"``, MAPIE's default) or follow
+    the cross-validation rule of Romano, Sesia & Candès (2020; ``"crossval"``), which covers at
+    ``1 - 2 alpha`` for exchangeable data.
+
+    **What this does not guarantee.** After the warm-up the labels are not exchangeable with the
+    states where the robot acts: they come from where it asked, where its set was ambiguous or
+    empty. Scores there are larger than at the states it acts in, so the quantile and the sets
+    are larger than exchangeable data would give, and the gate errs towards asking.
+    ConformalDAgger (Zhao et al., ICLR 2025) keeps coverage under intermittent labels by tracking
+    the quantile online and weighting each label by the inverse of its chance of being given;
+    that needs every state to have a known, non-zero chance of a label, which a gate that never
+    asks where it is sure does not give (and corrections arrive only where the robot was wrong,
+    the opposite bias). The wrong rate of the autonomous steps, measured on held-out starts by
+    :func:`evaluate_deployed`, says how far the stated level holds.
+
+    Until there are enough labels for the level (MAPIE needs at least
+    ``max(1 / alpha, 1 / (1 - alpha))`` scores; before that the conformal quantile is
+    unbounded), the set is every action and the robot asks.
+
+    Parameters
+    ----------
+    classifier : estimator, optional
+    alpha : float in (0, 1), default 0.1
+        The miscoverage level: the set misses the teacher's action with probability at most
+        ``alpha`` (MAPIE's ``confidence_level = 1 - alpha``). A larger ``alpha`` gives smaller
+        sets, and the robot asks less.
+    conformity_score : {"lac", "aps"}, default "lac"
+        MAPIE's score: ``"lac"`` keeps every action whose probability is at least ``1 - q`` (a
+        set may be empty); ``"aps"`` adds actions by decreasing probability until their total
+        reaches ``q`` (never empty). MAPIE defines ``"aps"`` for three actions or more: while
+        only two have been demonstrated, the sets are ``"lac"``'s (``info()["lac_fits"]``
+        counts those fits).
+    folds : int >= 2 or cross-validation splitter, default 5
+        Cross-conformal folds, contiguous in the labels' order (fewer while there are fewer
+        labels); a scikit-learn splitter (e.g. ``KFold(5, shuffle=True, random_state=0)``) is
+        used as given.
+    aggregation : {"mean", "crossval"}, default "mean"
+        MAPIE's ``agg_scores``.
+    correct : bool, default False
+        Whether the teacher watches the robot's own actions and corrects them (as Corrective
+        Demonstration and HG-DAgger do). By default it attends only when the robot asks, as in
+        KnowNo and ThriftyDAgger.
+    warmup : int, default 1
+    """
+
+    name = "conformal"
+    alpha: float
+    conformity_score: str
+    folds: int | Any
+    aggregation: str
+    correct: bool
+
+    def __init__(
+        self,
+        classifier: Any = None,
+        *,
+        alpha: float = 0.1,
+        conformity_score: str = "lac",
+        folds: int | Any = 5,
+        aggregation: str = "mean",
+        correct: bool = False,
+        warmup: int = 1,
+    ) -> None:
+        super().__init__(classifier, warmup=warmup)
+        if isinstance(alpha, bool) or not isinstance(alpha, Real) or not 0.0 < float(alpha) < 1.0:
+            raise ValueError(f"alpha must be a number in (0, 1); got {alpha!r}")
+        if conformity_score not in ("lac", "aps"):
+            raise ValueError(f"conformity_score must be 'lac' or 'aps'; got {conformity_score!r}")
+        splitter = hasattr(folds, "split") and hasattr(folds, "get_n_splits")
+        if not splitter and (isinstance(folds, bool) or not isinstance(folds, int) or folds < 2):
+            raise ValueError(
+                f"folds must be an int >= 2 or a cross-validation splitter; got {folds!r}"
+            )
+        if aggregation not in ("mean", "crossval"):
+            raise ValueError(f"aggregation must be 'mean' or 'crossval'; got {aggregation!r}")
+        if not isinstance(correct, bool):
+            raise TypeError(f"correct must be True or False; got {correct!r}")
+        require("mapie", "the conformal gate (method 'conformal')")
+        self.alpha = float(alpha)
+        self.conformity_score = conformity_score
+        self.folds = folds
+        self.aggregation = aggregation
+        self.correct = correct
+        self.monitors = correct
+
+    def begin(self, task: Task, teacher: Any, robot: np.random.SeedSequence) -> None:
+        super().begin(task, teacher, robot)
+        self.conformal: Any = None
+        self._index = {a: i for i, a in enumerate(task.actions)}
+        self._set_codes = np.zeros(0, dtype=np.intp)
+        self.asked = {"several": 0, "none": 0, "uncalibrated": 0}
+        self.lac_fits = 0
+
+    def fit(self) -> None:
+        super().fit()  # the classifier fitted on every label: the policy judged alone
+        self.conformal = None
+        n = len(self.y)
+        if n == 0 or n < max(1.0 / self.alpha, 1.0 / (1.0 - self.alpha)):
+            return
+        from mapie.classification import CrossConformalClassifier
+        from sklearn.model_selection import KFold
+
+        codes = np.array([self._index[a] for a in self.y], dtype=np.intp)
+        self._set_codes = np.unique(codes)  # MAPIE's classes: the sets' columns
+        score = self.conformity_score if self._set_codes.size > 2 else "lac"
+        self.lac_fits += score != self.conformity_score
+        self.conformal = CrossConformalClassifier(
+            CodeClassifier(self.classifier, self.seed),
+            confidence_level=1.0 - self.alpha,
+            conformity_score=score,
+            cv=KFold(min(self.folds, n)) if isinstance(self.folds, int) else self.folds,
+        ).fit_conformalize(np.vstack(self.X), codes)
+
+    def prediction_set(self, x: NDArray[np.float64]) -> frozenset[Hashable]:
+        """The actions of the conformal set at ``x`` (every action before calibration)."""
+        if self.conformal is None:
+            return frozenset(self.task.actions)
+        _, sets = self.conformal.predict_set(x[None, :], agg_scores=self.aggregation)
+        return frozenset(self.task.actions[c] for c in self._set_codes[sets[0, :, 0]])
+
+    def act(self, x: NDArray[np.float64]) -> tuple[Hashable, str]:
+        if self.warming:
+            return self.demonstrate(x)
+        choices = self.prediction_set(x)
+        if len(choices) == 1:
+            (a,) = choices
+            if self.correct:
+                fix = self.teacher.correct(x, a)
+                if fix is not None and fix != a:
+                    self.label(x, fix)
+                    return fix, "correction"
+            return a, "auto"
+        reason = "uncalibrated" if self.conformal is None else "several" if choices else "none"
+        self.asked[reason] += 1
+        a = self.teacher.demonstrate(x)
+        self.label(x, a)
+        return a, "request"
+
+    def deployment(self, rng: np.random.Generator) -> Deployment | None:
+        """The final sets at work: the robot acts where its set holds one action."""
+        return None if self.model is None else _ConformalDeployment(self)
+
+    def info(self) -> dict[str, Any]:
+        return {
+            "asked_several": self.asked["several"],
+            "asked_none": self.asked["none"],
+            "asked_uncalibrated": self.asked["uncalibrated"],
+            "calibration_labels": len(self.y) if self.conformal is not None else 0,
+            "lac_fits": self.lac_fits,
+        }
+
+
+class _ConformalDeployment(Deployment):
+    def __init__(self, method: ConformalGate) -> None:
+        self.method = method
+
+    def step(self, x: NDArray[np.float64], teacher: Any) -> tuple[Hashable, bool]:
+        choices = self.method.prediction_set(x)
+        if len(choices) == 1:
+            return next(iter(choices)), True
+        return teacher.demonstrate(x), False
+
 
 class ConfidentExecution(Method):
     """Confidence-Based Autonomy: Confident Execution with Corrective Demonstration.
@@ -648,6 +943,9 @@ class ConfidentExecution(Method):
     classifier : estimator, optional
     policy : ConfidencePolicy, optional
         Use this policy as given (``options``, ``threshold`` and ``classifier`` ignored).
+    policy_params : mapping, optional
+        Parameters set on the policy before teaching (its ``set_params``), e.g.
+        ``{"distance_multiplier": 0.5}``.
 
     A policy without ``random_state`` gets the robot's seed: unseeded, its mixtures are fitted
     differently in every run (two identical unseeded 20-episode runs on the obstacle domain
@@ -661,12 +959,17 @@ class ConfidentExecution(Method):
         threshold: float | None = None,
         classifier: Any = None,
         policy: ConfidencePolicy | None = None,
+        policy_params: Mapping[str, Any] | None = None,
         name: str | None = None,
     ) -> None:
         self.options = options
         self.threshold = threshold
         self.classifier = classifier
         self.given_policy = policy
+        self.policy_params = dict(policy_params or {})
+        if self.policy_params:  # a bad name or value is refused here, not in a worker
+            template = policy if policy is not None else ConfidencePolicy()
+            clone(template).set_params(**self.policy_params)._validate_params()
         base = "ce" if threshold is None else "ce-single"
         self.name = name or (base + ("-opt" if options else ""))
 
@@ -682,6 +985,8 @@ class ConfidentExecution(Method):
             else:
                 policy = SingleThresholdPolicy(threshold=self.threshold, **kw)
             policy.set_params(commitment__actions=task.binding_actions)
+        if self.policy_params:
+            policy = clone(policy).set_params(**self.policy_params)
         if policy.random_state is None:
             # an unseeded policy fits its mixtures differently every run: seed it by the robot
             policy = clone(policy).set_params(random_state=self.seed)
@@ -697,6 +1002,11 @@ class ConfidentExecution(Method):
 
     def policy(self) -> Any:
         return self.learner.policy_
+
+    def deployment(self, rng: np.random.Generator) -> Deployment | None:
+        """The final policy at work: it asks where it is not confident or the state is novel."""
+        policy = self.learner.policy_
+        return None if policy is None else PolicyDeployment(policy, rng, gated=True)
 
 
 # -- the harness -------------------------------------------------------------------------------
@@ -728,6 +1038,66 @@ def evaluate_alone(policy: Any, task: Task, seeds: Sequence[int]) -> dict[str, A
         "wrong_share": wrong / steps if steps else float("nan"),
         "wrong_share_tolerated": wrong_t / steps if steps else float("nan"),
         "asked_share": asked / steps if steps else float("nan"),
+    }
+
+
+def evaluate_deployed(method: Method, task: Task, seed: int, episodes: int) -> dict[str, Any]:
+    """``method``'s final policy at work with its own gate, on the held-out starts of ``seed``.
+
+    On each start of :func:`eval_seeds` the robot acts alone where its gate lets it
+    (:meth:`Method.deployment`) and the teacher acts where it asks; nothing is learned. The
+    oracle judges only the steps the robot took alone.
+
+    Returns
+    -------
+    dict
+        ``steps``; ``autonomous`` (steps the robot took alone) and ``judged`` (those the oracle
+        could judge); ``wrong`` and ``wrong_tolerated`` (judged autonomous steps whose action is
+        not valid / not tolerated); ``wrong_rate`` (``wrong / judged``, NaN without any);
+        ``successes`` (per episode, the teacher's help included).
+    """
+    env = task.make_env()
+    teacher = task.make_teacher(env, np.random.default_rng(np.random.SeedSequence([seed, 9])))
+    deployed = method.deployment(np.random.default_rng(np.random.SeedSequence([seed, 10])))
+    steps = autonomous = judged = wrong = wrong_t = 0
+    successes: list[bool] = []
+    for start in eval_seeds(seed, episodes):
+        obs, info = env.reset(seed=start)
+        reset = getattr(teacher, "reset", None)
+        if callable(reset):
+            reset()
+        if deployed is not None:
+            deployed.start()
+        terminated = truncated = False
+        n = 0
+        while not (terminated or truncated) and n < task.max_steps:
+            x = task.features(obs)
+            valid, tolerated = task.valid(env), task.tolerated(env)
+            if deployed is None:
+                action, alone = teacher.demonstrate(x), False
+            else:
+                action, alone = deployed.step(x, teacher)
+            if alone:
+                autonomous += 1
+                if valid is not None and tolerated is not None:
+                    judged += 1
+                    wrong += action not in valid
+                    wrong_t += action not in tolerated
+            obs, _, terminated, truncated, info = env.step(task.to_env(action))
+            if deployed is not None:
+                deployed.executed(action)
+            n += 1
+        steps += n
+        successes.append(bool(task.success(info, terminated, truncated)))
+    env.close()
+    return {
+        "steps": steps,
+        "autonomous": autonomous,
+        "judged": judged,
+        "wrong": wrong,
+        "wrong_tolerated": wrong_t,
+        "wrong_rate": wrong / judged if judged else float("nan"),
+        "successes": successes,
     }
 
 
@@ -807,6 +1177,7 @@ METHODS: dict[str, Callable[..., Method]] = {
     "dagger": lambda classifier=None, **kw: DAgger(classifier, **kw),
     "hg-dagger": lambda classifier=None, **kw: HGDAgger(classifier, **kw),
     "thrifty": lambda classifier=None, **kw: ThriftyDAgger(classifier, **kw),
+    "conformal": lambda classifier=None, **kw: ConformalGate(classifier, **kw),
     "ce-single": lambda classifier=None, threshold=0.9, **kw: ConfidentExecution(
         options=False, threshold=threshold, classifier=classifier, **kw
     ),

@@ -16,12 +16,19 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from sklearn.base import clone
+from sklearn.base import BaseEstimator, ClassifierMixin, clone
+from sklearn.utils.validation import check_is_fitted
 
 from choicelfd.classifiers import GMMClassifier
 from choicelfd.policy import ConfidencePolicy
 
-__all__ = ["ActionClassifier", "BaggedEnsemble", "SingleThresholdPolicy", "make_classifier"]
+__all__ = [
+    "ActionClassifier",
+    "BaggedEnsemble",
+    "CodeClassifier",
+    "SingleThresholdPolicy",
+    "make_classifier",
+]
 
 
 def make_classifier(classifier: Any, seed: int | None) -> Any:
@@ -106,6 +113,50 @@ class ActionClassifier:
         out = np.empty(codes.size, dtype=object)
         out[:] = [self.actions[c] for c in codes]
         return out
+
+
+class CodeClassifier(ClassifierMixin, BaseEstimator):
+    """:class:`ActionClassifier` as a scikit-learn estimator, on integer action codes.
+
+    Conformal wrappers (MAPIE's ``CrossConformalClassifier``) clone the estimator they are
+    given, refit it on folds and read ``classes_``; this is the baselines' classifier behind
+    that API, so a conformal gate sets are built on the same model every other method fits.
+
+    Parameters
+    ----------
+    classifier : estimator or None, default None
+        See :func:`make_classifier`.
+    seed : int or None, default None
+
+    Attributes
+    ----------
+    classes_ : ndarray of int
+        The codes seen in ``fit``, sorted.
+    model_ : ActionClassifier
+    """
+
+    def __init__(self, classifier: Any = None, seed: int | None = None) -> None:
+        self.classifier = classifier
+        self.seed = seed
+
+    def fit(self, X: ArrayLike, y: ArrayLike) -> CodeClassifier:
+        """Fit on states ``X`` and integer codes ``y``."""
+        X = np.asarray(X, dtype=np.float64)
+        codes = np.asarray(y).astype(np.intp, casting="same_kind")
+        self.classes_ = np.unique(codes)
+        self.model_ = ActionClassifier(self.classes_.tolist(), self.classifier, seed=self.seed)
+        self.model_.fit(X, codes.tolist())
+        self.n_features_in_ = X.shape[1]
+        return self
+
+    def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
+        """Probability of each code in ``classes_``."""
+        check_is_fitted(self)
+        return self.model_.predict_proba(X)
+
+    def predict(self, X: ArrayLike) -> NDArray[np.intp]:
+        """The most probable code of each state."""
+        return self.classes_[self.predict_proba(X).argmax(axis=1)]
 
 
 class BaggedEnsemble:
