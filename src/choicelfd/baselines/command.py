@@ -39,8 +39,9 @@ def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
     )
     p.add_argument(
         "--methods",
-        default=",".join(METHODS),
-        help="comma-separated methods (known: " + ",".join(METHODS) + ")",
+        default=None,
+        help="comma-separated methods (known: " + ",".join(METHODS) + "; default all, or with "
+        "--frontier those it sweeps)",
     )
     p.add_argument("--seeds", type=_int_list, default=[0, 1, 2, 3, 4], help="comma-separated seeds")
     p.add_argument("--episodes", type=int, default=20, help="training episodes")
@@ -69,6 +70,20 @@ def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
         default=0.05,
         help="ThriftyDAgger's target rate of requests per gate",
     )
+    p.add_argument(
+        "--alpha",
+        type=float,
+        default=0.1,
+        help="the conformal gate's miscoverage level (its sets hold the teacher's action with "
+        "probability 1 - alpha)",
+    )
+    p.add_argument(
+        "--frontier",
+        action="store_true",
+        help="instead, sweep each gated method's risk or threshold (conformal: alpha, thrifty: "
+        "target rate, ce and ce-opt: distance multiplier) and write frontier.json, frontier.csv "
+        "and frontier-<domain>.png: labels against the wrong rate of autonomous held-out steps",
+    )
     p.add_argument("--jobs", type=int, default=1, help="worker processes, -1 for every core")
     p.add_argument(
         "--backend",
@@ -88,13 +103,17 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
     from pathlib import Path
 
     from choicelfd.baselines.benchmark import run_benchmark
+    from choicelfd.baselines.methods import METHODS
 
+    if args.frontier:
+        return _run_frontier_command(args)
     options = {
         "ce-single": {"threshold": args.threshold},
         "ce-single-opt": {"threshold": args.threshold},
         "thrifty": {"target_rate": args.target_rate},
+        "conformal": {"alpha": args.alpha},
     }
-    methods = [m.strip() for m in args.methods.split(",") if m.strip()]
+    methods = [m.strip() for m in (args.methods or ",".join(METHODS)).split(",") if m.strip()]
     run_benchmark(
         args.domains,
         methods,
@@ -113,4 +132,38 @@ def run_benchmark_command(args: argparse.Namespace) -> int:
     out = Path(args.out)
     print((out / "benchmark.md").read_text())
     print(f"wrote {out / 'benchmark.json'}, {out / 'benchmark.md'}")
+    return 0
+
+
+def _run_frontier_command(args: argparse.Namespace) -> int:
+    """``choicelfd benchmark --frontier``: sweep, write the files, print the points."""
+    import csv
+    from pathlib import Path
+
+    from choicelfd.baselines.frontier import run_frontier
+
+    run_frontier(
+        args.domains,
+        args.methods,
+        args.seeds,
+        args.out,
+        args.jobs,
+        episodes=args.episodes,
+        eval_episodes=args.eval_episodes,
+        backend=args.backend,
+        scheduler=args.scheduler,
+        plots=not args.no_plots,
+        progress=False if args.no_progress else None,
+    )
+    out = Path(args.out)
+    with open(out / "frontier.csv", newline="") as fh:
+        for row in csv.DictReader(fh):
+            wrong = row["wrong_rate"]
+            print(
+                f"{row['domain']:>9} {row['method']:>9} {row['parameter']}={row['value']:<6} "
+                f"labels {float(row['labels']):6.1f}  wrong "
+                + ("  -  " if not wrong else f"{100 * float(wrong):5.1f}%")
+                + f"  alone {100 * float(row['autonomous_share'] or 'nan'):5.1f}% of steps"
+            )
+    print(f"wrote {out / 'frontier.json'}, {out / 'frontier.csv'}")
     return 0
