@@ -16,8 +16,13 @@ $(STAMP): pyproject.toml
 	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
 	touch $(STAMP)
 
+# Two worker processes (pytest-xdist), each test file kept in one of them, and one BLAS thread
+# per worker, so that two workers on two cores do not fight over four threads.
+TEST_WORKERS ?= 2
+
 test: $(STAMP)
-	$(BIN)/python -m pytest -q
+	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
+		$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
 reproduce: $(STAMP)
 	$(BIN)/choicelfd reproduce

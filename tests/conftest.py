@@ -11,6 +11,13 @@ import pytest
 matplotlib.use("Agg")
 os.environ.setdefault("MPLBACKEND", "Agg")
 
+if os.environ.get("PYTEST_XDIST_WORKER"):
+    # One BLAS thread per worker process (``make test`` also sets it for the servers the tests
+    # start): two workers on two cores, not two workers of two busy threads each.
+    from threadpoolctl import threadpool_limits
+
+    threadpool_limits(1)
+
 
 def _joblib_round_trip(obj: object) -> object:
     import io
