@@ -113,3 +113,17 @@ def test_record_plot_without_matplotlib_names_the_extra(
     assert err.count("\n") == 1 and "--plot needs matplotlib" in err
     assert "pip install 'choicelfd[plot]'" in err
     assert not out.exists()  # refused before recording anything
+
+
+@pytest.mark.parametrize("missing", ["uvicorn", "fastapi"])
+def test_teach_without_the_web_extra_says_so_in_the_librarys_words(
+    missing: str, tmp_path: Path, monkeypatch, capsys
+) -> None:
+    monkeypatch.setitem(sys.modules, missing, None)
+    session = tmp_path / "s.sqlite"
+    assert main(["teach", "--no-browser", "--session", str(session)]) == 2
+    err = capsys.readouterr().err
+    assert err == (
+        "choicelfd teach: the teaching console needs the web extra: pip install 'choicelfd[web]'\n"
+    )
+    assert not session.exists()

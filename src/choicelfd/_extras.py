@@ -10,7 +10,15 @@ from __future__ import annotations
 
 import importlib
 
-__all__ = ["EXTRA_OF", "MissingExtraError", "available", "install_hint", "require"]
+__all__ = [
+    "EXTRA_OF",
+    "MissingExtraError",
+    "available",
+    "install_hint",
+    "missing_extra",
+    "require",
+    "require_extra",
+]
 
 #: The extra of ``pyproject.toml`` that installs each optional module.
 EXTRA_OF: dict[str, str] = {
@@ -19,6 +27,7 @@ EXTRA_OF: dict[str, str] = {
     "joblib": "experiments",
     "distributed": "dask",
     "fastapi": "web",
+    "starlette": "web",
     "uvicorn": "web",
     "minari": "minari",
     "highway_env": "domains",
@@ -57,4 +66,34 @@ def require(module: str, purpose: str) -> None:
     if not available(module):
         raise MissingExtraError(
             f"{purpose} needs {module}, which is not installed: {install_hint(module)}"
+        )
+
+
+def _extra_modules(extra: str) -> list[str]:
+    return [module for module, of in EXTRA_OF.items() if of == extra]
+
+
+def missing_extra(exc: ImportError) -> str | None:
+    """The extra that would install the module ``exc`` failed to import (``None``: no extra's).
+
+    An ``ImportError`` raised for a module of the library itself is a bug, not a missing extra,
+    and gives ``None``.
+    """
+    cause = exc.__cause__
+    name = exc.name or (cause.name if isinstance(cause, ImportError) else None) or ""
+    return EXTRA_OF.get(name.split(".")[0])
+
+
+def require_extra(extra: str, purpose: str) -> None:
+    """Raise :class:`MissingExtraError` unless every module of ``extra`` is installed.
+
+    The message is ``"<purpose> needs the <extra> extra: pip install 'choicelfd[<extra>]'"``,
+    for instance ``"the teaching console needs the web extra: pip install 'choicelfd[web]'"``.
+    """
+    modules = _extra_modules(extra)
+    if not modules:
+        raise ValueError(f"unknown extra {extra!r}; known: {sorted(set(EXTRA_OF.values()))}")
+    if not all(available(module) for module in modules):
+        raise MissingExtraError(
+            f"{purpose} needs the {extra} extra: pip install 'choicelfd[{extra}]'"
         )

@@ -193,13 +193,19 @@ def _run_teach(args: argparse.Namespace) -> int:
                 library.save(args.export)
             print(f"exported {len(library)} trials, {library.n_steps} steps to {args.export}")
             return 0
-        try:
-            import uvicorn  # noqa: F401
+        from choicelfd._extras import MissingExtraError, missing_extra, require_extra
 
+        try:
+            require_extra("web", "the teaching console")
             from choicelfd.web.app import serve
-        except ImportError as exc:
-            hint = "" if "web extra" in str(exc) else "; pip install 'choicelfd[web]'"
-            print(f"choicelfd teach: {exc}{hint}", file=sys.stderr)
+        except ImportError as exc:  # the web extra, or a module it needs, is missing
+            if not isinstance(exc, MissingExtraError) and missing_extra(exc) is None:
+                raise
+            if not isinstance(exc, MissingExtraError):
+                exc = MissingExtraError(
+                    "the teaching console needs the web extra: pip install 'choicelfd[web]'"
+                )
+            print(f"choicelfd teach: {exc}", file=sys.stderr)
             return 2
 
         def announce(url: str) -> None:
