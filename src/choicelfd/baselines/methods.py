@@ -780,12 +780,14 @@ def teach(
         method.start_episode(i)
         kinds: list[str] = []
         terminated = truncated = False
+        rewards: list[float] = []
         while not (terminated or truncated) and len(kinds) < task.max_steps:
             action, kind = method.act(task.features(obs))
             method.executed(action)
             kinds.append(kind)
-            obs, _, terminated, truncated, info = env.step(task.to_env(action))
-        success = bool(task.success(info, terminated, truncated))
+            obs, reward, terminated, truncated, info = env.step(task.to_env(action))
+            rewards.append(float(reward))
+        success = task.succeeded(obs, rewards, terminated, truncated, info)
         method.end_episode(success)
         run.episodes.append(
             EpisodeRecord(tuple(kinds), success, count_effort(kinds, monitors=method.monitors))

@@ -12,7 +12,9 @@ learner reads it.
 
 from __future__ import annotations
 
-from collections.abc import Callable, Hashable, Sequence
+import inspect
+import warnings
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass, field
 from typing import Any
 
@@ -20,7 +22,13 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["Task", "default_success", "flatten_observation"]
+__all__ = [
+    "SUCCESS_SIGNATURE",
+    "SuccessRuleWarning",
+    "Task",
+    "default_success",
+    "flatten_observation",
+]
 
 
 def flatten_observation(observation: Any) -> NDArray[np.float64]:
@@ -41,11 +49,79 @@ def flatten_observation(observation: Any) -> NDArray[np.float64]:
     return arr
 
 
-def default_success(info: dict[str, Any], terminated: bool, truncated: bool) -> bool:
-    """``info["is_success"]`` where the environment reports it, else ``terminated``."""
+def default_success(
+    rewards: Sequence[float], terminated: bool, truncated: bool, info: Mapping[str, Any]
+) -> bool | None:
+    """The library's success rule for an ended episode; ``None`` where it cannot tell.
+
+    In order:
+
+    1. ``info["is_success"]``, where the environment reports it;
+    2. an episode cut off by a time limit (``truncated``: the environment's, or the task's
+       ``max_steps``) succeeded when every step was rewarded above 0, a reward for staying up
+       (CartPole's pole held until the time limit), and failed otherwise (the goal not reached
+       in time: FrozenLake, MiniGrid);
+    3. an episode that terminated succeeded when its final reward is above every earlier one,
+       a reward for reaching the goal (FrozenLake's and MiniGrid's goal, after rewards of 0);
+       in a one-step episode, when that reward is above 0;
+    4. it failed when the final reward is the same positive reward as every step before (the
+       end of a reward for staying up: CartPole's pole fell), below every earlier one (a
+       penalty), or when no step was rewarded at all (a FrozenLake hole, MiniGrid's lava);
+    5. otherwise it cannot tell (``None``), for instance a constant cost per step up to
+       termination, which may end at a goal (MountainCar) or a failure.
+
+    Parameters
+    ----------
+    rewards : sequence of float
+        The rewards of the episode's steps, in order (the last is the final step's).
+    terminated, truncated : bool
+        How the episode ended, as ``env.step`` said on its final step.
+    info : mapping
+        The final step's ``info``.
+    """
     if "is_success" in info:
         return bool(info["is_success"])
-    return bool(terminated)
+    r = [float(x) for x in rewards]
+    if not r:
+        return False
+    last, earlier = r[-1], r[:-1]
+    if not terminated:
+        return all(x > 0 for x in r)
+    if not earlier:
+        return True if last > 0 else (False if last == 0 else None)
+    if last > max(earlier):
+        return True
+    if all(x > 0 for x in r) or last < min(earlier) or all(x == 0 for x in r):
+        return False
+    return None
+
+
+class SuccessRuleWarning(UserWarning):
+    """The default success rule could not tell whether an episode succeeded (``Task(success=)``)."""
+
+
+#: What ``Task(success=...)`` is called with, in ``env.step``'s order.
+SUCCESS_SIGNATURE = "success(observation, reward, terminated, truncated, info)"
+
+
+def _takes(fn: Callable[..., Any], n: int) -> tuple[bool, str]:
+    """Whether ``fn`` can be called with ``n`` positional arguments, and its signature as text.
+
+    A callable whose signature cannot be read (some built-ins) is taken on trust.
+    """
+    try:
+        sig = inspect.signature(fn)
+    except (TypeError, ValueError):
+        return True, "(...)"
+    try:
+        sig.bind(*range(n))
+    except TypeError:
+        return False, str(sig)
+    return True, str(sig)
+
+
+def _callable_name(fn: Any) -> str:
+    return str(getattr(fn, "__qualname__", None) or type(fn).__name__)
 
 
 @dataclass(frozen=True)
@@ -72,9 +148,14 @@ class Task:
         state (the oracle; evaluation only). Without it a policy is judged by success alone
         (choice-set fidelity and wrong actions are not defined).
     success : callable, optional
-        ``success(info, terminated, truncated)``: whether an ended episode succeeded. Default:
-        ``info["is_success"]`` where the environment reports it, else ``terminated`` (the
-        episode reached its end state, not its time limit).
+        ``success(observation, reward, terminated, truncated, info)``: whether an ended
+        episode succeeded, given its final step as ``env.step`` returned it. An episode cut
+        off by ``max_steps`` is given ``truncated=True``. Default (``None``):
+        :func:`default_success` on the episode's rewards: ``info["is_success"]`` where the
+        environment reports it; a termination rewarded above every earlier step (a goal, as
+        FrozenLake's and MiniGrid's); reaching the time limit rewarded at every step (CartPole
+        held up). Where that rule cannot tell, the episode counts as a failure and a
+        :class:`SuccessRuleWarning` says so, once per task.
     action_names : sequence of str, optional
         Readable names of ``actions`` (default: ``str`` of each).
     features : callable, optional
@@ -98,7 +179,7 @@ class Task:
     make_teacher: Callable[[gym.Env, np.random.Generator], Any]
     actions: Sequence[Hashable]
     valid_actions: Callable[[gym.Env], frozenset[Hashable]] | None = None
-    success: Callable[[dict[str, Any], bool, bool], bool] = default_success
+    success: Callable[[Any, float, bool, bool, dict[str, Any]], bool] | None = None
     action_names: Sequence[str] | None = None
     features: Callable[[Any], NDArray[np.float64]] = flatten_observation
     tolerated_actions: Callable[[gym.Env], frozenset[Hashable]] | None = None
@@ -111,10 +192,24 @@ class Task:
         if not isinstance(self.name, str) or not self.name:
             raise ValueError(f"name must be a non-empty string; got {self.name!r}")
         for attr in ("make_env", "make_teacher", "valid_actions", "success", "features"):
-            if attr == "valid_actions" and self.valid_actions is None:
+            if attr in ("valid_actions", "success") and getattr(self, attr) is None:
                 continue
             if not callable(getattr(self, attr)):
                 raise TypeError(f"{attr} must be callable; got {getattr(self, attr)!r}")
+        if self.success is not None:
+            fits, sig = _takes(self.success, 5)
+            if not fits:
+                old = (
+                    " (the old success(info, terminated, truncated): put observation and reward "
+                    "first and info last)"
+                    if _takes(self.success, 3)[0]
+                    else ""
+                )
+                raise TypeError(
+                    f"success must be called as {SUCCESS_SIGNATURE}, the final step as env.step "
+                    f"returns it; got {_callable_name(self.success)}{sig}{old}"
+                )
+        object.__setattr__(self, "_warned_success", [])
         if len(self.actions) < 1 or len(set(self.actions)) != len(self.actions):
             raise ValueError(f"actions must be distinct and non-empty; got {self.actions!r}")
         if self.action_names is not None and len(self.action_names) != len(self.actions):
@@ -165,3 +260,47 @@ class Task:
         if self.tolerated_actions is None:
             return self.valid(env)
         return self.tolerated_actions(env)
+
+    def succeeded(
+        self,
+        observation: Any,
+        rewards: Sequence[float],
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> bool:
+        """Whether an ended episode succeeded: ``success``, or :func:`default_success`.
+
+        Parameters
+        ----------
+        observation : object
+            The final observation.
+        rewards : sequence of float
+            The reward of every step of the episode, in order.
+        terminated, truncated : bool
+            As the final ``env.step`` returned them; an episode that ended without terminating
+            was cut off by a time limit (the environment's or ``max_steps``), and is passed on
+            as truncated.
+        info : dict
+            The final step's ``info``.
+        """
+        terminated = bool(terminated)
+        truncated = bool(truncated) or not terminated
+        if self.success is not None:
+            reward = float(rewards[-1]) if len(rewards) else 0.0
+            return bool(self.success(observation, reward, terminated, truncated, info))
+        verdict = default_success(rewards, terminated, truncated, info)
+        if verdict is None:
+            warned: list[bool] = self._warned_success  # type: ignore[attr-defined]
+            if not warned:
+                warned.append(True)
+                warnings.warn(
+                    f"task {self.name!r}: the default success rule cannot tell whether an "
+                    f"episode that terminated with reward {float(rewards[-1]):g} after "
+                    f"{len(rewards)} steps succeeded, and counts it as a failure; pass "
+                    f"Task(success=...), called as {SUCCESS_SIGNATURE}",
+                    SuccessRuleWarning,
+                    stacklevel=2,
+                )
+            return False
+        return verdict

@@ -211,16 +211,16 @@ def run_alone(policy: Any, task: Task, episodes: int = 20, seed: int = 0) -> Epi
         obs, info = env.reset(seed=env_seed)
         start()
         terminated = truncated = False
-        n = 0
-        while not (terminated or truncated) and n < task.max_steps:
+        rewards: list[float] = []
+        while not (terminated or truncated) and len(rewards) < task.max_steps:
             x = task.features(obs)
             action, choices, asked = act(x, rng)
             tally.add(action, choices, task.valid(env), task.tolerated(env), asked)
-            obs, _, terminated, truncated, info = env.step(task.to_env(action))
+            obs, reward, terminated, truncated, info = env.step(task.to_env(action))
+            rewards.append(float(reward))
             executed(action)
-            n += 1
-        steps += n
-        successes += bool(task.success(info, terminated, truncated))
+        steps += len(rewards)
+        successes += task.succeeded(obs, rewards, terminated, truncated, info)
     env.close()
     return EpisodeResult(episodes, successes, steps, ChoiceFidelity._from(tally))
 
@@ -252,8 +252,8 @@ def run_on_teacher(
         if probe is not None:
             probe[2]()
         terminated = truncated = False
-        n = 0
-        while not (terminated or truncated) and n < task.max_steps:
+        rewards: list[float] = []
+        while not (terminated or truncated) and len(rewards) < task.max_steps:
             x = task.features(obs)
             valid, tolerated = task.valid(env), task.tolerated(env)
             action = teacher.demonstrate(x)
@@ -261,12 +261,12 @@ def run_on_teacher(
             if probe is not None:
                 p_action, choices, asked = probe[0](x, rng)
                 judged.add(p_action, choices, valid, tolerated, asked)
-            obs, _, terminated, truncated, info = env.step(task.to_env(action))
+            obs, reward, terminated, truncated, info = env.step(task.to_env(action))
+            rewards.append(float(reward))
             if probe is not None:
                 probe[1](action)
-            n += 1
-        steps += n
-        successes += bool(task.success(info, terminated, truncated))
+        steps += len(rewards)
+        successes += task.succeeded(obs, rewards, terminated, truncated, info)
     env.close()
     result = EpisodeResult(episodes, successes, steps, ChoiceFidelity._from(own))
     return result, None if policy is None else ChoiceFidelity._from(judged)

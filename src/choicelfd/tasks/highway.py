@@ -391,7 +391,9 @@ def highway_task(
     def make_teacher(env: gym.Env, rng: np.random.Generator) -> DriveTeacher:
         return DriveTeacher(env, rng, **rule)
 
-    def success(info: dict[str, Any], terminated: bool, truncated: bool) -> bool:
+    def success(
+        observation: Any, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
+    ) -> bool:
         return not bool(info.get("crashed"))
 
     return Task(

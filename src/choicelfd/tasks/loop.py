@@ -121,19 +121,19 @@ def run_cba(
         learner.reset()
         counts = {Source.CE: 0, Source.CD: 0, Source.AUTONOMOUS: 0}
         terminated = truncated = False
-        n = 0
-        while not (terminated or truncated) and n < task.max_steps:
+        rewards: list[float] = []
+        while not (terminated or truncated) and len(rewards) < task.max_steps:
             record = learner.step(task.features(obs))
             counts[record.source] += 1
-            obs, _, terminated, truncated, info = env.step(task.to_env(record.action))
-            n += 1
+            obs, reward, terminated, truncated, info = env.step(task.to_env(record.action))
+            rewards.append(float(reward))
         run.episodes.append(
             EpisodeLog(
-                steps=n,
+                steps=len(rewards),
                 ce=counts[Source.CE],
                 cd=counts[Source.CD],
                 autonomous=counts[Source.AUTONOMOUS],
-                success=bool(task.success(info, terminated, truncated)),
+                success=task.succeeded(obs, rewards, terminated, truncated, info),
             )
         )
     env.close()

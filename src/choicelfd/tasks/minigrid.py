@@ -254,7 +254,9 @@ def minigrid_task(
     def valid(env: gym.Env) -> frozenset[Hashable]:
         return oracle.optimal(env)
 
-    def success(info: dict[str, Any], terminated: bool, truncated: bool) -> bool:
+    def success(
+        observation: Any, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
+    ) -> bool:
         return bool(info.get("success"))
 
     return Task(

@@ -46,7 +46,9 @@ def obstacle_task(
         base = env.unwrapped
         return frozenset(tolerated_actions(base.true_state, base.valid_actions()))  # type: ignore[attr-defined]
 
-    def success(info: dict[str, Any], terminated: bool, truncated: bool) -> bool:
+    def success(
+        observation: Any, reward: float, terminated: bool, truncated: bool, info: dict[str, Any]
+    ) -> bool:
         return bool(info.get("passed")) and not bool(info.get("collided"))
 
     return Task(

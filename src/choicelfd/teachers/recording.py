@@ -179,6 +179,7 @@ def record_task_library(task: Task, n_trials: int = 50, seed: int = 0) -> TaskLi
             valid: list[frozenset[Any] | None] = []
             tolerated: list[frozenset[Any] | None] = []
             terminated = truncated = False
+            rewards: list[float] = []
             while not (terminated or truncated) and len(actions) < task.max_steps:
                 x = task.features(obs)
                 valid.append(task.valid(env))
@@ -186,8 +187,9 @@ def record_task_library(task: Task, n_trials: int = 50, seed: int = 0) -> TaskLi
                 action = teacher.demonstrate(x)
                 states.append(np.asarray(x, dtype=np.float64))
                 actions.append(action)
-                obs, _, terminated, truncated, info = env.step(task.to_env(action))
-            success = bool(task.success(info, terminated, truncated))
+                obs, reward, terminated, truncated, info = env.step(task.to_env(action))
+                rewards.append(float(reward))
+            success = task.succeeded(obs, rewards, terminated, truncated, info)
             trials.append(
                 {
                     "states": np.array(states),

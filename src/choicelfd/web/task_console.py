@@ -224,6 +224,7 @@ class TaskConsole(_Turns):
                 f"environment with render_mode='rgb_array'; got render_mode={mode!r}"
             )
         self._state_vec = np.zeros(0)
+        self._rewards: list[float] = []  # this trial's, for the task's success rule
         self._frame_version = 0
         self._frame: tuple[int, bytes] | None = None
         self._start_turns()
@@ -270,6 +271,7 @@ class TaskConsole(_Turns):
 
     def _start(self, seed: int) -> None:
         obs, _ = self._env.reset(seed=seed)
+        self._rewards = []
         self._state_vec = self._features(obs)
         self._frame_version += 1
 
@@ -281,6 +283,7 @@ class TaskConsole(_Turns):
         self._env.close()
         self._env = last.env_before
         self._state_vec = last.before
+        del self._rewards[last.t :]
 
     def _release(self, last: _LastStep) -> None:
         if last.env_before is not None:
@@ -319,13 +322,14 @@ class TaskConsole(_Turns):
         return env, self._state_vec.copy(), self._episode.commitment
 
     def _execute(self, action: Hashable, source: str) -> None:
-        obs, _, terminated, truncated, info = self._env.step(self.task.to_env(action))
+        obs, reward, terminated, truncated, info = self._env.step(self.task.to_env(action))
+        self._rewards.append(float(reward))
         self._state_vec = self._features(obs)
         self._advance(action, source)
         self._frame_version += 1
         if not (terminated or truncated or self._t >= self.task.max_steps):
             return
-        if self.task.success(info, bool(terminated), bool(truncated)):
+        if self.task.succeeded(obs, self._rewards, terminated, truncated, info):
             self._finish("succeeded", self._state_vec)
         elif terminated:
             self._finish("failed", self._state_vec)
