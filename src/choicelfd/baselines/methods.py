@@ -772,7 +772,7 @@ def teach(
     ss = np.random.SeedSequence(seed)
     env_ss, teacher_ss, robot_ss = ss.spawn(3)
     env = task.make_env()
-    teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
+    teacher = task.new_teacher(env, np.random.default_rng(teacher_ss))
     method.begin(task, teacher, robot_ss)
     run = TeachingRun(method.name, int(seed))
     for i, child in enumerate(env_ss.spawn(int(episodes))):

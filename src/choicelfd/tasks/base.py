@@ -124,6 +124,20 @@ def _callable_name(fn: Any) -> str:
     return str(getattr(fn, "__qualname__", None) or type(fn).__name__)
 
 
+_TEACHER_METHODS = ("demonstrate", "correct", "reset")
+
+
+def _check_teacher(teacher: Any, what: str) -> None:
+    """Refuse a teacher (or teacher class) without the three methods a task's teacher needs."""
+    missing = [m for m in _TEACHER_METHODS if not callable(getattr(teacher, m, None))]
+    if missing:
+        raise TypeError(
+            "make_teacher must make a teacher with demonstrate(state), correct(state, action) "
+            f"and reset() (reset starts each episode); {what} has no "
+            + " and no ".join(f"{m}()" for m in missing)
+        )
+
+
 @dataclass(frozen=True)
 class Task:
     """One domain to teach: its environment, features, teacher and oracle.
@@ -139,10 +153,12 @@ class Task:
         ``make_teacher(env, rng)`` returns a teacher watching ``env`` (it reads the true state
         from it): an object with ``demonstrate(state)``, ``correct(state, action)`` and
         ``reset()`` (the :class:`~choicelfd.Teacher` protocol). ``rng`` is a
-        ``numpy.random.Generator`` for the teacher's own choices.
+        ``numpy.random.Generator`` for the teacher's own choices. A class is checked for the
+        three methods when the task is made; what a factory returns, when it is called
+        (:meth:`new_teacher`).
     actions : sequence of hashable
-        The actions, in the environment's order (``actions[i]`` is sent as ``env.step(i)``
-        unless ``to_env`` says otherwise). Policies learn these values as labels.
+        The actions, in the environment's order; each is sent as ``env.step(to_env(action))``.
+        Policies learn these values as labels.
     valid_actions : callable, optional
         ``valid_actions(env)``: the actions that are right at the environment's current true
         state (the oracle; evaluation only). Without it a policy is judged by success alone
@@ -170,7 +186,9 @@ class Task:
         Steps after which an episode is cut off (counted as a failure unless ``success`` says
         otherwise).
     to_env : callable, optional
-        Action value to what ``env.step`` takes; default ``int``.
+        Action value to what ``env.step`` takes; default ``int``, so actions that are not
+        integers (``"LEFT"``) need one of their own, such as
+        ``{"LEFT": 0, "RIGHT": 1}.__getitem__``.
     description : str, optional
     """
 
@@ -196,6 +214,26 @@ class Task:
                 continue
             if not callable(getattr(self, attr)):
                 raise TypeError(f"{attr} must be callable; got {getattr(self, attr)!r}")
+        fits, sig = _takes(self.make_teacher, 2)
+        if not fits:
+            raise TypeError(
+                "make_teacher must be called as make_teacher(env, rng): the environment the "
+                "teacher watches and a numpy.random.Generator for its own choices; got "
+                f"{_callable_name(self.make_teacher)}{sig}"
+            )
+        if isinstance(self.make_teacher, type):
+            _check_teacher(self.make_teacher, self.make_teacher.__name__)
+        if self.to_env is int:
+            for a in self.actions:
+                try:
+                    int(a)  # type: ignore[call-overload]
+                except (TypeError, ValueError):
+                    raise TypeError(
+                        f"actions {tuple(self.actions)!r} are sent to env.step as "
+                        f"to_env(action), by default int(action), and {a!r} is not an integer: "
+                        "pass to_env= (for instance {'LEFT': 0, 'RIGHT': 1}.__getitem__), or "
+                        "give the environment's integer actions with action_names="
+                    ) from None
         if self.success is not None:
             fits, sig = _takes(self.success, 5)
             if not fits:
@@ -244,6 +282,12 @@ class Task:
         if getattr(policy, "commitment", None) is not None:
             policy.set_params(commitment__actions=self.commit_actions)
         return policy
+
+    def new_teacher(self, env: gym.Env, rng: np.random.Generator) -> Any:
+        """``make_teacher(env, rng)``, refused unless it has the three teacher methods."""
+        teacher = self.make_teacher(env, rng)
+        _check_teacher(teacher, f"the teacher make_teacher returned ({type(teacher).__name__})")
+        return teacher
 
     def name_of(self, action: Hashable) -> str:
         """The readable name of ``action``."""

@@ -242,7 +242,7 @@ def run_on_teacher(
     episodes = _check_episodes(episodes)
     env = task.make_env()
     teacher_rng = np.random.default_rng(np.random.SeedSequence([seed, 1]))
-    teacher = task.make_teacher(env, teacher_rng)
+    teacher = task.new_teacher(env, teacher_rng)
     probe = None if policy is None else _actor(policy, task)
     own, judged = _Tally(), _Tally()
     successes = steps = 0

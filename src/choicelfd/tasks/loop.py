@@ -99,7 +99,7 @@ def run_cba(
     ss = np.random.SeedSequence(seed)
     env_ss, teacher_ss, robot_ss = ss.spawn(3)
     env = task.make_env()
-    teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
+    teacher = task.new_teacher(env, np.random.default_rng(teacher_ss))
     if learner is None:
         robot_seed = int(robot_ss.generate_state(1)[0])
         if policy is None:

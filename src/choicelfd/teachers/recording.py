@@ -171,7 +171,7 @@ def record_task_library(task: Task, n_trials: int = 50, seed: int = 0) -> TaskLi
         for i in range(n_trials):
             env_ss, teacher_ss = np.random.SeedSequence(seed, spawn_key=(i,)).spawn(2)
             env_seed = int(env_ss.generate_state(1)[0])
-            teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
+            teacher = task.new_teacher(env, np.random.default_rng(teacher_ss))
             teacher.reset()
             obs, info = env.reset(seed=env_seed)
             states: list[np.ndarray] = []
