@@ -31,7 +31,7 @@ from sklearn.base import BaseEstimator
 from choicelfd._params import Number
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.confidence import NearestQuery
-from choicelfd.options import OptionClass, draw_by_weights, option_name
+from choicelfd.options import OptionClass, draw_by_weights, label_name
 
 if TYPE_CHECKING:
     from choicelfd.policy import ConfidencePolicy as Policy
@@ -273,9 +273,7 @@ class NearestDemonstrations(NovelStateRule):
         keep = np.flatnonzero(share >= self.min_share)
         acts = [policy.classes_[i] for i in keep]
         weights = MappingProxyType(dict(zip(acts, share[keep] / share[keep].sum(), strict=True)))
-        name = (
-            str(getattr(acts[0], "name", acts[0]))
-            if len(acts) == 1
-            else option_name(acts, list(policy.classes_))
+        name = label_name(
+            frozenset(acts), list(policy.classes_), getattr(policy, "action_names_", None)
         )
         return OptionClass(frozenset(acts), np.empty(0, dtype=np.intp), weights, name)

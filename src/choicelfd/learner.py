@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import logging
 from collections import deque
-from collections.abc import Hashable, Iterable
+from collections.abc import Hashable, Iterable, Mapping
 from typing import Any
 
 import numpy as np
@@ -68,6 +68,10 @@ class CBALearner:
         Seeds the choice among an option's actions during :meth:`step`, and the policy's fits
         when the policy has no ``random_state`` of its own (so that a seeded learner repeats
         its run exactly).
+    action_names : mapping of action to str, optional
+        The actions' readable names, passed to every fit (``ConfidencePolicy.fit``'s
+        ``action_names``: the policy's labels and option classes read ``O-DOWN|RIGHT``) and
+        used in the learner's messages. :func:`~choicelfd.tasks.run_cba` passes its task's.
 
     Attributes
     ----------
@@ -109,6 +113,7 @@ class CBALearner:
         *,
         actions: Iterable[Hashable] | None = None,
         random_state: int | None = None,
+        action_names: Mapping[Hashable, str] | None = None,
     ) -> None:
         if policy is not None and not isinstance(policy, ConfidencePolicy):
             raise TypeError(f"policy must be a ConfidencePolicy; got {type(policy).__name__}")
@@ -119,7 +124,18 @@ class CBALearner:
             )
         self.policy = ConfidencePolicy() if policy is None else policy
         self.teacher = teacher
-        self.actions = None if actions is None else frozenset(actions)
+        order = None if actions is None else list(dict.fromkeys(actions))
+        self.actions = None if order is None else frozenset(order)
+        self._action_order = order
+        if action_names is not None and (
+            not isinstance(action_names, Mapping)
+            or not all(isinstance(v, str) for v in action_names.values())
+        ):
+            raise TypeError(
+                "action_names must map each action to its name (a str), such as "
+                f"{{1: 'DOWN', 2: 'RIGHT'}}; got {action_names!r:.80}"
+            )
+        self.action_names = None if action_names is None else dict(action_names)
         self.random_state = random_state
         self._rng = np.random.default_rng(random_state)
         self._states: list[NDArray[np.float64]] = []
@@ -201,10 +217,21 @@ class CBALearner:
         if action is None or not isinstance(action, Hashable):
             raise TypeError(f"{name} must be a hashable action, not {action!r}")
         if self.actions is not None and action not in self.actions:
+            assert self._action_order is not None
+            allowed = ", ".join(self._describe(a) for a in self._action_order)
             raise ValueError(
-                f"{name} {action!r} is not one of the allowed actions "
-                f"{sorted(map(str, self.actions))}"
+                f"{name} {self._describe(action)} is not one of the allowed actions [{allowed}]"
             )
+
+    def _describe(self, action: Hashable) -> str:
+        """An action in a message: its value as Python writes it, and its name when it has one."""
+        names = self.action_names or {}
+        text = repr(action.item() if isinstance(action, np.generic) else action)
+        try:
+            named = names.get(action)
+        except TypeError:  # an unhashable value, refused elsewhere
+            named = None
+        return text if named is None else f"{text} ({named})"
 
     # -- the loop ------------------------------------------------------------------------------
 
@@ -345,6 +372,7 @@ class CBALearner:
             groups=self._trials,
             corrects=self._corrects,
             fit_cache=self._fit_cache,
+            action_names=self.action_names,
         )
         self.policy_ = self.episode_.policy = policy
         self.policy_version_ += 1

@@ -64,6 +64,7 @@ __all__ = [
     "LabelFit",
     "OptionClass",
     "OptionFinder",
+    "action_name",
     "conflict_mask",
     "find_option_groups",
     "grow_groups",
@@ -77,30 +78,46 @@ Codes = NDArray[np.intp]
 Points = NDArray[np.float64]
 
 
-def option_name(actions: Iterable[Hashable], order: Sequence[Hashable] | None = None) -> str:
+def action_name(action: Hashable, names: Mapping[Hashable, str] | None = None) -> str:
+    """An action as text: its name in ``names``, an enum member's ``name``, or ``str``."""
+    if names is not None and action in names:
+        return str(names[action])
+    return str(getattr(action, "name", action))
+
+
+def option_name(
+    actions: Iterable[Hashable],
+    order: Sequence[Hashable] | None = None,
+    names: Mapping[Hashable, str] | None = None,
+) -> str:
     """The paper's name of an option class: ``O-`` and its actions, e.g. ``O-FL``.
 
-    Actions are written by their ``name`` (an ``enum`` member) or ``str``, in ``order`` when
-    given; single-character names are joined directly (``O-FLR``), longer ones with ``|``
-    (``O-left|right``), and actions that are not strings in braces (``O-{1,2}``).
+    Actions are written by :func:`action_name` (their name in ``names``, an ``enum`` member's
+    ``name``, or ``str``), in ``order`` when given; single-character names are joined directly
+    (``O-FLR``), longer ones with ``|`` (``O-DOWN|RIGHT``), and actions without a name that are
+    not strings in braces (``O-{1,2}``).
     """
     acts = list(actions)
     if order is not None:
         rank = {a: i for i, a in enumerate(order)}
         acts.sort(key=lambda a: rank.get(a, len(rank)))
-    names = [str(getattr(a, "name", a)) for a in acts]
-    if not all(isinstance(getattr(a, "name", a), str) for a in acts):
-        return "O-{" + ",".join(names) + "}"
-    sep = "" if all(len(n) == 1 for n in names) else "|"
-    return "O-" + sep.join(names)
+    texts = [action_name(a, names) for a in acts]
+    named = names if names is not None else {}
+    if not all(a in named or isinstance(getattr(a, "name", a), str) for a in acts):
+        return "O-{" + ",".join(texts) + "}"
+    sep = "" if all(len(n) == 1 for n in texts) else "|"
+    return "O-" + sep.join(texts)
 
 
-def label_name(label: frozenset[Hashable], order: Sequence[Hashable]) -> str:
+def label_name(
+    label: frozenset[Hashable],
+    order: Sequence[Hashable],
+    names: Mapping[Hashable, str] | None = None,
+) -> str:
     """The name of a policy label: its action's for a set of one, else :func:`option_name`."""
     if len(label) == 1:
-        a = next(iter(label))
-        return str(getattr(a, "name", a))
-    return option_name(label, order)
+        return action_name(next(iter(label)), names)
+    return option_name(label, order, names)
 
 
 def draw_by_weights(
@@ -150,8 +167,10 @@ class OptionClass:
         indices: ArrayLike,
         point_actions: Sequence[Hashable] | NDArray,
         order: Sequence[Hashable] | None = None,
+        names: Mapping[Hashable, str] | None = None,
     ) -> OptionClass:
-        """Build the class of the points ``indices``, whose demonstrated actions are given."""
+        """Build the class of the points ``indices``, whose demonstrated actions are given
+        (named as :func:`option_name` names them)."""
         idx = np.array(sorted(np.asarray(indices, dtype=np.intp).tolist()), dtype=np.intp)
         idx.setflags(write=False)
         acts = [point_actions[i] for i in idx]
@@ -163,7 +182,7 @@ class OptionClass:
             counts = dict(sorted(counts.items(), key=lambda kv: rank.get(kv[0], len(rank))))
         total = sum(counts.values())
         weights = MappingProxyType({a: c / total for a, c in counts.items()})
-        return cls(frozenset(counts), idx, weights, option_name(counts, order))
+        return cls(frozenset(counts), idx, weights, option_name(counts, order, names))
 
     def cdf(self) -> tuple[list[Hashable], NDArray[np.float64]]:
         """(actions, cumulative weights): a draw is ``acts[cdf.searchsorted(u, "right")]``.
@@ -833,15 +852,19 @@ def fit_labels(
     *,
     seed: int | None,
     cache: FitCache,
+    name: Callable[[frozenset[Hashable]], str] | None = None,
 ) -> LabelFit:
     """Fit a policy classifier on label indices ``train`` and score it on its training points.
 
     ``classifier`` is the policy's ``classifier`` parameter (``None``: the Gaussian mixtures);
-    the thresholds are the paper's per-boundary ones under the compatibility rule.
+    the thresholds are the paper's per-boundary ones under the compatibility rule. ``name``
+    writes a label as the user's actions, for the mixtures' messages.
     """
     clf = policy_classifier(classifier, seed)
     if isinstance(clf, GMMClassifier):
-        clf.fit(X, train, fit_cache=cache)  # labels whose points did not change are reused
+        namer = name if name is not None else (lambda s: label_name(s, list(s)))
+        # labels whose points did not change are reused
+        clf.fit(X, train, fit_cache=cache, label_names=[namer(s) for s in labels])
     else:
         clf.fit(X, train)
     pred, conf, bnd = classify_training_labels(clf, X)

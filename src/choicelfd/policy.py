@@ -13,7 +13,7 @@ Paper, sections IV-A (classifier, thresholds) and V (option classes); ALGORITHM.
 from __future__ import annotations
 
 import logging
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from numbers import Real
@@ -89,6 +89,18 @@ _OPTIONS: Any = Default(InseparableOptions)
 _CHOICE: Any = Default(NeighbourShares)
 _NOVEL: Any = Default(NearestDemonstrations)
 _COMMITMENT: Any = Default(NoReverse)
+
+
+def _check_action_names(names: Any) -> dict[Hashable, str] | None:
+    """``fit(action_names=)`` as a dict of action to str (``None`` stays ``None``)."""
+    if names is None:
+        return None
+    if not isinstance(names, Mapping) or not all(isinstance(v, str) for v in names.values()):
+        raise TypeError(
+            f"action_names must map each action to its name (a str), such as "
+            f"{{1: 'DOWN', 2: 'RIGHT'}}; got {names!r:.80}"
+        )
+    return dict(names)
 
 
 def _correct_codes(
@@ -260,6 +272,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         groups: ArrayLike | None = None,
         corrects: Sequence[Hashable | None] | None = None,
         fit_cache: FitCache | None = None,
+        action_names: Mapping[Hashable, str] | None = None,
     ) -> ConfidencePolicy:
         """Learn the policy from demonstrations.
 
@@ -283,12 +296,18 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         fit_cache : FitCache, optional
             What an earlier fit on most of the same demonstrations left to reuse (a learner
             passes one to every retrain); the result is the same with or without it.
+        action_names : mapping of action to str, optional
+            How to write actions in ``label_names_``, option class names and messages (a
+            :class:`~choicelfd.CBALearner` passes its task's): ``{1: "DOWN", 2: "RIGHT"}``
+            names an option class ``O-DOWN|RIGHT``. Default: an enum member's ``name``, else
+            ``str``. Kept as ``action_names_``.
 
         Returns
         -------
         self : ConfidencePolicy
         """
         self._validate_params()
+        self.action_names_ = _check_action_names(action_names)
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
         check_squares(X, "X")
@@ -355,7 +374,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             self.classifier_choice_, classifier = choose_classifier(
                 X, y_codes, seed=seed, cache=cache
             )
-        refit = partial(fit_labels, classifier, X, seed=seed, cache=cache)
+        name = partial(label_name, order=actions, names=self.action_names_)
+        refit = partial(fit_labels, classifier, X, seed=seed, cache=cache, name=name)
         base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes
@@ -378,7 +398,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         labels = labels + [frozenset([a]) for a in actions if frozenset([a]) not in labels]
         self._singleton = {next(iter(s)): k for k, s in enumerate(labels) if len(s) == 1}
         self.labels_ = labels
-        self.label_names_ = [label_name(s, actions) for s in labels]
+        self.label_names_ = [name(s) for s in labels]
         self.classifier_ = clf = fit.classifier
         self.thresholds_ = fit.thresholds
         self.train_labels_ = train
@@ -387,7 +407,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.is_complete_ = bool(np.all(self.thresholds_ == 0))
         option_labels = [k for k, s in enumerate(labels) if len(s) > 1]
         self.option_classes_ = [
-            OptionClass.from_points(np.flatnonzero(train == k), y_list, actions)
+            OptionClass.from_points(np.flatnonzero(train == k), y_list, actions, self.action_names_)
             for k in option_labels
         ]
         self._option_of_label = dict(zip(option_labels, self.option_classes_, strict=True))

@@ -26,7 +26,9 @@ One UTF-8 JSON object on one line (keys sorted, no spaces, ASCII, a final ``\\n`
   by their member names), ``y`` (each state's action as an index into ``classes``),
   ``feature_names_in`` (a list of str, or null), ``groups`` (each state's trial, or null) and,
   only for a policy fitted with ``corrects`` (a learner's), ``corrects`` (the action each
-  demonstration corrected as an index into ``classes``, -1 for none).
+  demonstration corrected as an index into ``classes``, -1 for none) and, only for a policy
+  fitted with ``action_names``, ``action_names`` (each action's name in the order of
+  ``classes``, null for an action without one).
 * ``rng``: the state of the policy's stream of choices (``choice_rng_``) when saved, so the
   loaded policy draws the same next choices; null when it is not numpy's default PCG64.
 * ``fingerprint``: ``label_names``, ``thresholds``, ``option_classes`` (``[name, n_points]``
@@ -120,9 +122,9 @@ ALLOWED_ENUMS: dict[str, str] = {
 
 _KEYS = ("data", "fingerprint", "format", "policy", "rng", "sha256", "version", "written_by")
 _DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "groups", "kind", "y")
-# Written only for a policy fitted with ``corrects`` (a learner's), so that every other file
-# reads as before.
-_OPTIONAL_DATA_KEYS = ("corrects",)
+# Written only for a policy fitted with ``corrects`` (a learner's), or with ``action_names``,
+# so that every other file reads as before.
+_OPTIONAL_DATA_KEYS = ("action_names", "corrects")
 _PRINT_KEYS = (
     "decisions",
     "label_names",
@@ -458,11 +460,12 @@ def _rebuild(
     decoder: _Decoder,
     groups: list[int] | None = None,
     corrects: list[Hashable | None] | None = None,
+    action_names: dict[Hashable, str] | None = None,
 ) -> ConfidencePolicy:
     policy = decoder.value(spec, "policy")
     if type(policy) is not ConfidencePolicy:
         raise _Refused("policy", "the spec is not a choicelfd.ConfidencePolicy")
-    policy.fit(X, y, groups=groups, corrects=corrects)
+    policy.fit(X, y, groups=groups, corrects=corrects, action_names=action_names)
     if names is not None:
         policy.feature_names_in_ = np.asarray(names, dtype=object)
     return policy
@@ -546,6 +549,9 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
     corrects = _corrects(policy)
     if corrects is not None:
         data["corrects"] = corrects
+    named = getattr(policy, "action_names_", None)
+    if named is not None:
+        data["action_names"] = [named.get(a) for a in classes]
     states = _probe_states(X)
     fingerprint = _fingerprint(policy, X, states)
     # Rebuild it as load_policy will, from the data as they will be read back.
@@ -559,6 +565,7 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
         decoder,
         data["groups"],
         _corrected_actions(corrects, actions),
+        _action_names(data.get("action_names"), actions),
     )
     diff = _difference(fingerprint, _fingerprint(again, X, states))
     if diff is not None:
@@ -663,6 +670,17 @@ def _read(path: Path) -> dict[str, Any]:
             raise _Refused(key, f"is {_short(obj[key])}, expected an object")
         _keys(obj[key], keys, key, _OPTIONAL_DATA_KEYS if key == "data" else ())
     return obj
+
+
+def _action_names(names: Any, actions: list[Hashable]) -> dict[Hashable, str] | None:
+    """``data.action_names`` as ``fit(action_names=)`` takes them (``None``: absent or null)."""
+    if names is None:
+        return None
+    if type(names) is not list or len(names) != len(actions):
+        raise _Refused("data.action_names", f"expected null or {len(actions)} names")
+    if not all(n is None or type(n) is str for n in names):
+        raise _Refused("data.action_names", "expected each name a string or null")
+    return {a: n for a, n in zip(actions, names, strict=True) if n is not None}
 
 
 def _corrected_actions(
@@ -792,6 +810,7 @@ def load_policy(
                 decoder,
                 groups,
                 _corrected_actions(corrects, actions),
+                _action_names(data.get("action_names"), actions),
             )
         except _Refused:
             raise

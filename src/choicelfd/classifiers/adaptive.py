@@ -13,6 +13,7 @@ and both arms of the experiment (CE and CE-Opt) use it, so the comparison stays 
 
 from __future__ import annotations
 
+from collections.abc import Sequence
 from numbers import Integral
 from typing import Any, ClassVar
 
@@ -87,10 +88,15 @@ class AdaptiveGMMClassifier(GMMClassifier):
         self.adapt_rounds = adapt_rounds
 
     def fit(
-        self, X: ArrayLike, y: ArrayLike, *, fit_cache: FitCache | None = None
+        self,
+        X: ArrayLike,
+        y: ArrayLike,
+        *,
+        fit_cache: FitCache | None = None,
+        label_names: Sequence[str] | None = None,
     ) -> AdaptiveGMMClassifier:
         """Fit as :class:`~choicelfd.GMMClassifier`, then refine where training points err."""
-        super().fit(X, y, fit_cache=fit_cache)
+        super().fit(X, y, fit_cache=fit_cache, label_names=label_names)
         Xv = np.asarray(X, dtype=np.float64)
         _, codes = np.unique(np.asarray(y), return_inverse=True)
         self.n_adapted_ = 0

@@ -9,6 +9,7 @@ from __future__ import annotations
 
 import logging
 import warnings
+from collections.abc import Sequence
 from dataclasses import dataclass
 from numbers import Integral, Real
 from typing import Any, ClassVar
@@ -447,7 +448,12 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     # -- fitting -------------------------------------------------------------------------------
 
     def fit(
-        self, X: ArrayLike, y: ArrayLike, *, fit_cache: FitCache | None = None
+        self,
+        X: ArrayLike,
+        y: ArrayLike,
+        *,
+        fit_cache: FitCache | None = None,
+        label_names: Sequence[str] | None = None,
     ) -> GMMClassifier:
         """Fit one Gaussian mixture per label.
 
@@ -460,6 +466,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         fit_cache : FitCache, optional
             Mixtures of earlier fits, looked up by a label's points: a label whose points did
             not change is not refitted (the result is the same).
+        label_names : sequence of str, optional
+            How the log names each label of ``classes_`` (default: ``str`` of the label), for a
+            caller that fits on codes of its own.
 
         Returns
         -------
@@ -480,14 +489,19 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         ]
         counts = np.bincount(y_codes, minlength=len(self.classes_))
         self._set_mixtures(mixtures, counts / counts.sum())
-        self._check_degenerate(Xv, y_codes)
+        self._check_degenerate(Xv, y_codes, label_names)
         return self
 
-    def _check_degenerate(self, X: NDArray[np.float64], y_codes: NDArray[np.intp]) -> None:
+    def _check_degenerate(
+        self,
+        X: NDArray[np.float64],
+        y_codes: NDArray[np.intp],
+        label_names: Sequence[str] | None = None,
+    ) -> None:
         """Flag (and log) a fit in which a label has no spread along some feature."""
         spread = column_var(X) > self.reg_covar_
         flat = [
-            str(self.classes_[c])
+            str(self.classes_[c]) if label_names is None else label_names[int(self.classes_[c])]
             for c in range(len(self.classes_))
             if (y_codes == c).sum() > 1
             and (column_var(X[y_codes == c])[spread] <= self.reg_covar_).any()

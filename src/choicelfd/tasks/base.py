@@ -289,6 +289,13 @@ class Task:
         _check_teacher(teacher, f"the teacher make_teacher returned ({type(teacher).__name__})")
         return teacher
 
+    @property
+    def named_actions(self) -> dict[Hashable, str] | None:
+        """``{action: name}`` from ``action_names`` (``None`` when the task gives none)."""
+        if self.action_names is None:
+            return None
+        return dict(zip(self.actions, map(str, self.action_names), strict=True))
+
     def name_of(self, action: Hashable) -> str:
         """The readable name of ``action``."""
         if self.action_names is None:

@@ -112,6 +112,7 @@ def run_cba(
             teacher,
             actions=task.actions,
             random_state=robot_seed,
+            action_names=task.named_actions,
         )
     else:
         learner.teacher = teacher
