@@ -36,3 +36,12 @@ def test_readme_example_runs_and_matches(block):
 
 def test_readme_has_examples():
     assert len(BLOCKS) >= 2
+
+
+def test_your_own_task_shows_the_success_rule_choices_and_ones_own_policy():
+    text = README.read_text(encoding="utf-8")
+    section = text[text.index("### Your own task") : text.index("### The command line")]
+    code = "".join(re.findall(r"```python\n(.*?)```", section, flags=re.S))
+    for shown in ("success=", ".choices_", "options=None", "run_cba(task, ConfidencePolicy("):
+        assert shown in code, shown
+    assert len(re.findall(r"```python\n", section)) == 2  # both run in the test above

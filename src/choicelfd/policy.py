@@ -673,3 +673,43 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
         codes, _, _ = classify_labels(self.base_classifier_, X)
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
+
+    @property
+    def choices_(self) -> list[dict[str, Any]]:
+        """Where the robot chooses: one entry per option class, as the user's data show it.
+
+        Each entry is a dict with the option class's ``name`` (``"O-LR"``), its ``actions``
+        (in the order of ``classes_``) and their ``weights`` (how often each was demonstrated
+        there), ``points`` (its number of demonstrations), ``states`` (those demonstrations'
+        states, an array in the units the policy was fitted on) and their bounding box,
+        ``low`` and ``high`` (per feature, in those units; features in the order of
+        ``feature_names_in_`` when it has them). An empty list: the policy chooses nowhere.
+
+        Examples
+        --------
+        >>> from choicelfd import ConfidencePolicy
+        >>> from choicelfd.datasets import make_random_band
+        >>> X, y, _ = make_random_band(150, 300, random_state=0)
+        >>> [(c["name"], c["points"]) for c in ConfidencePolicy(random_state=0).fit(X, y).choices_]
+        [('O-LR', 291)]
+        """
+        check_is_fitted(self)
+        X = np.asarray(self.neighbourhood_.tree.data, dtype=np.float64)
+        if self.scale_ is not None:
+            X = X * self.scale_  # powers of two: the states as fitted, exactly
+        order = {a: i for i, a in enumerate(self._actions)}
+        out = []
+        for option in self.option_classes_:
+            states = X[option.indices]
+            out.append(
+                {
+                    "name": option.name,
+                    "actions": sorted(option.actions, key=order.__getitem__),
+                    "weights": dict(option.weights),
+                    "points": int(option.indices.size),
+                    "states": states,
+                    "low": states.min(axis=0).tolist(),
+                    "high": states.max(axis=0).tolist(),
+                }
+            )
+        return out
