@@ -127,3 +127,58 @@ def test_teach_without_the_web_extra_says_so_in_the_librarys_words(
         "choicelfd teach: the teaching console needs the web extra: pip install 'choicelfd[web]'\n"
     )
     assert not session.exists()
+
+
+def test_help_imports_no_scientific_library() -> None:
+    import subprocess
+
+    code = (
+        "import contextlib, io, sys\n"
+        "from choicelfd.cli import main\n"
+        "with contextlib.redirect_stdout(io.StringIO()), contextlib.suppress(SystemExit):\n"
+        "    main(['--help'])\n"
+        "print(sorted(m for m in ('numpy', 'scipy', 'sklearn', 'gymnasium') if m in sys.modules))\n"
+    )
+    done = subprocess.run([sys.executable, "-c", code], capture_output=True, text=True, check=True)
+    assert done.stdout == "[]\n", done.stderr
+
+
+def test_the_help_lines_listed_are_the_commands_own() -> None:
+    full, _ = build_parser()
+    light, _ = build_parser("demo")
+
+    def listed(parser):
+        action = next(a for a in parser._actions if isinstance(a, argparse._SubParsersAction))
+        return {a.dest: a.help for a in action._choices_actions}
+
+    assert listed(light) == listed(full)
+
+
+_SEEDED = ("benchmark", "study-options", "reproduce")
+
+
+@pytest.mark.parametrize("command", _SEEDED)
+def test_seeds_mean_the_same_in_every_command(command: str) -> None:
+    parser, _ = build_parser(command)
+    extra = ["--domain", "minigrid"] if command == "reproduce" else []
+    for text, seeds in (("0-4", [0, 1, 2, 3, 4]), ("1,3", [1, 3]), ("0-2,7", [0, 1, 2, 7])):
+        assert parser.parse_args([command, *extra, "--seeds", text]).seeds == seeds
+    with pytest.raises(SystemExit):
+        parser.parse_args([command, "--seeds", "4-1"])
+
+
+def test_one_jobs_default_and_defaults_shown_as_typed(capsys) -> None:
+    parser, _ = build_parser()
+    subs = _subparsers(parser)
+    jobs = {
+        name: a.default
+        for name, sub in subs.items()
+        for a in sub._actions
+        if "--jobs" in a.option_strings
+    }
+    assert set(jobs) >= {"reproduce", "sweep", "benchmark", "study-options"}
+    assert set(jobs.values()) == {-1}, jobs
+    for name, sub in subs.items():
+        text = sub.format_help()
+        assert "(default: [" not in text and "(default: (" not in text, name
+    assert "(default: 0-4)" in " ".join(subs["benchmark"].format_help().split())

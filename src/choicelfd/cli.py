@@ -1,13 +1,16 @@
 """The ``choicelfd`` command line: thin wiring over the library, one subcommand per job.
 
-Each subcommand is a pair of functions: ``_add_<name>(subparsers)`` declares its arguments and
-``_run_<name>(args)`` does the work, importing what it needs lazily so that ``choicelfd --help``
-stays fast and extras are only needed by the subcommands that use them.
+Each subcommand is a pair of functions: ``add_<name>(subparsers)`` declares its arguments and
+returns ``run_<name>(args)``, which does the work. The commands whose declarations live with the
+experiments are imported only when that command runs (the others are listed by their help line
+alone), and every command imports what it needs when it runs, so ``choicelfd --help`` loads no
+scientific library and extras are only needed by the subcommands that use them.
 """
 
 from __future__ import annotations
 
 import argparse
+import importlib
 import logging
 import sys
 from collections.abc import Callable, Sequence
@@ -230,44 +233,62 @@ def _run_teach(args: argparse.Namespace) -> int:
         return 2
 
 
-def _add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
-    from choicelfd.experiments.commands import add_reproduce  # lives with the experiments
-
-    return add_reproduce(sub)
-
-
-def _add_sweep(sub: argparse._SubParsersAction) -> _Runner:
-    from choicelfd.experiments.commands import add_sweep
-
-    return add_sweep(sub)
-
-
-def _add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
-    from choicelfd.baselines.command import add_benchmark
-
-    return add_benchmark(sub)
-
-
-def _add_study_options(sub: argparse._SubParsersAction) -> _Runner:
-    from choicelfd.experiments.research import add_study_options  # lives with the study
-
-    return add_study_options(sub)
-
-
-# Subcommands, in the order ``--help`` lists them.
-_COMMANDS: list[Callable[[argparse._SubParsersAction], _Runner]] = [
-    _add_demo,
-    _add_record,
-    _add_teach,
-    _add_reproduce,
-    _add_sweep,
-    _add_benchmark,
-    _add_study_options,
+# The subcommands, in the order ``--help`` lists them: their help line and where they are declared,
+# a function of this module or "module:function" (imported only when that command runs).
+_COMMANDS: list[tuple[str, str, Callable[[argparse._SubParsersAction], _Runner] | str]] = [
+    (
+        "demo",
+        "learn an option class from synthetic conflicting demonstrations and print it",
+        _add_demo,
+    ),
+    (
+        "record",
+        "record a library of simulated-teacher trials in the obstacle domain (JSON Lines)",
+        _add_record,
+    ),
+    ("teach", "teach the robot yourself in a browser (needs the web extra)", _add_teach),
+    (
+        "reproduce",
+        "rerun the paper's Table I (CE vs CE-Opt) and Figures 3-6; print the table",
+        "choicelfd.experiments.commands:add_reproduce",
+    ),
+    (
+        "sweep",
+        "rerun Table I varying option_scale, distance_multiplier, sensor noise and the teacher, "
+        "one at a time; write a CSV and a plot",
+        "choicelfd.experiments.commands:add_sweep",
+    ),
+    (
+        "benchmark",
+        "compare teaching methods (BC, DAgger, HG-DAgger, ThriftyDAgger, CE variants) by teacher "
+        "effort and success alone",
+        "choicelfd.baselines.command:add_benchmark",
+    ),
+    (
+        "study-options",
+        "compare option-class methods on the Table I protocol and plot the "
+        "completeness/safety frontier",
+        "choicelfd.experiments.research:add_study_options",
+    ),
 ]
 
 
-def build_parser() -> tuple[argparse.ArgumentParser, dict[str, _Runner]]:
-    """Return the argument parser and the runner of each subcommand."""
+def _declared_later(args: argparse.Namespace) -> int:  # pragma: no cover - never run
+    raise AssertionError("a subcommand listed by its help line alone was run")
+
+
+def build_parser(
+    command: str | None = None,
+) -> tuple[argparse.ArgumentParser, dict[str, _Runner]]:
+    """Return the argument parser and the runner of each subcommand.
+
+    Parameters
+    ----------
+    command : str, optional
+        Declare only this subcommand's options (and those of the light ones defined here); the
+        others are listed by their help line alone, so nothing they need is imported. Default:
+        every subcommand in full.
+    """
     from choicelfd import __version__
 
     parser = _Parser(
@@ -283,18 +304,28 @@ def build_parser() -> tuple[argparse.ArgumentParser, dict[str, _Runner]]:
     parser.add_argument("-v", "--verbose", action="store_true", help="log progress details")
     sub = parser.add_subparsers(dest="command", metavar="COMMAND")
     runners: dict[str, _Runner] = {}
-    for add in _COMMANDS:
-        before = set(sub.choices)
-        runner = add(sub)
-        for name in set(sub.choices) - before:
-            runners[name] = runner
+    for name, help_line, add in _COMMANDS:
+        if isinstance(add, str):
+            if command is not None and command != name:
+                sub.add_parser(name, help=help_line, add_help=False)
+                runners[name] = _declared_later
+                continue
+            module, _, function = add.partition(":")
+            add = getattr(importlib.import_module(module), function)
+        runners[name] = add(sub)
     return parser, runners
+
+
+def _command_in(argv: Sequence[str]) -> str:
+    """The subcommand ``argv`` names: its first word that is not an option ("" for none)."""
+    return next((a for a in argv if not a.startswith("-")), "")
 
 
 def main(argv: Sequence[str] | None = None) -> int:
     """Run the ``choicelfd`` command line and return its exit status."""
-    parser, runners = build_parser()
-    args = parser.parse_args(argv)
+    words = sys.argv[1:] if argv is None else list(argv)
+    parser, runners = build_parser(_command_in(words))
+    args = parser.parse_args(words)
     logging.basicConfig(
         level=logging.INFO if args.verbose else logging.WARNING,
         format="%(levelname)s %(name)s: %(message)s",

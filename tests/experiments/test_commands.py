@@ -117,14 +117,19 @@ def test_study_options_plot_without_matplotlib_fails_first(core_install, capsys)
 
 
 def test_study_options_bad_seeds_are_named(capsys) -> None:
-    assert main(["study-options", "--seeds", "1,two"]) == 2
-    assert "--seeds expects comma-separated integers" in capsys.readouterr().err
+    with pytest.raises(SystemExit) as exit_:
+        main(["study-options", "--seeds", "1,two"])
+    assert exit_.value.code == 2
+    err = capsys.readouterr().err
+    assert (
+        "argument --seeds: expected seeds as comma-separated integers" in err and "'1,two'" in err
+    )
 
 
 def test_reproduce_on_a_third_party_domain(tmp_path: Path, monkeypatch, capsys) -> None:
     pytest.importorskip("minigrid")
     monkeypatch.chdir(tmp_path)
-    args = ["reproduce", "--domain", "minigrid", "--protocol", "live", "--seeds", "1"]
+    args = ["reproduce", "--domain", "minigrid", "--protocol", "live", "--seeds", "0"]
     args += ["--episodes", "2"]
     assert main([*args, "--alone", "1", "--heldout", "1", "--arms", "default", "--no-figures"]) == 0
     report = json.loads(Path("results/minigrid/minigrid-default.json").read_text())

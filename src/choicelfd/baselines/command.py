@@ -5,6 +5,8 @@ from __future__ import annotations
 import argparse
 from collections.abc import Callable
 
+from choicelfd._cli_options import add_jobs, add_seeds
+
 __all__ = ["add_benchmark", "run_benchmark_command"]
 
 _Runner = Callable[[argparse.Namespace], int]
@@ -42,7 +44,7 @@ def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
         default=",".join(METHODS),
         help="comma-separated methods (known: " + ",".join(METHODS) + ")",
     )
-    p.add_argument("--seeds", type=_int_list, default=[0, 1, 2, 3, 4], help="comma-separated seeds")
+    add_seeds(p, "0-4", "seeds, one run of each method on each domain each")
     p.add_argument("--episodes", type=int, default=20, help="training episodes")
     p.add_argument(
         "--eval-episodes",
@@ -69,7 +71,7 @@ def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
         default=0.05,
         help="ThriftyDAgger's target rate of requests per gate",
     )
-    p.add_argument("--jobs", type=int, default=1, help="worker processes, -1 for every core")
+    add_jobs(p)
     p.add_argument(
         "--backend",
         choices=("loky", "dask"),

@@ -23,6 +23,8 @@ __all__ = [
     "run_sweep_command",
 ]
 
+from choicelfd._cli_options import add_jobs
+
 _Runner = Callable[[argparse.Namespace], int]
 
 
@@ -40,12 +42,7 @@ def _add_experiment_options(
         "--evaluations", type=int, default=evaluations, help="random trial orders per arm"
     )
     p.add_argument("--trials", type=int, default=50, help="trials in the library")
-    p.add_argument(
-        "--jobs",
-        type=int,
-        default=-1,
-        help="worker processes, -1 for every core (one process without joblib)",
-    )
+    add_jobs(p)
     p.add_argument(
         "--backend",
         choices=("loky", "dask"),
@@ -166,7 +163,7 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         "--strictness, --out (default results/<domain>), --no-figures and --no-progress apply, "
         "and table1.json, table1.md and <domain>_table1_choices.png are written. With "
         "--protocol live the scripted teacher answers during CBA episodes and only --seeds, "
-        "--episodes, --alone, --heldout, --seed-list, --arm, --arms, --out, --no-figures "
+        "--episodes, --alone, --heldout, --arm, --arms, --out, --no-figures "
         "apply. --method, --distance-multiplier and the option flags apply to neither",
     )
     domains.add_arguments(group, out=False)

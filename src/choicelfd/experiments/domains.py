@@ -512,26 +512,21 @@ def add_arguments(parser: argparse.ArgumentParser, *, out: bool = True) -> None:
 
     ``out=False`` leaves out ``--out`` for a parser that has its own.
     """
+    from choicelfd._cli_options import add_seeds
+
     parser.add_argument(
         "--domain",
         choices=["highway", "minigrid", "minigrid-empty"],
         default=None,
         help="compare CE and CE-Opt on a third-party domain (needs the domains extra)",
     )
-    parser.add_argument("--seeds", type=int, default=5, help="runs per arm (seeds 0..n-1)")
+    add_seeds(parser, "0-4", "seeds, one run per arm each")
     parser.add_argument(
         "--episodes", type=int, default=None, help="training episodes per run (default: per domain)"
     )
     parser.add_argument("--alone", type=int, default=20, help="episodes alone per final policy")
     parser.add_argument(
         "--heldout", type=int, default=10, help="held-out teacher trials per final policy"
-    )
-    parser.add_argument(
-        "--seed-list",
-        type=int,
-        nargs="+",
-        default=None,
-        help="these seeds instead of 0..SEEDS-1",
     )
     parser.add_argument(
         "--arm",
@@ -562,7 +557,7 @@ def main(args: argparse.Namespace) -> dict[str, Any]:
         if args.arm not in arms:
             raise ValueError(f"unknown arm {args.arm!r}; expected one of {sorted(arms)}")
         arms = {args.arm: arms[args.arm]}
-    seeds = args.seed_list if getattr(args, "seed_list", None) else range(args.seeds)
+    seeds = list(args.seeds)
     result = compare_on_task(
         task,
         seeds=seeds,

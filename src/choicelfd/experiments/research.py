@@ -625,6 +625,8 @@ def save(results: Sequence[MethodResult], path: str | Path) -> Path:
 
 def add_study_options(sub: Any) -> Any:
     """The ``choicelfd study-options`` subcommand: this study, from the command line."""
+    from choicelfd._cli_options import add_jobs, add_seeds
+
     p = sub.add_parser(
         "study-options",
         help="compare option-class methods on the Table I protocol and plot the "
@@ -639,11 +641,11 @@ def add_study_options(sub: Any) -> Any:
         default=None,
         help="';'-separated method names (default: all of " + "; ".join(METHODS) + ")",
     )
-    p.add_argument(
-        "--seeds",
-        default=",".join(map(str, DEV_SEEDS)),
-        help="comma-separated library seeds: the development seeds; the confirmation seeds are "
-        f"{','.join(map(str, CONFIRM_SEEDS))} and {','.join(map(str, FRESH_SEEDS))}",
+    add_seeds(
+        p,
+        ",".join(map(str, DEV_SEEDS)),
+        "library seeds, by default the development seeds (the confirmation seeds are "
+        f"{','.join(map(str, CONFIRM_SEEDS))} and {','.join(map(str, FRESH_SEEDS))})",
     )
     p.add_argument("--evaluations", type=int, default=10, help="random trial orders per seed")
     p.add_argument(
@@ -658,7 +660,7 @@ def add_study_options(sub: Any) -> Any:
         default="lenient",
         help="what the replaying teacher corrects",
     )
-    p.add_argument("--jobs", type=int, default=2, help="worker processes, -1 for every core")
+    add_jobs(p)
     p.add_argument("--out", default=None, help="write the per-seed rows to this JSON file")
     p.add_argument(
         "--plot", default=None, help="save the frontier plot to this PNG (needs matplotlib)"
@@ -717,10 +719,7 @@ def _run_study_options(args: Any) -> int:
             print(f"wrote {plot_fidelity(sets, args.fidelity_plot)}")
         return 0
     methods = None if args.methods is None else [m.strip() for m in args.methods.split(";")]
-    try:
-        seeds = [int(s) for s in args.seeds.split(",") if s.strip()]
-    except ValueError:
-        raise ValueError(f"--seeds expects comma-separated integers; got {args.seeds!r}") from None
+    seeds = list(args.seeds)
     if args.whole_library:
         rows_w = run_whole_library(methods, seeds, inconsistency=args.inconsistency)
         print(whole_library_markdown(rows_w))
