@@ -324,3 +324,54 @@ def test_a_learners_corrections_are_kept(tmp_path: Path) -> None:
     bad.write_text(_sign(obj))
     with pytest.raises(ValueError, match=r"data\.corrects: expected indices into data\.classes"):
         load_policy(bad)
+
+
+def _small_numbers_file(tmp_path: Path) -> Path:
+    """A policy whose states are written with exponents (1.5e-05) and many digits."""
+    policy = paper_policy(random_state=0).fit(X * 1e-5, Y)
+    return save_policy(policy, tmp_path / "small.json")
+
+
+def test_a_byte_that_makes_a_number_infinite_is_refused_naming_the_file(tmp_path: Path) -> None:
+    path = _small_numbers_file(tmp_path)
+    text = path.read_text()
+    i = text.index("e-", text.index('"X":[['))
+    bad = tmp_path / "infinite.json"
+    bad.write_text(text[: i + 1] + "9" + text[i + 2 :])  # 1.5e-05 -> 1.5e905: infinite
+    with pytest.raises(ValueError) as err:
+        load_policy(bad)
+    assert str(err.value).startswith(f"{bad}: ") and "out of range for a float" in str(err.value)
+
+
+def test_a_changed_digit_that_reads_back_as_the_same_float_is_refused(tmp_path: Path) -> None:
+    import re
+
+    path = _small_numbers_file(tmp_path)
+    text = path.read_text()
+    start = text.index('"X":[[')
+    for m in re.finditer(r"-?\d\.\d{15,}(?:e-?\d+)?", text[start:]):
+        number = m.group()
+        mantissa, e, exponent = number.partition("e")
+        for d in "0123456789":
+            changed = mantissa[:-1] + d + e + exponent
+            if changed != number and float(changed) == float(number):
+                i = start + m.start()
+                bad = tmp_path / "same-float.json"
+                bad.write_text(text[:i] + changed + text[i + len(number) :])
+                assert json.loads(bad.read_text()) == json.loads(text)  # the same values
+                _raises(bad, "sha256 does not match its contents: the file was changed")
+                return
+    pytest.fail("no number in the file has a last digit that can change without its value")
+
+
+def test_every_flipped_byte_is_refused_in_one_error_naming_the_file(tmp_path: Path) -> None:
+    raw = _small_numbers_file(tmp_path).read_bytes()
+    rng = np.random.default_rng(0)
+    bad = tmp_path / "flipped.json"
+    for i in rng.choice(len(raw), size=150, replace=False):
+        flipped = bytearray(raw)
+        flipped[i] ^= 1 << int(rng.integers(8))
+        bad.write_bytes(bytes(flipped))
+        with pytest.raises(ValueError) as err:
+            load_policy(bad)
+        assert str(err.value).startswith(f"{bad}: "), (int(i), str(err.value))

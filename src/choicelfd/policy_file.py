@@ -35,7 +35,11 @@ One UTF-8 JSON object on one line (keys sorted, no spaces, ASCII, a final ``\\n`
   pairs), ``train_labels_sha256`` (the SHA-256 of the label index ``classify`` gives each training
   state, as little-endian int64) and ``decisions`` at a few ``states``: ``[action index, label,
   reason, autonomous, confidence]``, each decided with ``rng=numpy.random.default_rng(i)``.
-* ``sha256``: the SHA-256 of the object without its ``sha256`` key, written by the rules above.
+* ``sha256``: the SHA-256 of the object without its ``sha256`` key, written by the rules above:
+  the file's own bytes without the ``"sha256":"…",`` field and the final newline. It is checked
+  on those bytes, so a changed byte is refused even where it reads back as the same value (a
+  last digit that rounds to the same float). A number JSON allows but a float cannot hold
+  (``1e999``) is refused too.
 
 Loading builds only those classes, with parameters that are JSON data: it imports nothing the
 file names, writes no files (a ``memory`` parameter must be null) and starts at most one process
@@ -632,7 +636,24 @@ def _int(text: str) -> int:
     return int(text)
 
 
-_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int)
+def _float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise _Refused("", f"the number {_short(text, 40)} is out of range for a float")
+    return value
+
+
+_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int, parse_float=_float)
+
+
+def _check_digest(raw: bytes, digest: Any) -> None:
+    """Refuse the file unless ``digest`` is the SHA-256 of its bytes without that field."""
+    if type(digest) is not str or len(digest) != 64 or digest.strip("0123456789abcdef"):
+        raise _Refused("sha256", f"is {_short(digest)}, expected 64 hexadecimal digits")
+    field = b'"sha256":"' + digest.encode() + b'",'
+    body = raw[:-1] if raw.endswith(b"\n") else raw
+    if body.count(field) != 1 or hashlib.sha256(body.replace(field, b"")).hexdigest() != digest:
+        raise _Refused("", "its sha256 does not match its contents: the file was changed")
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -662,9 +683,7 @@ def _read(path: Path) -> dict[str, Any]:
             f"reads version {POLICY_VERSION}",
         )
     _keys(obj, _KEYS, "the file")
-    body = {k: v for k, v in obj.items() if k != "sha256"}
-    if obj["sha256"] != hashlib.sha256(_dump(body).encode()).hexdigest():
-        raise _Refused("", "its sha256 does not match its contents: the file was changed")
+    _check_digest(raw, obj["sha256"])
     for key, keys in (("data", _DATA_KEYS), ("fingerprint", _PRINT_KEYS)):
         if type(obj[key]) is not dict:
             raise _Refused(key, f"is {_short(obj[key])}, expected an object")
@@ -838,6 +857,12 @@ def load_policy(
         raise ValueError(f"{path}: {exc}") from None
     except RecursionError:
         raise ValueError(f"{path}: not valid here: values nested too deeply") from None
+    except (ValueError, TypeError, KeyError, IndexError, OverflowError) as exc:
+        # a file this module's checks let through: still one error that names it
+        raise ValueError(
+            f"{path}: cannot be read as a {POLICY_FORMAT} file ({type(exc).__name__}: "
+            f"{_clip(str(exc))})"
+        ) from None
     return policy
 
 
