@@ -1,44 +1,54 @@
 # The two commands of the quick start, `make reproduce` and `make test`, each set up the virtual
-# environment in .venv by themselves (it is rebuilt when pyproject.toml changes).
+# environment in .venv by themselves, with what that command needs: the package (editable) and
+# the experiments and plot extras for the reproduction, the dev extra for the tests and the
+# tools. Each set is installed once, and again when pyproject.toml changes.
 PYTHON ?= $(shell command -v python3.11 || command -v python3)
 VENV := .venv
 BIN := $(VENV)/bin
-STAMP := $(VENV)/.installed
-EXTRAS ?= dev
+REPRODUCE_EXTRAS := experiments,plot
+DEV_EXTRAS := dev
+DEV := $(VENV)/.installed-dev
+REPRODUCE := $(VENV)/.installed-reproduce
 
 .PHONY: venv test reproduce bench lint format typecheck check clean
 
-venv: $(STAMP)
+venv: $(DEV)
 
-$(STAMP): pyproject.toml
+$(BIN)/python:
 	$(PYTHON) -m venv $(VENV)
 	$(BIN)/python -m pip install --quiet --upgrade pip
-	$(BIN)/python -m pip install --quiet -e ".[$(EXTRAS)]"
-	touch $(STAMP)
+
+$(DEV): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[$(DEV_EXTRAS)]"
+	touch $@
+
+$(REPRODUCE): pyproject.toml | $(BIN)/python
+	$(BIN)/python -m pip install --quiet -e ".[$(REPRODUCE_EXTRAS)]"
+	touch $@
 
 # Two worker processes (pytest-xdist), each test file kept in one of them, and one BLAS thread
 # per worker, so that two workers on two cores do not fight over four threads.
 TEST_WORKERS ?= 2
 
-test: $(STAMP)
+test: $(DEV)
 	OMP_NUM_THREADS=1 OPENBLAS_NUM_THREADS=1 MKL_NUM_THREADS=1 \
 		$(BIN)/python -m pytest -q -n $(TEST_WORKERS) --dist loadfile
 
-reproduce: $(STAMP)
+reproduce: $(REPRODUCE)
 	$(BIN)/choicelfd reproduce
 
-bench: $(STAMP)
+bench: $(DEV)
 	$(BIN)/python benchmarks/run.py
 
-lint: $(STAMP)
+lint: $(DEV)
 	$(BIN)/ruff check src tests benchmarks
 	$(BIN)/ruff format --check src tests benchmarks
 
-format: $(STAMP)
+format: $(DEV)
 	$(BIN)/ruff format src tests benchmarks
 	$(BIN)/ruff check --fix src tests benchmarks
 
-typecheck: $(STAMP)
+typecheck: $(DEV)
 	$(BIN)/mypy
 
 check: lint typecheck test
