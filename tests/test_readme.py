@@ -49,3 +49,12 @@ def test_example_runs_and_matches(page: Path, index: int, block: str) -> None:
 @pytest.mark.parametrize("page", PAGES, ids=[p.stem for p in PAGES])
 def test_page_has_examples(page: Path) -> None:
     assert any(p == page for p, _, _ in BLOCKS)
+
+
+def test_your_own_task_shows_the_success_rule_choices_and_ones_own_policy() -> None:
+    text = (ROOT / "README.md").read_text(encoding="utf-8")
+    section = text[text.index("<!-- own-task:start -->") : text.index("<!-- own-task:end -->")]
+    code = "".join(re.findall(r"```python\n(.*?)```", section, flags=re.S))
+    for shown in ("success=", ".choices_", "options=None", "run_cba(task, ConfidencePolicy("):
+        assert shown in code, shown
+    assert len(re.findall(r"```python\n", section)) == 2  # both run in the test above

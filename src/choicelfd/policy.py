@@ -13,7 +13,7 @@ Paper, sections IV-A (classifier, thresholds) and V (option classes); ALGORITHM.
 from __future__ import annotations
 
 import logging
-from collections.abc import Hashable, Sequence
+from collections.abc import Hashable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
 from functools import partial
 from numbers import Real
@@ -89,6 +89,18 @@ _OPTIONS: Any = Default(InseparableOptions)
 _CHOICE: Any = Default(NeighbourShares)
 _NOVEL: Any = Default(NearestDemonstrations)
 _COMMITMENT: Any = Default(NoReverse)
+
+
+def _check_action_names(names: Any) -> dict[Hashable, str] | None:
+    """``fit(action_names=)`` as a dict of action to str (``None`` stays ``None``)."""
+    if names is None:
+        return None
+    if not isinstance(names, Mapping) or not all(isinstance(v, str) for v in names.values()):
+        raise TypeError(
+            f"action_names must map each action to its name (a str), such as "
+            f"{{1: 'DOWN', 2: 'RIGHT'}}; got {names!r:.80}"
+        )
+    return dict(names)
 
 
 def _correct_codes(
@@ -260,6 +272,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         groups: ArrayLike | None = None,
         corrects: Sequence[Hashable | None] | None = None,
         fit_cache: FitCache | None = None,
+        action_names: Mapping[Hashable, str] | None = None,
     ) -> ConfidencePolicy:
         """Learn the policy from demonstrations.
 
@@ -283,12 +296,18 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         fit_cache : FitCache, optional
             What an earlier fit on most of the same demonstrations left to reuse (a learner
             passes one to every retrain); the result is the same with or without it.
+        action_names : mapping of action to str, optional
+            How to write actions in ``label_names_``, option class names and messages (a
+            :class:`~choicelfd.CBALearner` passes its task's): ``{1: "DOWN", 2: "RIGHT"}``
+            names an option class ``O-DOWN|RIGHT``. Default: an enum member's ``name``, else
+            ``str``. Kept as ``action_names_``.
 
         Returns
         -------
         self : ConfidencePolicy
         """
         self._validate_params()
+        self.action_names_ = _check_action_names(action_names)
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
         check_squares(X, "X")
@@ -355,7 +374,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             self.classifier_choice_, classifier = choose_classifier(
                 X, y_codes, seed=seed, cache=cache
             )
-        refit = partial(fit_labels, classifier, X, seed=seed, cache=cache)
+        name = partial(label_name, order=actions, names=self.action_names_)
+        refit = partial(fit_labels, classifier, X, seed=seed, cache=cache, name=name)
         base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes
@@ -378,7 +398,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         labels = labels + [frozenset([a]) for a in actions if frozenset([a]) not in labels]
         self._singleton = {next(iter(s)): k for k, s in enumerate(labels) if len(s) == 1}
         self.labels_ = labels
-        self.label_names_ = [label_name(s, actions) for s in labels]
+        self.label_names_ = [name(s) for s in labels]
         self.classifier_ = clf = fit.classifier
         self.thresholds_ = fit.thresholds
         self.train_labels_ = train
@@ -387,7 +407,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.is_complete_ = bool(np.all(self.thresholds_ == 0))
         option_labels = [k for k, s in enumerate(labels) if len(s) > 1]
         self.option_classes_ = [
-            OptionClass.from_points(np.flatnonzero(train == k), y_list, actions)
+            OptionClass.from_points(np.flatnonzero(train == k), y_list, actions, self.action_names_)
             for k in option_labels
         ]
         self._option_of_label = dict(zip(option_labels, self.option_classes_, strict=True))
@@ -653,3 +673,43 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         """Index into ``labels_`` of the action the option-free classifier gives each row."""
         codes, _, _ = classify_labels(self.base_classifier_, X)
         return np.array([self._singleton[self.classes_[c]] for c in codes], dtype=np.intp)
+
+    @property
+    def choices_(self) -> list[dict[str, Any]]:
+        """Where the robot chooses: one entry per option class, as the user's data show it.
+
+        Each entry is a dict with the option class's ``name`` (``"O-LR"``), its ``actions``
+        (in the order of ``classes_``) and their ``weights`` (how often each was demonstrated
+        there), ``points`` (its number of demonstrations), ``states`` (those demonstrations'
+        states, an array in the units the policy was fitted on) and their bounding box,
+        ``low`` and ``high`` (per feature, in those units; features in the order of
+        ``feature_names_in_`` when it has them). An empty list: the policy chooses nowhere.
+
+        Examples
+        --------
+        >>> from choicelfd import ConfidencePolicy
+        >>> from choicelfd.datasets import make_random_band
+        >>> X, y, _ = make_random_band(150, 300, random_state=0)
+        >>> [(c["name"], c["points"]) for c in ConfidencePolicy(random_state=0).fit(X, y).choices_]
+        [('O-LR', 291)]
+        """
+        check_is_fitted(self)
+        X = np.asarray(self.neighbourhood_.tree.data, dtype=np.float64)
+        if self.scale_ is not None:
+            X = X * self.scale_  # powers of two: the states as fitted, exactly
+        order = {a: i for i, a in enumerate(self._actions)}
+        out = []
+        for option in self.option_classes_:
+            states = X[option.indices]
+            out.append(
+                {
+                    "name": option.name,
+                    "actions": sorted(option.actions, key=order.__getitem__),
+                    "weights": dict(option.weights),
+                    "points": int(option.indices.size),
+                    "states": states,
+                    "low": states.min(axis=0).tolist(),
+                    "high": states.max(axis=0).tolist(),
+                }
+            )
+        return out

@@ -26,14 +26,20 @@ One UTF-8 JSON object on one line (keys sorted, no spaces, ASCII, a final ``\\n`
   by their member names), ``y`` (each state's action as an index into ``classes``),
   ``feature_names_in`` (a list of str, or null), ``groups`` (each state's trial, or null) and,
   only for a policy fitted with ``corrects`` (a learner's), ``corrects`` (the action each
-  demonstration corrected as an index into ``classes``, -1 for none).
+  demonstration corrected as an index into ``classes``, -1 for none) and, only for a policy
+  fitted with ``action_names``, ``action_names`` (each action's name in the order of
+  ``classes``, null for an action without one).
 * ``rng``: the state of the policy's stream of choices (``choice_rng_``) when saved, so the
   loaded policy draws the same next choices; null when it is not numpy's default PCG64.
 * ``fingerprint``: ``label_names``, ``thresholds``, ``option_classes`` (``[name, n_points]``
   pairs), ``train_labels_sha256`` (the SHA-256 of the label index ``classify`` gives each training
   state, as little-endian int64) and ``decisions`` at a few ``states``: ``[action index, label,
   reason, autonomous, confidence]``, each decided with ``rng=numpy.random.default_rng(i)``.
-* ``sha256``: the SHA-256 of the object without its ``sha256`` key, written by the rules above.
+* ``sha256``: the SHA-256 of the object without its ``sha256`` key, written by the rules above:
+  the file's own bytes without the ``"sha256":"…",`` field and the final newline. It is checked
+  on those bytes, so a changed byte is refused even where it reads back as the same value (a
+  last digit that rounds to the same float). A number JSON allows but a float cannot hold
+  (``1e999``) is refused too.
 
 Loading builds only those classes, with parameters that are JSON data: it imports nothing the
 file names, writes no files (a ``memory`` parameter must be null) and starts at most one process
@@ -120,9 +126,9 @@ ALLOWED_ENUMS: dict[str, str] = {
 
 _KEYS = ("data", "fingerprint", "format", "policy", "rng", "sha256", "version", "written_by")
 _DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "groups", "kind", "y")
-# Written only for a policy fitted with ``corrects`` (a learner's), so that every other file
-# reads as before.
-_OPTIONAL_DATA_KEYS = ("corrects",)
+# Written only for a policy fitted with ``corrects`` (a learner's), or with ``action_names``,
+# so that every other file reads as before.
+_OPTIONAL_DATA_KEYS = ("action_names", "corrects")
 _PRINT_KEYS = (
     "decisions",
     "label_names",
@@ -458,11 +464,12 @@ def _rebuild(
     decoder: _Decoder,
     groups: list[int] | None = None,
     corrects: list[Hashable | None] | None = None,
+    action_names: dict[Hashable, str] | None = None,
 ) -> ConfidencePolicy:
     policy = decoder.value(spec, "policy")
     if type(policy) is not ConfidencePolicy:
         raise _Refused("policy", "the spec is not a choicelfd.ConfidencePolicy")
-    policy.fit(X, y, groups=groups, corrects=corrects)
+    policy.fit(X, y, groups=groups, corrects=corrects, action_names=action_names)
     if names is not None:
         policy.feature_names_in_ = np.asarray(names, dtype=object)
     return policy
@@ -546,6 +553,9 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
     corrects = _corrects(policy)
     if corrects is not None:
         data["corrects"] = corrects
+    named = getattr(policy, "action_names_", None)
+    if named is not None:
+        data["action_names"] = [named.get(a) for a in classes]
     states = _probe_states(X)
     fingerprint = _fingerprint(policy, X, states)
     # Rebuild it as load_policy will, from the data as they will be read back.
@@ -559,6 +569,7 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
         decoder,
         data["groups"],
         _corrected_actions(corrects, actions),
+        _action_names(data.get("action_names"), actions),
     )
     diff = _difference(fingerprint, _fingerprint(again, X, states))
     if diff is not None:
@@ -625,7 +636,24 @@ def _int(text: str) -> int:
     return int(text)
 
 
-_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int)
+def _float(text: str) -> float:
+    value = float(text)
+    if not math.isfinite(value):
+        raise _Refused("", f"the number {_short(text, 40)} is out of range for a float")
+    return value
+
+
+_DECODER = json.JSONDecoder(parse_constant=_constant, parse_int=_int, parse_float=_float)
+
+
+def _check_digest(raw: bytes, digest: Any) -> None:
+    """Refuse the file unless ``digest`` is the SHA-256 of its bytes without that field."""
+    if type(digest) is not str or len(digest) != 64 or digest.strip("0123456789abcdef"):
+        raise _Refused("sha256", f"is {_short(digest)}, expected 64 hexadecimal digits")
+    field = b'"sha256":"' + digest.encode() + b'",'
+    body = raw[:-1] if raw.endswith(b"\n") else raw
+    if body.count(field) != 1 or hashlib.sha256(body.replace(field, b"")).hexdigest() != digest:
+        raise _Refused("", "its sha256 does not match its contents: the file was changed")
 
 
 def _read(path: Path) -> dict[str, Any]:
@@ -655,14 +683,23 @@ def _read(path: Path) -> dict[str, Any]:
             f"reads version {POLICY_VERSION}",
         )
     _keys(obj, _KEYS, "the file")
-    body = {k: v for k, v in obj.items() if k != "sha256"}
-    if obj["sha256"] != hashlib.sha256(_dump(body).encode()).hexdigest():
-        raise _Refused("", "its sha256 does not match its contents: the file was changed")
+    _check_digest(raw, obj["sha256"])
     for key, keys in (("data", _DATA_KEYS), ("fingerprint", _PRINT_KEYS)):
         if type(obj[key]) is not dict:
             raise _Refused(key, f"is {_short(obj[key])}, expected an object")
         _keys(obj[key], keys, key, _OPTIONAL_DATA_KEYS if key == "data" else ())
     return obj
+
+
+def _action_names(names: Any, actions: list[Hashable]) -> dict[Hashable, str] | None:
+    """``data.action_names`` as ``fit(action_names=)`` takes them (``None``: absent or null)."""
+    if names is None:
+        return None
+    if type(names) is not list or len(names) != len(actions):
+        raise _Refused("data.action_names", f"expected null or {len(actions)} names")
+    if not all(n is None or type(n) is str for n in names):
+        raise _Refused("data.action_names", "expected each name a string or null")
+    return {a: n for a, n in zip(actions, names, strict=True) if n is not None}
 
 
 def _corrected_actions(
@@ -792,6 +829,7 @@ def load_policy(
                 decoder,
                 groups,
                 _corrected_actions(corrects, actions),
+                _action_names(data.get("action_names"), actions),
             )
         except _Refused:
             raise
@@ -819,6 +857,12 @@ def load_policy(
         raise ValueError(f"{path}: {exc}") from None
     except RecursionError:
         raise ValueError(f"{path}: not valid here: values nested too deeply") from None
+    except (ValueError, TypeError, KeyError, IndexError, OverflowError) as exc:
+        # a file this module's checks let through: still one error that names it
+        raise ValueError(
+            f"{path}: cannot be read as a {POLICY_FORMAT} file ({type(exc).__name__}: "
+            f"{_clip(str(exc))})"
+        ) from None
     return policy
 
 

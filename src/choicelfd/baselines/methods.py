@@ -1142,7 +1142,7 @@ def teach(
     ss = np.random.SeedSequence(seed)
     env_ss, teacher_ss, robot_ss = ss.spawn(3)
     env = task.make_env()
-    teacher = task.make_teacher(env, np.random.default_rng(teacher_ss))
+    teacher = task.new_teacher(env, np.random.default_rng(teacher_ss))
     method.begin(task, teacher, robot_ss)
     run = TeachingRun(method.name, int(seed))
     for i, child in enumerate(env_ss.spawn(int(episodes))):
@@ -1150,12 +1150,14 @@ def teach(
         method.start_episode(i)
         kinds: list[str] = []
         terminated = truncated = False
+        rewards: list[float] = []
         while not (terminated or truncated) and len(kinds) < task.max_steps:
             action, kind = method.act(task.features(obs))
             method.executed(action)
             kinds.append(kind)
-            obs, _, terminated, truncated, info = env.step(task.to_env(action))
-        success = bool(task.success(info, terminated, truncated))
+            obs, reward, terminated, truncated, info = env.step(task.to_env(action))
+            rewards.append(float(reward))
+        success = task.succeeded(obs, rewards, terminated, truncated, info)
         method.end_episode(success)
         run.episodes.append(
             EpisodeRecord(tuple(kinds), success, count_effort(kinds, monitors=method.monitors))
