@@ -1057,7 +1057,7 @@ def evaluate_deployed(method: Method, task: Task, seed: int, episodes: int) -> d
         ``successes`` (per episode, the teacher's help included).
     """
     env = task.make_env()
-    teacher = task.make_teacher(env, np.random.default_rng(np.random.SeedSequence([seed, 9])))
+    teacher = task.new_teacher(env, np.random.default_rng(np.random.SeedSequence([seed, 9])))
     deployed = method.deployment(np.random.default_rng(np.random.SeedSequence([seed, 10])))
     steps = autonomous = judged = wrong = wrong_t = 0
     successes: list[bool] = []
@@ -1069,6 +1069,7 @@ def evaluate_deployed(method: Method, task: Task, seed: int, episodes: int) -> d
         if deployed is not None:
             deployed.start()
         terminated = truncated = False
+        rewards: list[float] = []
         n = 0
         while not (terminated or truncated) and n < task.max_steps:
             x = task.features(obs)
@@ -1083,12 +1084,13 @@ def evaluate_deployed(method: Method, task: Task, seed: int, episodes: int) -> d
                     judged += 1
                     wrong += action not in valid
                     wrong_t += action not in tolerated
-            obs, _, terminated, truncated, info = env.step(task.to_env(action))
+            obs, reward, terminated, truncated, info = env.step(task.to_env(action))
+            rewards.append(float(reward))
             if deployed is not None:
                 deployed.executed(action)
             n += 1
         steps += n
-        successes.append(bool(task.success(info, terminated, truncated)))
+        successes.append(bool(task.succeeded(obs, rewards, terminated, truncated, info)))
     env.close()
     return {
         "steps": steps,
