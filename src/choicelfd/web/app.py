@@ -26,7 +26,10 @@ shape, ``{"error": {"status": 422, "code": "unknown_action", "message": "...", "
 cut short), and changes nothing:
 
 * 400 ``malformed`` (not a JSON object, or a number or nesting too large to read),
-  ``unknown_field``, ``bad_host`` (a ``Host`` other than 127.0.0.1 or localhost);
+  ``unknown_field``, ``bad_host`` (a ``Host`` other than 127.0.0.1 or localhost, with a port
+  or without);
+* 403 ``bad_origin``: a POST whose ``Origin`` is not the page's own (a POST without ``Origin``,
+  from a script, is served);
 * 404 ``not_found``, 405 ``method_not_allowed``;
 * 409 for a message out of turn; 413 ``body_too_large`` for a body over
   :data:`MAX_BODY_BYTES` (refused from its ``Content-Length``, or as soon as a streamed body
@@ -135,24 +138,80 @@ def _header(scope: Scope, name: bytes) -> str | None:
     return None
 
 
+def _split_host(value: str) -> tuple[str, int | None] | None:
+    """``(host, port)`` of a ``Host`` header value (RFC 9110: ``host [":" port]``), or ``None``.
+
+    An IPv6 address is bracketed (``[::1]:8000``); a port is 1 to 5 digits, at most 65535.
+    """
+    if value.startswith("["):
+        end = value.find("]")
+        if end < 0:
+            return None
+        host, rest = value[: end + 1], value[end + 1 :]
+        if rest and not rest.startswith(":"):
+            return None
+        port = rest[1:] if rest else None
+    else:
+        host, sep, port_text = value.partition(":")
+        port = port_text if sep else None
+    if not host or any(c.isspace() or c in "/?#@" for c in host):
+        return None
+    if port is None:
+        return host.lower(), None
+    if not (port.isascii() and port.isdigit() and 1 <= len(port) <= 5 and int(port) <= 65535):
+        return None
+    return host.lower(), int(port)
+
+
+def _bad_host(value: str | None) -> JSONResponse:
+    got = "no Host header" if value is None else f"Host {_clip(value)!r}"
+    return _error_response(
+        400,
+        "bad_host",
+        f"the console answers only to http://{HOST} or http://localhost (with the server's "
+        f"port); got {got}",
+        "host",
+    )
+
+
+def _check_origin(origin: str, host: tuple[str, int | None]) -> JSONResponse | None:
+    """Refuse a POST whose ``Origin`` is not the page's own (the server's scheme, host, port)."""
+    if origin.startswith("http://"):
+        other = _split_host(origin[len("http://") :])
+        if other is not None and (other[0], other[1] or 80) == (host[0], host[1] or 80):
+            return None
+    return _error_response(
+        403,
+        "bad_origin",
+        f"the console takes changes only from its own page (Origin http://{host[0]}"
+        f"{'' if host[1] is None else f':{host[1]}'} or none); got Origin {_clip(origin)!r}",
+        "origin",
+    )
+
+
 def _screen(scope: Scope) -> JSONResponse | None:
-    """Refuse a request from its head alone: a foreign ``Host``, a too-large ``Content-Length``."""
-    host = (_header(scope, b"host") or "").split(":")[0]
-    if host not in ALLOWED_HOSTS:
-        return _error_response(
-            400,
-            "bad_host",
-            f"the console answers only to http://{HOST} or http://localhost; got Host {host!r}",
-            "host",
-        )
+    """Refuse a request from its head alone: a foreign ``Host``, a POST from another page's
+    ``Origin``, a too-large ``Content-Length``."""
+    value = _header(scope, b"host")
+    host = None if value is None else _split_host(value)
+    if host is None or host[0] not in ALLOWED_HOSTS:
+        return _bad_host(value)
+    origin = _header(scope, b"origin")
+    if origin is not None and scope.get("method") not in ("GET", "HEAD"):
+        refusal = _check_origin(origin, host)
+        if refusal is not None:
+            return refusal
     length = _header(scope, b"content-length")
     if length is not None:
-        if not (length.strip().isascii() and length.strip().isdigit()):
+        digits = length.strip()
+        if not (digits.isascii() and digits.isdigit()):
             return _error_response(
-                400, "bad_request", f"Content-Length must be a number of bytes; got {length!r}"
+                400,
+                "bad_request",
+                f"Content-Length must be a number of bytes; got {_clip(length)!r}",
             )
-        if int(length) > MAX_BODY_BYTES:
-            exc = _BodyTooLarge(f"Content-Length {int(length)}")
+        if len(digits) > 18 or int(digits) > MAX_BODY_BYTES:
+            exc = _BodyTooLarge(f"Content-Length {_clip(digits)}")
             return _error_response(
                 exc.status, exc.code, exc.message, headers={"Connection": "close"}
             )

@@ -1,0 +1,105 @@
+"""Hostile requests: another page's Origin, a forged Host, malformed HTTP; each refused as JSON."""
+
+from __future__ import annotations
+
+import warnings
+from collections.abc import Iterator
+from pathlib import Path
+
+import pytest
+
+pytest.importorskip("httpx")
+pytest.importorskip("fastapi")
+
+with warnings.catch_warnings():  # starlette's notice about httpx's successor
+    warnings.simplefilter("ignore")
+    from fastapi.testclient import TestClient
+
+from choicelfd.web import SessionStore, TeachingConsole
+from choicelfd.web.app import create_app
+
+
+@pytest.fixture
+def console(session_path: Path) -> Iterator[TeachingConsole]:
+    store = SessionStore(session_path, seed=0)
+    yield TeachingConsole(store)
+    store.close()
+
+
+@pytest.fixture
+def client(console: TeachingConsole) -> Iterator[TestClient]:
+    with TestClient(create_app(console), base_url="http://127.0.0.1:8000") as c:
+        yield c
+
+
+def _refused(r: object, status: int, code: str) -> dict:
+    assert r.status_code == status, r.text  # type: ignore[attr-defined]
+    body = r.json()  # type: ignore[attr-defined]
+    assert set(body) == {"error"} and set(body["error"]) == {"status", "code", "message", "field"}
+    assert body["error"]["code"] == code and body["error"]["status"] == status
+    return body["error"]
+
+
+@pytest.mark.parametrize(
+    "origin",
+    [
+        "http://evil.example",
+        "null",
+        "http://127.0.0.1:8001",  # another port is another origin
+        "https://127.0.0.1:8000",
+        "http://localhost:8000",  # the page was loaded from 127.0.0.1
+        "http://127.0.0.1:8000.evil.example",
+        "",
+    ],
+)
+@pytest.mark.parametrize(
+    ("path", "body"),
+    [
+        ("/api/reset", {}),
+        ("/api/options", {"enabled": False}),
+        ("/api/step", {}),
+    ],
+)
+def test_a_post_from_another_origin_is_refused_and_changes_nothing(
+    client: TestClient, console: TeachingConsole, origin: str, path: str, body: dict
+) -> None:
+    before = client.get("/api/state").json()
+    err = _refused(client.post(path, json=body, headers={"origin": origin}), 403, "bad_origin")
+    assert err["field"] == "origin" and repr(origin) in err["message"]
+    assert client.get("/api/state").json() == before
+    assert console.store.counts()["trials"] == 0 and console.store.options is True
+
+
+def test_a_post_from_the_page_itself_or_without_origin_is_served(client: TestClient) -> None:
+    r = client.post("/api/reset", json={}, headers={"origin": "http://127.0.0.1:8000"})
+    assert r.status_code == 200 and r.json()["phase"] == "ready"
+    r = client.post("/api/step", json={})  # no Origin: a script, not a browser page
+    assert r.status_code == 200
+    # A GET with a foreign Origin reads nothing the browser would hand to that page.
+    assert client.get("/api/state", headers={"origin": "http://evil.example"}).status_code == 200
+
+
+@pytest.mark.parametrize(
+    "host",
+    [
+        "localhost:evil.example",
+        "127.0.0.1:8000:8000",
+        "127.0.0.1:99999",
+        "127.0.0.1:",
+        "127.0.0.1@evil.example",
+        "evil.example#127.0.0.1",
+        "[::1]",
+        "[::1]:8000",
+        "[127.0.0.1]",
+        "localhost.",
+        "",
+    ],
+)
+def test_a_host_other_than_the_console_is_refused(client: TestClient, host: str) -> None:
+    err = _refused(client.get("/api/state", headers={"host": host}), 400, "bad_host")
+    assert repr(host) in err["message"] and err["field"] == "host"
+
+
+def test_the_console_host_names_are_served_with_or_without_port(client: TestClient) -> None:
+    for host in ("127.0.0.1", "127.0.0.1:8000", "localhost", "LOCALHOST:8000"):
+        assert client.get("/api/state", headers={"host": host}).status_code == 200, host
