@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+import json
+import socket
 import warnings
 from collections.abc import Iterator
 from pathlib import Path
@@ -14,6 +16,7 @@ pytest.importorskip("fastapi")
 with warnings.catch_warnings():  # starlette's notice about httpx's successor
     warnings.simplefilter("ignore")
     from fastapi.testclient import TestClient
+from web_helpers import Server
 
 from choicelfd.web import SessionStore, TeachingConsole
 from choicelfd.web.app import create_app
@@ -103,3 +106,77 @@ def test_a_host_other_than_the_console_is_refused(client: TestClient, host: str)
 def test_the_console_host_names_are_served_with_or_without_port(client: TestClient) -> None:
     for host in ("127.0.0.1", "127.0.0.1:8000", "localhost", "LOCALHOST:8000"):
         assert client.get("/api/state", headers={"host": host}).status_code == 200, host
+
+
+# -- through `choicelfd teach` itself ------------------------------------------------------------
+
+
+@pytest.fixture(scope="module")
+def server(tmp_path_factory: pytest.TempPathFactory) -> Iterator[Server]:
+    pytest.importorskip("uvicorn")
+    srv = Server(tmp_path_factory.mktemp("hostile") / "session.sqlite")
+    yield srv
+    srv.kill()
+
+
+def _raw(server: Server, request: bytes) -> tuple[int, dict[str, str], bytes]:
+    """Send ``request`` as it is, read the reply to its end (the server closes after an error)."""
+    host, port = server.url.split("//")[1].split(":")
+    with socket.create_connection((host, int(port)), timeout=20) as sock:
+        sock.sendall(request)
+        data = b""
+        while b"\r\n\r\n" not in data or len(data.partition(b"\r\n\r\n")[2]) < _length(data):
+            chunk = sock.recv(65536)
+            if not chunk:
+                break
+            data += chunk
+    head, _, body = data.partition(b"\r\n\r\n")
+    lines = head.decode("latin-1").split("\r\n")
+    headers = {k.lower(): v.strip() for k, v in (line.split(":", 1) for line in lines[1:])}
+    return int(lines[0].split()[1]), headers, body
+
+
+def _length(data: bytes) -> int:
+    for line in data.partition(b"\r\n\r\n")[0].split(b"\r\n")[1:]:
+        key, _, value = line.partition(b":")
+        if key.strip().lower() == b"content-length" and value.strip().isdigit():
+            return int(value)
+    return 1 << 30
+
+
+@pytest.mark.parametrize(
+    "request_bytes",
+    [
+        b"POST /api/reset HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: -1\r\n\r\n",
+        b"POST /api/reset HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: lots\r\n\r\n",
+        b"POST /api/reset HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 1"
+        + b"0" * 30
+        + b"\r\n\r\n",
+        b"POST /api/reset HTTP/1.1\r\nHost: 127.0.0.1\r\nContent-Length: 2\r\nContent-Length: 3"
+        b"\r\n\r\n{}",
+        b"GET /api/state HTTP/1.1\r\n\r\n",  # no Host
+        b"GET /api/state HTTP/1.1\r\nHost: 127.0.0.1\r\nHost: 127.0.0.1\r\n\r\n",
+        b"BREW /api/state\r\n\r\n",
+        b"GET /api/state HTTP/1.1\r\nHost 127.0.0.1\r\n\r\n",
+        b"\x16\x03\x01\x02\x00\x01\x00\x01\xfc\x03\x03" + b"\x00" * 40 + b"\r\n\r\n",  # TLS hello
+    ],
+)
+def test_every_malformed_request_gets_the_one_json_error(
+    server: Server, request_bytes: bytes
+) -> None:
+    status, headers, body = _raw(server, request_bytes)
+    assert status == 400
+    assert headers["content-type"] == "application/json", body
+    err = json.loads(body)["error"]
+    assert set(err) == {"status", "code", "message", "field"}
+    assert err["status"] == 400 and err["code"] == "bad_request" and err["message"]
+    assert "nothing was changed" in err["message"]
+    assert server.http.get("/api/state").json()["counts"]["steps"] == 0
+
+
+def test_a_real_server_refuses_a_foreign_origin_and_host(server: Server) -> None:
+    r = server.http.post("/api/reset", json={}, headers={"origin": "http://evil.example"})
+    assert r.status_code == 403 and r.json()["error"]["code"] == "bad_origin"
+    r = server.http.get("/api/state", headers={"host": "[::1]"})
+    assert r.status_code == 400 and "'[::1]'" in r.json()["error"]["message"]
+    assert server.http.get("/api/state").json()["phase"] == "idle"

@@ -47,13 +47,12 @@ class LiveServer:
     def __init__(self, console: Any) -> None:
         import uvicorn
 
-        from choicelfd.web.app import _bind, create_app
+        from choicelfd.web.app import _bind, create_app, server_config
 
         self.console = console
         self._sock: socket.socket = _bind(0)
         self.url = f"http://127.0.0.1:{self._sock.getsockname()[1]}/"
-        config = uvicorn.Config(create_app(console), log_level="warning", lifespan="off")
-        self._server = uvicorn.Server(config)
+        self._server = uvicorn.Server(server_config(create_app(console)))
         self._thread = threading.Thread(
             target=self._server.run, kwargs={"sockets": [self._sock]}, daemon=True
         )

@@ -64,6 +64,8 @@ try:
     from fastapi.staticfiles import StaticFiles
     from starlette.exceptions import HTTPException
     from starlette.types import Message, Receive, Scope, Send
+
+    from choicelfd.web._http import ConsoleH11Protocol, clip, error_body
 except ImportError as exc:  # pragma: no cover - only without the extra
     raise ImportError(
         "the teaching console needs the web extra: pip install 'choicelfd[web]'"
@@ -73,7 +75,7 @@ from choicelfd.tasks.base import Task
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
 from choicelfd.web.task_console import TaskConsole, open_console
 
-__all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve"]
+__all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve", "server_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -83,20 +85,12 @@ HOST = "127.0.0.1"
 MAX_BODY_BYTES = 16 * 1024
 #: The host names the console answers to (a guard against DNS rebinding).
 ALLOWED_HOSTS = (HOST, "localhost")
-#: Longest text of an error reply's ``message`` and ``field``; longer ones are cut short.
-_MAX_ERROR_TEXT = 300
 
 _CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}
 
 
 def _static_dir() -> Path:
     return Path(str(resources.files("choicelfd.web").joinpath("static")))
-
-
-def _clip(text: str) -> str:
-    if len(text) <= _MAX_ERROR_TEXT:
-        return text
-    return f"{text[:_MAX_ERROR_TEXT]}... ({len(text)} characters in all)"
 
 
 def _error_response(
@@ -106,16 +100,10 @@ def _error_response(
     field: str | None = None,
     headers: Mapping[str, str] | None = None,
 ) -> JSONResponse:
-    """The console's one error reply: ``{"error": {"status", "code", "message", "field"}}``."""
-    body = {
-        "error": {
-            "status": status,
-            "code": code,
-            "message": _clip(message),
-            "field": None if field is None else _clip(str(field)),
-        }
-    }
-    return JSONResponse(body, status_code=status, headers=headers)
+    """The console's one error reply (:func:`~choicelfd.web._http.error_body`) as a response."""
+    return JSONResponse(
+        error_body(status, code, message, field), status_code=status, headers=headers
+    )
 
 
 class _BodyTooLarge(BadInput):
@@ -164,7 +152,7 @@ def _split_host(value: str) -> tuple[str, int | None] | None:
 
 
 def _bad_host(value: str | None) -> JSONResponse:
-    got = "no Host header" if value is None else f"Host {_clip(value)!r}"
+    got = "no Host header" if value is None else f"Host {clip(value)!r}"
     return _error_response(
         400,
         "bad_host",
@@ -184,7 +172,7 @@ def _check_origin(origin: str, host: tuple[str, int | None]) -> JSONResponse | N
         403,
         "bad_origin",
         f"the console takes changes only from its own page (Origin http://{host[0]}"
-        f"{'' if host[1] is None else f':{host[1]}'} or none); got Origin {_clip(origin)!r}",
+        f"{'' if host[1] is None else f':{host[1]}'} or none); got Origin {clip(origin)!r}",
         "origin",
     )
 
@@ -208,10 +196,10 @@ def _screen(scope: Scope) -> JSONResponse | None:
             return _error_response(
                 400,
                 "bad_request",
-                f"Content-Length must be a number of bytes; got {_clip(length)!r}",
+                f"Content-Length must be a number of bytes; got {clip(length)!r}",
             )
         if len(digits) > 18 or int(digits) > MAX_BODY_BYTES:
-            exc = _BodyTooLarge(f"Content-Length {_clip(digits)}")
+            exc = _BodyTooLarge(f"Content-Length {clip(digits)}")
             return _error_response(
                 exc.status, exc.code, exc.message, headers={"Connection": "close"}
             )
@@ -273,7 +261,7 @@ def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
 
     @app.exception_handler(ConsoleError)
     async def _refused(request: Request, exc: ConsoleError) -> JSONResponse:
-        logger.info("refused %s %s: %s", request.method, request.url.path, _clip(exc.message))
+        logger.info("refused %s %s: %s", request.method, request.url.path, clip(exc.message))
         headers = {"Connection": "close"} if isinstance(exc, _BodyTooLarge) else None
         return _error_response(exc.status, exc.code, exc.message, exc.field, headers)
 
@@ -426,6 +414,19 @@ def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
     return app
 
 
+def server_config(app: FastAPI) -> Any:
+    """uvicorn's configuration of the console's server (``uvicorn.Config``).
+
+    Its HTTP protocol is :class:`~choicelfd.web._http.ConsoleH11Protocol`, so that even a request
+    uvicorn cannot parse is answered in the console's JSON error shape.
+    """
+    import uvicorn
+
+    return uvicorn.Config(
+        app, http=ConsoleH11Protocol, log_level="warning", access_log=False, lifespan="off"
+    )
+
+
 def _no_constant(name: str) -> Any:
     raise ValueError(f"{name} is not a JSON value")
 
@@ -497,8 +498,7 @@ def serve(
             announce(url)
         if open_browser:
             threading.Timer(0.5, webbrowser.open, args=(url,)).start()
-        config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off")
-        uvicorn.Server(config).run(sockets=[sock])
+        uvicorn.Server(server_config(app)).run(sockets=[sock])
     finally:
         if isinstance(console, TaskConsole):
             console.close()
