@@ -43,15 +43,17 @@ A demonstration or correction is committed to the session file before the reply 
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
+import signal
 import socket
 import sqlite3
 import sys
 import threading
 import webbrowser
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -487,22 +489,41 @@ def serve(
     import uvicorn
 
     _check_port(port)
-    # Refused first when another server holds the session, or the domain's extra is missing.
-    console = open_console(session, domain=domain, task=task, seed=seed)
-    sock: socket.socket | None = None
+    with _sigterm_as_interrupt():
+        # Refused first when another server holds the session, or the domain's extra is missing.
+        console = open_console(session, domain=domain, task=task, seed=seed)
+        sock: socket.socket | None = None
+        try:
+            sock = _bind(port)
+            app = create_app(console)
+            url = f"http://{HOST}:{sock.getsockname()[1]}/"
+            if announce is not None:
+                announce(url)
+            if open_browser:
+                threading.Timer(0.5, webbrowser.open, args=(url,)).start()
+            uvicorn.Server(server_config(app)).run(sockets=[sock])
+        finally:
+            try:
+                console.close()
+            finally:
+                console.store.close()
+                if sock is not None:
+                    sock.close()
+                sys.stdout.flush()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within, SIGTERM stops the server as Ctrl-C does (``KeyboardInterrupt``, then clean-up).
+
+    uvicorn stops gracefully on SIGTERM, then raises the signal again with the handler it found;
+    with the default one the process would die there, before the session is closed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
     try:
-        sock = _bind(port)
-        app = create_app(console)
-        url = f"http://{HOST}:{sock.getsockname()[1]}/"
-        if announce is not None:
-            announce(url)
-        if open_browser:
-            threading.Timer(0.5, webbrowser.open, args=(url,)).start()
-        uvicorn.Server(server_config(app)).run(sockets=[sock])
+        yield
     finally:
-        if isinstance(console, TaskConsole):
-            console.close()
-        console.store.close()
-        if sock is not None:
-            sock.close()
-        sys.stdout.flush()
+        signal.signal(signal.SIGTERM, previous)

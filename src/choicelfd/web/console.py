@@ -241,8 +241,8 @@ class _Turns:
         """Reset the environment for a new trial."""
         raise NotImplementedError
 
-    def _abandon(self) -> None:
-        """Store the running trial as ``abandoned``."""
+    def _end_running(self, outcome: str) -> None:
+        """Store the running trial as ``outcome`` (``abandoned``, ``interrupted``), where it is."""
         raise NotImplementedError
 
     def _snapshot(self, undoable: bool = False) -> tuple[Any, Any, Hashable | None]:
@@ -324,7 +324,7 @@ class _Turns:
 
     def _reset(self) -> dict[str, Any]:
         if self._trial is not None and self._outcome is None:
-            self._abandon()
+            self._end_running("abandoned")
         n = self.store.next_trial()
         seed = int(np.random.SeedSequence(self.store.seed, spawn_key=(n,)).generate_state(1)[0])
         trial = self.store.begin_trial(seed)
@@ -626,6 +626,21 @@ class _Turns:
             }
         return out
 
+    def close(self) -> None:
+        """Stop: a trial still running is stored as ``interrupted`` (the store is the caller's).
+
+        Called when the server shuts down (Ctrl-C or SIGTERM); a console that is killed
+        (``kill -9``) leaves the trial running, and the next console marks it so on starting.
+        """
+        with self._lock:
+            if self._trial is not None and self._outcome is None:
+                self._end_running("interrupted")
+                self._outcome, self._phase = "interrupted", "done"
+            self._close_env()
+
+    def _close_env(self) -> None:
+        """Let go of the environment."""
+
     def records(self) -> dict[str, Any]:
         """What the session file holds: demonstrations, steps and trials."""
         with self._lock:
@@ -707,9 +722,9 @@ class TeachingConsole(_Turns):
         obs, info = self._env.reset(seed=seed)
         self._obs, self._info = np.asarray(obs, dtype=np.float64), info
 
-    def _abandon(self) -> None:
+    def _end_running(self, outcome: str) -> None:
         assert self._trial is not None
-        self.store.end_trial(self._trial, "abandoned", self._obs, self._info.get("true_state"))
+        self.store.end_trial(self._trial, outcome, self._obs, self._info.get("true_state"))
 
     def _snapshot(self, undoable: bool = False) -> tuple[Any, Any, Hashable | None]:
         # The obstacle world is small: every step keeps its copy.

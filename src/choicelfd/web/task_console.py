@@ -273,9 +273,9 @@ class TaskConsole(_Turns):
         self._state_vec = self._features(obs)
         self._frame_version += 1
 
-    def _abandon(self) -> None:
+    def _end_running(self, outcome: str) -> None:
         assert self._trial is not None
-        self.store.end_trial(self._trial, "abandoned", self._state_vec)
+        self.store.end_trial(self._trial, outcome, self._state_vec)
 
     def _restore(self, last: _LastStep) -> None:
         self._env.close()
@@ -286,10 +286,8 @@ class TaskConsole(_Turns):
         if last.env_before is not None:
             last.env_before.close()
 
-    def close(self) -> None:
-        """Close the environment (the store is the caller's)."""
-        with self._lock:
-            self._env.close()
+    def _close_env(self) -> None:
+        self._env.close()
 
     # -- helpers ---------------------------------------------------------------------------------
 
