@@ -170,8 +170,8 @@ def test_the_lock_is_freed_when_its_process_is_killed(session_path: Path) -> Non
         os.kill(pid, signal.SIGKILL)
         os.waitpid(pid, 0)
         os.close(ready_r)
-    # SIGKILL: no clean-up ran, the lock file is still there, but the OS freed the lock.
-    assert session_path.with_name(session_path.name + ".lock").exists()
+    # SIGKILL: no clean-up ran, but the OS freed the lock (held on the session file itself).
+    assert not session_path.with_name(session_path.name + ".lock").exists()
     with SessionStore(session_path) as store:
         assert [t.seed for t in store.trials()] == [3]
 

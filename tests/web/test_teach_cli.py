@@ -115,6 +115,10 @@ def test_a_second_server_on_the_same_session_is_refused(
         line = _one_line_error(capsys, _teach(session))
         assert line.startswith("choicelfd teach: error: session file")
         assert f"already open in another choicelfd teach (process {first.proc.pid})" in line
+        link = tmp_path / "link.sqlite"  # the same file by another name is the same session
+        link.symlink_to(session)
+        line = _one_line_error(capsys, _teach(link))
+        assert f"already open in another choicelfd teach (process {first.proc.pid})" in line
         # The first one is untouched: its trial still runs, and it still answers.
         assert first.http.get("/api/state").json()["phase"] == "ready"
     finally:

@@ -48,11 +48,11 @@ and writes; :func:`choicelfd.web.open_session` opens a file of either version.
 
 One writer at a time
 --------------------
-A :class:`SessionStore` holds an exclusive lock on ``<session file>.lock`` (an OS file lock,
-``flock``) from opening to :meth:`SessionStore.close`, so a second console on the same file is
-refused with :class:`SessionInUseError` instead of drifting apart from the first. The operating
-system frees the lock when the process ends, however it ends (``kill -9`` included); a clean
-close also removes the lock file.
+A :class:`SessionStore` holds an exclusive lock on the session file itself (an OS file lock,
+``flock``, :mod:`choicelfd.web._files`) from opening to :meth:`SessionStore.close`, so a second
+console on the same file, by whatever name (a symbolic or a hard link), is refused with
+:class:`SessionInUseError` instead of drifting apart from the first. The operating system frees
+the lock when the process ends, however it ends (``kill -9`` included).
 """
 
 from __future__ import annotations
@@ -62,7 +62,6 @@ import json
 import logging
 import os
 import sqlite3
-import sys
 import time
 from collections.abc import Iterator, Sequence
 from contextlib import contextmanager
@@ -78,6 +77,7 @@ from choicelfd.data.library import Step, Trial, TrialLibrary
 from choicelfd.envs import ENV_ID
 from choicelfd.envs.domain import Action
 from choicelfd.envs.oracle import committed_side
+from choicelfd.web._files import FileLock, SessionError, SessionInUseError
 
 if TYPE_CHECKING:
     from choicelfd.policy import ConfidencePolicy
@@ -172,106 +172,6 @@ def _action(value: Any, name: str) -> Action:
     if isinstance(value, str) and value in Action.__members__:
         return Action[value]
     raise ValueError(f"{name} must be one of F, L, R; got {value!r}")
-
-
-class SessionError(ValueError):
-    """A session file that cannot be opened or used; the message names the file and the problem."""
-
-
-class SessionInUseError(SessionError):
-    """The session file is already open in another console (its lock is held)."""
-
-
-class _FileLock:
-    """An exclusive OS lock on ``path`` (``flock``), held until :meth:`release` or process exit.
-
-    The lock file is removed on release; a process that locked a file removed in the meantime
-    notices (the inode changed) and locks the new one instead, so two holders never coexist.
-    """
-
-    def __init__(self, path: Path, session: Path) -> None:
-        self.path = path
-        self._session = session
-        self._fd: int | None = None
-
-    def acquire(self) -> None:
-        while True:
-            try:
-                fd = os.open(self.path, os.O_RDWR | os.O_CREAT | getattr(os, "O_CLOEXEC", 0), 0o644)
-            except OSError as exc:
-                raise SessionError(
-                    f"cannot create the lock file {self.path} of session {self._session} "
-                    f"({exc.strerror}); the session's directory must be writable"
-                ) from None
-            try:
-                _lock_fd(fd)
-            except BlockingIOError:
-                holder = _read_holder(fd)
-                os.close(fd)
-                raise SessionInUseError(
-                    f"session file {self._session} is already open in another choicelfd "
-                    f"teach{holder}; stop that one first, or pass another --session"
-                ) from None
-            except BaseException:
-                os.close(fd)
-                raise
-            if _same_file(fd, self.path):
-                break
-            os.close(fd)  # the previous holder removed the file as we locked it: lock anew
-        with contextlib.suppress(OSError):  # the pid only serves a refused opener's message
-            os.ftruncate(fd, 0)
-            os.write(fd, f"{os.getpid()}\n".encode())
-        self._fd = fd
-
-    def release(self) -> None:
-        fd, self._fd = self._fd, None
-        if fd is None:
-            return
-        if sys.platform != "win32":  # unlink while still holding it (see the class docstring)
-            self._unlink()
-        os.close(fd)
-        if sys.platform == "win32":  # pragma: no cover - an open file cannot be removed there
-            self._unlink()
-
-    def _unlink(self) -> None:
-        with contextlib.suppress(OSError):
-            os.unlink(self.path)
-
-
-if sys.platform == "win32":  # pragma: no cover - exercised on Windows only
-
-    def _lock_fd(fd: int) -> None:
-        import msvcrt
-
-        try:
-            msvcrt.locking(fd, msvcrt.LK_NBLCK, 1)
-        except OSError as exc:
-            raise BlockingIOError(str(exc)) from None
-
-    def _same_file(fd: int, path: Path) -> bool:
-        return True
-
-else:
-    import fcntl
-
-    def _lock_fd(fd: int) -> None:
-        fcntl.flock(fd, fcntl.LOCK_EX | fcntl.LOCK_NB)
-
-    def _same_file(fd: int, path: Path) -> bool:
-        try:
-            st = os.stat(path)
-        except FileNotFoundError:
-            return False
-        own = os.fstat(fd)
-        return (own.st_dev, own.st_ino) == (st.st_dev, st.st_ino)
-
-
-def _read_holder(fd: int) -> str:
-    try:
-        text = os.pread(fd, 32, 0).decode("ascii", "replace").strip()
-    except (OSError, AttributeError):
-        return ""
-    return f" (process {text})" if text.isdigit() else ""
 
 
 @dataclass(frozen=True)
@@ -379,7 +279,7 @@ class _SessionFile:
             )
         self._conn: sqlite3.Connection | None = None
         self._in_transaction = False
-        self._lock = _FileLock(self.path.with_name(self.path.name + ".lock"), self.path)
+        self._lock = FileLock(self.path)
         self._lock.acquire()
         exists = True
         try:
