@@ -1,4 +1,4 @@
-"""A session file on disk: the one-writer lock taken on the file itself.
+"""A session file on disk: the one-writer lock taken on the file itself, and reading it unchanged.
 
 A store locks the session file with ``flock`` before SQLite opens it, and holds the lock until
 it closes. The lock belongs to the file, not to the name it was opened by: a symbolic link, a
@@ -11,17 +11,30 @@ from ``flock``; but a process that closes *any* descriptor of a file drops every
 holds on it. So a second store in the same process is refused from a table of the files this
 process holds, before a descriptor is opened. (Windows has no such lock: there a lock file
 beside the resolved path stands in for it.)
+
+A file is checked (:func:`read_only`) before it is opened for writing, so a file that is refused,
+another program's database say, is left as it was, byte for byte, with no side files.
 """
 
 from __future__ import annotations
 
 import contextlib
 import os
+import sqlite3
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
-__all__ = ["FileLock", "SessionError", "SessionInUseError"]
+__all__ = [
+    "SIDE_FILES",
+    "FileLock",
+    "SessionError",
+    "SessionInUseError",
+    "is_sqlite",
+    "no_new_side_files",
+    "read_only",
+]
 
 
 class SessionError(ValueError):
@@ -152,3 +165,48 @@ else:
         except OSError:
             pass
         return ""
+
+
+# -- reading a file without changing it ----------------------------------------------------------
+
+#: The files SQLite may make beside a database.
+SIDE_FILES = ("-wal", "-shm", "-journal")
+_MAGIC = b"SQLite format 3\x00"
+
+
+def is_sqlite(path: Path) -> bool:
+    """Whether ``path`` starts as an SQLite 3 database does (read, nothing written)."""
+    with open(path, "rb") as f:
+        return f.read(len(_MAGIC)) == _MAGIC
+
+
+def read_only(path: Path) -> sqlite3.Connection:
+    """A connection that reads ``path`` and writes nothing, neither in it nor beside it.
+
+    Without a write-ahead log or a rollback journal beside it, the file is all there is to read,
+    and SQLite is told it is immutable, so it makes no ``-shm`` file either; with one, the file
+    was left open by a crash, and it is read with its log (which already exists).
+    """
+    real = path.resolve()  # SQLite keeps its log beside the file a link points to
+    logged = any(Path(f"{real}{s}").exists() for s in ("-wal", "-journal"))
+    uri = f"{real.as_uri()}?mode=ro{'' if logged else '&immutable=1'}"
+    return sqlite3.connect(uri, uri=True, timeout=10.0)
+
+
+@contextlib.contextmanager
+def no_new_side_files(path: Path) -> Iterator[None]:
+    """Within, a failure removes the side files (:data:`SIDE_FILES`) that were not there before.
+
+    A session file refused after SQLite opened it for writing (an immutable file, say) keeps
+    nothing of the attempt beside it.
+    """
+    real = path.resolve()
+    before = {s for s in SIDE_FILES if Path(f"{real}{s}").exists()}
+    try:
+        yield
+    except BaseException:
+        for suffix in SIDE_FILES:
+            if suffix not in before:
+                with contextlib.suppress(OSError):
+                    os.unlink(f"{real}{suffix}")
+        raise

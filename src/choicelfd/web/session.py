@@ -77,7 +77,15 @@ from choicelfd.data.library import Step, Trial, TrialLibrary
 from choicelfd.envs import ENV_ID
 from choicelfd.envs.domain import Action
 from choicelfd.envs.oracle import committed_side
-from choicelfd.web._files import FileLock, SessionError, SessionInUseError
+from choicelfd.web._files import (
+    SIDE_FILES,
+    FileLock,
+    SessionError,
+    SessionInUseError,
+    is_sqlite,
+    no_new_side_files,
+    read_only,
+)
 
 if TYPE_CHECKING:
     from choicelfd.policy import ConfidencePolicy
@@ -290,7 +298,7 @@ class _SessionFile:
             if conn is not None:
                 conn.close()
             if not exists:  # a new session that could not be created: leave no half-made file
-                for suffix in ("", "-wal", "-shm"):
+                for suffix in ("", *SIDE_FILES):
                     with contextlib.suppress(OSError):
                         os.unlink(f"{self.path}{suffix}")
             self._lock.release()
@@ -301,17 +309,24 @@ class _SessionFile:
     # -- setting up ------------------------------------------------------------------------------
 
     def _open(self, exists: bool, seed: int | None) -> None:
-        """Connect, configure, check (or create) the file, and make sure it can be written."""
+        """Check the file (read-only), or create it; connect, configure, and make sure it can be
+        written. A refused file is left as it was, with no side files."""
         try:
-            self._conn = sqlite3.connect(
-                self.path, isolation_level=None, check_same_thread=False, timeout=10.0
-            )
-            self._configure()
             if exists:
-                self._check_format()
-            else:
-                self._create(0 if seed is None else seed)
-            self._check_writable()
+                self._inspect()
+            with no_new_side_files(self.path):
+                self._conn = sqlite3.connect(
+                    self.path, isolation_level=None, check_same_thread=False, timeout=10.0
+                )
+                try:
+                    self._configure()
+                    if not exists:
+                        self._create(0 if seed is None else seed)
+                    self._check_writable()
+                except BaseException:
+                    conn, self._conn = self._conn, None
+                    conn.close()
+                    raise
         except sqlite3.Error as exc:
             if "readonly" in str(exc):
                 raise self._read_only(exc) from None
@@ -367,9 +382,24 @@ class _SessionFile:
     def _check_meta(self, meta: dict[str, str]) -> None:
         """Further checks of an existing file's ``meta`` (after format and version)."""
 
-    def _check_format(self) -> None:
+    def _inspect(self) -> None:
+        """Check an existing file's format and ``meta`` without writing to it or beside it."""
+        if not is_sqlite(self.path):
+            raise SessionError(
+                f"{self.path} is not a choicelfd session file (file is not a database); "
+                "nothing was changed in it: pass a new file name or an existing session"
+            )
+        conn = read_only(self.path)
         try:
-            problems = [str(r[0]) for r in self._db.execute("PRAGMA quick_check").fetchall()]
+            self._check_format(conn)
+        except sqlite3.DatabaseError as exc:
+            raise SessionError(f"{self.path} is not a choicelfd session file ({exc})") from None
+        finally:
+            conn.close()
+
+    def _check_format(self, db: sqlite3.Connection) -> None:
+        try:
+            problems = [str(r[0]) for r in db.execute("PRAGMA quick_check").fetchall()]
         except sqlite3.DatabaseError as exc:
             problems = [str(exc)]
         if problems != ["ok"]:
@@ -379,11 +409,11 @@ class _SessionFile:
                 "a copy, or pass another --session"
             )
         try:
-            rows = dict(self._db.execute("SELECT key, value FROM meta").fetchall())
+            rows = dict(db.execute("SELECT key, value FROM meta").fetchall())
         except sqlite3.DatabaseError:
             raise SessionError(
-                f"{self.path} is not a choicelfd session file (no meta table); pass a new "
-                "file name or an existing session"
+                f"{self.path} is not a choicelfd session file (no meta table); nothing was "
+                "changed in it: pass a new file name or an existing session"
             ) from None
         if rows.get("format") != SESSION_FORMAT:
             raise SessionError(

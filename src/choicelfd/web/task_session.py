@@ -48,6 +48,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
+from choicelfd.web._files import is_sqlite, read_only
 from choicelfd.web.session import (
     SESSION_FORMAT,
     SessionError,
@@ -432,8 +433,10 @@ def session_domain(path: str | os.PathLike[str]) -> str | None:
     if not p.is_file() or p.stat().st_size == 0:
         return None
     try:
-        conn = sqlite3.connect(f"{p.resolve().as_uri()}?mode=ro", uri=True, timeout=10.0)
-    except sqlite3.Error:
+        if not is_sqlite(p):
+            return None
+        conn = read_only(p)
+    except (OSError, sqlite3.Error):
         return None
     try:
         rows = dict(conn.execute("SELECT key, value FROM meta").fetchall())
