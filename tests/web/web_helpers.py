@@ -75,7 +75,7 @@ class LiveServer:
 class Server:
     """``choicelfd teach`` in a subprocess, on a free port."""
 
-    def __init__(self, session: Path, *extra: str) -> None:
+    def __init__(self, session: Path, *extra: str, env: dict[str, str] | None = None) -> None:
         self.proc = subprocess.Popen(
             [
                 sys.executable,
@@ -92,7 +92,7 @@ class Server:
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
-            env={**os.environ, "PYTHONUNBUFFERED": "1"},
+            env={**(os.environ if env is None else env), "PYTHONUNBUFFERED": "1"},
         )
         line = self.proc.stdout.readline() if self.proc.stdout else ""
         if "serving http://" not in line:

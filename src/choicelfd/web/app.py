@@ -489,6 +489,9 @@ def serve(
     import uvicorn
 
     _check_port(port)
+    # The console renders frames for the page and never opens a window: without a display,
+    # SDL (pygame, under highway-env) would look for one and print an error that is not one.
+    os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
     with _sigterm_as_interrupt():
         # Refused first when another server holds the session, or the domain's extra is missing.
         console = open_console(session, domain=domain, task=task, seed=seed)
