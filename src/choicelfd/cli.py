@@ -149,8 +149,8 @@ def _add_teach(sub: argparse._SubParsersAction) -> _Runner:
     p.add_argument("--port", type=int, default=8000, help="port on 127.0.0.1 (0: any free port)")
     p.add_argument(
         "--session",
-        default="choicelfd-session.sqlite",
-        help="session file, created or resumed",
+        default=None,
+        help="session file, created or resumed (default: choicelfd-DOMAIN.sqlite here)",
     )
     p.add_argument("--no-browser", action="store_true", help="do not open a browser")
     p.add_argument(
@@ -175,7 +175,10 @@ def _run_teach(args: argparse.Namespace) -> int:
 
     try:
         from choicelfd.web.session import SessionStore
+        from choicelfd.web.task_session import default_session
 
+        if args.session is None:
+            args.session = str(default_session(args.domain))
         if args.export is not None:
             from choicelfd.web.task_session import session_domain
 

@@ -75,29 +75,28 @@ class LiveServer:
 class Server:
     """``choicelfd teach`` in a subprocess, on a free port."""
 
-    def __init__(self, session: Path, *extra: str, env: dict[str, str] | None = None) -> None:
+    def __init__(
+        self,
+        session: Path | None,
+        *extra: str,
+        env: dict[str, str] | None = None,
+        cwd: Path | None = None,
+    ) -> None:
+        where = [] if session is None else ["--session", str(session)]
+        command = [sys.executable, "-m", "choicelfd.cli", "teach", "--no-browser", "--port", "0"]
         self.proc = subprocess.Popen(
-            [
-                sys.executable,
-                "-m",
-                "choicelfd.cli",
-                "teach",
-                "--no-browser",
-                "--port",
-                "0",
-                "--session",
-                str(session),
-                *extra,
-            ],
+            [*command, *where, *extra],
             stdout=subprocess.PIPE,
             stderr=subprocess.PIPE,
             text=True,
             env={**(os.environ if env is None else env), "PYTHONUNBUFFERED": "1"},
+            cwd=cwd,
         )
         line = self.proc.stdout.readline() if self.proc.stdout else ""
         if "serving http://" not in line:
             self.proc.kill()
             raise RuntimeError(f"server did not start: {line!r} {self.proc.stderr.read()!r}")
+        self.line = line
         self.url = line.split("serving ")[1].split()[0].rstrip("/")
         import httpx
 

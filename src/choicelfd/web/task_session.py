@@ -62,6 +62,7 @@ __all__ = [
     "TaskSessionStore",
     "TaskStep",
     "TaskTrial",
+    "default_session",
     "open_session",
     "resolve_domain",
     "session_domain",
@@ -467,6 +468,33 @@ def resolve_domain(path: str | os.PathLike[str], domain: str | None = None) -> s
             f"resume it with --domain {stored} (or without --domain), or pass another --session"
         )
     return stored or domain or "obstacle"
+
+
+#: The default session file before sessions were named by domain (one file for every domain).
+_FORMER_DEFAULT = "choicelfd-session.sqlite"
+
+
+def default_session(domain: str | None = None, directory: str | os.PathLike[str] = ".") -> Path:
+    """The session file ``choicelfd teach`` uses without ``--session``: one per domain.
+
+    ``choicelfd-<domain>.sqlite`` in ``directory`` (``choicelfd-obstacle.sqlite`` without a
+    domain), so that teaching a second domain starts its own session instead of being refused
+    by the first one's file. A file of the former default name there is pointed out (logged).
+    """
+    chosen = domain or "obstacle"
+    if not isinstance(chosen, str) or not chosen or any(c in chosen for c in "/\\\0"):
+        raise ValueError(f"domain must be a task's name; got {domain!r}")
+    folder = Path(directory)
+    former = folder / _FORMER_DEFAULT
+    if former.is_file():
+        logger.warning(
+            "%s, the former default session file, is here; this session is %s: pass "
+            "--session %s to resume that one",
+            former,
+            f"choicelfd-{chosen}.sqlite",
+            former,
+        )
+    return folder / f"choicelfd-{chosen}.sqlite"
 
 
 def open_session(
