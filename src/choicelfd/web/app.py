@@ -75,7 +75,7 @@ except ImportError as exc:  # pragma: no cover - only without the extra
 
 from choicelfd.tasks.base import Task
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
-from choicelfd.web.task_console import TaskConsole, open_console
+from choicelfd.web.task_console import TaskConsole, console_for, open_store
 
 __all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve", "server_config"]
 
@@ -253,13 +253,152 @@ def _internal_error() -> JSONResponse:
     )
 
 
-def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
-    """The FastAPI application serving ``console`` (the obstacle domain's, or a task's)."""
+Console = TeachingConsole | TaskConsole
+
+
+class ConsoleStarting(ConsoleError):
+    """The console is not there (HTTP 503): it is still starting, or it failed to start."""
+
+    status = 503
+
+
+class _Starting:
+    """A console built in a thread while the server already serves the page.
+
+    A request that needs the console waits for it; if building it failed, the request is
+    answered 503 ``console_failed`` and the server is told to stop (:meth:`start`).
+    """
+
+    def __init__(self, page: str, build: Callable[[], Console]) -> None:
+        self.page = page
+        self._build = build
+        self._done = threading.Event()
+        self._console: Console | None = None
+        self.error: BaseException | None = None
+
+    @classmethod
+    def ready(cls, console: Console) -> _Starting:
+        """An already built console."""
+        out = cls(_page_of(console), lambda: console)
+        out._console = console
+        out._done.set()
+        return out
+
+    def start(self, on_failure: Callable[[], None]) -> None:
+        """Build the console in a thread; on failure log it and call ``on_failure``."""
+
+        def run() -> None:
+            try:
+                self._console = self._build()
+            except BaseException as exc:
+                self.error = exc
+                logger.error("the console could not start: %s", exc)
+                on_failure()
+            finally:
+                self._done.set()
+
+        threading.Thread(target=run, name="choicelfd-console", daemon=True).start()
+
+    def wait(self) -> Console | None:
+        """The console once built (``None`` if building it failed)."""
+        self._done.wait()
+        return self._console
+
+    async def get(self) -> Console:
+        """The console, waiting for it while it starts; raise if it failed to start."""
+        console = self._console if self._done.is_set() else await run_in_threadpool(self.wait)
+        if console is None:
+            raise ConsoleStarting(
+                "console_failed",
+                f"the console could not start ({self.error}); see the server's log",
+            )
+        return console
+
+
+def _page_of(console: Console) -> str:
+    return "index.html" if isinstance(console, TeachingConsole) else "task.html"
+
+
+def create_app(console: TeachingConsole | TaskConsole | _Starting) -> FastAPI:
+    """The FastAPI application serving ``console`` (the obstacle domain's, or a task's).
+
+    ``console`` may also be one still starting (see :func:`serve`): the page and its files are
+    served at once, and a request of the API waits until the console is there.
+    """
     app = _ConsoleApp(
         title="choicelfd teaching console", docs_url=None, redoc_url=None, openapi_url=None
     )
     static = _static_dir()
     app.mount("/static", StaticFiles(directory=static), name="static")
+    _add_error_handlers(app)
+    starting = console if isinstance(console, _Starting) else _Starting.ready(console)
+    get, page = starting.get, starting.page
+
+    @app.get("/", include_in_schema=False)
+    async def index() -> FileResponse:
+        return FileResponse(static / page, headers={"Cache-Control": "no-store"})
+
+    async def run(method: str, *args: Any) -> Any:
+        return await run_in_threadpool(getattr(await get(), method), *args)
+
+    async def export() -> PlainTextResponse:
+        return await _export(await get())
+
+    async def frame() -> Response:
+        png = await run("frame_png")
+        return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
+
+    app.add_api_route("/api/state", _read(run, "state"), methods=["GET"])
+    app.add_api_route("/api/records", _read(run, "records"), methods=["GET"])
+    if page == "index.html":
+        app.add_api_route("/api/map", _read(run, "policy_map"), methods=["GET"])
+        app.add_api_route("/api/export", export, methods=["GET"])
+    else:
+        app.add_api_route("/api/frame", frame, methods=["GET"])
+    for path, (fields, method) in _TURNS.items():
+        app.add_api_route(path, _turn(run, fields, method), methods=["POST"])
+    return app
+
+
+#: The POST routes: the fields of their JSON body, and the console's method they call with them.
+_TURNS: dict[str, tuple[tuple[str, ...], str]] = {
+    "/api/reset": ((), "reset"),
+    "/api/step": ((), "step"),
+    "/api/demonstrate": (("action", "request"), "demonstrate"),
+    "/api/correct": (("action", "step"), "correct"),
+    "/api/options": (("enabled",), "set_options"),
+}
+
+
+def _turn(
+    run: Callable[..., Any], fields: tuple[str, ...], method: str
+) -> Callable[[Request], Any]:
+    async def endpoint(request: Request) -> Any:
+        data = await _body(request, fields)
+        return await run(method, *(data[f] for f in fields))
+
+    return endpoint
+
+
+def _read(run: Callable[..., Any], method: str) -> Callable[[], Any]:
+    async def endpoint() -> Any:
+        return await run(method)
+
+    return endpoint
+
+
+async def _export(console: Any) -> PlainTextResponse:
+    text = await run_in_threadpool(lambda: console.store.to_library().dumps())
+    name = console.store.path.with_suffix(".jsonl").name
+    return PlainTextResponse(
+        text,
+        media_type="application/x-ndjson",
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )
+
+
+def _add_error_handlers(app: FastAPI) -> None:
+    """Answer every error in the one JSON shape."""
 
     @app.exception_handler(ConsoleError)
     async def _refused(request: Request, exc: ConsoleError) -> JSONResponse:
@@ -303,117 +442,47 @@ def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
     async def _bug(request: Request, exc: Exception) -> JSONResponse:
         return _internal_error()
 
-    async def body(request: Request, fields: tuple[str, ...]) -> dict[str, Any]:
-        """The JSON object of a POST, with only ``fields``; raises a ConsoleError otherwise."""
-        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
-        if ctype != "application/json":
-            raise BadInput(
-                "unsupported_media_type",
-                f"send the message as JSON with Content-Type: application/json; got "
-                f"{ctype or 'no content type'!r}",
-                status=415,
-            )
-        raw = await request.body()
-        try:
-            data = (
-                json.loads(raw.decode("utf-8"), parse_constant=_no_constant) if raw.strip() else {}
-            )
-        except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
-            raise BadInput(
-                "malformed", f"the message is not valid JSON: {exc}", status=400
-            ) from None
-        except RecursionError:
-            raise BadInput(
-                "malformed", "the message is nested too deeply to read", status=400
-            ) from None
-        if not isinstance(data, dict):
-            raise BadInput(
-                "malformed",
-                f"the message must be a JSON object; got {type(data).__name__}",
-                status=400,
-            )
-        unknown = sorted(set(data) - set(fields))
-        if unknown:
-            expected = ", ".join(repr(f) for f in fields) or "no fields"
-            raise BadInput(
-                "unknown_field",
-                f"unexpected field {unknown[0]!r} in the message; expected {expected}",
-                unknown[0],
-                status=400,
-            )
-        for f in fields:
-            if f not in data:
-                raise BadInput("missing_field", f"the message needs the field {f!r}", f)
-        return data
 
-    async def run(fn: Callable[..., Any], *args: Any) -> Any:
-        return await run_in_threadpool(fn, *args)
+async def _body(request: Request, fields: tuple[str, ...]) -> dict[str, Any]:
+    """The JSON object of a POST, with only ``fields``; raises a ConsoleError otherwise."""
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype != "application/json":
+        raise BadInput(
+            "unsupported_media_type",
+            f"send the message as JSON with Content-Type: application/json; got "
+            f"{ctype or 'no content type'!r}",
+            status=415,
+        )
+    data = _parse_json(await request.body())
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        expected = ", ".join(repr(f) for f in fields) or "no fields"
+        raise BadInput(
+            "unknown_field",
+            f"unexpected field {unknown[0]!r} in the message; expected {expected}",
+            unknown[0],
+            status=400,
+        )
+    for f in fields:
+        if f not in data:
+            raise BadInput("missing_field", f"the message needs the field {f!r}", f)
+    return data
 
-    page = "index.html" if isinstance(console, TeachingConsole) else "task.html"
 
-    @app.get("/", include_in_schema=False)
-    async def index() -> FileResponse:
-        return FileResponse(static / page, headers={"Cache-Control": "no-store"})
-
-    @app.get("/api/state")
-    async def get_state() -> Any:
-        return await run(console.state)
-
-    @app.get("/api/records")
-    async def get_records() -> Any:
-        return await run(console.records)
-
-    if isinstance(console, TeachingConsole):
-        obstacle = console
-
-        @app.get("/api/map")
-        async def get_map() -> Any:
-            return await run(obstacle.policy_map)
-
-        @app.get("/api/export")
-        async def get_export() -> PlainTextResponse:
-            text = await run(lambda: obstacle.store.to_library().dumps())
-            name = obstacle.store.path.with_suffix(".jsonl").name
-            return PlainTextResponse(
-                text,
-                media_type="application/x-ndjson",
-                headers={"Content-Disposition": f'attachment; filename="{name}"'},
-            )
-
-    else:
-        task_console = console
-
-        @app.get("/api/frame")
-        async def get_frame() -> Response:
-            png = await run(task_console.frame_png)
-            return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
-
-    @app.post("/api/reset")
-    async def post_reset(request: Request) -> Any:
-        await body(request, ())
-        return await run(console.reset)
-
-    @app.post("/api/step")
-    async def post_step(request: Request) -> Any:
-        await body(request, ())
-        return await run(console.step)
-
-    @app.post("/api/demonstrate")
-    async def post_demonstrate(request: Request) -> Any:
-        data = await body(request, ("action", "request"))
-        return await run(console.demonstrate, data["action"], data["request"])
-
-    @app.post("/api/correct")
-    async def post_correct(request: Request) -> Any:
-        data = await body(request, ("action", "step"))
-        return await run(console.correct, data["action"], data["step"])
-
-    @app.post("/api/options")
-    async def post_options(request: Request) -> Any:
-        data = await body(request, ("enabled",))
-        return await run(console.set_options, data["enabled"])
-
-    return app
+def _parse_json(raw: bytes) -> dict[str, Any]:
+    try:
+        data = json.loads(raw.decode("utf-8"), parse_constant=_no_constant) if raw.strip() else {}
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
+        raise BadInput("malformed", f"the message is not valid JSON: {exc}", status=400) from None
+    except RecursionError:
+        raise BadInput(
+            "malformed", "the message is nested too deeply to read", status=400
+        ) from None
+    if not isinstance(data, dict):
+        raise BadInput(
+            "malformed", f"the message must be a JSON object; got {type(data).__name__}", status=400
+        )
+    return data
 
 
 def server_config(app: FastAPI) -> Any:
@@ -485,6 +554,13 @@ def serve(
         Root seed of a new session (ignored when resuming one).
     announce : callable, optional
         Called with the page's address once the server listens (the CLI prints it).
+
+    Notes
+    -----
+    The session file is opened (and refused, if it cannot be used) before the server listens;
+    the page is then served at once, while the console is built: the domain's environment and
+    the policy refitted on the stored demonstrations. A request of the API waits for it. What
+    the first page waits for is measured in ``benchmarks/console_startup.py``.
     """
     import uvicorn
 
@@ -494,25 +570,40 @@ def serve(
     os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
     with _sigterm_as_interrupt():
         # Refused first when another server holds the session, or the domain's extra is missing.
-        console = open_console(session, domain=domain, task=task, seed=seed)
+        store, chosen = open_store(session, domain=domain, task=task, seed=seed)
+        page = "index.html" if chosen is None else "task.html"
+        starting = _Starting(page, lambda: console_for(store, chosen))
         sock: socket.socket | None = None
         try:
             sock = _bind(port)
-            app = create_app(console)
+            server = uvicorn.Server(server_config(create_app(starting)))
+            # The page is served from here on; the console (the environment, and the policy
+            # refitted on the stored demonstrations) is built meanwhile.
+            starting.start(on_failure=lambda: setattr(server, "should_exit", True))
             url = f"http://{HOST}:{sock.getsockname()[1]}/"
             if announce is not None:
                 announce(url)
             if open_browser:
                 threading.Timer(0.5, webbrowser.open, args=(url,)).start()
-            uvicorn.Server(server_config(app)).run(sockets=[sock])
+            server.run(sockets=[sock])
+            if starting.error is not None:
+                raise starting.error
         finally:
-            try:
-                console.close()
-            finally:
-                console.store.close()
-                if sock is not None:
-                    sock.close()
-                sys.stdout.flush()
+            _close(starting, store, sock)
+
+
+def _close(starting: _Starting, store: Any, sock: socket.socket | None) -> None:
+    """Close the console (once built: a trial left running is stored as interrupted), then its
+    session file and the socket."""
+    try:
+        console = starting.wait()
+        if console is not None:
+            console.close()
+    finally:
+        store.close()
+        if sock is not None:
+            sock.close()
+        sys.stdout.flush()
 
 
 @contextlib.contextmanager

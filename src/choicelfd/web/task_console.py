@@ -47,9 +47,11 @@ __all__ = [
     "DOMAINS",
     "TaskConsole",
     "action_keys",
+    "console_for",
     "console_task",
     "make_task_policy",
     "open_console",
+    "open_store",
 ]
 
 logger = logging.getLogger(__name__)
@@ -100,8 +102,8 @@ def open_console(
     format version 1) unless ``domain`` names another of :data:`DOMAINS`, or ``task`` is a
     :class:`~choicelfd.tasks.Task` of your own (a :class:`TaskConsole`, format version 2; the
     session's domain is ``task.name``). The domain's task is built before the file is created,
-    so a missing extra leaves no file behind. Close the console's ``store`` when done (and a
-    :class:`TaskConsole` itself, which closes its environment).
+    so a missing extra leaves no file behind. Close the console (it closes its environment, and
+    stores a trial left running as interrupted), then its ``store``.
 
     Raises
     ------
@@ -112,6 +114,26 @@ def open_console(
         For an unknown ``domain``.
     choicelfd._extras.MissingExtraError
         When the domain's simulator is not installed.
+    """
+    store, chosen = open_store(session, domain=domain, task=task, seed=seed)
+    try:
+        return console_for(store, chosen)
+    except BaseException:
+        store.close()
+        raise
+
+
+def open_store(
+    session: str | os.PathLike[str],
+    *,
+    domain: str | None = None,
+    task: Task | None = None,
+    seed: int | None = None,
+) -> tuple[SessionStore | TaskSessionStore, Task | None]:
+    """The first half of :func:`open_console`: the session file opened, and its task.
+
+    The task is ``None`` for the obstacle domain. Everything that can refuse a session is
+    checked here; :func:`console_for` then builds the console (its environment, its learner).
     """
     if task is not None:
         if not isinstance(task, Task):
@@ -129,12 +151,7 @@ def open_console(
         )
     chosen = resolve_domain(session, domain)
     if chosen == "obstacle":
-        store = SessionStore(session, seed=seed)
-        try:
-            return TeachingConsole(store)
-        except BaseException:
-            store.close()
-            raise
+        return SessionStore(session, seed=seed), None
     if task is None and chosen not in DOMAINS:
         raise SessionError(
             f"session file {session} was taught on the task {chosen!r}, which choicelfd teach "
@@ -143,14 +160,19 @@ def open_console(
         )
     if task is None:
         task = console_task(chosen)
-    task_store = TaskSessionStore(
-        session, domain=chosen, actions=[task.name_of(a) for a in task.actions], seed=seed
-    )
-    try:
-        return TaskConsole(task_store, task)
-    except BaseException:
-        task_store.close()
-        raise
+    names = [task.name_of(a) for a in task.actions]
+    return TaskSessionStore(session, domain=chosen, actions=names, seed=seed), task
+
+
+def console_for(
+    store: SessionStore | TaskSessionStore, task: Task | None
+) -> TeachingConsole | TaskConsole:
+    """The console over an open session ``store`` (see :func:`open_store`)."""
+    if task is None:
+        assert isinstance(store, SessionStore)
+        return TeachingConsole(store)
+    assert isinstance(store, TaskSessionStore)
+    return TaskConsole(store, task)
 
 
 def make_task_policy(task: Task, options: bool, seed: int) -> ConfidencePolicy:
