@@ -1,44 +1,12 @@
-"""The teaching console's web server: a small FastAPI app over a :class:`TeachingConsole`.
+"""The teaching console's web server: a small FastAPI app over a console.
 
 The server is the single source of truth; the page only draws what it is sent and posts the
-teacher's keys. It listens on 127.0.0.1 only. Endpoints (all JSON):
+teacher's keys. It listens on 127.0.0.1 only. Its routes, their JSON bodies and the one error
+shape (``{"error": {"status", "code", "message", "field"}}``) are documented in
+``docs/console-api.md``; a test checks that page against the routes of :func:`create_app`.
 
-=========================  ====================================================================
-``GET  /api/state``        everything the page shows (phase, robot, trajectory, request, counters)
-``GET  /api/map``          the policy over a grid: labels, where it would ask, demonstrations
-``GET  /api/records``      what the session file holds (demonstrations, steps, trials)
-``GET  /api/export``       the session as a ``choicelfd-trials`` JSON Lines library (a download)
-``POST /api/reset``        ``{}``: start a new trial
-``POST /api/step``         ``{}``: advance one step (the robot acts, or stops and asks)
-``POST /api/demonstrate``  ``{"action": "L", "request": "3-7"}``: answer the open request
-``POST /api/correct``      ``{"action": "R", "step": 41}``: correct the last autonomous step
-``POST /api/options``      ``{"enabled": false}``: switch option classes off (or on)
-=========================  ====================================================================
-
-The console of another task (:class:`~choicelfd.web.task_console.TaskConsole`: highway,
-MiniGrid, ...) has the same turns with the task's action names (``{"action": "LANE_LEFT", ...}``)
-and, instead of the map and the export, ``GET /api/frame``: the environment's current frame as a
-PNG (``image/png``); ``/api/state`` names the actions and their keys and gives the frame's URL.
-
-Every POST answers with the new state. Every error, whatever its cause, is a JSON reply of one
-shape, ``{"error": {"status": 422, "code": "unknown_action", "message": "...", "field":
-"action"}}`` (``field`` is null when no single field is to blame; long values in ``message`` are
-cut short), and changes nothing:
-
-* 400 ``malformed`` (not a JSON object, or a number or nesting too large to read),
-  ``unknown_field``, ``bad_host`` (a ``Host`` other than 127.0.0.1 or localhost, with a port
-  or without);
-* 403 ``bad_origin``: a POST whose ``Origin`` is not the page's own (a POST without ``Origin``,
-  from a script, is served);
-* 404 ``not_found``, 405 ``method_not_allowed``;
-* 409 for a message out of turn; 413 ``body_too_large`` for a body over
-  :data:`MAX_BODY_BYTES` (refused from its ``Content-Length``, or as soon as a streamed body
-  exceeds it, without reading the rest); 415 ``unsupported_media_type``;
-* 422 for a bad value (an unknown action) or a missing field;
-* 503 ``storage_failed`` when the session file cannot be written (a full disk): the request is
-  not acknowledged and everything stored before is kept; 500 ``internal_error`` for a bug.
-
-A demonstration or correction is committed to the session file before the reply is sent.
+Every error, whatever its cause, is answered in that shape and changes nothing; a demonstration
+or correction is committed to the session file before the reply is sent.
 """
 
 from __future__ import annotations
@@ -61,7 +29,6 @@ from typing import Any
 try:
     from fastapi import FastAPI, Request
     from fastapi.concurrency import run_in_threadpool
-    from fastapi.exceptions import RequestValidationError
     from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
     from fastapi.staticfiles import StaticFiles
     from starlette.exceptions import HTTPException
@@ -421,10 +388,6 @@ def _add_error_handlers(app: FastAPI) -> None:
         return _error_response(
             status, _CODES.get(status, f"http_{status}"), message, headers=exc.headers
         )
-
-    @app.exception_handler(RequestValidationError)
-    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return _error_response(422, "invalid", f"the request is not valid: {exc.errors()}")
 
     async def _storage_failed(request: Request, exc: Exception) -> JSONResponse:
         logger.error("storage failed on %s %s: %s", request.method, request.url.path, exc)
