@@ -14,7 +14,6 @@ import argparse
 import gc
 import hashlib
 import json
-import re
 import sys
 import tempfile
 import time
@@ -28,7 +27,7 @@ from choicelfd.teachers import record_library
 
 
 def big_library(mb: float, seed: int = 0) -> TrialLibrary:
-    """A library whose version 3 file is about ``mb`` megabytes."""
+    """A library whose version 4 file is about ``mb`` megabytes."""
     base = record_library(n_trials=100, seed=seed)
     per_trial = len(base.dumps()) / len(base)
     copies = max(1, round(mb * 1e6 / per_trial / len(base)))
@@ -48,18 +47,39 @@ def big_library(mb: float, seed: int = 0) -> TrialLibrary:
         cols[key] = np.tile(c[key], copies)
     for key in ("final_state", "final_true_state"):
         cols[key] = np.tile(c[key], (copies, 1))
+    cols["tolerated"] = None
     return TrialLibrary._from_columns(cols, dict(base.config))
 
 
-def as_version_1(v3: Path, v1: Path) -> None:
-    """Write the version 1 form of the version 3 file ``v3`` (bare trial lines, no declarations)."""
-    declared = re.compile(rb',"invalid_steps":\[[0-9,]*\]')
-    with v3.open("rb") as src, v1.open("wb") as dst:
-        header = json.loads(src.readline())
-        keep = {k: header[k] for k in ("config", "format", "n_trials")}
-        dst.write(json.dumps({**keep, "version": 1}, sort_keys=True).encode() + b"\n")
-        for line in src:
-            dst.write(declared.sub(b"", line[85:-2], count=1) + b"\n")
+def as_version_1(library: TrialLibrary, v1: Path) -> None:
+    """Write ``library`` as version 1 (choicelfd 0.1): the header and the bare trial lines."""
+    letters = "FLR"
+    with v1.open("wb") as dst:
+        header = {"config": library.config, "format": "choicelfd-trials", "n_trials": len(library)}
+        dst.write(json.dumps({**header, "version": 1}, sort_keys=True).encode() + b"\n")
+        for t in library:
+            trial = {
+                "avoid_distance": t.avoid_distance,
+                "collided": t.collided,
+                "final_state": None if t.final_state is None else list(t.final_state),
+                "final_true_state": None
+                if t.final_true_state is None
+                else list(t.final_true_state),
+                "index": t.index,
+                "passed": t.passed,
+                "seed": t.seed,
+                "side": None if t.side is None else letters[int(t.side)],
+                "steps": {
+                    "action": "".join(letters[int(s.action)] for s in t.steps),
+                    "state": [list(s.state) for s in t.steps],
+                    "true_state": [list(s.true_state) for s in t.steps],
+                    "valid": [
+                        "".join(letters[int(a)] for a in sorted(s.valid_actions)) for s in t.steps
+                    ],
+                },
+                "truncated": t.truncated,
+            }
+            dst.write(json.dumps(trial, sort_keys=True, separators=(",", ":")).encode() + b"\n")
 
 
 def measure(path: Path, repeats: int) -> tuple[float, float, TrialLibrary]:
@@ -94,15 +114,15 @@ def main(argv: list[str] | None = None) -> int:
         t0 = time.perf_counter()
         lib.save(v2)
         save_s = time.perf_counter() - t0
-        as_version_1(v2, v1)
+        as_version_1(lib, v1)
         size = v2.stat().st_size / 1e6
         print(
             f"library: {len(lib):,} trials, {lib.n_steps:,} steps, arrays {arrays:.0f} MB; "
-            f"version 3 file {size:.0f} MB (saved in {save_s:.1f} s), "
+            f"version 4 file {size:.0f} MB (saved in {save_s:.1f} s), "
             f"sha256 {hashlib.sha256(v2.read_bytes()[:4096]).hexdigest()[:12]}..."
         )
         ok = True
-        for name, path in (("version 3", v2), ("version 1", v1)):
+        for name, path in (("version 4", v2), ("version 1", v1)):
             seconds, peak, loaded = measure(path, args.repeats)
             same = loaded == lib
             ok &= same

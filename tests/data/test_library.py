@@ -99,7 +99,9 @@ def test_empty_library_round_trip(tmp_path: Path) -> None:
 def test_file_format_is_documented_json_lines(small: TrialLibrary, tmp_path: Path) -> None:
     lines = small.save(tmp_path / "lib.jsonl").read_text().splitlines()
     header = json.loads(lines[0])
-    assert header["format"] == "choicelfd-trials" and header["version"] == FORMAT_VERSION == 3
+    assert header["format"] == "choicelfd-trials" and header["version"] == FORMAT_VERSION == 4
+    assert header["actions"] == ["F", "L", "R"] and header["tolerated"] is False
+    assert header["n_features"] == header["n_true_features"] == 2
     assert header["n_trials"] == len(lines) - 1 == 6
     assert header["n_steps"] == small.n_steps and header["n_invalid_actions"] == 0
     line = json.loads(lines[1])
@@ -107,7 +109,9 @@ def test_file_format_is_documented_json_lines(small: TrialLibrary, tmp_path: Pat
     trial = line["trial"]
     assert set(trial["steps"]) == {"state", "true_state", "action", "valid"}
     assert trial["invalid_steps"] == []  # the simulated teacher never errs
-    assert set(trial["steps"]["action"]) <= set("FLR")
+    assert set(trial["steps"]["action"]) <= {0, 1, 2}  # positions in the header's actions
+    assert set(trial["steps"]["valid"]) <= set(range(1, 8))  # bitmasks of them
+    assert trial["side"] in ("L", "R", None)
 
 
 def test_config_must_be_json_data() -> None:
@@ -119,19 +123,27 @@ def test_config_must_be_json_data() -> None:
 
 
 def test_records_check_their_fields() -> None:
-    with pytest.raises(ValueError, match="state"):
-        Step((1.0,), (0.0, 0.0), F, frozenset({F}))  # type: ignore[arg-type]
+    with pytest.raises(ValueError, match="state must be a non-empty vector"):
+        Step((), (0.0, 0.0), F, frozenset({F}))
     with pytest.raises(ValueError, match="valid_actions must not be empty"):
         Step((1.0, 0.0), (0.0, 0.0), F, frozenset())
-    with pytest.raises(ValueError, match="side"):
-        Trial(steps=(), side=F, collided=False)
+    with pytest.raises(ValueError, match="tolerated_actions must hold every valid action"):
+        Step((1.0, 0.0), None, F, frozenset({F, L}), frozenset({F}))
     with pytest.raises(TypeError, match="trials"):
         TrialLibrary(("not a trial",))  # type: ignore[arg-type]
+    # A library holds one task: states of one length, its actions, a side among them.
+    one, two = Step((1.0, 0.0), None, F, {F}), Step((1.0,), None, F, {F})
+    with pytest.raises(ValueError, match=r"same length; got lengths \[1, 2\]"):
+        TrialLibrary([Trial((one, two))])
+    with pytest.raises(ValueError, match="side 'up' is not among the library's actions"):
+        TrialLibrary([Trial((one,), side="up")])
+    with pytest.raises(ValueError, match="not the obstacle domain's F, L, R: pass the task's"):
+        TrialLibrary([Trial((Step((1.0,), None, "up", {"up"}),))])
 
 
 @pytest.mark.parametrize("state", [("1.5", "2.0"), (True, 1.0), "12", (1.0, False)])
 def test_a_state_must_be_numbers(state: object) -> None:
-    with pytest.raises(TypeError, match="state must be an"):
+    with pytest.raises(TypeError, match="state must be a vector of numbers"):
         Step(state, (0.0, 0.0), F, frozenset({F}))  # type: ignore[arg-type]
 
 

@@ -127,29 +127,52 @@ def _raises(path: Path, match: str) -> None:
 # -- versions ----------------------------------------------------------------------------------
 
 
-def test_versions_1_and_2_still_load_and_save_as_version_3(original: TrialLibrary, tmp_path: Path):
+def test_versions_1_to_3_still_load_and_save_as_version_4(original: TrialLibrary, tmp_path: Path):
     header, trials = v1_objects()
     assert header["version"] == 1 and len(original) == len(trials) == 6
     assert original[0].steps[0].state == tuple(trials[0]["steps"]["state"][0])
-    path = tmp_path / "v2.jsonl"
-    path.write_text(v2_text(header, trials))
+    for version, text in ((2, v2_text), (3, v3_text)):
+        path = tmp_path / f"v{version}.jsonl"
+        path.write_text(text(header, trials))
+        assert TrialLibrary.load(path) == original
+    path = original.save(tmp_path / "v4.jsonl")
+    assert json.loads(path.read_text().splitlines()[0])["version"] == 4
     assert TrialLibrary.load(path) == original
-    path = original.save(tmp_path / "v3.jsonl")
-    assert json.loads(path.read_text().splitlines()[0])["version"] == 3
-    assert TrialLibrary.load(path) == original
+    assert original.action_values == tuple(Action) and original[0].steps[0].action in Action
 
 
-def test_the_test_signer_matches_the_writer(original: TrialLibrary) -> None:
-    header, trials = v1_objects()
-    assert v3_text(header, trials) == original.dumps()
+def test_a_library_that_choicelfd_record_wrote_still_loads() -> None:
+    # `choicelfd record --trials 3 --seed 5` at commit 052e0c4: version 3, by that code's writer
+    path = Path(__file__).with_name("v3_record.jsonl")
+    lines = [json.loads(line) for line in path.read_text().splitlines()]
+    assert lines[0]["version"] == 3
+    lib = TrialLibrary.load(path)
+    assert len(lib) == 3 and lib.n_steps == lines[0]["n_steps"] == 62
+    assert lib.config == lines[0]["config"] and lib.action_names == ("F", "L", "R")
+    for trial, line in zip(lib, lines[1:], strict=True):
+        t = line["trial"]
+        assert [list(s.state) for s in trial.steps] == t["steps"]["state"]
+        assert [list(s.true_state) for s in trial.steps] == t["steps"]["true_state"]
+        assert "".join(s.action.name for s in trial.steps) == t["steps"]["action"]
+        valid = ["".join(a.name for a in sorted(s.valid_actions)) for s in trial.steps]
+        assert valid == t["steps"]["valid"]
+        assert (trial.index, trial.seed, trial.passed, trial.collided) == (
+            t["index"],
+            t["seed"],
+            t["passed"],
+            t["collided"],
+        )
+        assert trial.side is (None if t["side"] is None else Action[t["side"]])
+        assert list(trial.final_true_state) == t["final_true_state"]
 
 
 def test_a_version_from_the_future_is_refused(tmp_path: Path) -> None:
     header, trials = v1_objects()
     path = tmp_path / "bad.jsonl"
-    path.write_text(v1_text({**header, "version": 4}, trials))
+    path.write_text(v1_text({**header, "version": 5}, trials))
     _raises(
-        path, r"line 1: format version 4 is not supported; this choicelfd reads versions 1, 2, 3"
+        path,
+        r"line 1: format version 5 is not supported; this choicelfd reads versions 1, 2, 3, 4",
     )
     path.write_text(v1_text({**header, "format": "other"}, trials))
     _raises(path, r"line 1: format is 'other'")
@@ -439,7 +462,7 @@ def test_a_failed_save_keeps_the_old_file(
     path = original.save(tmp_path / "lib.jsonl")
     before = path.read_bytes()
 
-    def broken(library: TrialLibrary, f: Any) -> None:
+    def broken(cols: Any, meta: Any, f: Any) -> None:
         f.write(b"half a file")
         raise OSError(28, "No space left on device")
 

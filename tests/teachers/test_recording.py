@@ -76,13 +76,10 @@ def test_same_seed_same_bytes(tmp_path: Path) -> None:
 
 def test_recording_is_unchanged_since_version_1(small: TrialLibrary) -> None:
     # the committed file was recorded by choicelfd 0.1 (record_library(6, seed=11)); today's
-    # recording is the same library and each trial's bytes are that file's trial lines (without
-    # the declaration of steps whose action is not valid, none here, that version 1 lacks)
+    # recording is the same library, step for step and number for number (the file it saves
+    # is version 4 now, which spells the actions by position: tests/data/test_storage.py)
     assert TrialLibrary.load(V1_FILE) == small
-    old = V1_FILE.read_bytes().splitlines()[1:]
-    new = [line[85:-1] for line in small.dumps().encode().splitlines()[1:]]
-    assert all(b',"invalid_steps":[],' in line for line in new)
-    assert [line.replace(b',"invalid_steps":[],', b",") for line in new] == old
+    assert TrialLibrary.loads(small.dumps()) == small
 
 
 @pytest.mark.parametrize(

@@ -70,7 +70,8 @@ def test_a_session_over_http(client: TestClient) -> None:
     pmap = client.get("/api/map").json()
     assert len(pmap["label"]) == pmap["rows"] * pmap["cols"] == len(pmap["ask"])
     export = client.get("/api/export")
-    assert export.status_code == 200 and export.text.startswith('{"config"')
+    assert export.status_code == 200
+    assert json.loads(export.text.splitlines()[0])["format"] == "choicelfd-trials"
 
 
 @pytest.mark.parametrize(

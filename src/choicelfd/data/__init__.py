@@ -1,6 +1,8 @@
-"""Data: recorded demonstration trials (steps, trials, libraries), their storage and export.
+"""Data: recorded demonstration trials of any task (steps, trials, libraries), storage, export.
 
-Recording a library needs a teacher: :func:`choicelfd.teachers.record_library`.
+:class:`TrialLibrary` is the one library: the obstacle domain's and any task's.
+:class:`TaskLibrary` reads one back as :class:`TaskTrial` records. Recording a library needs a
+teacher: :func:`choicelfd.teachers.record_library`, :func:`choicelfd.teachers.record_task_library`.
 """
 
 from __future__ import annotations

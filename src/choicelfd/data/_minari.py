@@ -16,7 +16,7 @@ if TYPE_CHECKING:
 __all__ = ["to_minari"]
 
 
-def _mask(actions: frozenset[Action]) -> list[bool]:
+def _mask(actions: frozenset[Any]) -> list[bool]:
     return [a in actions for a in Action]
 
 

@@ -1,14 +1,11 @@
-"""Recorded teacher trials of any :class:`~choicelfd.tasks.Task`: d-dimensional states, any actions.
+"""A task's trials read as records: :class:`TaskLibrary`, a view of the one library.
 
-:class:`~choicelfd.data.TrialLibrary` is the obstacle domain's library (2-D states in mm, the
-actions F/L/R, the side passed on) and its file format says so. A :class:`TaskLibrary` holds the
-same kind of record for any task: at each step the state the robot saw (a feature vector of any
-length), the action the teacher demonstrated, and the oracle's valid and tolerated actions at the
-true state (for evaluation only). It is what the Table I protocol replays on a third-party domain;
-:func:`choicelfd.teachers.record_task_library` records one.
-
-Actions are stored as positions in the task's ``actions``; :class:`TaskTrial` gives them back as
-the task's own values (``IntEnum`` members, say).
+There is one library of recorded trials, :class:`~choicelfd.data.TrialLibrary`, for any task.
+:class:`TaskLibrary` holds one, built from plain mappings (one per trial), and gives its trials
+back as :class:`TaskTrial` records: the interface :func:`choicelfd.teachers.record_task_library`
+and the Table I protocol on a task (:class:`~choicelfd.experiments.TaskTable1Config`) were
+written against. It adds no storage of its own: its :attr:`~TaskLibrary.library` saves and loads
+as any library does.
 """
 
 from __future__ import annotations
@@ -20,12 +17,14 @@ from typing import Any, SupportsIndex, overload
 import numpy as np
 from numpy.typing import NDArray
 
+from choicelfd.data.library import Step, Trial, TrialLibrary
+
 __all__ = ["TaskLibrary", "TaskTrial"]
 
 
 @dataclass(frozen=True, eq=False)
 class TaskTrial:
-    """One recorded trial of a task (built on demand by :class:`TaskLibrary`).
+    """One recorded trial of a task, as :class:`TaskLibrary` gives it back.
 
     Attributes
     ----------
@@ -64,15 +63,43 @@ class TaskTrial:
         return np.array([len(v) for v in self.valid_actions], dtype=np.int64)
 
 
-def _mask(actions: Sequence[Hashable], chosen: frozenset[Hashable], what: str) -> list[bool]:
-    unknown = set(chosen) - set(actions)
-    if unknown:
-        raise ValueError(f"{what} {sorted(map(str, unknown))} are not among the task's actions")
-    return [a in chosen for a in actions]
+def _trial(
+    t: int, trial: Mapping[str, Any], index: dict[Hashable, int], width: int | None
+) -> Trial:
+    x = np.asarray(trial["states"], dtype=np.float64)
+    n = len(trial["actions"])
+    if x.ndim != 2 or x.shape[0] != n or n < 1:
+        raise ValueError(
+            f"trial {t}: states must have shape (n_steps, n_features) with one row per action "
+            f"and at least one step; got {x.shape} for {n} actions"
+        )
+    if width is not None and x.shape[1] != width:
+        raise ValueError(f"trial {t}: {x.shape[1]} features, the first trial has {width}")
+    if not np.all(np.isfinite(x)):
+        raise ValueError(f"trial {t}: states must be finite")
+    if len(trial["valid"]) != n or len(trial["tolerated"]) != n:
+        raise ValueError(f"trial {t}: valid and tolerated need one set per step")
+    for a in trial["actions"]:
+        if a not in index:
+            raise ValueError(f"trial {t}: action {a!r} is not among the task's actions")
+    steps = tuple(
+        Step(tuple(s), None, a, frozenset(v), frozenset(v) | frozenset(w))
+        for s, a, v, w in zip(x, trial["actions"], trial["valid"], trial["tolerated"], strict=True)
+    )
+    success, truncated = bool(trial["success"]), bool(trial["truncated"])
+    return Trial(
+        steps,
+        passed=success,
+        collided=not (success or truncated),
+        truncated=truncated,
+        index=t,
+        seed=int(trial["seed"]),
+    )
 
 
 class TaskLibrary(Sequence[TaskTrial]):
-    """A sequence of recorded trials of one task, kept as arrays.
+    """A task's :class:`~choicelfd.data.TrialLibrary`, built from mappings, read as
+    :class:`TaskTrial` records.
 
     Parameters
     ----------
@@ -84,6 +111,12 @@ class TaskLibrary(Sequence[TaskTrial]):
         ``actions``), ``seed`` (int), ``success`` and ``truncated`` (bools).
     config : mapping, optional
         How the library was recorded (task name, seed, number of trials...).
+
+    Notes
+    -----
+    The trials are held by :attr:`library`, the one kind of library; this class only reads
+    them back in the form above. :meth:`save` writes that library; load it again with
+    ``TaskLibrary.of(TrialLibrary.load(path, actions=task.actions))``.
     """
 
     __hash__ = None  # type: ignore[assignment]
@@ -94,52 +127,62 @@ class TaskLibrary(Sequence[TaskTrial]):
         trials: Sequence[Mapping[str, Any]],
         config: Mapping[str, Any] | None = None,
     ) -> None:
-        self.actions: tuple[Hashable, ...] = tuple(actions)
-        if not self.actions or len(set(self.actions)) != len(self.actions):
+        values = tuple(actions)
+        if not values or len(set(values)) != len(values):
             raise ValueError(f"actions must be distinct and non-empty; got {actions!r}")
-        index = {a: i for i, a in enumerate(self.actions)}
-        states, acts, valid, tolerated, lengths = [], [], [], [], []
-        width: int | None = None
+        index = {a: i for i, a in enumerate(values)}
+        built: list[Trial] = []
         for t, trial in enumerate(trials):
-            x = np.asarray(trial["states"], dtype=np.float64)
-            n = len(trial["actions"])
-            if x.ndim != 2 or x.shape[0] != n or n < 1:
-                raise ValueError(
-                    f"trial {t}: states must have shape (n_steps, n_features) with one row per "
-                    f"action and at least one step; got {x.shape} for {n} actions"
-                )
-            if width is None:
-                width = x.shape[1]
-            elif x.shape[1] != width:
-                raise ValueError(f"trial {t}: {x.shape[1]} features, the first trial has {width}")
-            if not np.all(np.isfinite(x)):
-                raise ValueError(f"trial {t}: states must be finite")
-            if len(trial["valid"]) != n or len(trial["tolerated"]) != n:
-                raise ValueError(f"trial {t}: valid and tolerated need one set per step")
-            for a in trial["actions"]:
-                if a not in index:
-                    raise ValueError(f"trial {t}: action {a!r} is not among the task's actions")
-            states.append(x)
-            acts += [index[a] for a in trial["actions"]]
-            valid += [_mask(self.actions, frozenset(v), "valid actions") for v in trial["valid"]]
-            tolerated += [
-                _mask(self.actions, frozenset(v) | frozenset(w), "tolerated actions")
-                for v, w in zip(trial["tolerated"], trial["valid"], strict=True)
-            ]
-            lengths.append(n)
-        k = len(self.actions)
-        self._states = np.concatenate(states) if states else np.zeros((0, 0))
-        self._actions = np.array(acts, dtype=np.int64)
-        self._valid = np.array(valid, dtype=bool).reshape(-1, k)
-        self._tolerated = np.array(tolerated, dtype=bool).reshape(-1, k)
-        self._offsets = np.concatenate([[0], np.cumsum(lengths, dtype=np.int64)]).astype(np.int64)
-        self._seeds = tuple(int(t["seed"]) for t in trials)
-        self._success = np.array([bool(t["success"]) for t in trials], dtype=bool)
-        self._truncated = np.array([bool(t["truncated"]) for t in trials], dtype=bool)
-        self.config: dict[str, Any] = dict(config or {})
+            width = len(built[0].steps[0].state) if built else None
+            built.append(_trial(t, trial, index, width))
+        self._library = TrialLibrary(built, config, actions=values)
+
+    @classmethod
+    def of(cls, library: TrialLibrary) -> TaskLibrary:
+        """``library`` read as :class:`TaskTrial` records."""
+        if not isinstance(library, TrialLibrary):
+            raise TypeError(f"library must be a TrialLibrary; got {type(library).__name__}")
+        out = cls.__new__(cls)
+        out._library = library
+        return out
+
+    @property
+    def library(self) -> TrialLibrary:
+        """The trials, as the one kind of library."""
+        return self._library
+
+    @property
+    def actions(self) -> tuple[Hashable, ...]:
+        """The task's actions, in its order."""
+        return self._library.action_values
+
+    @property
+    def config(self) -> dict[str, Any]:
+        """How the library was recorded (JSON data)."""
+        return self._library.config
+
+    def __getattr__(self, name: str) -> Any:
+        # the arrays and counts of the library: n_steps, n_features, states, valid_masks,
+        # multi_valid_fraction, n_invalid_actions, success_rate, save, dumps...
+        if name.startswith("_"):
+            raise AttributeError(name)
+        return getattr(self._library, name)
+
+    def _task_trial(self, k: int) -> TaskTrial:
+        trial = self._library[k]
+        return TaskTrial(
+            index=trial.index,
+            seed=int(trial.seed or 0),
+            states=trial.states,
+            actions=tuple(s.action for s in trial.steps),
+            valid_actions=trial.valid_actions,
+            tolerated_actions=tuple(s.tolerated_actions or s.valid_actions for s in trial.steps),
+            success=trial.passed,
+            truncated=trial.truncated,
+        )
 
     def __len__(self) -> int:
-        return len(self._seeds)
+        return len(self._library)
 
     @overload
     def __getitem__(self, i: SupportsIndex) -> TaskTrial: ...
@@ -152,77 +195,18 @@ class TaskLibrary(Sequence[TaskTrial]):
         k = int(i)
         if not -n <= k < n:
             raise IndexError(f"trial index {k} out of range for a library of {n} trials")
-        k %= n
-        a, b = int(self._offsets[k]), int(self._offsets[k + 1])
-        acts = self.actions
-        return TaskTrial(
-            index=k,
-            seed=self._seeds[k],
-            states=self._states[a:b].copy(),
-            actions=tuple(acts[j] for j in self._actions[a:b]),
-            valid_actions=tuple(
-                frozenset(acts[j] for j in np.flatnonzero(m)) for m in self._valid[a:b]
-            ),
-            tolerated_actions=tuple(
-                frozenset(acts[j] for j in np.flatnonzero(m)) for m in self._tolerated[a:b]
-            ),
-            success=bool(self._success[k]),
-            truncated=bool(self._truncated[k]),
-        )
+        return self._task_trial(k % n)
 
     def __iter__(self) -> Iterator[TaskTrial]:
-        return (self[i] for i in range(len(self)))
+        return (self._task_trial(i) for i in range(len(self)))
 
     def __eq__(self, other: object) -> bool:
-        if not isinstance(other, TaskLibrary):
-            return NotImplemented
-        return (
-            self.actions == other.actions
-            and self.config == other.config
-            and self._seeds == other._seeds
-            and all(
-                np.array_equal(getattr(self, k), getattr(other, k))
-                for k in ("_states", "_actions", "_valid", "_tolerated", "_offsets")
-            )
-            and np.array_equal(self._success, other._success)
-            and np.array_equal(self._truncated, other._truncated)
-        )
+        if isinstance(other, TaskLibrary):
+            return self._library == other._library
+        if isinstance(other, TrialLibrary):
+            return self._library == other
+        return NotImplemented
 
     def __repr__(self) -> str:
-        return f"TaskLibrary({len(self)} trials, {self.n_steps} steps, config={self.config!r})"
-
-    @property
-    def n_steps(self) -> int:
-        """The number of steps over all trials."""
-        return int(self._offsets[-1])
-
-    @property
-    def n_features(self) -> int:
-        """The length of a state vector."""
-        return int(self._states.shape[1])
-
-    @property
-    def states(self) -> NDArray[np.float64]:
-        """Every state, trial after trial, shape ``(n_steps, n_features)`` (a copy)."""
-        return self._states.copy()
-
-    @property
-    def valid_masks(self) -> NDArray[np.bool_]:
-        """Which actions are valid at each step, shape ``(n_steps, n_actions)``."""
-        return self._valid.copy()
-
-    @property
-    def multi_valid_fraction(self) -> float:
-        """The share of steps where more than one action is valid."""
-        return float(np.mean(self._valid.sum(axis=1) > 1)) if self.n_steps else 0.0
-
-    @property
-    def n_invalid_actions(self) -> int:
-        """How many steps executed an action that is not among their valid actions."""
-        rows = np.arange(self.n_steps)
-        return int(np.count_nonzero(~self._valid[rows, self._actions]))
-
-    @property
-    def success_rate(self) -> float:
-        """The share of the teacher's trials that succeeded."""
-        return float(self._success.mean()) if len(self) else 0.0
+        n = self._library.n_steps
+        return f"TaskLibrary({len(self)} trials, {n} steps, config={self.config!r})"
