@@ -3,6 +3,7 @@
 from __future__ import annotations
 
 import contextlib
+import json
 import os
 import sqlite3
 from collections.abc import Iterator
@@ -81,6 +82,8 @@ def test_teach_in_the_browser_then_reload(
     assert _text(page, "#count-ce") == str(st["counts"]["ce"]) == str(answered)
     assert _text(page, "#count-cd") == "1"
     assert st["last_step"]["source"] == "cd"
+    trials = st["trials"]  # trials passed / collided, as the page counts them
+    assert _text(page, "#count-trials") == f"{trials['succeeded']} / {trials['failed']}"
     page.screenshot(path=str(tmp_path / "console.png"))
 
     page.reload()
@@ -99,10 +102,10 @@ def test_teach_in_the_browser_then_reload(
     assert fix["source"] == "cd" and fix["policy_action"] != fix["action"] == demos[-1]["action"]
     # (the console holds the session's lock: read the file itself, read-only, beside it)
     with contextlib.closing(sqlite3.connect(f"file:{console.store.path}?mode=ro", uri=True)) as db:
-        rows = db.execute("SELECT id, step, x, y, action, source FROM demonstrations ORDER BY id")
+        rows = db.execute("SELECT id, step, state, action, source FROM demonstrations ORDER BY id")
         stored = [
-            {"id": i, "step": st, "state": [x, y], "action": a, "source": src}
-            for i, st, x, y, a, src in rows
+            {"id": i, "step": st, "state": json.loads(xy), "action": a, "source": src}
+            for i, st, xy, a, src in rows
         ]
     assert stored == demos
     assert errors == []

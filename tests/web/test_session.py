@@ -53,7 +53,7 @@ def test_steps_and_demonstrations_survive_reopening(session_path: Path) -> None:
         auto = _step(store, trial, 1, "autonomous")
         store.correct_step(auto, "L")
         _step(store, trial, 2, "autonomous")
-        store.end_trial(trial, "passed", (-200.0, 250.0), (-210.0, 240.0))
+        store.end_trial(trial, "succeeded", (-200.0, 250.0), (-210.0, 240.0))
         store.set_options(False)
     with SessionStore(session_path, seed=99) as store:  # an existing session keeps its seed
         assert store.seed == 3
@@ -66,7 +66,7 @@ def test_steps_and_demonstrations_survive_reopening(session_path: Path) -> None:
         assert steps[1].action is Action.L and steps[1].policy_action is Action.F
         counts = store.counts()
         assert (counts["ce"], counts["cd"], counts["autonomous"]) == (1, 1, 1)
-        assert counts["demonstrations"] == 2 and counts["passed"] == 1
+        assert counts["demonstrations"] == 2 and counts["succeeded"] == 1
         X, y = store.training_data()
         np.testing.assert_array_equal(X, [[1000.0, 3.5], [900.0, 3.5]])
         assert y == [Action.F, Action.L]
@@ -112,7 +112,7 @@ def test_export_is_a_library_that_round_trips(session_path: Path, tmp_path: Path
         t0 = store.begin_trial(seed=1)
         _step(store, t0, 0, "ce")
         _step(store, t0, 1, "autonomous", "L")
-        store.end_trial(t0, "collided", (50.0, 60.0), (40.0, 70.0))
+        store.end_trial(t0, "failed", (50.0, 60.0), (40.0, 70.0))
         store.begin_trial(seed=2)  # no steps: not exported
         t2 = store.begin_trial(seed=3)
         _step(store, t2, 0, "ce", "R")

@@ -90,12 +90,15 @@ def test_a_session_of_an_unknown_version_is_left_byte_for_byte(tmp_path: Path) -
     )
 
 
-def test_a_session_of_the_other_format_is_left_byte_for_byte(tmp_path: Path) -> None:
+def test_a_session_of_another_domain_is_left_byte_for_byte(tmp_path: Path) -> None:
     path = _session(tmp_path / "obstacle.sqlite")
     _refused_untouched(
         path,
         lambda: TaskSessionStore(path, domain="minigrid", actions=["LEFT"]),
-        r"version 1 session file",
+        r"holds a session of the domain 'obstacle', not 'minigrid'",
+    )
+    _refused_untouched(
+        path, lambda: SessionStore(path, actions=["F", "L"]), r"taught with the actions"
     )
 
 

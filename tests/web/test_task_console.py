@@ -242,9 +242,10 @@ def test_highway_smoke(session_path: Path) -> None:
 
 
 def test_console_task_names_the_domains() -> None:
-    with pytest.raises(ValueError, match="unknown domain 'obstacle'"):
-        console_task("obstacle")  # the obstacle domain has its own console
+    with pytest.raises(ValueError, match="unknown domain 'chess'"):
+        console_task("chess")
     assert console_task("minigrid").name == "minigrid"
+    assert console_task("obstacle").name == "obstacle"  # one console for every domain
 
 
 def test_a_task_of_your_own(session_path: Path) -> None:
@@ -269,10 +270,15 @@ def test_a_task_of_your_own(session_path: Path) -> None:
         assert isinstance(again, TaskConsole)
         again.close()
         again.store.close()
-    with pytest.raises(ValueError, match="its own console"):
-        open_console(
-            session_path.with_name("o.sqlite"), task=dataclasses.replace(mine, name="obstacle")
-        )
+    # One console for every domain: the obstacle task is taught as any other.
+    from choicelfd.tasks import obstacle_task
+
+    obstacle = open_console(session_path.with_name("o.sqlite"), task=obstacle_task())
+    try:
+        assert obstacle.state()["actions"] == ["F", "L", "R"] and obstacle.view.page == "index.html"
+    finally:
+        obstacle.close()
+        obstacle.store.close()
 
 
 @pytest.mark.slow  # a real server process: about 10 s of it is importing choicelfd

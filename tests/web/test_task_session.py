@@ -1,13 +1,15 @@
-"""Session format version 2: any task's states and actions, stored; version 1 still opens."""
+"""Sessions of any task: states and actions stored exactly; versions 1 and 2 still open."""
 
 from __future__ import annotations
 
+import shutil
 import sqlite3
 from pathlib import Path
 
 import numpy as np
 import pytest
 
+from choicelfd.envs import Action
 from choicelfd.web import SessionStore, TaskSessionStore, open_session
 from choicelfd.web.session import SessionError, SessionInUseError
 from choicelfd.web.task_session import TASK_SESSION_VERSION, session_domain
@@ -53,7 +55,8 @@ def test_steps_and_demonstrations_round_trip_exactly(session_path: Path) -> None
         assert y == ["LEFT", "FORWARD"]
         steps = store.steps()
         assert [s.id for s in steps] == [ce, auto]
-        assert steps[0].valid_actions == ("LEFT", "FORWARD")  # in the task's order
+        assert steps[0].valid_actions == {"LEFT", "FORWARD"}
+        assert steps[0].to_json()["valid"] == ["LEFT", "FORWARD"]  # in the task's order
         assert steps[1].source == "cd" and steps[1].policy_action == "RIGHT"
         assert steps[1].valid_actions is None and steps[1].label == "O-LEFT|RIGHT"
         assert [d.source for d in store.demonstrations()] == ["ce", "cd"]
@@ -68,9 +71,7 @@ def test_bad_values_are_refused_and_store_nothing(session_path: Path) -> None:
     with _store(session_path) as store:
         trial = store.begin_trial(seed=0)
         fields = {"trial": trial, "t": 0, "source": "ce"}
-        with pytest.raises(
-            ValueError, match=r"action must be one of \['LEFT', 'RIGHT', 'FORWARD'\]"
-        ):
+        with pytest.raises(ValueError, match=r"action must be one of LEFT, RIGHT, FORWARD"):
             store.add_step(state=[1.0], action="JUMP", **fields)  # type: ignore[arg-type]
         with pytest.raises(ValueError, match="finite"):
             store.add_step(state=[np.nan], action="LEFT", **fields)  # type: ignore[arg-type]
@@ -96,22 +97,21 @@ def test_a_new_file_needs_its_domain_and_a_reopened_one_keeps_it(session_path: P
         TaskSessionStore(session_path)
 
 
-def test_version_1_files_still_open_and_each_store_reads_its_own(tmp_path: Path) -> None:
+def test_version_1_and_2_files_open_in_the_one_store(tmp_path: Path) -> None:
     v1 = tmp_path / "obstacle.sqlite"
-    with SessionStore(v1, seed=4) as store:
-        store.begin_trial(seed=1)
+    shutil.copyfile(Path(__file__).with_name("data") / "session-v1-obstacle.sqlite", v1)
     v2 = tmp_path / "grid.sqlite"
     _store(v2).close()
     assert session_domain(v1) == "obstacle" and session_domain(v2) == "minigrid"
     assert session_domain(tmp_path / "missing.sqlite") is None
     with open_session(v1) as store:
-        assert isinstance(store, SessionStore) and store.seed == 4 and len(store.trials()) == 1
-    with open_session(v2) as task_store:
-        assert isinstance(task_store, TaskSessionStore) and task_store.domain == "minigrid"
-    with pytest.raises(SessionError, match="is a version 2 session file"):
-        SessionStore(v2)
-    with pytest.raises(SessionError, match="is a version 1 session file"):
-        TaskSessionStore(v1)
+        assert store.version == 1 and store.seed == 7 and len(store.trials()) == 3
+        assert store.domain == "obstacle" and store.action_values == tuple(Action)
+    with SessionStore(v2) as task_store:  # the one store reads every version
+        assert task_store.version == 3 and task_store.domain == "minigrid"
+        assert task_store.action_values == NAMES  # without the task: by name
+    with TaskSessionStore(v1) as names:  # the former name of the store gives names
+        assert names.demonstrations()[0].action in ("F", "L", "R")
     with pytest.raises(
         SessionError, match="holds a session of the domain 'obstacle', not 'minigrid'"
     ):

@@ -3,15 +3,26 @@
 from __future__ import annotations
 
 import dataclasses
-from typing import TYPE_CHECKING, Any
+from collections.abc import Iterator
+from typing import Any, Protocol
 
 import numpy as np
 
 from choicelfd.envs.domain import Action
 from choicelfd.envs.oracle import valid_actions
 
-if TYPE_CHECKING:
-    from choicelfd.data.library import TrialLibrary
+
+class _Library(Protocol):
+    """What the export reads of a :class:`~choicelfd.data.TrialLibrary` (this module does not
+    import the library, which imports it)."""
+
+    @property
+    def config(self) -> dict[str, Any]: ...
+
+    def __len__(self) -> int: ...
+
+    def __iter__(self) -> Iterator[Any]: ...
+
 
 __all__ = ["to_minari"]
 
@@ -20,7 +31,7 @@ def _mask(actions: frozenset[Any]) -> list[bool]:
     return [a in actions for a in Action]
 
 
-def to_minari(library: TrialLibrary, dataset_id: str, **kwargs: Any) -> Any:
+def to_minari(library: _Library, dataset_id: str, **kwargs: Any) -> Any:
     """Write ``library`` as Minari dataset ``dataset_id``; see :meth:`TrialLibrary.to_minari`."""
     try:
         import gymnasium as gym

@@ -41,8 +41,9 @@ except ImportError as exc:  # pragma: no cover - only without the extra
     ) from exc
 
 from choicelfd.tasks.base import Task
+from choicelfd.web._views import view_for
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
-from choicelfd.web.task_console import TaskConsole, console_for, open_store
+from choicelfd.web.launch import console_for, open_store
 
 __all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve", "server_config"]
 
@@ -220,7 +221,7 @@ def _internal_error() -> JSONResponse:
     )
 
 
-Console = TeachingConsole | TaskConsole
+Console = TeachingConsole
 
 
 class ConsoleStarting(ConsoleError):
@@ -283,11 +284,11 @@ class _Starting:
 
 
 def _page_of(console: Console) -> str:
-    return "index.html" if isinstance(console, TeachingConsole) else "task.html"
+    return console.view.page
 
 
-def create_app(console: TeachingConsole | TaskConsole | _Starting) -> FastAPI:
-    """The FastAPI application serving ``console`` (the obstacle domain's, or a task's).
+def create_app(console: TeachingConsole | _Starting) -> FastAPI:
+    """The FastAPI application serving ``console`` (of the obstacle domain, or any task).
 
     ``console`` may also be one still starting (see :func:`serve`): the page and its files are
     served at once, and a request of the API waits until the console is there.
@@ -317,9 +318,9 @@ def create_app(console: TeachingConsole | TaskConsole | _Starting) -> FastAPI:
 
     app.add_api_route("/api/state", _read(run, "state"), methods=["GET"])
     app.add_api_route("/api/records", _read(run, "records"), methods=["GET"])
+    app.add_api_route("/api/export", export, methods=["GET"])
     if page == "index.html":
         app.add_api_route("/api/map", _read(run, "policy_map"), methods=["GET"])
-        app.add_api_route("/api/export", export, methods=["GET"])
     else:
         app.add_api_route("/api/frame", frame, methods=["GET"])
     for path, (fields, method) in _TURNS.items():
@@ -355,7 +356,14 @@ def _read(run: Callable[..., Any], method: str) -> Callable[[], Any]:
 
 
 async def _export(console: Any) -> PlainTextResponse:
-    text = await run_in_threadpool(lambda: console.store.to_library().dumps())
+    def dump() -> str:
+        with console._lock:
+            try:
+                return str(console.store.to_library(console.task).dumps())
+            except ValueError as exc:  # no oracle: no valid actions to export
+                raise BadInput("cannot_export", str(exc), status=409) from None
+
+    text = await run_in_threadpool(dump)
     name = console.store.path.with_suffix(".jsonl").name
     return PlainTextResponse(
         text,
@@ -534,8 +542,7 @@ def serve(
     with _sigterm_as_interrupt():
         # Refused first when another server holds the session, or the domain's extra is missing.
         store, chosen = open_store(session, domain=domain, task=task, seed=seed)
-        page = "index.html" if chosen is None else "task.html"
-        starting = _Starting(page, lambda: console_for(store, chosen))
+        starting = _Starting(view_for(chosen).page, lambda: console_for(store, chosen))
         sock: socket.socket | None = None
         try:
             sock = _bind(port)

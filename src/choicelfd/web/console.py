@@ -1,21 +1,27 @@
-"""The teaching console's state: the robot in its world, a learner, a durable session, in turns.
+"""The teaching console's state: a task's robot in its world, a learner, a session, in turns.
 
-:class:`TeachingConsole` is the single source of truth behind the web page. It holds an
-:class:`~choicelfd.envs.ObstacleAvoidanceEnv`, a :class:`~choicelfd.CBALearner` and a
+:class:`TeachingConsole` is the single source of truth behind the web page, for every domain: the
+obstacle domain, highway driving, MiniGrid, a :class:`~choicelfd.tasks.Task` of your own. It holds
+the task's environment, a :class:`~choicelfd.CBALearner` and a
 :class:`~choicelfd.web.session.SessionStore`, and advances one step per call, in the turns of
 Confident Execution and Corrective Demonstration (paper, section IV, Fig. 2):
 
-* :meth:`step`: the policy decides on what the robot sees. When it is confident it acts and the
-  step is stored; otherwise the robot stops and asks (phase ``"asking"``).
+* :meth:`step`: the policy decides on the task's features of what the robot sees. When it is
+  confident it acts and the step is stored; otherwise the robot stops and asks (phase
+  ``"asking"``).
 * :meth:`demonstrate`: the teacher answers the open request. The demonstration is stored
   (committed to disk), the policy retrained, then the robot executes it.
 * :meth:`correct`: the teacher overrules the robot's last autonomous step. The decision-time state
-  with the correct action is stored and learned; the robot is put back where it decided and
-  executes the correction instead (so a collision can be corrected too).
+  with the correct action is stored and learned; the environment is put back as it was when the
+  robot decided (a copy taken before the step) and executes the correction instead (so a
+  collision can be corrected too).
 
 A message out of turn raises :class:`OutOfTurn`, bad input :class:`BadInput`; neither changes
-anything. Every decision comes from the learner's policy; this module holds no algorithm.
-It is independent of the web framework, so it can be driven and tested directly.
+anything. Every decision comes from the learner's policy; this module holds no algorithm. What the
+page shows besides the turns (the obstacle world and its policy map, or a task's frames) is the
+console's view (:mod:`choicelfd.web._views`). It is independent of the web framework, so it can
+be driven and tested directly. The oracle (``task.valid``) is read only to store each step's
+valid actions for later evaluation; no decision uses it.
 """
 
 from __future__ import annotations
@@ -27,48 +33,24 @@ from collections.abc import Callable, Hashable
 from dataclasses import dataclass
 from typing import Any, TypeVar
 
+import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
-from choicelfd.commitment import Episode, NoReverse
+from choicelfd.commitment import Episode
 from choicelfd.data.records import Source
-from choicelfd.envs import MAX_EPISODE_STEPS, ObstacleAvoidanceEnv, domain
-from choicelfd.envs.domain import Action
 from choicelfd.learner import CBALearner
-from choicelfd.policy import ConfidencePolicy, Decision
+from choicelfd.policy import Decision
+from choicelfd.tasks.base import Task
+from choicelfd.web._tasks import DOMAINS, domain_task, make_policy
+from choicelfd.web._views import MAP_X, MAP_Y, FrameView, choice_names, view_for
 from choicelfd.web.session import SessionStore
 
-__all__ = [
-    "MAP_X",
-    "MAP_Y",
-    "BadInput",
-    "ConsoleError",
-    "OutOfTurn",
-    "TeachingConsole",
-    "make_policy",
-]
+__all__ = ["MAP_X", "MAP_Y", "BadInput", "ConsoleError", "OutOfTurn", "TeachingConsole"]
 
 logger = logging.getLogger(__name__)
 
-#: mm, (first, last, step) of the policy map's rows: from beyond the post to behind the start.
-MAP_X = (-400.0, 1800.0, 25.0)
-#: mm, (first, last, step) of the policy map's columns: from the right (negative y) to the left.
-MAP_Y = (-700.0, 700.0, 25.0)
-
 _T = TypeVar("_T")
-
-# What the page needs to draw the world, in mm (choicelfd.envs.domain).
-_WORLD = {
-    "view_x": [MAP_X[0], MAP_X[1]],
-    "view_y": [MAP_Y[0], MAP_Y[1]],
-    "post_radius": domain.POST_RADIUS,
-    "robot_half_width": domain.ROBOT_HALF_WIDTH,
-    "robot_half_depth": domain.ROBOT_HALF_DEPTH,
-    "clearance": domain.CLEARANCE,
-    "contact_x": domain.CONTACT_X,
-    "safe_clearance": domain.SAFE_CLEARANCE,
-    "step": domain.STEP,
-}
 
 
 class ConsoleError(Exception):
@@ -96,13 +78,6 @@ class ConsoleError(Exception):
         self.message = message
         self.field = field
 
-    def to_json(self) -> dict[str, Any]:
-        """The error as the body of an HTTP reply."""
-        err: dict[str, Any] = {"code": self.code, "message": self.message}
-        if self.field is not None:
-            err["field"] = self.field
-        return {"error": err}
-
 
 class BadInput(ConsoleError):
     """A malformed message or an invalid value (HTTP 400 or 422)."""
@@ -114,37 +89,6 @@ class OutOfTurn(ConsoleError):
     """A message that does not fit the current turn (HTTP 409)."""
 
     status = 409
-
-
-def _act(value: Any) -> Action:
-    return Action(value)
-
-
-def make_policy(options: bool, seed: int) -> ConfidencePolicy:
-    """The console's policy: the library defaults, commitment bound to the sidesteps.
-
-    Only L and R bind a commitment inside an option class: committing to Forward in front of the
-    post walks the robot into it (ALGORITHM.md, section 4).
-    """
-    policy = ConfidencePolicy(commitment=NoReverse(actions=(Action.L, Action.R)), random_state=seed)
-    return policy if options else policy.set_params(options=None)
-
-
-def parse_action(value: Any, field: str = "action") -> Action:
-    """Read an action given as ``"F"``/``"L"``/``"R"`` (or their names, any case)."""
-    names = {"F": Action.F, "L": Action.L, "R": Action.R}
-    long_names = {"FORWARD": Action.F, "LEFT": Action.L, "RIGHT": Action.R}
-    if isinstance(value, str):
-        key = value.strip().upper()
-        if key in names:
-            return names[key]
-        if key in long_names:
-            return long_names[key]
-    raise BadInput(
-        "unknown_action",
-        f"{field} must be one of 'F', 'L', 'R' (forward, left, right); got {value!r}",
-        field,
-    )
 
 
 @dataclass(frozen=True)
@@ -160,8 +104,8 @@ class _Request:
 class _LastStep:
     """The last executed step, with what is needed to take it back for a correction.
 
-    ``env_before`` is a copy of the environment before the step (``None`` when it could not be
-    copied), ``before`` what else the console must restore (its own view of the observation).
+    ``env_before`` is a copy of the environment before the step (``None`` when it was not, or
+    could not be, copied), ``before`` the state the robot saw then.
     """
 
     id: int
@@ -170,28 +114,59 @@ class _LastStep:
     source: str
     state: NDArray[np.float64]
     decision: Decision | None
-    env_before: Any
-    before: Any
+    env_before: gym.Env | None
+    before: NDArray[np.float64]
     commitment: Hashable | None
     sources_before: tuple[str, ...]
 
 
-class _Turns:
-    """The turns of Confident Execution and Corrective Demonstration, shared by the consoles.
+class TeachingConsole:
+    """A task's environment, its learner and its session, advanced one turn at a time.
 
-    A console sets ``store`` (a session store), ``_env`` and ``_lock``, calls
-    :meth:`_start_turns`, and gives the hooks for what its domain does its own way: the
-    learner's policy and actions, action names, the environment's reset, step and copy, and the
-    page's domain-specific views.
+    Parameters
+    ----------
+    store : SessionStore
+        The session. Its demonstrations are replayed into the learner, so the console resumes
+        the policy the session had; trials left running by an earlier server are marked
+        ``interrupted``.
+    task : Task, optional
+        The task taught; by default the session's domain's (:data:`~choicelfd.web._tasks.
+        DOMAINS`). Its action names must be the session's. Outside the obstacle domain its
+        environment must be made with ``render_mode="rgb_array"``: the page shows its frames.
+
+    Notes
+    -----
+    All public methods are thread-safe (one lock); the turns return :meth:`state` after the
+    change. Close the console (:meth:`close`), then its store.
     """
 
-    store: Any
-    _env: Any
-    _lock: threading.RLock
-    #: The trial outcomes counted in :meth:`state` (``"trials"``).
-    _outcomes: tuple[str, ...] = ()
-
-    def _start_turns(self) -> None:
+    def __init__(self, store: SessionStore, task: Task | None = None) -> None:
+        if not isinstance(store, SessionStore):
+            raise TypeError(f"store must be a SessionStore; got {type(store).__name__}")
+        if task is None:
+            if store.domain not in DOMAINS:
+                raise ValueError(
+                    f"session {store.path} was taught on the task {store.domain!r}: pass it"
+                )
+            task = domain_task(store.domain, store.env_kwargs)
+        if not isinstance(task, Task):
+            raise TypeError(f"task must be a choicelfd.tasks.Task; got {type(task).__name__}")
+        store.bind(task)
+        self.store = store
+        self.task = task
+        self.view: FrameView = view_for(task)
+        names = self.view.names
+        self._action_of = dict(zip(names, task.actions, strict=True))
+        self._upper = {n.upper(): n for n in names}
+        self._upper.update({k: v for k, v in self.view.aliases if v in names})
+        self._lock = threading.RLock()
+        self._env = task.make_env()
+        try:
+            self.view.check(self._env)
+        except BaseException:
+            self._env.close()
+            raise
+        self._state_vec = np.zeros(0)
         self._phase = "idle"
         self._trial: int | None = None
         self._t = 0
@@ -199,99 +174,56 @@ class _Turns:
         self._request: _Request | None = None
         self._last: _LastStep | None = None
         self._sources: list[str] = []
-        n = self.store.interrupt_open_trials()
+        n = store.interrupt_open_trials()
         if n:
             logger.info("marked %d trial(s) left running as interrupted", n)
-        self._learner = self._build_learner(self.store.options)
-        self._episode = Episode(self._learner.policy, np.random.default_rng(self.store.seed))
+        self._learner = self._build_learner(store.options)
+        self._episode = Episode(self._learner.policy, np.random.default_rng(store.seed))
 
-    # -- hooks -----------------------------------------------------------------------------------
+    # -- what it holds ---------------------------------------------------------------------------
 
-    def _new_policy(self, options: bool) -> ConfidencePolicy:
-        raise NotImplementedError
+    @property
+    def learner(self) -> CBALearner:
+        """The learner (its policy is the robot's)."""
+        return self._learner
 
-    def _learner_actions(self) -> list[Any]:
-        raise NotImplementedError
+    @property
+    def env(self) -> gym.Env:
+        """The environment the robot is in (replaced by a copy when a step is corrected)."""
+        return self._env
 
-    def _training_data(
-        self,
-    ) -> tuple[NDArray[np.float64], list[Any], list[int], list[Any | None]]:
-        """The stored demonstrations: states, actions, trials, the actions corrections replaced."""
-        raise NotImplementedError
+    @property
+    def trial(self) -> int | None:
+        """The running trial's number (``None`` before the first)."""
+        return self._trial
 
-    def _parse(self, value: Any) -> Any:
-        """The action the teacher named (raise :class:`BadInput` if none)."""
-        raise NotImplementedError
+    @property
+    def observed(self) -> NDArray[np.float64]:
+        """The state the policy decides on now (the task's features of the observation)."""
+        return self._state_vec
 
-    def _name(self, action: Any) -> str:
-        raise NotImplementedError
+    def choice_names(self, actions: Any) -> list[str]:
+        """The names of ``actions``, in the task's order."""
+        return choice_names(self.task, actions)
 
-    def _stored(self, action: Any) -> Any:
-        """An action as the session store takes it."""
-        raise NotImplementedError
-
-    def _choice_names(self, actions: Any) -> list[str]:
-        raise NotImplementedError
-
-    def _observed(self) -> NDArray[np.float64]:
-        """The state the policy decides on now."""
-        raise NotImplementedError
-
-    def _start(self, seed: int) -> None:
-        """Reset the environment for a new trial."""
-        raise NotImplementedError
-
-    def _end_running(self, outcome: str) -> None:
-        """Store the running trial as ``outcome`` (``abandoned``, ``interrupted``), where it is."""
-        raise NotImplementedError
-
-    def _snapshot(self, undoable: bool = False) -> tuple[Any, Any, Hashable | None]:
-        """``(env copy, console view, commitment)`` before a step (see :class:`_LastStep`)."""
-        raise NotImplementedError
-
-    def _restore(self, last: _LastStep) -> None:
-        """Put the environment back as it was before ``last``."""
-        raise NotImplementedError
-
-    def _release(self, last: _LastStep) -> None:
-        """Let go of ``last``'s copy of the environment."""
-
-    def _execute(self, action: Any, source: str) -> None:
-        raise NotImplementedError
-
-    def _env_fields(self) -> dict[str, Any]:
-        """The stored step's fields taken from the environment (e.g. the valid actions)."""
-        raise NotImplementedError
-
-    def _state_head(self) -> dict[str, Any]:
-        """The domain's own entries of :meth:`state`, before the counts."""
-        raise NotImplementedError
-
-    def _state_world(self) -> dict[str, Any]:
-        """The domain's own entries of :meth:`state`, after the policy."""
-        return {}
-
-    def _policy_choices(self, policy: ConfidencePolicy | None) -> dict[str, Any]:
-        """The domain's own entries of :meth:`state`'s ``"policy"`` (``None`` before any data)."""
-        return {}
-
-    def _records_head(self) -> dict[str, Any]:
-        return {}
+    def _name(self, action: Hashable) -> str:
+        return self.task.name_of(action)
 
     # -- the learner -----------------------------------------------------------------------------
 
     def _build_learner(self, options: bool) -> CBALearner:
         """A learner trained on every stored demonstration, in the order they were given."""
         learner = CBALearner(
-            self._new_policy(options),
-            actions=self._learner_actions(),
+            make_policy(self.task, options, self.store.seed),
+            actions=list(self.task.actions),
             random_state=self.store.seed,
         )
-        X, y, trials, corrects = self._training_data()
+        X, y = self.store.training_data()
         if y:
             # Each demonstration's trial and correction as it was given, so that the resumed
             # policy is the one the teacher left (the between-trial novelty radius, the option
             # classes' same-place and corrections tests read them).
+            trials, corrects = self.store.training_context()
             learner.add_demonstrations(X, y, trials, corrects=corrects)
             logger.info("resumed the policy from %d stored demonstrations", len(y))
         if self._trial is not None:
@@ -299,11 +231,6 @@ class _Turns:
             # demonstrations join the ones it has given so far, as on resuming from the file.
             learner.trial_ = self._trial
         return learner
-
-    @property
-    def learner(self) -> CBALearner:
-        """The learner (its policy is the robot's)."""
-        return self._learner
 
     def _decide(self, state: NDArray[np.float64]) -> Decision | None:
         policy = self._learner.policy_
@@ -330,7 +257,9 @@ class _Turns:
         trial = self.store.begin_trial(seed)
         self._learner.reset()  # the demonstrations from here on are another trial's
         self._trial, self._t, self._outcome = trial, 0, None
-        self._start(seed)
+        obs, _ = self._env.reset(seed=seed)
+        self._state_vec = self._features(obs)
+        self.view.moved()
         self._request = None
         if self._last is not None:
             self._release(self._last)
@@ -347,26 +276,22 @@ class _Turns:
 
     def _step(self) -> dict[str, Any]:
         self._require("step", ("ready",))
-        state = self._observed().copy()
+        state = self._state_vec.copy()
         decision = self._decide(state)
         if decision is None or not decision.autonomous:
             self._request = _Request(f"{self._trial}-{self._t}", state, decision)
             self._phase = "asking"
             return self._state()
-        action = self._stored_action(decision.action)
+        action = decision.action
         before = self._snapshot(undoable=True)
         step_id = self.store.add_step(
             **self._step_fields(state, decision),
-            action=self._stored(action),
+            action=self._name(action),
             source="autonomous",
         )
         self._remember(step_id, action, "autonomous", state, decision, before)
         self._execute(action, "autonomous")
         return self._state()
-
-    def _stored_action(self, action: Any) -> Any:
-        """The policy's action as the console executes it."""
-        return action
 
     def demonstrate(self, action: Any, request: Any) -> dict[str, Any]:
         """Answer the open request ``request`` with ``action`` (Confident Execution)."""
@@ -381,7 +306,7 @@ class _Turns:
                 f"request {request!r} is not the robot's open request {self._request.id!r}",
                 "request",
             )
-        act = self._parse(action)
+        act = self.parse_action(action)
         req = self._request
         before = self._snapshot()
         version = self._learner.n_demonstrations
@@ -391,7 +316,7 @@ class _Turns:
                 step_id = int(
                     self.store.add_step(
                         **self._step_fields(req.state, req.decision),
-                        action=self._stored(act),
+                        action=self._name(act),
                         source="ce",
                     )
                 )
@@ -410,7 +335,8 @@ class _Turns:
         """Correct the last autonomous step ``step`` with ``action`` (Corrective Demonstration)."""
         return self._locked(lambda: self._correct(action, step))
 
-    def _correct(self, action: Any, step: Any) -> dict[str, Any]:
+    def _correctable(self, step: Any) -> _LastStep:
+        """The last step, if ``step`` names it and it can be corrected; else raise."""
         if self._phase == "asking":
             assert self._request is not None
             raise OutOfTurn(
@@ -444,7 +370,11 @@ class _Turns:
                 "before it (see the server's log)",
                 "step",
             )
-        act = self._parse(action)
+        return last
+
+    def _correct(self, action: Any, step: Any) -> dict[str, Any]:
+        last = self._correctable(step)
+        act = self.parse_action(action)
         if act == last.action:
             raise BadInput(
                 "same_action",
@@ -458,7 +388,7 @@ class _Turns:
 
         def store_and_learn() -> None:
             with self.store.transaction():
-                self.store.correct_step(last.id, self._stored(act))
+                self.store.correct_step(last.id, self._name(act))
                 if reopen:
                     self.store.reopen_trial(trial)
                 self._learner.demonstrate(last.state, act, Source.CD, corrects=last.action)
@@ -468,7 +398,10 @@ class _Turns:
             "CD correction %s -> %s at %s", self._name(last.action), self._name(act), last.state
         )
         # Put the robot back where it decided and execute the correction instead.
-        self._restore(last)
+        self._env.close()
+        assert last.env_before is not None
+        self._env = last.env_before
+        self._state_vec = last.before
         self._episode.commitment = last.commitment
         self._sources = list(last.sources_before)
         self._t, self._outcome, self._phase = last.t, None, "ready"
@@ -492,6 +425,76 @@ class _Turns:
             self.store.set_options(enabled)
             self._learner = learner
         return self._state()
+
+    def close(self) -> None:
+        """Stop: a trial still running is stored as ``interrupted``; the environment is closed.
+
+        Called when the server shuts down (Ctrl-C or SIGTERM); a console that is killed
+        (``kill -9``) leaves the trial running, and the next console marks it so on starting.
+        The store is the caller's to close.
+        """
+        with self._lock:
+            if self._trial is not None and self._outcome is None:
+                self._end_running("interrupted")
+                self._outcome, self._phase = "interrupted", "done"
+            self._env.close()
+
+    # -- the environment -------------------------------------------------------------------------
+
+    def parse_action(self, value: Any, field: str = "action") -> Hashable:
+        """The task's action named ``value`` (any case)."""
+        if isinstance(value, str) and value.strip().upper() in self._upper:
+            return self._action_of[self._upper[value.strip().upper()]]
+        names = ", ".join(repr(n) for n in self.view.names)
+        raise BadInput("unknown_action", f"{field} must be one of {names}; got {value!r}", field)
+
+    def _features(self, obs: Any) -> NDArray[np.float64]:
+        return np.asarray(self.task.features(obs), dtype=np.float64).reshape(-1)
+
+    def _snapshot(
+        self, undoable: bool = False
+    ) -> tuple[gym.Env | None, NDArray[np.float64], Hashable | None]:
+        """The state and the commitment before a step, and (``undoable``) a deep copy of the env.
+
+        Only an autonomous step can be corrected, so only it pays for the copy.
+        """
+        env: gym.Env | None = None
+        if undoable:
+            try:
+                env = copy.deepcopy(self._env)
+            except Exception:  # an env that cannot be copied: its steps cannot be corrected
+                logger.exception("cannot copy the environment; this step will not be correctable")
+        return env, self._state_vec.copy(), self._episode.commitment
+
+    def _release(self, last: _LastStep) -> None:
+        if last.env_before is not None:
+            last.env_before.close()
+
+    def _execute(self, action: Hashable, source: str) -> None:
+        obs, _, terminated, truncated, info = self._env.step(self.task.to_env(action))
+        self._state_vec = self._features(obs)
+        self._episode.executed(action)
+        self._sources.append(source)
+        self._t += 1
+        self.view.moved()
+        if not (terminated or truncated or self._t >= self.task.max_steps):
+            return
+        if self.task.success(info, bool(terminated), bool(truncated)):
+            self._finish("succeeded")
+        elif terminated:
+            self._finish("failed")
+        else:
+            self._finish("truncated")
+
+    def _finish(self, outcome: str) -> None:
+        assert self._trial is not None
+        self._outcome, self._phase = outcome, "done"
+        self._end_running(outcome)
+
+    def _end_running(self, outcome: str) -> None:
+        assert self._trial is not None
+        true = self.view.true_state(self._env)
+        self.store.end_trial(self._trial, outcome, self._state_vec, true)
 
     # -- helpers ---------------------------------------------------------------------------------
 
@@ -518,12 +521,15 @@ class _Turns:
     def _step_fields(self, state: NDArray[np.float64], decision: Decision | None) -> dict[str, Any]:
         assert self._trial is not None
         d = decision
+        valid, tolerated = self.task.valid(self._env), self.task.tolerated(self._env)
         return {
             "trial": self._trial,
             "t": self._t,
             "state": state,
-            **self._env_fields(),
-            "policy_action": None if d is None else self._stored(d.action),
+            "true_state": self.view.true_state(self._env),
+            "valid_actions": None if valid is None else [self._name(a) for a in valid],
+            "tolerated_actions": None if tolerated is None else [self._name(a) for a in tolerated],
+            "policy_action": None if d is None else self._name(d.action),
             "confidence": 0.0 if d is None else d.confidence,
             "threshold": 0.0 if d is None else d.threshold,
             "label": "" if d is None else d.label,
@@ -538,25 +544,13 @@ class _Turns:
         source: str,
         state: NDArray[np.float64],
         decision: Decision | None,
-        before: tuple[Any, Any, Hashable | None],
+        before: tuple[gym.Env | None, NDArray[np.float64], Hashable | None],
     ) -> None:
         if self._last is not None:
             self._release(self._last)
         self._last = _LastStep(
             step_id, self._t, action, source, state, decision, *before, tuple(self._sources)
         )
-
-    def _advance(self, action: Any, source: str) -> None:
-        """The bookkeeping of an executed step."""
-        self._episode.executed(action)
-        self._sources.append(source)
-        self._t += 1
-
-    def _finish(self, outcome: str, *final: Any) -> None:
-        """End the trial with ``outcome``; ``final`` is where it ended, as the store takes it."""
-        assert self._trial is not None
-        self._outcome, self._phase = outcome, "done"
-        self.store.end_trial(self._trial, outcome, *final)
 
     # -- views -----------------------------------------------------------------------------------
 
@@ -567,86 +561,76 @@ class _Turns:
     def _state(self) -> dict[str, Any]:
         counts = self.store.counts()
         policy = self._learner.policy_
-        req = self._request
-        last = self._last
         steps = counts["steps"]
-        out: dict[str, Any] = {
+        return {
             "phase": self._phase,
             "session": str(self.store.path),
-            **self._state_head(),
+            **self.view.head(self),
+            "options": self.store.options,
+            "trial": self._trial,
+            "t": self._t,
+            "outcome": self._outcome,
             "counts": {
-                "ce": counts["ce"],
-                "cd": counts["cd"],
-                "autonomous": counts["autonomous"],
-                "steps": steps,
-                "demonstrations": counts["demonstrations"],
+                **{k: counts[k] for k in ("ce", "cd", "autonomous", "steps", "demonstrations")},
                 "autonomy": counts["autonomous"] / steps if steps else 0.0,
             },
             "trial_counts": {s: self._sources.count(s) for s in ("ce", "cd", "autonomous")},
-            "trials": {o: counts[o] for o in self._outcomes},
+            "trials": {o: counts[o] for o in ("succeeded", "failed", "truncated", "abandoned")},
             "policy": {
                 "demonstrations": self._learner.n_demonstrations,
                 "labels": [] if policy is None else list(policy.label_names_),
-                **self._policy_choices(policy),
+                **self.view.policy_choices(self, policy),
                 "option_classes": []
                 if policy is None
                 else [o.name for o in policy.option_classes_],
                 "complete": False if policy is None else bool(policy.is_complete_),
             },
-            **self._state_world(),
+            **self.view.world(self),
             "trail_sources": list(self._sources),
-            "request": None,
-            "last_step": None,
+            "request": self._request_json(),
+            "last_step": self._last_step_json(),
         }
-        if req is not None:
-            d = req.decision
-            out["request"] = {
-                "id": req.id,
-                "state": req.state.tolist(),
-                "reason": "no_data" if d is None else d.reason,
-                "confidence": None if d is None else d.confidence,
-                "threshold": None if d is None else d.threshold,
-                "label": None if d is None else d.label,
-                "guess": None if d is None else self._name(d.action),
-            }
-        if last is not None:
-            d = last.decision
-            out["last_step"] = {
-                "id": last.id,
-                "t": last.t,
-                "action": self._name(last.action),
-                "source": last.source,
-                "correctable": last.source == "autonomous"
-                and self._phase != "asking"
-                and last.env_before is not None,
-                "label": None if d is None else d.label,
-                "confidence": None if d is None else d.confidence,
-                "threshold": None if d is None else d.threshold,
-                "choices": [] if d is None else self._choice_names(d.choices),
-            }
-        return out
 
-    def close(self) -> None:
-        """Stop: a trial still running is stored as ``interrupted`` (the store is the caller's).
+    def _request_json(self) -> dict[str, Any] | None:
+        req = self._request
+        if req is None:
+            return None
+        d = req.decision
+        return {
+            "id": req.id,
+            "state": req.state.tolist(),
+            "reason": "no_data" if d is None else d.reason,
+            "confidence": None if d is None else d.confidence,
+            "threshold": None if d is None else d.threshold,
+            "label": None if d is None else d.label,
+            "guess": None if d is None else self._name(d.action),
+        }
 
-        Called when the server shuts down (Ctrl-C or SIGTERM); a console that is killed
-        (``kill -9``) leaves the trial running, and the next console marks it so on starting.
-        """
-        with self._lock:
-            if self._trial is not None and self._outcome is None:
-                self._end_running("interrupted")
-                self._outcome, self._phase = "interrupted", "done"
-            self._close_env()
-
-    def _close_env(self) -> None:
-        """Let go of the environment."""
+    def _last_step_json(self) -> dict[str, Any] | None:
+        last = self._last
+        if last is None:
+            return None
+        d = last.decision
+        return {
+            "id": last.id,
+            "t": last.t,
+            "action": self._name(last.action),
+            "source": last.source,
+            "correctable": last.source == "autonomous"
+            and self._phase != "asking"
+            and last.env_before is not None,
+            "label": None if d is None else d.label,
+            "confidence": None if d is None else d.confidence,
+            "threshold": None if d is None else d.threshold,
+            "choices": [] if d is None else self.choice_names(d.choices),
+        }
 
     def records(self) -> dict[str, Any]:
         """What the session file holds: demonstrations, steps and trials."""
         with self._lock:
             return {
                 "session": str(self.store.path),
-                **self._records_head(),
+                **self.view.records_head(self),
                 "counts": self.store.counts(),
                 "demonstrations": [d.to_json() for d in self.store.demonstrations()],
                 "steps": [s.to_json() for s in self.store.steps()],
@@ -656,161 +640,13 @@ class _Turns:
                 ],
             }
 
-
-class TeachingConsole(_Turns):
-    """The robot, its learner and its session, advanced one turn at a time.
-
-    Parameters
-    ----------
-    store : SessionStore
-        The session. Its demonstrations are replayed into the learner, so the console resumes
-        the policy the session had; trials left running by an earlier server are marked
-        ``interrupted``.
-
-    Notes
-    -----
-    All public methods are thread-safe (one lock); they return :meth:`state` after the change.
-    """
-
-    store: SessionStore
-    _outcomes = ("passed", "collided", "truncated", "abandoned")
-
-    def __init__(self, store: SessionStore) -> None:
-        if not isinstance(store, SessionStore):
-            raise TypeError(f"store must be a SessionStore; got {type(store).__name__}")
-        self.store = store
-        self._lock = threading.RLock()
-        self._env = ObstacleAvoidanceEnv(**store.env_kwargs)
-        self._obs = np.zeros(2)
-        self._info: dict[str, Any] = {}
-        self._map_cache: tuple[tuple[int, bool], dict[str, Any]] | None = None
-        self._start_turns()
-
-    # -- the domain ------------------------------------------------------------------------------
-
-    def _new_policy(self, options: bool) -> ConfidencePolicy:
-        return make_policy(options, self.store.seed)
-
-    def _learner_actions(self) -> list[Any]:
-        return list(Action)
-
-    def _training_data(
-        self,
-    ) -> tuple[NDArray[np.float64], list[Any], list[int], list[Any | None]]:
-        X, y = self.store.training_data()
-        trials, corrects = self.store.training_context()
-        return X, list(y), trials, list(corrects)
-
-    def _parse(self, value: Any) -> Action:
-        return parse_action(value)
-
-    def _name(self, action: Any) -> str:
-        return _act(action).name
-
-    def _stored(self, action: Any) -> Action:
-        return _act(action)
-
-    _stored_action = _stored
-
-    def _choice_names(self, actions: Any) -> list[str]:
-        return sorted(_act(a).name for a in actions)
-
-    def _observed(self) -> NDArray[np.float64]:
-        return self._obs
-
-    def _start(self, seed: int) -> None:
-        obs, info = self._env.reset(seed=seed)
-        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
-
-    def _end_running(self, outcome: str) -> None:
-        assert self._trial is not None
-        self.store.end_trial(self._trial, outcome, self._obs, self._info.get("true_state"))
-
-    def _snapshot(self, undoable: bool = False) -> tuple[Any, Any, Hashable | None]:
-        # The obstacle world is small: every step keeps its copy.
-        return copy.deepcopy(self._env), (self._info, self._obs), self._episode.commitment
-
-    def _restore(self, last: _LastStep) -> None:
-        self._env = last.env_before
-        self._info, self._obs = last.before
-
-    def _env_fields(self) -> dict[str, Any]:
-        return {
-            "true_state": self._info["true_state"],
-            "valid_actions": self._info["valid_actions"],
-        }
-
-    def _execute(self, action: Any, source: str) -> None:
-        assert self._trial is not None
-        obs, _, terminated, _, info = self._env.step(int(action))
-        self._obs, self._info = np.asarray(obs, dtype=np.float64), info
-        self._advance(action, source)
-        if info["collided"]:
-            self._finish("collided", self._obs, info["true_state"])
-        elif terminated:
-            self._finish("passed", self._obs, info["true_state"])
-        elif self._t >= MAX_EPISODE_STEPS:
-            self._finish("truncated", self._obs, info["true_state"])
-
-    # -- views -----------------------------------------------------------------------------------
-
-    def _state_head(self) -> dict[str, Any]:
-        return {
-            "actions": [a.name for a in Action],
-            "world": _WORLD,
-            "options": self.store.options,
-            "trial": self._trial,
-            "t": self._t,
-            "outcome": self._outcome,
-        }
-
-    def _state_world(self) -> dict[str, Any]:
-        if self._trial is None:
-            return {"robot": None, "trajectory": []}
-        side = self._info.get("committed_side")
-        return {
-            "robot": {
-                "true": [float(v) for v in self._info["true_state"]],
-                "observed": [float(v) for v in self._obs],
-                "side": None if side is None else side.name,
-            },
-            "trajectory": self._env.trajectory.tolist(),
-        }
-
     def policy_map(self) -> dict[str, Any]:
-        """The policy over the map's grid: label of each cell, where it would ask, demonstrations.
+        """The policy over the obstacle world's grid (the obstacle domain's console only)."""
+        policy_map = getattr(self.view, "policy_map", None)
+        if policy_map is None:
+            raise BadInput("no_map", f"the {self.task.name} console has no policy map", status=404)
+        return self._locked(lambda: policy_map(self))
 
-        ``label`` and ``ask`` are flat, row-major lists over ``rows`` (x from ``MAP_X[0]``) by
-        ``cols`` (y from ``MAP_Y[0]``); ``label`` indexes ``labels``.
-        """
-        return self._locked(self._policy_map)
-
-    def _policy_map(self) -> dict[str, Any]:
-        key = (self._learner.n_demonstrations, self.store.options)
-        if self._map_cache is not None and self._map_cache[0] == key:
-            return self._map_cache[1]
-        xs = np.arange(MAP_X[0], MAP_X[1] + MAP_X[2] / 2, MAP_X[2])
-        ys = np.arange(MAP_Y[0], MAP_Y[1] + MAP_Y[2] / 2, MAP_Y[2])
-        out: dict[str, Any] = {
-            "x": list(MAP_X),
-            "y": list(MAP_Y),
-            "rows": int(xs.size),
-            "cols": int(ys.size),
-            "version": key[0],
-            "options": key[1],
-            "labels": [],
-            "choices": [],
-            "label": [],
-            "ask": [],
-            "demonstrations": [d.to_json() for d in self.store.demonstrations()],
-        }
-        policy = self._learner.policy_
-        if policy is not None:
-            gx, gy = np.meshgrid(xs, ys, indexing="ij")
-            res = policy.classify(np.column_stack([gx.ravel(), gy.ravel()]))
-            out["labels"] = list(policy.label_names_)
-            out["choices"] = [sorted(_act(a).name for a in s) for s in policy.labels_]
-            out["label"] = res.label.astype(int).tolist()
-            out["ask"] = (~res.autonomous).astype(int).tolist()
-        self._map_cache = (key, out)
-        return out
+    def frame_png(self) -> bytes:
+        """The environment's current frame (``env.render()``) as PNG bytes."""
+        return self._locked(lambda: self.view.frame_png(self))

@@ -1,4 +1,4 @@
-"""Durable teaching sessions: every step and demonstration in one SQLite file.
+"""Durable teaching sessions of any task: every step and demonstration in one SQLite file.
 
 A session file is the whole memory of a teaching console: the trials the robot ran, every step it
 took and, above all, every demonstration the teacher gave. The console writes a demonstration
@@ -9,42 +9,46 @@ the teacher was told was stored. Starting the console again on the same file rep
 demonstrations, in the order the learner received them, into a fresh
 :class:`~choicelfd.CBALearner`, which then fits the same policy.
 
-This module is pure storage: no web framework, no learner. It is usable on its own, for instance
-to inspect a session or to export it (while no console has it open)::
+One store, :class:`SessionStore`, serves every domain: the obstacle domain, highway driving,
+MiniGrid, a :class:`~choicelfd.tasks.Task` of your own. This module is pure storage: no web
+framework, no learner. It is usable on its own, for instance to inspect a session or to export
+it (while no console has it open)::
 
     from choicelfd.web.session import SessionStore
-    with SessionStore("teach-session.sqlite") as store:
+    with SessionStore("choicelfd-obstacle.sqlite") as store:
         print(store.counts())
-        store.to_library().save("teach-session.jsonl")
+        store.to_library().save("choicelfd-obstacle.jsonl")
         policy = store.policy()  # the trained policy, as the console acts with it
 
-File format ``choicelfd-session``, version 1
+File format ``choicelfd-session``, version 3
 --------------------------------------------
 An SQLite 3 database with four tables:
 
-* ``meta(key, value)``: ``format`` (``"choicelfd-session"``), ``version`` (``"1"``), ``seed`` (the
-  session's root seed), ``options`` (``"1"`` when option classes are on), ``env_kwargs`` (JSON),
-  ``created`` (Unix time) and ``choicelfd`` (the version that created the file).
-* ``trials(trial, seed, started, outcome, final_x, final_y, final_true_x, final_true_y)``: one row
-  per trial, from 0; ``outcome`` is null while the trial runs, then ``passed``, ``collided``,
-  ``truncated`` (the time limit), ``abandoned`` (the teacher started a new trial) or
-  ``interrupted`` (the server stopped during the trial).
-* ``steps(id, trial, t, x, y, true_x, true_y, action, source, policy_action, confidence,
-  threshold, label, reason, valid, policy_version, created)``: one row per step executed, ``id``
-  from 1 in the order of execution, ``t`` from 0 within its trial. ``x, y`` is what the robot saw
-  (its decision-time state, mm), ``true_x, true_y`` where it was. ``action`` is the action
-  executed, ``source`` where it came from (``ce``, ``cd``, ``autonomous``; a corrected step is
-  ``cd`` and its ``policy_action`` is what the robot had done), ``valid`` the oracle's valid
-  actions there as letters in the order F, L, R.
-* ``demonstrations(id, step, x, y, action, source, created)``: the learner's training data, in the
-  order it received them (``id`` from 1). ``source`` is ``ce`` (the robot asked) or ``cd`` (the
-  teacher corrected step ``step``).
+* ``meta(key, value)``: ``format`` (``"choicelfd-session"``), ``version`` (``"3"``), ``domain``
+  (the task's name, e.g. ``"obstacle"``, ``"minigrid"``), ``actions`` (a JSON array of the
+  task's action names, in its order), ``seed`` (the session's root seed), ``options`` (``"1"``
+  when option classes are on), ``env_kwargs`` (JSON: the obstacle environment's keyword
+  arguments), ``created`` (Unix time) and ``choicelfd`` (the version that created the file).
+* ``trials(trial, seed, started, outcome, final_state, final_true_state)``: one row per trial,
+  from 0; ``outcome`` is null while the trial runs, then ``succeeded``, ``failed`` (the episode
+  ended without success: the obstacle domain's collision), ``truncated`` (the time limit),
+  ``abandoned`` (the teacher started a new trial) or ``interrupted`` (the server stopped during
+  the trial); the final states are JSON arrays, or null.
+* ``steps(id, trial, t, state, true_state, action, source, policy_action, confidence, threshold,
+  label, reason, valid, tolerated, policy_version, created)``: one row per step executed, ``id``
+  from 1 in the order of execution, ``t`` from 0 within its trial. ``state`` is what the robot
+  saw when it decided, ``true_state`` where it truly was (null where the domain does not say);
+  ``action`` the action executed (by name), ``source`` where it came from (``ce``, ``cd``,
+  ``autonomous``; a corrected step is ``cd`` and its ``policy_action`` is what the robot had
+  done), ``valid`` and ``tolerated`` the oracle's valid actions there and those a lenient
+  teacher lets pass (JSON arrays of names in the task's order; null without an oracle).
+* ``demonstrations(id, step, state, action, source, created)``: the learner's training data, in
+  the order it received them (``id`` from 1); ``source`` is ``ce`` (the robot asked) or ``cd``
+  (the teacher corrected step ``step``).
 
-Actions are written by their letter (``F``, ``L``, ``R``).
-
-Version 2, for any task (:mod:`choicelfd.web.task_session`), stores the domain's name and the
-states as JSON arrays. Obstacle sessions are still written in version 1, which this module reads
-and writes; :func:`choicelfd.web.open_session` opens a file of either version.
+Files of versions 1 (the obstacle domain's, until now) and 2 (the other tasks') open too, and
+are written on in their own layout (:mod:`choicelfd.web._layouts`); a store speaks one
+vocabulary for all three.
 
 One writer at a time
 --------------------
@@ -57,38 +61,28 @@ the lock when the process ends, however it ends (``kill -9`` included).
 
 from __future__ import annotations
 
-import contextlib
 import json
 import logging
 import os
 import sqlite3
 import time
-from collections.abc import Iterator, Sequence
-from contextlib import contextmanager
-from dataclasses import dataclass
+from collections.abc import Hashable, Iterable, Sequence
+from dataclasses import dataclass, field
 from pathlib import Path
-from types import TracebackType
-from typing import TYPE_CHECKING, Any, ClassVar, Self
+from typing import TYPE_CHECKING, Any
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
 
 from choicelfd.data.library import Step, Trial, TrialLibrary
-from choicelfd.envs import ENV_ID
-from choicelfd.envs.domain import Action
-from choicelfd.envs.oracle import committed_side
-from choicelfd.web._files import (
-    SIDE_FILES,
-    FileLock,
-    SessionError,
-    SessionInUseError,
-    is_sqlite,
-    no_new_side_files,
-    read_only,
-)
+from choicelfd.envs import ENV_ID, Action
+from choicelfd.web._files import SessionError, SessionInUseError, is_sqlite, read_only
+from choicelfd.web._layouts import OBSTACLE_NAMES, OUTCOMES, SOURCES, vector
+from choicelfd.web._sessionfile import SESSION_FORMAT, SESSION_VERSION, SessionFile
 
 if TYPE_CHECKING:
     from choicelfd.policy import ConfidencePolicy
+    from choicelfd.tasks.base import Task
 
 __all__ = [
     "OUTCOMES",
@@ -100,86 +94,16 @@ __all__ = [
     "StoredDemonstration",
     "StoredStep",
     "StoredTrial",
+    "default_session",
+    "open_session",
+    "resolve_domain",
+    "session_domain",
 ]
 
 logger = logging.getLogger(__name__)
 
-#: The ``format`` value in a session file's ``meta`` table.
-SESSION_FORMAT = "choicelfd-session"
-#: The version of the session format this module writes and reads.
-SESSION_VERSION = 1
-#: How a trial may end.
-OUTCOMES = ("passed", "collided", "truncated", "abandoned", "interrupted")
-
-_SOURCES = ("ce", "cd", "autonomous")
-#: Which class reads each version of the format (the message for a file opened by the other).
-_READERS = {"1": "SessionStore", "2": "TaskSessionStore (choicelfd.web.task_session)"}
-
-_SCHEMA = """
-CREATE TABLE meta (
-    key   TEXT PRIMARY KEY,
-    value TEXT NOT NULL
-);
-CREATE TABLE trials (
-    trial        INTEGER PRIMARY KEY,
-    seed         INTEGER NOT NULL,
-    started      REAL    NOT NULL,
-    outcome      TEXT CHECK (outcome IN ('passed', 'collided', 'truncated', 'abandoned',
-                                         'interrupted')),
-    final_x      REAL,
-    final_y      REAL,
-    final_true_x REAL,
-    final_true_y REAL
-);
-CREATE TABLE steps (
-    id             INTEGER PRIMARY KEY,
-    trial          INTEGER NOT NULL REFERENCES trials (trial),
-    t              INTEGER NOT NULL,
-    x              REAL    NOT NULL,
-    y              REAL    NOT NULL,
-    true_x         REAL    NOT NULL,
-    true_y         REAL    NOT NULL,
-    action         TEXT    NOT NULL CHECK (action IN ('F', 'L', 'R')),
-    source         TEXT    NOT NULL CHECK (source IN ('ce', 'cd', 'autonomous')),
-    policy_action  TEXT,
-    confidence     REAL    NOT NULL,
-    threshold      REAL    NOT NULL,
-    label          TEXT    NOT NULL,
-    reason         TEXT    NOT NULL,
-    valid          TEXT    NOT NULL,
-    policy_version INTEGER NOT NULL,
-    created        REAL    NOT NULL,
-    UNIQUE (trial, t)
-);
-CREATE TABLE demonstrations (
-    id      INTEGER PRIMARY KEY,
-    step    INTEGER NOT NULL UNIQUE REFERENCES steps (id),
-    x       REAL    NOT NULL,
-    y       REAL    NOT NULL,
-    action  TEXT    NOT NULL CHECK (action IN ('F', 'L', 'R')),
-    source  TEXT    NOT NULL CHECK (source IN ('ce', 'cd')),
-    created REAL    NOT NULL
-);
-"""
-
-
-def _letters(actions: Sequence[Action] | frozenset[Action]) -> str:
-    return "".join(a.name for a in sorted(Action(a) for a in actions))
-
-
-def _pair(value: ArrayLike, name: str) -> tuple[float, float]:
-    arr = np.asarray(value, dtype=np.float64).reshape(-1)
-    if arr.shape != (2,) or not np.isfinite(arr).all():
-        raise ValueError(f"{name} must be a finite (x, y) pair in mm; got {value!r}")
-    return float(arr[0]), float(arr[1])
-
-
-def _action(value: Any, name: str) -> Action:
-    if isinstance(value, Action):
-        return value
-    if isinstance(value, str) and value in Action.__members__:
-        return Action[value]
-    raise ValueError(f"{name} must be one of F, L, R; got {value!r}")
+#: The default session file before sessions were named by domain (one file for every domain).
+_FORMER_DEFAULT = "choicelfd-session.sqlite"
 
 
 @dataclass(frozen=True)
@@ -190,52 +114,41 @@ class StoredTrial:
     seed: int
     started: float
     outcome: str | None
-    final_state: tuple[float, float] | None
-    final_true_state: tuple[float, float] | None
+    final_state: tuple[float, ...] | None
+    final_true_state: tuple[float, ...] | None
 
 
 @dataclass(frozen=True)
 class StoredStep:
-    """One executed step of a session (a row of ``steps``).
+    """One executed step of a session (a row of ``steps``), actions as the task's values.
 
-    ``state`` is what the robot saw when it decided, ``true_state`` where it was; ``action`` the
-    action executed and ``source`` where it came from; ``policy_action`` what the policy proposed
-    (for a corrected step, the action the robot had taken; ``None`` before any data).
+    ``state`` is what the robot saw when it decided, ``true_state`` where it was (``None`` where
+    the domain does not say); ``action`` the action executed and ``source`` where it came from;
+    ``policy_action`` what the policy proposed (for a corrected step, the action the robot had
+    taken; ``None`` before any data); ``valid_actions`` and ``tolerated_actions`` the oracle's
+    sets (``None`` without an oracle).
     """
 
     id: int
     trial: int
     t: int
-    state: tuple[float, float]
-    true_state: tuple[float, float]
-    action: Action
+    state: tuple[float, ...]
+    true_state: tuple[float, ...] | None
+    action: Hashable
     source: str
-    policy_action: Action | None
+    policy_action: Hashable | None
     confidence: float
     threshold: float
     label: str
     reason: str
-    valid_actions: frozenset[Action]
+    valid_actions: frozenset[Hashable] | None
+    tolerated_actions: frozenset[Hashable] | None
     policy_version: int
+    _json: dict[str, Any] = field(repr=False, compare=False)
 
     def to_json(self) -> dict[str, Any]:
-        """The step as JSON-ready data, actions as letters."""
-        return {
-            "id": self.id,
-            "trial": self.trial,
-            "t": self.t,
-            "state": list(self.state),
-            "true_state": list(self.true_state),
-            "action": self.action.name,
-            "source": self.source,
-            "policy_action": None if self.policy_action is None else self.policy_action.name,
-            "confidence": self.confidence,
-            "threshold": self.threshold,
-            "label": self.label,
-            "reason": self.reason,
-            "valid": _letters(self.valid_actions),
-            "policy_version": self.policy_version,
-        }
+        """The step as JSON-ready data, actions by name."""
+        return dict(self._json)
 
 
 @dataclass(frozen=True)
@@ -244,406 +157,300 @@ class StoredDemonstration:
 
     id: int
     step: int
-    state: tuple[float, float]
-    action: Action
+    state: tuple[float, ...]
+    action: Hashable
     source: str
+    _name: str = field(repr=False, compare=False)
 
     def to_json(self) -> dict[str, Any]:
-        """The demonstration as JSON-ready data, the action as a letter."""
+        """The demonstration as JSON-ready data, the action by name."""
         return {
             "id": self.id,
             "step": self.step,
             "state": list(self.state),
-            "action": self.action.name,
+            "action": self._name,
             "source": self.source,
         }
 
 
-class _Probe(Exception):
-    """Rolls back the write probe of :meth:`_SessionFile._check_writable`."""
+def _check_names(actions: Sequence[str] | None) -> tuple[str, ...] | None:
+    names = None if actions is None else tuple(actions)
+    if names is not None and (
+        not names
+        or not all(isinstance(a, str) and a for a in names)
+        or len(set(names)) != len(names)
+    ):
+        raise ValueError(f"actions must be distinct non-empty names; got {actions!r}")
+    return names
 
 
-class _SessionFile:
-    """What every session format shares: the file lock, WAL with ``synchronous=FULL``, the
-    checks on opening, transactions, the ``meta`` table and the trials' bookkeeping.
+class SessionStore(SessionFile):
+    """A teaching session of any task, stored in an SQLite file (WAL, ``synchronous=FULL``).
 
-    A subclass names its format ``_version`` and its trial ``_outcomes``, and creates a new file
-    in :meth:`_create` (from parameters it sets before calling ``__init__``).
+    Opening a path that does not exist creates a new session (format version 3); opening an
+    existing session file (of version 1, 2 or 3) reads it back, in its own domain. Writes commit
+    before the method returns, each in one transaction; group several writes, or a write and the
+    work that must succeed with it, in :meth:`transaction`.
+
+    Parameters
+    ----------
+    path : str or os.PathLike
+        The session file.
+    task : Task, optional
+        The task taught: a new session's domain and actions are its own, and the store reads
+        and takes actions as its values (see :meth:`bind`). An existing session must be of the
+        task's domain, with its action names.
+    domain : str, optional
+        The domain of a new session, when no ``task`` is given (default ``"obstacle"``); an
+        existing session must be of it.
+    actions : sequence of str, optional
+        The action names of a new session of a domain other than the obstacle's; an existing
+        session must have them.
+    seed : int, optional
+        Root seed of a *new* session (default 0). An existing session keeps its own seed; a
+        different value is logged and ignored.
+    options : bool, default True
+        Whether a new session starts with option classes on.
+    env_kwargs : dict, optional
+        Keyword arguments of the obstacle environment of a new session.
+
+    Notes
+    -----
+    Actions are stored by name. Without a task, the store gives them back as the obstacle
+    domain's ``Action`` members in an obstacle session, and as their names otherwise; it takes
+    either.
+
+    Raises
+    ------
+    SessionInUseError
+        If another store (another ``choicelfd teach``) has the file open.
+    SessionError
+        If the file cannot be used: it is not a session file of a version this code reads, it
+        is damaged, read-only, of another domain or other actions, or its directory does not
+        exist. A subclass of ``ValueError``.
     """
 
-    _version: ClassVar[int]
-    _outcomes: ClassVar[tuple[str, ...]]
-
-    def __init__(self, path: str | os.PathLike[str], *, seed: int | None = None) -> None:
-        if seed is not None and (isinstance(seed, bool) or not isinstance(seed, int) or seed < 0):
-            raise ValueError(f"seed must be an int >= 0; got {seed!r}")
-        self.path = Path(path)
-        if self.path.is_dir():
-            raise SessionError(f"session path {self.path} is a directory, expected a file")
-        parent = self.path.parent
-        if not parent.is_dir():
-            raise SessionError(
-                f"cannot create session file {self.path}: the directory {parent} does not exist"
-            )
-        self._conn: sqlite3.Connection | None = None
-        self._in_transaction = False
-        self._lock = FileLock(self.path)
-        self._lock.acquire()
-        exists = True
-        try:
-            exists = self.path.exists() and self.path.stat().st_size > 0
-            self._open(exists, seed)
-        except BaseException:
-            conn, self._conn = self._conn, None
-            if conn is not None:
-                conn.close()
-            if not exists:  # a new session that could not be created: leave no half-made file
-                for suffix in ("", *SIDE_FILES):
-                    with contextlib.suppress(OSError):
-                        os.unlink(f"{self.path}{suffix}")
-            self._lock.release()
-            raise
-        if seed is not None and exists and seed != self.seed:
-            logger.warning("session %s has seed %d; ignoring seed=%d", self.path, self.seed, seed)
-
-    # -- setting up ------------------------------------------------------------------------------
-
-    def _open(self, exists: bool, seed: int | None) -> None:
-        """Check the file (read-only), or create it; connect, configure, and make sure it can be
-        written. A refused file is left as it was, with no side files."""
-        try:
-            if exists:
-                self._inspect()
-            with no_new_side_files(self.path):
-                self._conn = sqlite3.connect(
-                    self.path, isolation_level=None, check_same_thread=False, timeout=10.0
-                )
-                try:
-                    self._configure()
-                    if not exists:
-                        self._create(0 if seed is None else seed)
-                    self._check_writable()
-                except BaseException:
-                    conn, self._conn = self._conn, None
-                    conn.close()
-                    raise
-        except sqlite3.Error as exc:
-            if "readonly" in str(exc):
-                raise self._read_only(exc) from None
-            raise SessionError(f"cannot open session file {self.path}: {exc}") from None
-        except OSError as exc:
-            raise SessionError(
-                f"cannot open session file {self.path}: {exc.strerror or exc}"
-            ) from None
-
-    @property
-    def _db(self) -> sqlite3.Connection:
-        if self._conn is None:
-            raise SessionError(f"session file {self.path} is closed")
-        return self._conn
-
-    def _configure(self) -> None:
-        try:
-            mode = self._db.execute("PRAGMA journal_mode=WAL").fetchone()[0]
-        except sqlite3.DatabaseError as exc:
-            if "readonly" in str(exc):
-                raise self._read_only(exc) from None
-            raise SessionError(f"{self.path} is not a choicelfd session file ({exc})") from None
-        if str(mode).lower() != "wal":
-            raise SessionError(f"{self.path}: could not switch the journal to WAL (got {mode!r})")
-        self._db.execute("PRAGMA synchronous=FULL")
-        self._db.execute("PRAGMA foreign_keys=ON")
-        if int(self._db.execute("PRAGMA synchronous").fetchone()[0]) != 2:
-            raise SessionError(f"{self.path}: could not set synchronous=FULL")
-
-    def _read_only(self, exc: Exception) -> SessionError:
-        return SessionError(
-            f"session file {self.path} is read-only ({exc}); the console stores every "
-            "demonstration in it: make it writable, or pass another --session"
-        )
-
-    def _check_writable(self) -> None:
-        """Write and roll back, so a read-only or immutable file is refused now, not mid-session."""
-        try:
-            with self.transaction():
-                self._db.execute("UPDATE meta SET value = value WHERE key = 'format'")
-                raise _Probe
-        except _Probe:
-            pass
-        except sqlite3.OperationalError as exc:
-            if "readonly" in str(exc):
-                raise self._read_only(exc) from None
-            raise
-
-    def _create(self, seed: int) -> None:
-        """Write the schema and ``meta`` of a new file."""
-        raise NotImplementedError
-
-    def _check_meta(self, meta: dict[str, str]) -> None:
-        """Further checks of an existing file's ``meta`` (after format and version)."""
-
-    def _inspect(self) -> None:
-        """Check an existing file's format and ``meta`` without writing to it or beside it."""
-        if not is_sqlite(self.path):
-            raise SessionError(
-                f"{self.path} is not a choicelfd session file (file is not a database); "
-                "nothing was changed in it: pass a new file name or an existing session"
-            )
-        conn = read_only(self.path)
-        try:
-            self._check_format(conn)
-        except sqlite3.DatabaseError as exc:
-            raise SessionError(f"{self.path} is not a choicelfd session file ({exc})") from None
-        finally:
-            conn.close()
-
-    def _check_format(self, db: sqlite3.Connection) -> None:
-        try:
-            problems = [str(r[0]) for r in db.execute("PRAGMA quick_check").fetchall()]
-        except sqlite3.DatabaseError as exc:
-            problems = [str(exc)]
-        if problems != ["ok"]:
-            raise SessionError(
-                f"session file {self.path} is damaged ({problems[0]}"
-                f"{'; ...' if len(problems) > 1 else ''}); nothing was changed in it: restore "
-                "a copy, or pass another --session"
-            )
-        try:
-            rows = dict(db.execute("SELECT key, value FROM meta").fetchall())
-        except sqlite3.DatabaseError:
-            raise SessionError(
-                f"{self.path} is not a choicelfd session file (no meta table); nothing was "
-                "changed in it: pass a new file name or an existing session"
-            ) from None
-        if rows.get("format") != SESSION_FORMAT:
-            raise SessionError(
-                f"{self.path}: format is {rows.get('format')!r}, expected {SESSION_FORMAT!r}"
-            )
-        version = rows.get("version")
-        if version != str(self._version):
-            if version in _READERS:
-                raise SessionError(
-                    f"{self.path} is a version {version} session file, which {_READERS[version]} "
-                    f"reads, not {type(self).__name__}; choicelfd.web.open_session() opens either"
-                )
-            raise SessionError(
-                f"{self.path}: session format version {version!r} is not supported; this "
-                f"choicelfd reads versions {', '.join(sorted(_READERS))}"
-            )
-        self._check_meta(rows)
-
-    # -- transactions ----------------------------------------------------------------------------
-
-    @contextmanager
-    def transaction(self) -> Iterator[None]:
-        """Run the body in one transaction: committed (and on disk) at the end, or rolled back.
-
-        Nested uses join the outer transaction. Anything the body raises rolls back every write
-        of the transaction and propagates.
-        """
-        if self._in_transaction:
-            yield
-            return
-        db = self._db
-        db.execute("BEGIN IMMEDIATE")
-        self._in_transaction = True
-        try:
-            try:
-                yield
-            except BaseException:
-                self._rollback()
-                raise
-            try:
-                db.execute("COMMIT")
-            except BaseException:  # e.g. the disk is full: nothing of it is kept
-                self._rollback()
-                raise
-        finally:
-            self._in_transaction = False
-
-    def _rollback(self) -> None:
-        db = self._db
-        if db.in_transaction:  # SQLite may have rolled back already (a full disk, an I/O error)
-            try:
-                db.execute("ROLLBACK")
-            except sqlite3.Error:
-                logger.exception("rolling back a failed transaction on %s failed", self.path)
-
-    def close(self) -> None:
-        """Close the file (a checkpoint folds the write-ahead log back into it), free its lock."""
-        conn, self._conn = self._conn, None
-        try:
-            if conn is not None:
-                conn.close()
-        finally:
-            self._lock.release()
-
-    def __enter__(self) -> Self:
-        return self
-
-    def __exit__(
+    def __init__(
         self,
-        exc_type: type[BaseException] | None,
-        exc: BaseException | None,
-        tb: TracebackType | None,
+        path: str | os.PathLike[str],
+        *,
+        task: Task | None = None,
+        domain: str | None = None,
+        actions: Sequence[str] | None = None,
+        seed: int | None = None,
+        options: bool = True,
+        env_kwargs: dict[str, float] | None = None,
     ) -> None:
-        self.close()
+        if task is not None:
+            if domain is not None and domain != task.name:
+                raise ValueError(f"domain {domain!r} is not the task's name {task.name!r}")
+            domain = task.name
+            actions = [task.name_of(a) for a in task.actions]
+        if domain is not None and (not isinstance(domain, str) or not domain):
+            raise ValueError(f"domain must be a non-empty string; got {domain!r}")
+        self._want_domain = domain
+        self._want_actions = _check_names(actions)
+        self._new_options = bool(options)
+        self._new_env_kwargs = {k: float(v) for k, v in (env_kwargs or {}).items()}
+        super().__init__(path, seed=seed)
+        self._names: tuple[str, ...] = (
+            OBSTACLE_NAMES if self.version == 1 else tuple(json.loads(self._meta("actions")))
+        )
+        self._values: tuple[Hashable, ...] = (
+            tuple(Action)
+            if self.domain == "obstacle" and self._names == OBSTACLE_NAMES
+            else self._names
+        )
+        if task is not None:
+            self.bind(task)
 
     # -- meta ------------------------------------------------------------------------------------
 
-    def _meta(self, key: str) -> str:
-        row = self._db.execute("SELECT value FROM meta WHERE key = ?", (key,)).fetchone()
-        if row is None:
-            raise ValueError(f"{self.path}: the meta table has no {key!r}")
-        return str(row[0])
+    def _new_meta(self) -> dict[str, str]:
+        domain = self._want_domain or "obstacle"
+        names = self._want_actions
+        if names is None:
+            if domain != "obstacle":
+                raise SessionError(
+                    f"a new session file {self.path} needs its domain and the task's action names"
+                )
+            names = OBSTACLE_NAMES
+        return {
+            "domain": domain,
+            "actions": json.dumps(list(names)),
+            "options": "1" if self._new_options else "0",
+            "env_kwargs": json.dumps(self._new_env_kwargs),
+        }
 
-    @property
-    def seed(self) -> int:
-        """The session's root seed."""
-        return int(self._meta("seed"))
-
-    @property
-    def options(self) -> bool:
-        """Whether option classes are on."""
-        return self._meta("options") == "1"
-
-    def set_options(self, enabled: bool) -> None:
-        """Switch option classes on or off (stored)."""
-        with self.transaction():
-            self._db.execute(
-                "UPDATE meta SET value = ? WHERE key = 'options'", ("1" if enabled else "0",)
+    def _check_meta(self, meta: dict[str, str]) -> None:
+        domain = "obstacle" if self.layout.version == 1 else meta.get("domain")
+        if self._want_domain is not None and domain != self._want_domain:
+            raise SessionError(
+                f"session file {self.path} holds a session of the domain {domain!r}, not "
+                f"{self._want_domain!r}; resume it with --domain {domain}, or pass another "
+                "--session"
             )
+        try:
+            stored = (
+                OBSTACLE_NAMES
+                if self.layout.version == 1
+                else tuple(json.loads(meta.get("actions", "null")))
+            )
+        except (TypeError, ValueError):
+            raise SessionError(f"{self.path}: the meta table has no valid 'actions'") from None
+        if self._want_actions is not None and stored != self._want_actions:
+            raise SessionError(
+                f"session file {self.path} was taught with the actions {list(stored)}, but the "
+                f"{domain} task now has {list(self._want_actions)}; its demonstrations cannot be "
+                "replayed: pass another --session"
+            )
+
+    @property
+    def domain(self) -> str:
+        """The task's name (``"obstacle"`` for a version 1 file)."""
+        return "obstacle" if self.version == 1 else self._meta("domain")
+
+    @property
+    def action_names(self) -> tuple[str, ...]:
+        """The task's action names, in its order."""
+        return self._names
+
+    @property
+    def action_values(self) -> tuple[Hashable, ...]:
+        """The actions as this store reads and takes them (see :meth:`bind`)."""
+        return self._values
+
+    @property
+    def env_kwargs(self) -> dict[str, Any]:
+        """Keyword arguments of the session's obstacle environment (empty elsewhere)."""
+        return dict(json.loads(self._meta("env_kwargs", "{}")))
+
+    def bind(self, task: Task) -> None:
+        """Read and take actions as ``task``'s values (the file keeps their names).
+
+        Raises
+        ------
+        SessionError
+            If the task's action names are not the session's.
+        """
+        names = tuple(task.name_of(a) for a in task.actions)
+        if names != self._names:
+            raise SessionError(
+                f"session {self.path} has the actions {list(self._names)}, task {task.name!r} "
+                f"has {list(names)}"
+            )
+        self._values = tuple(task.actions)
+
+    def _name(self, value: Any, what: str) -> str:
+        """The stored name of action ``value`` (a value of :attr:`action_values`, or a name)."""
+        try:
+            if value in self._values:
+                return self._names[self._values.index(value)]
+        except TypeError:  # unhashable, or not comparable
+            pass
+        if isinstance(value, str) and value in self._names:
+            return value
+        raise ValueError(f"{what} must be one of {', '.join(self._names)}; got {value!r}")
+
+    def _value(self, name: str) -> Hashable:
+        return self._values[self._names.index(name)]
+
+    def _stored_set(self, values: Iterable[Any] | None, what: str) -> str | None:
+        if values is None:
+            return None
+        return self.layout.names({self._name(v, what) for v in values}, self._names)
+
+    def _set_of(self, text: str | None) -> frozenset[Hashable] | None:
+        names = self.layout.read_names(text)
+        return None if names is None else frozenset(self._value(n) for n in names)
 
     # -- trials ----------------------------------------------------------------------------------
 
-    def begin_trial(self, seed: int) -> int:
-        """Store a new trial reset with ``seed``; return its number."""
-        with self.transaction():
-            (n,) = self._db.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
-            self._db.execute(
-                "INSERT INTO trials (trial, seed, started) VALUES (?, ?, ?)",
-                (int(n), int(seed), time.time()),
-            )
-        return int(n)
+    def trials(self) -> list[StoredTrial]:
+        """Every trial, in order."""
+        return [StoredTrial(*row) for row in self._trial_rows()]
 
-    def next_trial(self) -> int:
-        """The number the next trial will get."""
-        (n,) = self._db.execute("SELECT COALESCE(MAX(trial) + 1, 0) FROM trials").fetchone()
-        return int(n)
+    # -- steps and demonstrations ----------------------------------------------------------------
 
-    def interrupt_open_trials(self) -> int:
-        """Mark every trial still running as ``interrupted``; return how many there were."""
-        with self.transaction():
-            cur = self._db.execute(
-                "UPDATE trials SET outcome = 'interrupted' WHERE outcome IS NULL"
-            )
-        return int(cur.rowcount)
-
-    def counts(self) -> dict[str, int]:
-        """Steps by source, demonstrations and trials by outcome."""
-        by_source = dict(
-            self._db.execute("SELECT source, COUNT(*) FROM steps GROUP BY source").fetchall()
-        )
-        by_outcome = dict(
-            self._db.execute(
-                "SELECT COALESCE(outcome, 'running'), COUNT(*) FROM trials GROUP BY outcome"
-            ).fetchall()
-        )
-        (n_demos,) = self._db.execute("SELECT COUNT(*) FROM demonstrations").fetchone()
-        out = {s: int(by_source.get(s, 0)) for s in _SOURCES}
-        out["steps"] = sum(out[s] for s in _SOURCES)
-        out["demonstrations"] = int(n_demos)
-        out["trials"] = sum(int(v) for v in by_outcome.values())
-        for o in (*self._outcomes, "running"):
-            out[o] = int(by_outcome.get(o, 0))
-        return out
-
-    # -- rows (shared by the formats; a format names its state and final-state columns) --------
-
-    #: The columns a step's (and a demonstration's) state is stored in.
-    _state_columns: ClassVar[tuple[str, ...]]
-    #: The columns of ``steps`` that hold its states.
-    _step_columns: ClassVar[tuple[str, ...]]
-    #: The columns of ``trials`` that say where a trial ended.
-    _final_columns: ClassVar[tuple[str, ...]]
-
-    def _write_schema(self, schema: str, meta: dict[str, str]) -> None:
-        """Create the tables of a new file and fill its ``meta`` table, in one transaction."""
-        with self.transaction():
-            for statement in schema.split(";"):
-                if statement.strip():
-                    self._db.execute(statement)
-            self._db.executemany("INSERT INTO meta VALUES (?, ?)", meta.items())
-
-    def _end_trial(self, trial: int, outcome: str, final: Sequence[Any]) -> None:
-        """Store ``outcome`` of ``trial`` and its :attr:`_final_columns` values ``final``."""
-        if outcome not in self._outcomes:
-            raise ValueError(f"outcome must be one of {self._outcomes}; got {outcome!r}")
-        sets = ", ".join(f"{c} = ?" for c in ("outcome", *self._final_columns))
-        with self.transaction():
-            self._db.execute(
-                f"UPDATE trials SET {sets} WHERE trial = ?", (outcome, *final, int(trial))
-            )
-
-    def reopen_trial(self, trial: int) -> None:
-        """Mark ``trial`` as running again (its last step was corrected after it ended)."""
-        sets = ", ".join(f"{c} = NULL" for c in ("outcome", *self._final_columns))
-        with self.transaction():
-            self._db.execute(f"UPDATE trials SET {sets} WHERE trial = ?", (int(trial),))
-
-    def _trial_rows(self) -> list[Any]:
-        """``trials`` rows: trial, seed, started, outcome, then the final-state columns."""
-        cols = ", ".join(("trial", "seed", "started", "outcome", *self._final_columns))
-        return self._db.execute(f"SELECT {cols} FROM trials ORDER BY trial").fetchall()
-
-    @staticmethod
-    def _check_source(source: str) -> None:
-        if source not in _SOURCES:
-            raise ValueError(f"source must be one of {_SOURCES}; got {source!r}")
+    def add_step(
+        self,
+        *,
+        trial: int,
+        t: int,
+        state: ArrayLike,
+        action: Any,
+        source: str,
+        true_state: ArrayLike | None = None,
+        valid_actions: Iterable[Any] | None = None,
+        tolerated_actions: Iterable[Any] | None = None,
+        policy_action: Any = None,
+        confidence: float = 0.0,
+        threshold: float = 0.0,
+        label: str = "",
+        reason: str = "",
+        policy_version: int = 0,
+    ) -> int:
+        """Store an executed step; a ``ce`` step stores its demonstration too. Return the id."""
+        if source not in SOURCES:
+            raise ValueError(f"source must be one of {SOURCES}; got {source!r}")
         if source == "cd":
             raise ValueError("a cd step is stored with correct_step(), not add_step()")
-
-    @staticmethod
-    def _judgement(confidence: float, threshold: float, label: str, reason: str) -> dict[str, Any]:
-        """The policy's judgement at a step, as ``steps`` columns."""
-        return {
+        lay = self.layout
+        vec = vector(state, "state")
+        true = None if true_state is None else vector(true_state, "true_state")
+        row: dict[str, Any] = {
+            "trial": int(trial),
+            "t": int(t),
+            **dict(zip(lay.state_columns, lay.state(vec), strict=True)),
+            **dict(zip(lay.true_columns, lay.true_state(true), strict=True)),
+            "action": self._name(action, "action"),
+            "source": source,
+            "policy_action": None
+            if policy_action is None
+            else self._name(policy_action, "policy_action"),
             "confidence": float(confidence),
             "threshold": float(threshold),
             "label": str(label),
             "reason": str(reason),
+            "valid": self._stored_set(valid_actions, "valid action"),
+            "policy_version": int(policy_version),
+            "created": time.time(),
         }
-
-    def _insert_step(self, row: dict[str, Any]) -> int:
-        """Store the ``steps`` row ``row`` (a ``ce`` step's demonstration too); return its id."""
-        now = time.time()
-        row = {**row, "created": now}
+        if lay.tolerated:
+            row["tolerated"] = self._stored_set(tolerated_actions, "tolerated action")
         with self.transaction():
             cur = self._db.execute(
                 f"INSERT INTO steps ({', '.join(row)}) VALUES ({', '.join('?' * len(row))})",
                 tuple(row.values()),
             )
             step_id = int(cur.lastrowid or 0)
-            if row["source"] == "ce":
-                state = tuple(row[c] for c in self._state_columns)
-                self._insert_demonstration(step_id, state, row["action"], "ce", now)
+            if source == "ce":
+                self._insert_demonstration(step_id, lay.state(vec), row["action"], "ce")
         return step_id
 
     def _insert_demonstration(
-        self, step_id: int, state: Sequence[Any], action: str, source: str, created: float
+        self, step_id: int, state: Sequence[Any], action: str, source: str
     ) -> None:
-        cols = ", ".join(("step", *self._state_columns, "action", "source", "created"))
-        marks = ", ".join("?" * (len(self._state_columns) + 4))
+        columns = self.layout.state_columns
+        cols = ", ".join(("step", *columns, "action", "source", "created"))
+        marks = ", ".join("?" * (len(columns) + 4))
         self._db.execute(
             f"INSERT INTO demonstrations ({cols}) VALUES ({marks})",
-            (step_id, *state, action, source, created),
+            (step_id, *state, action, source, time.time()),
         )
 
-    def _correct_step(self, step_id: int, action: str) -> None:
-        """Turn autonomous step ``step_id`` into a ``cd`` step with ``action`` (stored form)."""
-        n = len(self._state_columns)
+    def correct_step(self, step_id: int, action: Any) -> None:
+        """Turn autonomous step ``step_id`` into a corrective demonstration with ``action``.
+
+        The step keeps its decision-time state; its ``action`` becomes the correction, its
+        ``source`` ``cd``, and the demonstration is appended to the learner's data.
+        """
+        name = self._name(action, "action")
+        columns = self.layout.state_columns
+        n = len(columns)
         with self.transaction():
             row = self._db.execute(
-                f"SELECT {', '.join(self._state_columns)}, source, action FROM steps WHERE id = ?",
+                f"SELECT {', '.join(columns)}, source, action FROM steps WHERE id = ?",
                 (int(step_id),),
             ).fetchone()
             if row is None:
@@ -654,43 +461,91 @@ class _SessionFile:
                 )
             self._db.execute(
                 "UPDATE steps SET action = ?, source = 'cd', policy_action = ? WHERE id = ?",
-                (action, row[n + 1], int(step_id)),
+                (name, row[n + 1], int(step_id)),
             )
-            self._insert_demonstration(int(step_id), row[:n], action, "cd", time.time())
+            self._insert_demonstration(int(step_id), row[:n], name, "cd")
 
-    def _step_rows(self, trial: int | None) -> list[tuple[dict[str, Any], tuple[Any, ...]]]:
-        """``steps`` rows (of ``trial`` only, when given), in order of execution.
-
-        Each as ``(fields, own)``: the fields every format reads alike (id, trial, t, source,
-        confidence, threshold, label, reason, policy_version), and the format's own values (its
-        :attr:`_step_columns`, then action, policy_action, valid) as stored.
-        """
-        own = (*self._step_columns, "action", "policy_action", "valid")
-        common = ("id", "trial", "t", "source", "confidence", "threshold", "label", "reason")
-        sql = f"SELECT {', '.join((*common, 'policy_version', *own))} FROM steps"
+    def steps(self, trial: int | None = None) -> list[StoredStep]:
+        """Every executed step (of ``trial`` only, when given), in order of execution."""
+        lay = self.layout
+        own = (*lay.state_columns, *lay.true_columns, "valid")
+        own += ("tolerated",) if lay.tolerated else ()
+        common: tuple[str, ...] = ("id", "trial", "t", "action", "source", "policy_action")
+        common += ("confidence", "threshold", "label", "reason", "policy_version")
+        sql = f"SELECT {', '.join((*common, *own))} FROM steps"
         args: tuple[int, ...] = ()
         if trial is not None:
             sql += " WHERE trial = ?"
             args = (int(trial),)
-        out = []
-        for r in self._db.execute(sql + " ORDER BY id", args).fetchall():
-            fields = {
-                "id": int(r[0]),
-                "trial": int(r[1]),
-                "t": int(r[2]),
-                "source": str(r[3]),
-                "confidence": float(r[4]),
-                "threshold": float(r[5]),
-                "label": str(r[6]),
-                "reason": str(r[7]),
-                "policy_version": int(r[8]),
-            }
-            out.append((fields, tuple(r[9:])))
-        return out
+        return [self._step(r, len(common)) for r in self._db.execute(sql + " ORDER BY id", args)]
 
-    def _demonstration_context(self) -> tuple[list[int], list[str | None]]:
-        """For each demonstration, in the learner's order: the trial it was given in, and for a
-        correction the stored name of the robot's action it replaced (``None`` otherwise).
+    def _step(self, r: Sequence[Any], n: int) -> StoredStep:
+        lay = self.layout
+        k, j = len(lay.state_columns), len(lay.true_columns)
+        state = lay.read_state(r[n : n + k])
+        true = lay.read_true_state(r[n + k : n + k + j])
+        valid_text = r[n + k + j]
+        tolerated_text = r[n + k + j + 1] if lay.tolerated else None
+        valid, tolerated = self._set_of(valid_text), self._set_of(tolerated_text)
+        fields: dict[str, Any] = {
+            "id": int(r[0]),
+            "trial": int(r[1]),
+            "t": int(r[2]),
+            "source": str(r[4]),
+            "confidence": float(r[6]),
+            "threshold": float(r[7]),
+            "label": str(r[8]),
+            "reason": str(r[9]),
+            "policy_version": int(r[10]),
+        }
+        ordered = [a for a in self._names if a in (lay.read_names(valid_text) or ())]
+        as_json = {
+            **fields,
+            "state": list(state),
+            "true_state": None if true is None else list(true),
+            "action": r[3],
+            "policy_action": r[5],
+            "valid": None if valid is None else ordered,
+        }
+        return StoredStep(
+            **fields,
+            state=state,
+            true_state=true,
+            action=self._value(r[3]),
+            policy_action=None if r[5] is None else self._value(r[5]),
+            valid_actions=valid,
+            tolerated_actions=tolerated,
+            _json=as_json,
+        )
+
+    def demonstrations(self) -> list[StoredDemonstration]:
+        """Every demonstration, in the order the learner received them."""
+        lay = self.layout
+        cols = ", ".join(("id", "step", *lay.state_columns, "action", "source"))
+        k = len(lay.state_columns)
+        return [
+            StoredDemonstration(
+                int(r[0]),
+                int(r[1]),
+                lay.read_state(r[2 : 2 + k]),
+                self._value(r[2 + k]),
+                str(r[3 + k]),
+                _name=str(r[2 + k]),
+            )
+            for r in self._db.execute(f"SELECT {cols} FROM demonstrations ORDER BY id")
+        ]
+
+    def training_data(self) -> tuple[NDArray[np.float64], list[Hashable]]:
+        """The demonstrations as ``(X, y)`` for :meth:`CBALearner.add_demonstrations`."""
+        demos = self.demonstrations()
+        if not demos:
+            return np.empty((0, 0)), []
+        return np.array([d.state for d in demos], dtype=np.float64), [d.action for d in demos]
+
+    def training_context(self) -> tuple[list[int], list[Hashable | None]]:
+        """What the learner knew of each demonstration besides ``(X, y)``: its trial, and for a
+        correction the robot's action it replaced (``trials`` and ``corrects`` of
+        :meth:`CBALearner.add_demonstrations`).
 
         A demonstration whose step is missing (a damaged file) counts as a trial of its own.
         """
@@ -699,267 +554,216 @@ class _SessionFile:
             "LEFT JOIN steps AS s ON s.id = d.step ORDER BY d.id"
         ).fetchall()
         trials = [int(t) if t is not None else -1 - i for i, (t, _, _) in enumerate(rows)]
-        return trials, [pol if src == "cd" else None for _, src, pol in rows]
-
-    def _demonstration_rows(self) -> list[Any]:
-        """``demonstrations`` rows: id, step, the state columns, action, source."""
-        cols = ", ".join(("id", "step", *self._state_columns, "action", "source"))
-        return self._db.execute(f"SELECT {cols} FROM demonstrations ORDER BY id").fetchall()
-
-
-class SessionStore(_SessionFile):
-    """A teaching session stored in an SQLite file (WAL, ``synchronous=FULL``).
-
-    Opening a path that does not exist creates a new session; opening an existing session file
-    reads it back. Writes commit before the method returns, each in one transaction; group
-    several writes, or a write and the work that must succeed with it, in :meth:`transaction`.
-
-    Parameters
-    ----------
-    path : str or os.PathLike
-        The session file.
-    seed : int, optional
-        Root seed of a *new* session (default 0). An existing session keeps its own seed; a
-        different value is logged and ignored.
-    options : bool, default True
-        Whether a new session starts with option classes on.
-    env_kwargs : dict, optional
-        Keyword arguments of the :class:`~choicelfd.envs.ObstacleAvoidanceEnv` of a new session.
-
-    Raises
-    ------
-    SessionInUseError
-        If another store (another ``choicelfd teach``) has the file open.
-    SessionError
-        If the file cannot be used: it is not a session file of a version this code reads, it
-        is damaged, read-only, or its directory does not exist. A subclass of ``ValueError``.
-    """
-
-    _version = SESSION_VERSION
-    _outcomes = OUTCOMES
-    _state_columns = ("x", "y")
-    _step_columns = ("x", "y", "true_x", "true_y")
-    _final_columns = ("final_x", "final_y", "final_true_x", "final_true_y")
-
-    def __init__(
-        self,
-        path: str | os.PathLike[str],
-        *,
-        seed: int | None = None,
-        options: bool = True,
-        env_kwargs: dict[str, float] | None = None,
-    ) -> None:
-        self._new_options = bool(options)
-        self._new_env_kwargs = dict(env_kwargs or {})
-        super().__init__(path, seed=seed)
-
-    def _create(self, seed: int) -> None:
-        from choicelfd import __version__
-
-        options, env_kwargs = self._new_options, self._new_env_kwargs
-
-        meta = {
-            "format": SESSION_FORMAT,
-            "version": str(SESSION_VERSION),
-            "seed": str(seed),
-            "options": "1" if options else "0",
-            "env_kwargs": json.dumps({k: float(v) for k, v in env_kwargs.items()}),
-            "created": repr(time.time()),
-            "choicelfd": __version__,
-        }
-        self._write_schema(_SCHEMA, meta)
-        logger.info("created session %s (seed %d)", self.path, seed)
-
-    @property
-    def env_kwargs(self) -> dict[str, Any]:
-        """Keyword arguments of the session's environment."""
-        return dict(json.loads(self._meta("env_kwargs")))
-
-    def end_trial(
-        self,
-        trial: int,
-        outcome: str,
-        final_state: ArrayLike | None = None,
-        final_true_state: ArrayLike | None = None,
-    ) -> None:
-        """Store how ``trial`` ended (one of :data:`OUTCOMES`) and where the robot was."""
-        fs = (None, None) if final_state is None else _pair(final_state, "final_state")
-        ft = (
-            (None, None)
-            if final_true_state is None
-            else _pair(final_true_state, "final_true_state")
-        )
-        self._end_trial(trial, outcome, (*fs, *ft))
-
-    def trials(self) -> list[StoredTrial]:
-        """Every trial, in order."""
-        return [
-            StoredTrial(
-                int(r[0]),
-                int(r[1]),
-                float(r[2]),
-                r[3],
-                None if r[4] is None else (float(r[4]), float(r[5])),
-                None if r[6] is None else (float(r[6]), float(r[7])),
-            )
-            for r in self._trial_rows()
+        corrects = [
+            self._value(pol) if src == "cd" and pol is not None else None for _, src, pol in rows
         ]
+        return trials, corrects
 
-    # -- steps and demonstrations ----------------------------------------------------------------
+    # -- what the session taught -----------------------------------------------------------------
 
-    def add_step(
-        self,
-        *,
-        trial: int,
-        t: int,
-        state: ArrayLike,
-        true_state: ArrayLike,
-        action: Action | str,
-        source: str,
-        valid_actions: frozenset[Action],
-        policy_action: Action | str | None = None,
-        confidence: float = 0.0,
-        threshold: float = 0.0,
-        label: str = "",
-        reason: str = "",
-        policy_version: int = 0,
-    ) -> int:
-        """Store an executed step; a ``ce`` step stores its demonstration too. Return the id."""
-        self._check_source(source)
-        x, y = _pair(state, "state")
-        tx, ty = _pair(true_state, "true_state")
-        act = _action(action, "action")
-        pol = None if policy_action is None else _action(policy_action, "policy_action").name
-        return self._insert_step(
-            {
-                "trial": int(trial),
-                "t": int(t),
-                "x": x,
-                "y": y,
-                "true_x": tx,
-                "true_y": ty,
-                "action": act.name,
-                "source": source,
-                "policy_action": pol,
-                **self._judgement(confidence, threshold, label, reason),
-                "valid": _letters(valid_actions),
-                "policy_version": int(policy_version),
-            }
-        )
+    def _task(self, task: Task | None) -> Task:
+        from choicelfd.web._tasks import DOMAINS, domain_task
 
-    def correct_step(self, step_id: int, action: Action | str) -> None:
-        """Turn autonomous step ``step_id`` into a corrective demonstration with ``action``.
-
-        The step keeps its decision-time state; its ``action`` becomes the correction, its
-        ``source`` ``cd``, and the demonstration is appended to the learner's data.
-        """
-        self._correct_step(step_id, _action(action, "action").name)
-
-    def steps(self, trial: int | None = None) -> list[StoredStep]:
-        """Every executed step (of ``trial`` only, when given), in order of execution."""
-        return [
-            StoredStep(
-                **fields,
-                state=(float(x), float(y)),
-                true_state=(float(tx), float(ty)),
-                action=Action[act],
-                policy_action=None if pol is None else Action[pol],
-                valid_actions=frozenset(Action[c] for c in valid),
+        if task is not None:
+            return task
+        if self.domain not in DOMAINS:
+            raise ValueError(
+                f"session {self.path} was taught on the task {self.domain!r}: pass that task"
             )
-            for fields, (x, y, tx, ty, act, pol, valid) in self._step_rows(trial)
-        ]
+        return domain_task(self.domain, self.env_kwargs)
 
-    def demonstrations(self) -> list[StoredDemonstration]:
-        """Every demonstration, in the order the learner received them."""
-        return [
-            StoredDemonstration(
-                int(r[0]), int(r[1]), (float(r[2]), float(r[3])), Action[r[4]], str(r[5])
-            )
-            for r in self._demonstration_rows()
-        ]
-
-    def training_data(self) -> tuple[NDArray[np.float64], list[Action]]:
-        """The demonstrations as ``(X, y)`` for :meth:`CBALearner.add_demonstrations`."""
-        demos = self.demonstrations()
-        X = np.array([d.state for d in demos], dtype=np.float64).reshape(-1, 2)
-        return X, [d.action for d in demos]
-
-    def training_context(self) -> tuple[list[int], list[Action | None]]:
-        """What the learner knew of each demonstration besides ``(X, y)``: its trial, and for a
-        correction the robot's action it replaced (``trials`` and ``corrects`` of
-        :meth:`CBALearner.add_demonstrations`)."""
-        trials, corrects = self._demonstration_context()
-        return trials, [None if c is None else Action[c] for c in corrects]
-
-    def policy(self) -> ConfidencePolicy | None:
+    def policy(self, task: Task | None = None) -> ConfidencePolicy | None:
         """The session's trained policy, as the console acts with it; ``None`` before any answer.
 
-        The console's policy (:func:`~choicelfd.web.console.make_policy`: option classes as the
-        session has them, its seed) fitted on every stored demonstration in the order the
-        learner received them, with the trial of each and the robot's action each correction
-        replaced, which is what a console started on this file resumes. The
+        The console's policy (:func:`~choicelfd.web._tasks.make_policy`: option classes as the
+        session has them, its seed, the task's commitment) fitted on every stored demonstration
+        in the order the learner received them, with the trial of each and the robot's action
+        each correction replaced, which is what a console started on this file resumes. The
         result is the console's :attr:`CBALearner.policy_ <choicelfd.CBALearner>`: run it alone
-        with ``policy.episode()``, or share it with :func:`choicelfd.save_policy`.
+        with ``policy.episode()``, or share it with :func:`choicelfd.save_policy`. ``task`` is
+        the session's own (needed only for a task that is not one of the console's domains).
         """
         from choicelfd.learner import CBALearner
-        from choicelfd.web.console import make_policy
+        from choicelfd.web._tasks import make_policy
 
+        task = self._task(task)
+        self.bind(task)
         X, y = self.training_data()
         if not y:
             return None
         learner = CBALearner(
-            make_policy(self.options, self.seed), actions=list(Action), random_state=self.seed
+            make_policy(task, self.options, self.seed),
+            actions=list(task.actions),
+            random_state=self.seed,
         )
         trials, corrects = self.training_context()
         learner.add_demonstrations(X, y, trials, corrects=corrects)
         return learner.policy_
 
-    # -- export ----------------------------------------------------------------------------------
-
-    def to_library(self) -> TrialLibrary:
-        """The session's trials in the library format of :mod:`choicelfd.data.library`.
+    def to_library(self, task: Task | None = None) -> TrialLibrary:
+        """The session's trials as a :class:`~choicelfd.data.TrialLibrary`.
 
         Every trial with at least one step becomes a :class:`~choicelfd.data.Trial` whose steps
-        are the executed ones: the state the robot saw, where it truly was, the action taken (the
-        teacher's demonstration, the correction, or the robot's own action that the teacher let
-        stand) and the oracle's valid actions. A trial that did not end by passing or colliding
-        (abandoned, interrupted, still running, or cut by the time limit) is marked
+        are the executed ones: the state the robot saw, where it truly was (where the domain
+        says), the action taken (the teacher's demonstration, the correction, or the robot's own
+        action that the teacher let stand) and the oracle's sets. A trial that did not succeed or
+        fail (abandoned, interrupted, still running, or cut by the time limit) is marked
         ``truncated``. The library can be saved as JSON Lines and replayed like a recorded one.
+
+        Raises
+        ------
+        ValueError
+            If the session's steps have no valid actions (a task without an oracle).
         """
-        by_trial: dict[int, list[StoredStep]] = {}
-        for s in self.steps():
-            by_trial.setdefault(s.trial, []).append(s)
-        trials: list[Trial] = []
-        for tr in self.trials():
-            steps = by_trial.get(tr.trial, [])
-            if not steps:
-                continue
-            trials.append(
-                Trial(
-                    steps=tuple(
-                        Step(s.state, s.true_state, s.action, s.valid_actions) for s in steps
-                    ),
-                    side=committed_side(s.action for s in steps),
-                    collided=tr.outcome == "collided",
-                    passed=tr.outcome == "passed",
-                    truncated=tr.outcome not in ("passed", "collided"),
-                    index=len(trials),
-                    seed=tr.seed,
-                    final_state=tr.final_state,
-                    final_true_state=tr.final_true_state,
-                )
-            )
-        config = {
+        chosen = self._task(task) if task is not None or self.domain == "obstacle" else None
+        if chosen is not None:
+            self.bind(chosen)
+        trials = self._library_trials(chosen)
+        config: dict[str, Any] = {
             "source": "choicelfd teach",
             "session": self.path.name,
-            "env_id": ENV_ID,
-            "env_kwargs": self.env_kwargs,
+            "domain": self.domain,
             "seed": self.seed,
             "options": self.options,
             "n_trials": len(trials),
         }
-        return TrialLibrary(tuple(trials), config)
+        if self.domain == "obstacle":
+            config.update(env_id=ENV_ID, env_kwargs=self.env_kwargs)
+        return TrialLibrary(trials, config, actions=self._values, action_names=self._names)
 
-    def export(self, path: str | os.PathLike[str]) -> Path:
+    def _library_trials(self, task: Task | None) -> list[Trial]:
+        from choicelfd.web._tasks import committed
+
+        by_trial: dict[int, list[StoredStep]] = {}
+        for s in self.steps():
+            if s.valid_actions is None:
+                raise ValueError(
+                    f"session {self.path} ({self.domain}) stored no valid actions: a task "
+                    "without an oracle cannot be exported as a trial library"
+                )
+            by_trial.setdefault(s.trial, []).append(s)
+        out: list[Trial] = []
+        for tr in self.trials():
+            steps = by_trial.get(tr.trial, [])
+            if not steps:
+                continue
+            out.append(
+                Trial(
+                    steps=tuple(
+                        Step(
+                            s.state,
+                            s.true_state,
+                            s.action,
+                            s.valid_actions or frozenset(),
+                            s.tolerated_actions,
+                        )
+                        for s in steps
+                    ),
+                    side=committed(task, (s.action for s in steps)),
+                    collided=tr.outcome == "failed",
+                    passed=tr.outcome == "succeeded",
+                    truncated=tr.outcome not in ("succeeded", "failed"),
+                    index=len(out),
+                    seed=tr.seed,
+                    final_state=tr.final_state,
+                    final_true_state=tr.final_true_state if steps[0].true_state else None,
+                )
+            )
+        return out
+
+    def export(self, path: str | os.PathLike[str], task: Task | None = None) -> Path:
         """Write :meth:`to_library` to ``path`` as ``choicelfd-trials`` JSON Lines."""
-        return self.to_library().save(path)
+        return self.to_library(task).save(path)
+
+
+# -- which file, which domain ----------------------------------------------------------------------
+
+
+def session_domain(path: str | os.PathLike[str]) -> str | None:
+    """The domain of an existing session file (``"obstacle"`` for version 1), without locking it.
+
+    ``None`` when there is no such file, or it cannot be read as a session: opening it with a
+    store then creates it, or says what is wrong with it.
+    """
+    p = Path(path)
+    if not p.is_file() or p.stat().st_size == 0:
+        return None
+    try:
+        if not is_sqlite(p):
+            return None
+        conn = read_only(p)
+    except (OSError, sqlite3.Error):
+        return None
+    try:
+        rows = dict(conn.execute("SELECT key, value FROM meta").fetchall())
+    except sqlite3.Error:
+        return None
+    finally:
+        conn.close()
+    if rows.get("format") != SESSION_FORMAT:
+        return None
+    if rows.get("version") == "1":
+        return "obstacle"
+    domain = rows.get("domain")
+    return str(domain) if domain else None
+
+
+def resolve_domain(path: str | os.PathLike[str], domain: str | None = None) -> str:
+    """The domain a session file is for: its own when it exists, else ``domain`` or obstacle.
+
+    Raises
+    ------
+    SessionError
+        If the file holds a session of a domain other than ``domain``.
+    """
+    stored = session_domain(path)
+    if stored is not None and domain is not None and stored != domain:
+        raise SessionError(
+            f"session file {path} holds a session of the domain {stored!r}, not {domain!r}; "
+            f"resume it with --domain {stored} (or without --domain), or pass another --session"
+        )
+    return stored or domain or "obstacle"
+
+
+def default_session(domain: str | None = None, directory: str | os.PathLike[str] = ".") -> Path:
+    """The session file ``choicelfd teach`` uses without ``--session``: one per domain.
+
+    ``choicelfd-<domain>.sqlite`` in ``directory`` (``choicelfd-obstacle.sqlite`` without a
+    domain), so that teaching a second domain starts its own session instead of being refused
+    by the first one's file. A file of the former default name there is pointed out (logged).
+    """
+    chosen = domain or "obstacle"
+    if not isinstance(chosen, str) or not chosen or any(c in chosen for c in "/\\\0"):
+        raise ValueError(f"domain must be a task's name; got {domain!r}")
+    folder = Path(directory)
+    former = folder / _FORMER_DEFAULT
+    if former.is_file():
+        logger.warning(
+            "%s, the former default session file, is here; this session is %s: pass "
+            "--session %s to resume that one",
+            former,
+            f"choicelfd-{chosen}.sqlite",
+            former,
+        )
+    return folder / f"choicelfd-{chosen}.sqlite"
+
+
+def open_session(
+    path: str | os.PathLike[str],
+    *,
+    domain: str | None = None,
+    actions: Sequence[str] | None = None,
+    seed: int | None = None,
+) -> SessionStore:
+    """Open (or create) a session file; ``domain``, when given, must be an existing file's.
+
+    A new file is an obstacle session unless ``domain`` names another task, whose action names
+    ``actions`` must then give.
+
+    Raises
+    ------
+    SessionError
+        If the file holds a session of another domain, or cannot be used.
+    """
+    chosen = resolve_domain(path, domain)
+    return SessionStore(path, domain=chosen, actions=actions, seed=seed)

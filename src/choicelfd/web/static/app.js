@@ -10,7 +10,7 @@ const KEYS = { ArrowUp: "F", ArrowLeft: "L", ArrowRight: "R" };
 let pmap = null;       // the last /api/map
 
 // What common.js asks of the page.
-const SUCCESS = "passed";
+const SUCCESS = "succeeded";  // passed the post
 const IGNORE_MODIFIED_KEYS = false;
 const actionText = (a) => NAMES[a];
 const alreadyMessage = (a) => `The robot already went ${NAMES[a]} at that step.`;
@@ -149,7 +149,7 @@ function drawWorld() {
     ctx.textAlign = "left";
     return;
   }
-  const collided = state.outcome === "collided";
+  const collided = state.outcome === "failed";  // the one failure here: the post
   drawRobot(ctx, P, world, state.robot.true, collided ? "#e76f51" : "#3a6ea5", false);
   // what the robot sees (its noisy estimate)
   const [ox, oy] = P.px(state.robot.observed[0], state.robot.observed[1]);
@@ -283,7 +283,7 @@ function renderStatus() {
     const guess = r.guess ? ` (its best guess: ${NAMES[r.guess]}, confidence ${r.confidence.toFixed(2)} ≤ ${r.threshold.toFixed(2)})` : "";
     msg = `The robot is not sure and asks: which way? <kbd>↑</kbd> <kbd>←</kbd> <kbd>→</kbd> — ${why}${r.reason === "low_confidence" ? guess : ""}.`;
   } else if (state.phase === "done") {
-    const what = { passed: "Passed the post.", collided: "Collision with the post!", truncated: "Out of time." }[state.outcome] || state.outcome;
+    const what = { succeeded: "Passed the post.", failed: "Collision with the post!", truncated: "Out of time." }[state.outcome] || state.outcome;
     msg = what + (last && last.correctable ? " Press an arrow to correct the robot's last step, or start a new trial." : (running ? " Next trial…" : " Press Start for a new trial."));
   } else if (last && last.source === "autonomous") {
     msg = `Acting on its own: went <b>${NAMES[last.action]}</b> (${last.label}, confidence ${last.confidence.toFixed(2)}). Press an arrow to correct it.`;
@@ -297,7 +297,7 @@ function renderStatus() {
 
 function renderSide() {
   renderCounts();
-  $("count-trials").textContent = `${state.trials.passed} / ${state.trials.collided}`;
+  $("count-trials").textContent = `${state.trials.succeeded} / ${state.trials.failed}`;
   renderPolicy((n) => {
     const col = n.length === 1 ? COLOURS[n] : "#5b5f97";
     return `<span class="tag" style="background:${col}">${n}</span>`;
