@@ -3,13 +3,13 @@
 from __future__ import annotations
 
 import json
-import random
 from enum import IntEnum
 from pathlib import Path
 from typing import Any
 
 import numpy as np
 import pytest
+from library_helpers import flip_bits
 
 from choicelfd.data import Step, TaskLibrary, Trial, TrialLibrary
 
@@ -176,20 +176,4 @@ def test_a_step_not_valid_must_be_declared_in_version_4(tmp_path: Path) -> None:
 
 def test_single_bit_flips_of_version_4_never_load_different_data(tmp_path: Path) -> None:
     data = _grid_library(n_trials=2).dumps().encode()
-    path = tmp_path / "flip.jsonl"
-    path.write_bytes(data)
-    good = TrialLibrary.load(path)
-    rng = random.Random(0)
-    refused = 0
-    for _ in range(400):
-        bit = rng.randrange(len(data) * 8)
-        flipped = bytearray(data)
-        flipped[bit // 8] ^= 1 << (bit % 8)
-        path.write_bytes(bytes(flipped))
-        try:
-            lib = TrialLibrary.load(path)
-        except ValueError:
-            refused += 1
-            continue
-        assert lib == good, f"bit {bit} loaded different data silently"
-    assert refused == 400
+    assert flip_bits(tmp_path / "flip.jsonl", data) == {"same": 0, "refused": 400}

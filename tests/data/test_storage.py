@@ -9,7 +9,6 @@ from __future__ import annotations
 
 import hashlib
 import json
-import random
 import re
 import warnings
 from collections.abc import Callable
@@ -18,6 +17,7 @@ from typing import Any
 
 import numpy as np
 import pytest
+from library_helpers import flip_bits
 
 import choicelfd.data._storage as storage
 from choicelfd.data import Trial, TrialLibrary
@@ -433,23 +433,7 @@ def test_single_bit_flips_never_load_different_data(tmp_path: Path, sign) -> Non
         t["steps"]["action"] = t["steps"]["action"][:4]
     small = {**header, "config": {"seed": 11, "x": [1.5, None]}, "n_trials": 2}
     data = sign(small, trials[:2]).encode()
-    path = tmp_path / "flip.jsonl"
-    path.write_bytes(data)
-    good = TrialLibrary.load(path)
-    rng = random.Random(0)
-    outcomes = {"same": 0, "refused": 0}
-    for _ in range(400):
-        bit = rng.randrange(len(data) * 8)
-        flipped = bytearray(data)
-        flipped[bit // 8] ^= 1 << (bit % 8)
-        path.write_bytes(bytes(flipped))
-        try:
-            lib = TrialLibrary.load(path)
-        except ValueError:
-            outcomes["refused"] += 1
-            continue
-        assert lib == good, f"bit {bit} loaded different data silently"
-        outcomes["same"] += 1
+    outcomes = flip_bits(tmp_path / "flip.jsonl", data)
     assert outcomes == {"same": 0, "refused": 400}  # every single-bit flip of this file is caught
 
 

@@ -9,7 +9,6 @@ import socket
 import sqlite3
 import warnings
 from collections.abc import Iterator
-from pathlib import Path
 from typing import Any
 
 import pytest
@@ -25,17 +24,10 @@ with warnings.catch_warnings():  # starlette's notice about httpx's successor
     from starlette.types import Message
 from web_helpers import LiveServer, plan  # noqa: E402
 
-from choicelfd.web import SessionStore, TeachingConsole  # noqa: E402
+from choicelfd.web import TeachingConsole  # noqa: E402
 from choicelfd.web.app import MAX_BODY_BYTES, create_app  # noqa: E402
 
 JSON = {"content-type": "application/json"}
-
-
-@pytest.fixture
-def console(session_path: Path) -> Iterator[TeachingConsole]:
-    store = SessionStore(session_path, seed=0)
-    yield TeachingConsole(store)
-    store.close()
 
 
 @pytest.fixture

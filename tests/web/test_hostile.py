@@ -6,7 +6,6 @@ import json
 import socket
 import warnings
 from collections.abc import Iterator
-from pathlib import Path
 
 import pytest
 
@@ -18,15 +17,8 @@ with warnings.catch_warnings():  # starlette's notice about httpx's successor
     from fastapi.testclient import TestClient
 from web_helpers import Server
 
-from choicelfd.web import SessionStore, TeachingConsole
+from choicelfd.web import TeachingConsole
 from choicelfd.web.app import create_app
-
-
-@pytest.fixture
-def console(session_path: Path) -> Iterator[TeachingConsole]:
-    store = SessionStore(session_path, seed=0)
-    yield TeachingConsole(store)
-    store.close()
 
 
 @pytest.fixture
