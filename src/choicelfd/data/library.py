@@ -162,7 +162,7 @@ class Step:
 
     state: tuple[float, ...]
     true_state: tuple[float, ...] | None
-    action: Hashable
+    action: Any  # one of the task's actions (an ``Action`` in the obstacle domain)
     valid_actions: frozenset[Hashable]
     tolerated_actions: frozenset[Hashable] | None = None
 
@@ -226,7 +226,7 @@ class Trial:
     """
 
     steps: tuple[Step, ...]
-    side: Hashable | None = None
+    side: Any = None  # one of the task's actions, or None (``Action.L``/``R`` for the obstacle)
     collided: bool = False
     passed: bool = True
     truncated: bool = False
