@@ -51,6 +51,8 @@ class Corridor(gym.Env):
 def make_env():
     while not release.exists():  # a slow simulator: built only once the test releases it
         time.sleep(0.05)
+    if release.read_text() == "fail":
+        raise RuntimeError("the simulator is broken")
     return Corridor()
 
 class Teacher:
@@ -102,6 +104,32 @@ def test_the_page_is_served_before_the_console_is_built(tmp_path: Path) -> None:
             assert http.post("/api/reset", json={}).json()["phase"] == "ready"
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        for f in (proc.stdout, proc.stderr):
+            if f is not None:
+                f.close()
+
+
+def test_a_console_that_fails_to_start_stops_the_server_with_its_error(tmp_path: Path) -> None:
+    release = tmp_path / "release"
+    proc = subprocess.Popen(
+        [sys.executable, "-c", _SERVE, str(tmp_path / "corridor.sqlite"), str(release)],
+        stdout=subprocess.PIPE,
+        stderr=subprocess.PIPE,
+        text=True,
+    )
+    try:
+        line = _line(proc, timeout=60)
+        assert line.startswith("serving http://"), (line, proc.poll())
+        release.write_text("fail")
+        assert proc.wait(60) != 0  # the server stopped by itself, with the error
+        assert proc.stderr is not None
+        err = proc.stderr.read()
+        assert "the console could not start: the simulator is broken" in err
+        assert "RuntimeError: the simulator is broken" in err
     finally:
         if proc.poll() is None:
             proc.kill()

@@ -355,13 +355,12 @@ def _read(run: Callable[..., Any], method: str) -> Callable[[], Any]:
     return endpoint
 
 
-async def _export(console: Any) -> PlainTextResponse:
+async def _export(console: TeachingConsole) -> PlainTextResponse:
     def dump() -> str:
-        with console._lock:
-            try:
-                return str(console.store.to_library(console.task).dumps())
-            except ValueError as exc:  # no oracle: no valid actions to export
-                raise BadInput("cannot_export", str(exc), status=409) from None
+        try:
+            return console.library().dumps()
+        except ValueError as exc:  # no oracle: no valid actions to export
+            raise BadInput("cannot_export", str(exc), status=409) from None
 
     text = await run_in_threadpool(dump)
     name = console.store.path.with_suffix(".jsonl").name

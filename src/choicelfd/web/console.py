@@ -38,6 +38,7 @@ import numpy as np
 from numpy.typing import NDArray
 
 from choicelfd.commitment import Episode
+from choicelfd.data.library import TrialLibrary
 from choicelfd.data.records import Source
 from choicelfd.learner import CBALearner
 from choicelfd.policy import Decision
@@ -639,6 +640,10 @@ class TeachingConsole:
                     for t in self.store.trials()
                 ],
             }
+
+    def library(self) -> TrialLibrary:
+        """The session's trials as a trial library (:meth:`SessionStore.to_library`)."""
+        return self._locked(lambda: self.store.to_library(self.task))
 
     def policy_map(self) -> dict[str, Any]:
         """The policy over the obstacle world's grid (the obstacle domain's console only)."""
