@@ -1,4 +1,10 @@
-"""The paper's obstacle-avoidance domain as a :class:`~choicelfd.tasks.Task`."""
+"""The paper's obstacle-avoidance domain as a :class:`~choicelfd.tasks.Task`.
+
+It is the one way the domain is taught and stored outside the Table I replay: the teaching
+console teaches it as it teaches any task (:class:`~choicelfd.web.TeachingConsole`), and its
+sessions and libraries are those of any task (:class:`~choicelfd.web.session.SessionStore`,
+:class:`~choicelfd.data.TrialLibrary`), which keep the true state :func:`true_state` reads.
+"""
 
 from __future__ import annotations
 
@@ -12,7 +18,13 @@ from choicelfd.envs import MAX_EPISODE_STEPS, Action, ObstacleAvoidanceEnv, tole
 from choicelfd.tasks.base import Task
 from choicelfd.teachers.simulated import SimulatedTeacher
 
-__all__ = ["obstacle_task"]
+__all__ = ["obstacle_task", "true_state"]
+
+
+def true_state(env: gym.Env) -> tuple[float, float]:
+    """Where the robot truly is in the obstacle environment ``env`` (mm; it sees a noisy one)."""
+    x, y = env.unwrapped.true_state  # type: ignore[attr-defined]
+    return float(x), float(y)
 
 
 def obstacle_task(

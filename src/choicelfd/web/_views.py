@@ -15,6 +15,7 @@ from typing import TYPE_CHECKING, Any, ClassVar, Protocol
 import numpy as np
 
 from choicelfd.envs import domain
+from choicelfd.tasks.obstacle import true_state
 from choicelfd.web._png import encode_png
 
 if TYPE_CHECKING:
@@ -183,7 +184,7 @@ class ObstacleView(FrameView):
         """The page draws the world itself: any render mode will do."""
 
     def true_state(self, env: gym.Env) -> tuple[float, ...] | None:
-        return tuple(float(v) for v in env.unwrapped.true_state)  # type: ignore[attr-defined]
+        return true_state(env)
 
     def head(self, console: TeachingConsole) -> dict[str, Any]:
         return {"domain": self.task.name, "actions": list(self.names), "world": _WORLD}
