@@ -1,54 +1,27 @@
-"""The teaching console's web server: a small FastAPI app over a :class:`TeachingConsole`.
+"""The teaching console's web server: a small FastAPI app over a console.
 
 The server is the single source of truth; the page only draws what it is sent and posts the
-teacher's keys. It listens on 127.0.0.1 only. Endpoints (all JSON):
+teacher's keys. It listens on 127.0.0.1 only. Its routes, their JSON bodies and the one error
+shape (``{"error": {"status", "code", "message", "field"}}``) are documented in
+``docs/console-api.md``; a test checks that page against the routes of :func:`create_app`.
 
-=========================  ====================================================================
-``GET  /api/state``        everything the page shows (phase, robot, trajectory, request, counters)
-``GET  /api/map``          the policy over a grid: labels, where it would ask, demonstrations
-``GET  /api/records``      what the session file holds (demonstrations, steps, trials)
-``GET  /api/export``       the session as a ``choicelfd-trials`` JSON Lines library (a download)
-``POST /api/reset``        ``{}``: start a new trial
-``POST /api/step``         ``{}``: advance one step (the robot acts, or stops and asks)
-``POST /api/demonstrate``  ``{"action": "L", "request": "3-7"}``: answer the open request
-``POST /api/correct``      ``{"action": "R", "step": 41}``: correct the last autonomous step
-``POST /api/options``      ``{"enabled": false}``: switch option classes off (or on)
-=========================  ====================================================================
-
-The console of another task (:class:`~choicelfd.web.task_console.TaskConsole`: highway,
-MiniGrid, ...) has the same turns with the task's action names (``{"action": "LANE_LEFT", ...}``)
-and, instead of the map and the export, ``GET /api/frame``: the environment's current frame as a
-PNG (``image/png``); ``/api/state`` names the actions and their keys and gives the frame's URL.
-
-Every POST answers with the new state. Every error, whatever its cause, is a JSON reply of one
-shape, ``{"error": {"status": 422, "code": "unknown_action", "message": "...", "field":
-"action"}}`` (``field`` is null when no single field is to blame; long values in ``message`` are
-cut short), and changes nothing:
-
-* 400 ``malformed`` (not a JSON object, or a number or nesting too large to read),
-  ``unknown_field``, ``bad_host`` (a ``Host`` other than 127.0.0.1 or localhost);
-* 404 ``not_found``, 405 ``method_not_allowed``;
-* 409 for a message out of turn; 413 ``body_too_large`` for a body over
-  :data:`MAX_BODY_BYTES` (refused from its ``Content-Length``, or as soon as a streamed body
-  exceeds it, without reading the rest); 415 ``unsupported_media_type``;
-* 422 for a bad value (an unknown action) or a missing field;
-* 503 ``storage_failed`` when the session file cannot be written (a full disk): the request is
-  not acknowledged and everything stored before is kept; 500 ``internal_error`` for a bug.
-
-A demonstration or correction is committed to the session file before the reply is sent.
+Every error, whatever its cause, is answered in that shape and changes nothing; a demonstration
+or correction is committed to the session file before the reply is sent.
 """
 
 from __future__ import annotations
 
+import contextlib
 import json
 import logging
 import os
+import signal
 import socket
 import sqlite3
 import sys
 import threading
 import webbrowser
-from collections.abc import Callable, Mapping
+from collections.abc import Callable, Iterator, Mapping
 from importlib import resources
 from pathlib import Path
 from typing import Any
@@ -56,21 +29,23 @@ from typing import Any
 try:
     from fastapi import FastAPI, Request
     from fastapi.concurrency import run_in_threadpool
-    from fastapi.exceptions import RequestValidationError
     from fastapi.responses import FileResponse, JSONResponse, PlainTextResponse, Response
     from fastapi.staticfiles import StaticFiles
     from starlette.exceptions import HTTPException
     from starlette.types import Message, Receive, Scope, Send
+
+    from choicelfd.web._http import ConsoleH11Protocol, clip, error_body
 except ImportError as exc:  # pragma: no cover - only without the extra
     raise ImportError(
         "the teaching console needs the web extra: pip install 'choicelfd[web]'"
     ) from exc
 
 from choicelfd.tasks.base import Task
+from choicelfd.web._views import view_for
 from choicelfd.web.console import BadInput, ConsoleError, TeachingConsole
-from choicelfd.web.task_console import TaskConsole, open_console
+from choicelfd.web.launch import console_for, open_store
 
-__all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve"]
+__all__ = ["HOST", "MAX_BODY_BYTES", "create_app", "serve", "server_config"]
 
 logger = logging.getLogger(__name__)
 
@@ -80,20 +55,12 @@ HOST = "127.0.0.1"
 MAX_BODY_BYTES = 16 * 1024
 #: The host names the console answers to (a guard against DNS rebinding).
 ALLOWED_HOSTS = (HOST, "localhost")
-#: Longest text of an error reply's ``message`` and ``field``; longer ones are cut short.
-_MAX_ERROR_TEXT = 300
 
 _CODES = {400: "bad_request", 404: "not_found", 405: "method_not_allowed", 413: "body_too_large"}
 
 
 def _static_dir() -> Path:
     return Path(str(resources.files("choicelfd.web").joinpath("static")))
-
-
-def _clip(text: str) -> str:
-    if len(text) <= _MAX_ERROR_TEXT:
-        return text
-    return f"{text[:_MAX_ERROR_TEXT]}... ({len(text)} characters in all)"
 
 
 def _error_response(
@@ -103,16 +70,10 @@ def _error_response(
     field: str | None = None,
     headers: Mapping[str, str] | None = None,
 ) -> JSONResponse:
-    """The console's one error reply: ``{"error": {"status", "code", "message", "field"}}``."""
-    body = {
-        "error": {
-            "status": status,
-            "code": code,
-            "message": _clip(message),
-            "field": None if field is None else _clip(str(field)),
-        }
-    }
-    return JSONResponse(body, status_code=status, headers=headers)
+    """The console's one error reply (:func:`~choicelfd.web._http.error_body`) as a response."""
+    return JSONResponse(
+        error_body(status, code, message, field), status_code=status, headers=headers
+    )
 
 
 class _BodyTooLarge(BadInput):
@@ -135,24 +96,80 @@ def _header(scope: Scope, name: bytes) -> str | None:
     return None
 
 
+def _split_host(value: str) -> tuple[str, int | None] | None:
+    """``(host, port)`` of a ``Host`` header value (RFC 9110: ``host [":" port]``), or ``None``.
+
+    An IPv6 address is bracketed (``[::1]:8000``); a port is 1 to 5 digits, at most 65535.
+    """
+    if value.startswith("["):
+        end = value.find("]")
+        if end < 0:
+            return None
+        host, rest = value[: end + 1], value[end + 1 :]
+        if rest and not rest.startswith(":"):
+            return None
+        port = rest[1:] if rest else None
+    else:
+        host, sep, port_text = value.partition(":")
+        port = port_text if sep else None
+    if not host or any(c.isspace() or c in "/?#@" for c in host):
+        return None
+    if port is None:
+        return host.lower(), None
+    if not (port.isascii() and port.isdigit() and 1 <= len(port) <= 5 and int(port) <= 65535):
+        return None
+    return host.lower(), int(port)
+
+
+def _bad_host(value: str | None) -> JSONResponse:
+    got = "no Host header" if value is None else f"Host {clip(value)!r}"
+    return _error_response(
+        400,
+        "bad_host",
+        f"the console answers only to http://{HOST} or http://localhost (with the server's "
+        f"port); got {got}",
+        "host",
+    )
+
+
+def _check_origin(origin: str, host: tuple[str, int | None]) -> JSONResponse | None:
+    """Refuse a POST whose ``Origin`` is not the page's own (the server's scheme, host, port)."""
+    if origin.startswith("http://"):
+        other = _split_host(origin[len("http://") :])
+        if other is not None and (other[0], other[1] or 80) == (host[0], host[1] or 80):
+            return None
+    return _error_response(
+        403,
+        "bad_origin",
+        f"the console takes changes only from its own page (Origin http://{host[0]}"
+        f"{'' if host[1] is None else f':{host[1]}'} or none); got Origin {clip(origin)!r}",
+        "origin",
+    )
+
+
 def _screen(scope: Scope) -> JSONResponse | None:
-    """Refuse a request from its head alone: a foreign ``Host``, a too-large ``Content-Length``."""
-    host = (_header(scope, b"host") or "").split(":")[0]
-    if host not in ALLOWED_HOSTS:
-        return _error_response(
-            400,
-            "bad_host",
-            f"the console answers only to http://{HOST} or http://localhost; got Host {host!r}",
-            "host",
-        )
+    """Refuse a request from its head alone: a foreign ``Host``, a POST from another page's
+    ``Origin``, a too-large ``Content-Length``."""
+    value = _header(scope, b"host")
+    host = None if value is None else _split_host(value)
+    if host is None or host[0] not in ALLOWED_HOSTS:
+        return _bad_host(value)
+    origin = _header(scope, b"origin")
+    if origin is not None and scope.get("method") not in ("GET", "HEAD"):
+        refusal = _check_origin(origin, host)
+        if refusal is not None:
+            return refusal
     length = _header(scope, b"content-length")
     if length is not None:
-        if not (length.strip().isascii() and length.strip().isdigit()):
+        digits = length.strip()
+        if not (digits.isascii() and digits.isdigit()):
             return _error_response(
-                400, "bad_request", f"Content-Length must be a number of bytes; got {length!r}"
+                400,
+                "bad_request",
+                f"Content-Length must be a number of bytes; got {clip(length)!r}",
             )
-        if int(length) > MAX_BODY_BYTES:
-            exc = _BodyTooLarge(f"Content-Length {int(length)}")
+        if len(digits) > 18 or int(digits) > MAX_BODY_BYTES:
+            exc = _BodyTooLarge(f"Content-Length {clip(digits)}")
             return _error_response(
                 exc.status, exc.code, exc.message, headers={"Connection": "close"}
             )
@@ -204,17 +221,162 @@ def _internal_error() -> JSONResponse:
     )
 
 
-def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
-    """The FastAPI application serving ``console`` (the obstacle domain's, or a task's)."""
+Console = TeachingConsole
+
+
+class ConsoleStarting(ConsoleError):
+    """The console is not there (HTTP 503): it is still starting, or it failed to start."""
+
+    status = 503
+
+
+class _Starting:
+    """A console built in a thread while the server already serves the page.
+
+    A request that needs the console waits for it; if building it failed, the request is
+    answered 503 ``console_failed`` and the server is told to stop (:meth:`start`).
+    """
+
+    def __init__(self, page: str, build: Callable[[], Console]) -> None:
+        self.page = page
+        self._build = build
+        self._done = threading.Event()
+        self._console: Console | None = None
+        self.error: BaseException | None = None
+
+    @classmethod
+    def ready(cls, console: Console) -> _Starting:
+        """An already built console."""
+        out = cls(_page_of(console), lambda: console)
+        out._console = console
+        out._done.set()
+        return out
+
+    def start(self, on_failure: Callable[[], None]) -> None:
+        """Build the console in a thread; on failure log it and call ``on_failure``."""
+
+        def run() -> None:
+            try:
+                self._console = self._build()
+            except BaseException as exc:
+                self.error = exc
+                logger.error("the console could not start: %s", exc)
+                on_failure()
+            finally:
+                self._done.set()
+
+        threading.Thread(target=run, name="choicelfd-console", daemon=True).start()
+
+    def wait(self) -> Console | None:
+        """The console once built (``None`` if building it failed)."""
+        self._done.wait()
+        return self._console
+
+    async def get(self) -> Console:
+        """The console, waiting for it while it starts; raise if it failed to start."""
+        console = self._console if self._done.is_set() else await run_in_threadpool(self.wait)
+        if console is None:
+            raise ConsoleStarting(
+                "console_failed",
+                f"the console could not start ({self.error}); see the server's log",
+            )
+        return console
+
+
+def _page_of(console: Console) -> str:
+    return console.view.page
+
+
+def create_app(console: TeachingConsole | _Starting) -> FastAPI:
+    """The FastAPI application serving ``console`` (of the obstacle domain, or any task).
+
+    ``console`` may also be one still starting (see :func:`serve`): the page and its files are
+    served at once, and a request of the API waits until the console is there.
+    """
     app = _ConsoleApp(
         title="choicelfd teaching console", docs_url=None, redoc_url=None, openapi_url=None
     )
     static = _static_dir()
     app.mount("/static", StaticFiles(directory=static), name="static")
+    _add_error_handlers(app)
+    starting = console if isinstance(console, _Starting) else _Starting.ready(console)
+    get, page = starting.get, starting.page
+
+    @app.get("/", include_in_schema=False)
+    async def index() -> FileResponse:
+        return FileResponse(static / page, headers={"Cache-Control": "no-store"})
+
+    async def run(method: str, *args: Any) -> Any:
+        return await run_in_threadpool(getattr(await get(), method), *args)
+
+    async def export() -> PlainTextResponse:
+        return await _export(await get())
+
+    async def frame() -> Response:
+        png = await run("frame_png")
+        return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
+
+    app.add_api_route("/api/state", _read(run, "state"), methods=["GET"])
+    app.add_api_route("/api/records", _read(run, "records"), methods=["GET"])
+    app.add_api_route("/api/export", export, methods=["GET"])
+    if page == "index.html":
+        app.add_api_route("/api/map", _read(run, "policy_map"), methods=["GET"])
+    else:
+        app.add_api_route("/api/frame", frame, methods=["GET"])
+    for path, (fields, method) in _TURNS.items():
+        app.add_api_route(path, _turn(run, fields, method), methods=["POST"])
+    return app
+
+
+#: The POST routes: the fields of their JSON body, and the console's method they call with them.
+_TURNS: dict[str, tuple[tuple[str, ...], str]] = {
+    "/api/reset": ((), "reset"),
+    "/api/step": ((), "step"),
+    "/api/demonstrate": (("action", "request"), "demonstrate"),
+    "/api/correct": (("action", "step"), "correct"),
+    "/api/options": (("enabled",), "set_options"),
+}
+
+
+def _turn(
+    run: Callable[..., Any], fields: tuple[str, ...], method: str
+) -> Callable[[Request], Any]:
+    async def endpoint(request: Request) -> Any:
+        data = await _body(request, fields)
+        return await run(method, *(data[f] for f in fields))
+
+    return endpoint
+
+
+def _read(run: Callable[..., Any], method: str) -> Callable[[], Any]:
+    async def endpoint() -> Any:
+        return await run(method)
+
+    return endpoint
+
+
+async def _export(console: TeachingConsole) -> PlainTextResponse:
+    def dump() -> str:
+        try:
+            return console.library().dumps()
+        except ValueError as exc:  # no oracle: no valid actions to export
+            raise BadInput("cannot_export", str(exc), status=409) from None
+
+    text = await run_in_threadpool(dump)
+    name = console.store.path.with_suffix(".jsonl").name
+    return PlainTextResponse(
+        text,
+        media_type="application/x-ndjson",
+        headers={"Content-Disposition": f'attachment; filename="{name}"'},
+    )
+
+
+def _add_error_handlers(app: FastAPI) -> None:
+    """Answer every error in the one JSON shape."""
 
     @app.exception_handler(ConsoleError)
     async def _refused(request: Request, exc: ConsoleError) -> JSONResponse:
-        logger.info("refused %s %s: %s", request.method, request.url.path, _clip(exc.message))
+        logger.info("refused %s %s: %s", request.method, request.url.path, clip(exc.message))
         headers = {"Connection": "close"} if isinstance(exc, _BodyTooLarge) else None
         return _error_response(exc.status, exc.code, exc.message, exc.field, headers)
 
@@ -234,10 +396,6 @@ def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
             status, _CODES.get(status, f"http_{status}"), message, headers=exc.headers
         )
 
-    @app.exception_handler(RequestValidationError)
-    async def _invalid(request: Request, exc: RequestValidationError) -> JSONResponse:
-        return _error_response(422, "invalid", f"the request is not valid: {exc.errors()}")
-
     async def _storage_failed(request: Request, exc: Exception) -> JSONResponse:
         logger.error("storage failed on %s %s: %s", request.method, request.url.path, exc)
         return _error_response(
@@ -254,117 +412,60 @@ def create_app(console: TeachingConsole | TaskConsole) -> FastAPI:
     async def _bug(request: Request, exc: Exception) -> JSONResponse:
         return _internal_error()
 
-    async def body(request: Request, fields: tuple[str, ...]) -> dict[str, Any]:
-        """The JSON object of a POST, with only ``fields``; raises a ConsoleError otherwise."""
-        ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
-        if ctype != "application/json":
-            raise BadInput(
-                "unsupported_media_type",
-                f"send the message as JSON with Content-Type: application/json; got "
-                f"{ctype or 'no content type'!r}",
-                status=415,
-            )
-        raw = await request.body()
-        try:
-            data = (
-                json.loads(raw.decode("utf-8"), parse_constant=_no_constant) if raw.strip() else {}
-            )
-        except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
-            raise BadInput(
-                "malformed", f"the message is not valid JSON: {exc}", status=400
-            ) from None
-        except RecursionError:
-            raise BadInput(
-                "malformed", "the message is nested too deeply to read", status=400
-            ) from None
-        if not isinstance(data, dict):
-            raise BadInput(
-                "malformed",
-                f"the message must be a JSON object; got {type(data).__name__}",
-                status=400,
-            )
-        unknown = sorted(set(data) - set(fields))
-        if unknown:
-            expected = ", ".join(repr(f) for f in fields) or "no fields"
-            raise BadInput(
-                "unknown_field",
-                f"unexpected field {unknown[0]!r} in the message; expected {expected}",
-                unknown[0],
-                status=400,
-            )
-        for f in fields:
-            if f not in data:
-                raise BadInput("missing_field", f"the message needs the field {f!r}", f)
-        return data
 
-    async def run(fn: Callable[..., Any], *args: Any) -> Any:
-        return await run_in_threadpool(fn, *args)
+async def _body(request: Request, fields: tuple[str, ...]) -> dict[str, Any]:
+    """The JSON object of a POST, with only ``fields``; raises a ConsoleError otherwise."""
+    ctype = request.headers.get("content-type", "").split(";")[0].strip().lower()
+    if ctype != "application/json":
+        raise BadInput(
+            "unsupported_media_type",
+            f"send the message as JSON with Content-Type: application/json; got "
+            f"{ctype or 'no content type'!r}",
+            status=415,
+        )
+    data = _parse_json(await request.body())
+    unknown = sorted(set(data) - set(fields))
+    if unknown:
+        expected = ", ".join(repr(f) for f in fields) or "no fields"
+        raise BadInput(
+            "unknown_field",
+            f"unexpected field {unknown[0]!r} in the message; expected {expected}",
+            unknown[0],
+            status=400,
+        )
+    for f in fields:
+        if f not in data:
+            raise BadInput("missing_field", f"the message needs the field {f!r}", f)
+    return data
 
-    page = "index.html" if isinstance(console, TeachingConsole) else "task.html"
 
-    @app.get("/", include_in_schema=False)
-    async def index() -> FileResponse:
-        return FileResponse(static / page, headers={"Cache-Control": "no-store"})
+def _parse_json(raw: bytes) -> dict[str, Any]:
+    try:
+        data = json.loads(raw.decode("utf-8"), parse_constant=_no_constant) if raw.strip() else {}
+    except (UnicodeDecodeError, ValueError) as exc:  # JSONDecodeError is a ValueError
+        raise BadInput("malformed", f"the message is not valid JSON: {exc}", status=400) from None
+    except RecursionError:
+        raise BadInput(
+            "malformed", "the message is nested too deeply to read", status=400
+        ) from None
+    if not isinstance(data, dict):
+        raise BadInput(
+            "malformed", f"the message must be a JSON object; got {type(data).__name__}", status=400
+        )
+    return data
 
-    @app.get("/api/state")
-    async def get_state() -> Any:
-        return await run(console.state)
 
-    @app.get("/api/records")
-    async def get_records() -> Any:
-        return await run(console.records)
+def server_config(app: FastAPI) -> Any:
+    """uvicorn's configuration of the console's server (``uvicorn.Config``).
 
-    if isinstance(console, TeachingConsole):
-        obstacle = console
+    Its HTTP protocol is :class:`~choicelfd.web._http.ConsoleH11Protocol`, so that even a request
+    uvicorn cannot parse is answered in the console's JSON error shape.
+    """
+    import uvicorn
 
-        @app.get("/api/map")
-        async def get_map() -> Any:
-            return await run(obstacle.policy_map)
-
-        @app.get("/api/export")
-        async def get_export() -> PlainTextResponse:
-            text = await run(lambda: obstacle.store.to_library().dumps())
-            name = obstacle.store.path.with_suffix(".jsonl").name
-            return PlainTextResponse(
-                text,
-                media_type="application/x-ndjson",
-                headers={"Content-Disposition": f'attachment; filename="{name}"'},
-            )
-
-    else:
-        task_console = console
-
-        @app.get("/api/frame")
-        async def get_frame() -> Response:
-            png = await run(task_console.frame_png)
-            return Response(png, media_type="image/png", headers={"Cache-Control": "no-store"})
-
-    @app.post("/api/reset")
-    async def post_reset(request: Request) -> Any:
-        await body(request, ())
-        return await run(console.reset)
-
-    @app.post("/api/step")
-    async def post_step(request: Request) -> Any:
-        await body(request, ())
-        return await run(console.step)
-
-    @app.post("/api/demonstrate")
-    async def post_demonstrate(request: Request) -> Any:
-        data = await body(request, ("action", "request"))
-        return await run(console.demonstrate, data["action"], data["request"])
-
-    @app.post("/api/correct")
-    async def post_correct(request: Request) -> Any:
-        data = await body(request, ("action", "step"))
-        return await run(console.correct, data["action"], data["step"])
-
-    @app.post("/api/options")
-    async def post_options(request: Request) -> Any:
-        data = await body(request, ("enabled",))
-        return await run(console.set_options, data["enabled"])
-
-    return app
+    return uvicorn.Config(
+        app, http=ConsoleH11Protocol, log_level="warning", access_log=False, lifespan="off"
+    )
 
 
 def _no_constant(name: str) -> Any:
@@ -423,27 +524,69 @@ def serve(
         Root seed of a new session (ignored when resuming one).
     announce : callable, optional
         Called with the page's address once the server listens (the CLI prints it).
+
+    Notes
+    -----
+    The session file is opened (and refused, if it cannot be used) before the server listens;
+    the page is then served at once, while the console is built: the domain's environment and
+    the policy refitted on the stored demonstrations. A request of the API waits for it. What
+    the first page waits for is measured in ``benchmarks/console_startup.py``.
     """
     import uvicorn
 
     _check_port(port)
-    # Refused first when another server holds the session, or the domain's extra is missing.
-    console = open_console(session, domain=domain, task=task, seed=seed)
-    sock: socket.socket | None = None
+    # The console renders frames for the page and never opens a window: without a display,
+    # SDL (pygame, under highway-env) would look for one and print an error that is not one.
+    os.environ.setdefault("SDL_VIDEODRIVER", "offscreen")
+    with _sigterm_as_interrupt():
+        # Refused first when another server holds the session, or the domain's extra is missing.
+        store, chosen = open_store(session, domain=domain, task=task, seed=seed)
+        starting = _Starting(view_for(chosen).page, lambda: console_for(store, chosen))
+        sock: socket.socket | None = None
+        try:
+            sock = _bind(port)
+            server = uvicorn.Server(server_config(create_app(starting)))
+            # The page is served from here on; the console (the environment, and the policy
+            # refitted on the stored demonstrations) is built meanwhile.
+            starting.start(on_failure=lambda: setattr(server, "should_exit", True))
+            url = f"http://{HOST}:{sock.getsockname()[1]}/"
+            if announce is not None:
+                announce(url)
+            if open_browser:
+                threading.Timer(0.5, webbrowser.open, args=(url,)).start()
+            server.run(sockets=[sock])
+            if starting.error is not None:
+                raise starting.error
+        finally:
+            _close(starting, store, sock)
+
+
+def _close(starting: _Starting, store: Any, sock: socket.socket | None) -> None:
+    """Close the console (once built: a trial left running is stored as interrupted), then its
+    session file and the socket."""
     try:
-        sock = _bind(port)
-        app = create_app(console)
-        url = f"http://{HOST}:{sock.getsockname()[1]}/"
-        if announce is not None:
-            announce(url)
-        if open_browser:
-            threading.Timer(0.5, webbrowser.open, args=(url,)).start()
-        config = uvicorn.Config(app, log_level="warning", access_log=False, lifespan="off")
-        uvicorn.Server(config).run(sockets=[sock])
-    finally:
-        if isinstance(console, TaskConsole):
+        console = starting.wait()
+        if console is not None:
             console.close()
-        console.store.close()
+    finally:
+        store.close()
         if sock is not None:
             sock.close()
         sys.stdout.flush()
+
+
+@contextlib.contextmanager
+def _sigterm_as_interrupt() -> Iterator[None]:
+    """Within, SIGTERM stops the server as Ctrl-C does (``KeyboardInterrupt``, then clean-up).
+
+    uvicorn stops gracefully on SIGTERM, then raises the signal again with the handler it found;
+    with the default one the process would die there, before the session is closed.
+    """
+    if threading.current_thread() is not threading.main_thread():
+        yield
+        return
+    previous = signal.signal(signal.SIGTERM, signal.default_int_handler)
+    try:
+        yield
+    finally:
+        signal.signal(signal.SIGTERM, previous)
