@@ -3,7 +3,7 @@
 There is one library of recorded trials, :class:`~choicelfd.data.TrialLibrary`, for any task.
 :class:`TaskLibrary` holds one, built from plain mappings (one per trial), and gives its trials
 back as :class:`TaskTrial` records: the interface :func:`choicelfd.teachers.record_task_library`
-and the Table I protocol on a task (:class:`~choicelfd.experiments.TaskTable1Config`) were
+and the Table I protocol on a task (:class:`~choicelfd.experiments.Table1Config`) were
 written against. It adds no storage of its own: its :attr:`~TaskLibrary.library` saves and loads
 as any library does.
 """

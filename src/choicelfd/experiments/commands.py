@@ -310,7 +310,7 @@ def _run_domain_table1(args: argparse.Namespace) -> int:
     """``choicelfd reproduce --domain NAME``: the Table I protocol on a third-party task."""
     from choicelfd._extras import available, install_hint, require
     from choicelfd.experiments import domains
-    from choicelfd.experiments.table1 import TaskTable1Config, run_table1
+    from choicelfd.experiments.table1 import Table1Config, run_table1
 
     start = time.perf_counter()
     require("highway_env" if args.domain == "highway" else "minigrid", "--domain")
@@ -335,7 +335,7 @@ def _run_domain_table1(args: argparse.Namespace) -> int:
             file=sys.stderr,
         )
     task = domains.domain_task(args.domain)
-    config = TaskTable1Config(
+    config = Table1Config(
         task,
         seed=args.seed,
         evaluations=args.evaluations,

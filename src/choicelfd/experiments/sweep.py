@@ -102,7 +102,7 @@ def run_sweep(
     grid = DEFAULT_GRID if grid is None else grid
     fields = set(Table1Config.__dataclass_fields__)
     for name in grid:
-        if name not in fields or name in ("seed", "evaluations", "trials"):
+        if name not in fields or name in ("task", "seed", "evaluations", "trials"):
             raise ValueError(
                 f"grid parameter {name!r} is not a sweepable Table1Config field; "
                 f"expected some of {sorted(DEFAULT_GRID)}"

@@ -8,8 +8,9 @@ the learner decides at each recorded state:
 
 * a request for help is answered with the recorded action (**CE**);
 * an autonomous action the teacher rejects is corrected with the recorded action (**CD**). The
-  lenient teacher rejects an action outside the step's valid set (the oracle's verdict, recorded
-  with the trial); the strict one rejects any action but the recorded one (ALGORITHM.md section 7);
+  lenient teacher rejects an action outside the step's tolerated set (the oracle's verdict,
+  recorded with the trial); the strict one rejects any action but the recorded one
+  (ALGORITHM.md section 7);
 * **OR** counts the demonstrations given where more than one action is valid (the regions of
   equivalent choice the paper circles in Fig. 5).
 
@@ -20,17 +21,16 @@ without requesting additional demonstrations"); that pass also gives the share o
 and the share of the autonomous actions the teacher would have rejected. Finally each policy walks
 the simulator alone (:mod:`choicelfd.experiments.closed_loop`).
 
-The same protocol runs on any :class:`~choicelfd.tasks.Task` with an oracle
-(:class:`TaskTable1Config`): the library is recorded with the task's own teacher
-(:func:`~choicelfd.teachers.record_task_library`), both arms are the library's default
-:class:`~choicelfd.ConfidencePolicy` (CE with ``options=None``) bound to the task's binding
-actions, the lenient teacher rejects an action outside the step's tolerated set, and the final
-policies run alone in the task's environment (:func:`~choicelfd.tasks.run_alone`), which also
-counts their wrong actions there. :class:`Table1Config` is the paper's obstacle domain.
+:class:`Table1Config` runs the protocol over a :class:`~choicelfd.tasks.Task` with an oracle:
+the paper's obstacle domain by default, with the paper's method, recording, closed-loop check
+and published table, or any other task (``Table1Config(task)``), whose library its own teacher
+records (:func:`~choicelfd.teachers.record_task_library`), whose arms are the library's default
+:class:`~choicelfd.ConfidencePolicy` bound to its binding actions, and whose final policies run
+alone in its environment (:func:`~choicelfd.tasks.run_alone`), which also counts their wrong
+actions there.
 
-This module holds no algorithm: it wires :class:`~choicelfd.CBALearner`,
-:class:`~choicelfd.teachers.ReplayTeacher` and the recorded library together and does the
-statistics.
+This module holds no algorithm: it wires :class:`~choicelfd.CBALearner` and a teacher answering
+from the recorded trials together and does the statistics.
 """
 
 from __future__ import annotations
@@ -38,15 +38,15 @@ from __future__ import annotations
 import logging
 import math
 import time
-from collections.abc import Callable, Hashable, Mapping, Sequence
-from dataclasses import asdict, dataclass, field
-from typing import Any, Protocol
+from collections.abc import Hashable, Mapping, Sequence
+from dataclasses import dataclass, field
+from typing import Any
 
 import numpy as np
 from sklearn.base import BaseEstimator, clone
 
 from choicelfd.commitment import Episode
-from choicelfd.data.library import TrialLibrary
+from choicelfd.data.library import Step, TrialLibrary
 from choicelfd.data.task_library import TaskLibrary
 from choicelfd.envs import Action, tolerated_actions
 from choicelfd.experiments.closed_loop import run_closed_loop
@@ -56,7 +56,6 @@ from choicelfd.policy import ConfidencePolicy
 from choicelfd.presets import paper_policy
 from choicelfd.tasks import Task, obstacle_task, run_alone, run_on_teacher
 from choicelfd.teachers.recording import record_library, record_task_library
-from choicelfd.teachers.replay import ReplayTeacher
 
 __all__ = [
     "ARMS",
@@ -133,101 +132,158 @@ def _check_int(value: Any, name: str, minimum: int) -> int:
     return int(value)
 
 
-def _noop(k: int) -> None:
-    """A trial view's ``seek`` for a teacher that finds the step by its state."""
-
-
 @dataclass(frozen=True)
 class _TrialView:
-    """One recorded trial as the protocol replays it, whatever the domain.
+    """One recorded trial as the protocol replays it, whatever the task.
 
     ``teacher`` answers the learner at the trial's states (``seek(k)`` tells it the step about
-    to be replayed), ``rejects(k, action)`` is whether the replaying teacher corrects ``action``
-    at step ``k``.
+    to be replayed), ``rejects(k, action)`` is whether it corrects ``action`` at step ``k``.
     """
 
     states: np.ndarray
     actions: tuple[Hashable, ...]
     n_valid: tuple[int, ...]
-    teacher: Any
-    rejects: Callable[[int, Hashable], bool]
-    seek: Callable[[int], None] = _noop
+    teacher: _StepTeacher
+
+    def seek(self, k: int) -> None:
+        """Tell the teacher that step ``k`` is replayed next."""
+        self.teacher.k = k
+
+    def rejects(self, k: int, action: Hashable) -> bool:
+        """Whether the replaying teacher corrects ``action`` at step ``k``."""
+        return self.teacher.rejects(k, action)
 
 
-class _Protocol(Protocol):
-    """What :func:`evaluate_order` needs from a configuration (both Table I configurations)."""
+class _StepTeacher:
+    """Answers a learner replaying a recorded trial, at the step it is told (``seek``).
 
-    @property
-    def strictness(self) -> str: ...
-    @property
-    def closed_loop_episodes(self) -> int: ...
-    @property
-    def heldout_episodes(self) -> int: ...
-    @property
-    def actions(self) -> tuple[Hashable, ...]: ...
-    @property
-    def paper(self) -> dict[str, dict[str, Any]] | None: ...
-    def policy(self, arm: str, random_state: int) -> ConfidencePolicy: ...
-    def trial_view(self, library: Any, i: int) -> _TrialView: ...
-    def closed_loop(
-        self, policy: ConfidencePolicy, library: Any, seed: int
-    ) -> tuple[float, dict[str, int], float | None]: ...
-    def heldout_task(self, library: Any) -> Task: ...
-    def heldout_seed(self) -> int: ...
-    def record(self) -> Any: ...
-    def describe(self) -> str: ...
-    def to_dict(self) -> dict[str, Any]: ...
+    States can repeat within a trial (a grid world's), so the step is told rather than searched
+    for; the state asked about is checked against the recorded one. The lenient teacher
+    corrects an action outside the step's tolerated set, the strict one any action but the
+    recorded one (ALGORITHM.md section 7).
+    """
+
+    def __init__(
+        self,
+        index: int,
+        states: np.ndarray,
+        actions: tuple[Hashable, ...],
+        tolerated: tuple[frozenset[Hashable], ...],
+        strictness: str,
+    ) -> None:
+        self.index = index
+        self.states = states
+        self.actions = actions
+        self.tolerated = tolerated
+        self.strictness = strictness
+        self.k = 0
+
+    def reset(self) -> None:
+        self.k = 0
+
+    def _check(self, state: Any) -> None:
+        if not np.array_equal(np.asarray(state, dtype=np.float64), self.states[self.k]):
+            raise ValueError(f"asked about a state that is not step {self.k} of trial {self.index}")
+
+    def rejects(self, k: int, action: Hashable) -> bool:
+        if self.strictness == "lenient":
+            return action not in self.tolerated[k]
+        return bool(action != self.actions[k])
+
+    def demonstrate(self, state: Any) -> Hashable:
+        self._check(state)
+        return self.actions[self.k]
+
+    def correct(self, state: Any, action: Hashable) -> Hashable | None:
+        self._check(state)
+        return self.actions[self.k] if self.rejects(self.k, action) else None
+
+
+#: The parameters that only the paper's obstacle domain (``task=None``) has, with their defaults.
+_PAPER_ONLY: dict[str, Any] = {
+    "distance_multiplier": 1.0,
+    "option_scale": 1.5,
+    "sensor_noise": None,
+    "inconsistency": 1.0,
+}
 
 
 @dataclass(frozen=True)
 class Table1Config:
-    """Everything that defines a run of the Table I experiment.
+    """Everything that defines a run of the Table I experiment, over a task.
+
+    The protocol is the same on every :class:`~choicelfd.tasks.Task` with an oracle: the
+    library is recorded by the task's teacher, both arms replay it, and the final policies are
+    judged alone and on held-out teacher trials. ``task=None`` is the paper's obstacle domain
+    (:func:`~choicelfd.tasks.obstacle_task`) with the paper's specifics: both arms are
+    :func:`~choicelfd.paper_policy` (``distance_multiplier``, ``option_scale``), the library is
+    :func:`~choicelfd.teachers.record_library` (``sensor_noise``, ``inconsistency``), the
+    closed-loop check succeeds past the post without collision or oscillation
+    (:func:`~choicelfd.experiments.run_closed_loop`), and the paper's Table I is printed beside
+    ours. On any other task both arms are the library's default
+    :class:`~choicelfd.ConfidencePolicy`, the library is
+    :func:`~choicelfd.teachers.record_task_library`, and the final policies run alone in the
+    task's environment (:func:`~choicelfd.tasks.run_alone`), which also counts their wrong
+    actions there.
 
     Parameters
     ----------
+    task : Task or None, default None
+        The domain: its environment, teacher and oracle (``valid_actions`` is required).
+        ``None``: the paper's obstacle domain, built from ``strictness``, ``sensor_noise`` and
+        ``inconsistency``.
     seed : int, default 0
-        Root seed: the library is ``record_library(trials, seed)`` and evaluation ``e`` draws
-        its order and its policies' seeds from ``SeedSequence([seed, ...], spawn_key=(e,))``.
+        Root seed: the library is recorded with it (trial ``i`` from
+        ``SeedSequence(seed, spawn_key=(i,))``) and evaluation ``e`` draws its order and its
+        policies' seeds from ``SeedSequence([seed, ...], spawn_key=(e,))``.
     evaluations : int, default 20
         Random trial orders per arm (the paper: 20).
     trials : int, default 50
         Trials in the library (the paper: 50).
-    distance_multiplier : float or None, default 1.0
-        The policy's novelty test (ALGORITHM.md section 3); ``None`` switches it off.
-    option_scale : float, default 1.5
-        The option finder's linking radius in mean nearest-neighbour distances (whichever
-        finder ``policy_params`` choose).
     strictness : {"lenient", "strict"}, default "lenient"
-        What the replaying teacher corrects (ALGORITHM.md section 7).
-    sensor_noise : float or None, default None
-        The environment's vision noise per unit distance; ``None`` keeps the domain's default.
-    inconsistency : float, default 1.0
-        How arbitrary the recording teacher's choices are (1: the paper's teacher).
+        What the replaying teacher corrects (ALGORITHM.md section 7): an autonomous action
+        outside the step's tolerated set (the valid set unless the task tolerates more), or any
+        action but the recorded one.
     closed_loop_episodes : int, default 20
-        Episodes each final policy walks alone; 0 skips the closed-loop check.
+        Episodes each final policy runs alone; 0 skips the closed-loop check.
     heldout_episodes : int, default 20
         Held-out teacher trials (recorded live, with a seed of their own, never trained on) on
         which every final policy's offered choices are judged against the oracle's valid
         actions (:func:`~choicelfd.tasks.run_on_teacher`); 0 skips it.
     policy_params : tuple of (str, value) pairs, default ()
-        :meth:`~choicelfd.ConfidencePolicy.set_params` arguments applied to
-        :func:`~choicelfd.paper_policy`, the same for both arms (for instance
-        ``(("options__members", "conflict"),)`` or ``(("options", InseparableOptions()),)``).
+        :meth:`~choicelfd.ConfidencePolicy.set_params` arguments applied to both arms' policy
+        (for instance ``(("options__members", "conflict"),)``,
+        ``(("options", InseparableOptions()),)`` or a ``classifier=``).
+    distance_multiplier : float or None, default 1.0
+        The paper's domain only: the policy's novelty test (ALGORITHM.md section 3); ``None``
+        switches it off.
+    option_scale : float, default 1.5
+        The paper's domain only: the option finder's linking radius in mean nearest-neighbour
+        distances (whichever finder ``policy_params`` choose).
+    sensor_noise : float or None, default None
+        The paper's domain only: the environment's vision noise per unit distance; ``None``
+        keeps the domain's default.
+    inconsistency : float, default 1.0
+        The paper's domain only: how arbitrary the recording teacher's choices are (1: the
+        paper's teacher).
     """
 
+    task: Task | None = None
     seed: int = 0
     evaluations: int = 20
     trials: int = 50
-    distance_multiplier: float | None = 1.0
-    option_scale: float = 1.5
     strictness: str = "lenient"
-    sensor_noise: float | None = None
-    inconsistency: float = 1.0
     closed_loop_episodes: int = 20
     heldout_episodes: int = 20
     policy_params: tuple[tuple[str, Any], ...] = ()
+    distance_multiplier: float | None = 1.0
+    option_scale: float = 1.5
+    sensor_noise: float | None = None
+    inconsistency: float = 1.0
 
     def __post_init__(self) -> None:
+        if self.task is not None:
+            _check_task(self)
         _check_int(self.seed, "seed", 0)
         _check_int(self.evaluations, "evaluations", 1)
         _check_int(self.trials, "trials", 1)
@@ -236,88 +292,71 @@ class Table1Config:
         scale = self.option_scale
         if isinstance(scale, bool) or not isinstance(scale, (int, float)) or not scale > 0:
             raise ValueError(f"option_scale must be a positive number; got {scale!r}")
-        _check_strictness_and_policy(self)
+        if self.strictness not in _STRICTNESS:
+            raise ValueError(f"strictness must be one of {_STRICTNESS}; got {self.strictness!r}")
+        object.__setattr__(self, "policy_params", tuple(tuple(p) for p in self.policy_params))
+        for pair in self.policy_params:
+            if len(pair) != 2 or not isinstance(pair[0], str):
+                raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
+        # The CE-Opt policy built once: a parameter the policy refuses fails here, not in a worker.
+        self.policy("CE-Opt", 0)._validate_params()
+
+    @property
+    def is_paper(self) -> bool:
+        """Whether this is the paper's obstacle domain (``task=None``)."""
+        return self.task is None
+
+    @property
+    def domain(self) -> Task:
+        """The task the protocol runs over: ``task``, or the paper's obstacle domain."""
+        if self.task is not None:
+            return self.task
+        return obstacle_task(
+            env_kwargs=_env_kwargs(self.sensor_noise),
+            strictness=self.strictness,
+            inconsistency=self.inconsistency,
+        )
+
+    @property
+    def actions(self) -> tuple[Hashable, ...]:
+        """The task's actions (the obstacle domain's F, L, R)."""
+        return tuple(Action) if self.task is None else tuple(self.task.actions)
+
+    @property
+    def paper(self) -> dict[str, dict[str, Any]] | None:
+        """The paper's Table I, printed beside ours (``None`` on another task)."""
+        return PAPER if self.task is None else None
 
     def policy(self, arm: str, random_state: int) -> ConfidencePolicy:
-        """The unfitted policy of ``arm`` ("CE" or "CE-Opt"): the paper's unless told otherwise."""
+        """The unfitted policy of ``arm`` ("CE" or "CE-Opt"), bound to the task's binding actions.
+
+        The paper's :func:`~choicelfd.paper_policy` in its domain, the library's default
+        :class:`~choicelfd.ConfidencePolicy` on another task; ``policy_params`` on top.
+        """
         if arm not in ARMS:
             raise ValueError(f"arm must be one of {ARMS}; got {arm!r}")
-        # Only the sidesteps bind a commitment in this domain (ALGORITHM.md section 4).
-        policy = paper_policy(distance_multiplier=self.distance_multiplier)
-        policy.set_params(commitment__actions=(Action.L, Action.R))
+        if self.task is None:
+            policy = paper_policy(distance_multiplier=self.distance_multiplier)
+        else:
+            policy = ConfidencePolicy()
         if self.policy_params:
             # Parts are cloned: one configuration's object is never mutated by another's run.
             params = {
                 k: clone(v) if isinstance(v, BaseEstimator) else v for k, v in self.policy_params
             }
             policy.set_params(**params)
-        if policy.options is not None:
+        if self.task is None and policy.options is not None:
             policy.set_params(options__scale=self.option_scale)
+        # Only the binding actions commit (the obstacle domain's sidesteps; ALGORITHM.md 4).
+        policy = self.domain.with_commitment(policy)
         if arm == "CE":
             policy.set_params(options=None)
         return policy.set_params(random_state=random_state)
 
-    def heldout_task(self, library: TrialLibrary) -> Task:
-        """The obstacle task whose live teacher gives the held-out trials."""
-        return obstacle_task(
-            env_kwargs=dict(library.config.get("env_kwargs", {})),
-            strictness=self.strictness,
-            inconsistency=self.inconsistency,
-        )
-
-    def heldout_seed(self) -> int:
-        """The held-out trials' seed: the same for every evaluation and both arms (paired)."""
-        return int(np.random.SeedSequence([self.seed, _HELDOUT_ENTROPY]).generate_state(1)[0])
-
-    @property
-    def actions(self) -> tuple[Hashable, ...]:
-        """The domain's actions, F, L, R."""
-        return tuple(Action)
-
-    @property
-    def paper(self) -> dict[str, dict[str, Any]]:
-        """The paper's Table I, printed beside ours."""
-        return PAPER
-
-    def trial_view(self, library: TrialLibrary, i: int) -> _TrialView:
-        """Trial ``i`` of ``library`` with its :class:`~choicelfd.teachers.ReplayTeacher`."""
-        trial = library[i]
-        steps = trial.steps
-        strictness = self.strictness
-        return _TrialView(
-            states=np.array([s.state for s in steps], dtype=np.float64).reshape(-1, 2),
-            actions=tuple(s.action for s in steps),
-            n_valid=tuple(s.n_valid for s in steps),
-            teacher=ReplayTeacher(trial, strictness=strictness),  # type: ignore[arg-type]
-            rejects=lambda k, action: _rejects(strictness, steps[k], action),
-        )
-
-    def closed_loop(
-        self, policy: ConfidencePolicy, library: TrialLibrary, seed: int
-    ) -> tuple[float, dict[str, int], float | None]:
-        """The policy alone in the obstacle domain: success rate, counts, no wrong share."""
-        env_kwargs = dict(library.config.get("env_kwargs", {}))
-        res = run_closed_loop(policy, self.closed_loop_episodes, seed, env_kwargs=env_kwargs)
-        closed = {
-            "episodes": res.episodes,
-            "successes": res.successes,
-            "collisions": res.collisions,
-            "oscillations": res.oscillations,
-            "timeouts": res.timeouts,
-            "unconfident_steps": res.unconfident_steps,
-            "steps": res.steps,
-        }
-        return res.success_rate, closed, None
-
-    def describe(self) -> str:
-        """The configuration's knobs, for the printed report."""
-        return (
-            f"seed={self.seed}, teacher={self.strictness}, "
-            f"distance_multiplier={self.distance_multiplier}, option_scale={self.option_scale}"
-        )
-
-    def record(self) -> TrialLibrary:
-        """Record the library this configuration replays."""
+    def record(self) -> TrialLibrary | TaskLibrary:
+        """Record the library this configuration replays, with the task's teacher."""
+        if self.task is not None:
+            return record_task_library(self.task, self.trials, self.seed)
         return record_library(
             self.trials,
             self.seed,
@@ -326,185 +365,58 @@ class Table1Config:
             inconsistency=self.inconsistency,
         )
 
-    def to_dict(self) -> dict[str, Any]:
-        """The configuration as plain JSON-ready data."""
-        out = asdict(self)
-        out["policy_params"] = {k: _jsonable(v) for k, v in self.policy_params}
-        return out
-
-
-def _check_strictness_and_policy(config: Any) -> None:
-    """Check a configuration's teacher strictness and policy parameters (tuple-ing the latter).
-
-    It builds the CE-Opt policy once, so a parameter the policy refuses fails here, not in a
-    worker.
-    """
-    if config.strictness not in _STRICTNESS:
-        raise ValueError(f"strictness must be one of {_STRICTNESS}; got {config.strictness!r}")
-    object.__setattr__(config, "policy_params", tuple(tuple(p) for p in config.policy_params))
-    for pair in config.policy_params:
-        if len(pair) != 2 or not isinstance(pair[0], str):
-            raise ValueError(f"policy_params must be (name, value) pairs; got {pair!r}")
-    config.policy("CE-Opt", 0)._validate_params()
-
-
-def _jsonable(value: Any) -> Any:
-    if isinstance(value, (bool, int, float, str)) or value is None:
-        return value
-    if isinstance(value, (list, tuple, set, frozenset)):
-        return [_jsonable(v) for v in value]
-    return str(value)
-
-
-class _StepTeacher:
-    """Answers a learner replaying a recorded task trial, at the step it is told (``seek``).
-
-    Grid states can repeat within a trial, so the step is told rather than searched for; the
-    state asked about is checked against the recorded one.
-    """
-
-    def __init__(self, trial: Any, strictness: str) -> None:
-        self.trial = trial
-        self.strictness = strictness
-        self.k = 0
-
-    def seek(self, k: int) -> None:
-        self.k = k
-
-    def reset(self) -> None:
-        self.k = 0
-
-    def _check(self, state: Any) -> None:
-        if not np.array_equal(np.asarray(state, dtype=np.float64), self.trial.states[self.k]):
-            raise ValueError(
-                f"asked about a state that is not step {self.k} of trial {self.trial.index}"
-            )
-
-    def rejects(self, k: int, action: Hashable) -> bool:
-        if self.strictness == "lenient":
-            return action not in self.trial.tolerated_actions[k]
-        return bool(action != self.trial.actions[k])
-
-    def demonstrate(self, state: Any) -> Hashable:
-        self._check(state)
-        return self.trial.actions[self.k]
-
-    def correct(self, state: Any, action: Hashable) -> Hashable | None:
-        self._check(state)
-        return self.trial.actions[self.k] if self.rejects(self.k, action) else None
-
-
-@dataclass(frozen=True)
-class TaskTable1Config:
-    """The Table I protocol on any :class:`~choicelfd.tasks.Task` with an oracle.
-
-    Parameters
-    ----------
-    task : Task
-        The domain: its environment, teacher and oracle (``valid_actions`` is required).
-    seed : int, default 0
-        Root seed: the library is ``record_task_library(task, trials, seed)``; evaluations and
-        held-out trials draw from it as :class:`Table1Config`'s do.
-    evaluations : int, default 20
-        Random trial orders per arm.
-    trials : int, default 50
-        Trials in the library.
-    strictness : {"lenient", "strict"}, default "lenient"
-        The replaying teacher corrects an autonomous action outside the step's tolerated set
-        (the valid set unless the task tolerates more), or any action but the recorded one.
-    closed_loop_episodes : int, default 20
-        Episodes each final policy runs alone in the task's environment; 0 skips them.
-    heldout_episodes : int, default 20
-        Held-out teacher trials judging each final policy's choices; 0 skips them.
-    policy_params : tuple of (str, value) pairs, default ()
-        :meth:`~choicelfd.ConfidencePolicy.set_params` arguments applied to the default
-        ``ConfidencePolicy()`` of both arms (a ``classifier=``, say).
-    """
-
-    task: Task
-    seed: int = 0
-    evaluations: int = 20
-    trials: int = 50
-    strictness: str = "lenient"
-    closed_loop_episodes: int = 20
-    heldout_episodes: int = 20
-    policy_params: tuple[tuple[str, Any], ...] = ()
-
-    def __post_init__(self) -> None:
-        if not isinstance(self.task, Task):
-            raise TypeError(f"task must be a choicelfd.tasks.Task; got {type(self.task).__name__}")
-        if self.task.valid_actions is None:
-            raise ValueError(
-                f"task {self.task.name!r} has no oracle (valid_actions): the Table I protocol "
-                "corrects and judges against the valid actions of every recorded step"
-            )
-        _check_int(self.seed, "seed", 0)
-        _check_int(self.evaluations, "evaluations", 1)
-        _check_int(self.trials, "trials", 1)
-        _check_int(self.closed_loop_episodes, "closed_loop_episodes", 0)
-        _check_int(self.heldout_episodes, "heldout_episodes", 0)
-        _check_strictness_and_policy(self)
-
-    @property
-    def actions(self) -> tuple[Hashable, ...]:
-        """The task's actions."""
-        return tuple(self.task.actions)
-
-    @property
-    def paper(self) -> None:
-        """No published table to print beside ours."""
-        return None
-
-    def policy(self, arm: str, random_state: int) -> ConfidencePolicy:
-        """The unfitted policy of ``arm``: the library's default, bound to the task's actions."""
-        if arm not in ARMS:
-            raise ValueError(f"arm must be one of {ARMS}; got {arm!r}")
-        policy = ConfidencePolicy()
-        if self.policy_params:
-            params = {
-                k: clone(v) if isinstance(v, BaseEstimator) else v for k, v in self.policy_params
-            }
-            policy.set_params(**params)
-        policy = self.task.with_commitment(policy)
-        if arm == "CE":
-            policy.set_params(options=None)
-        return policy.set_params(random_state=random_state)
-
-    def record(self) -> TaskLibrary:
-        """Record the library this configuration replays, with the task's teacher."""
-        return record_task_library(self.task, self.trials, self.seed)
-
-    def trial_view(self, library: TaskLibrary, i: int) -> _TrialView:
+    def trial_view(self, library: TrialLibrary | TaskLibrary, i: int) -> _TrialView:
         """Trial ``i`` of ``library`` with a teacher answering from it."""
-        trial = library[i]
-        teacher = _StepTeacher(trial, self.strictness)
-        return _TrialView(
-            states=trial.states,
-            actions=trial.actions,
-            n_valid=tuple(int(n) for n in trial.n_valid),
-            teacher=teacher,
-            rejects=teacher.rejects,
-            seek=teacher.seek,
-        )
+        trial = _trials(library)[i]
+        steps = trial.steps
+        tolerated = tuple(_tolerated(s, self.task is None) for s in steps)
+        actions = tuple(s.action for s in steps)
+        states = trial.states
+        teacher = _StepTeacher(trial.index, states, actions, tolerated, self.strictness)
+        return _TrialView(states, actions, tuple(s.n_valid for s in steps), teacher)
 
     def closed_loop(
-        self, policy: ConfidencePolicy, library: TaskLibrary, seed: int
+        self, policy: ConfidencePolicy, library: TrialLibrary | TaskLibrary, seed: int
     ) -> tuple[float, dict[str, int], float | None]:
-        """The policy alone in the task's environment: success, counts, wrong-action share."""
-        res = run_alone(policy, self.task, self.closed_loop_episodes, seed)
-        fid = res.fidelity
-        closed = {
-            "episodes": res.episodes,
-            "successes": res.successes,
-            "steps": res.steps,
+        """The policy alone: its success rate, the counts, and its wrong-action share.
+
+        In the paper's domain an episode succeeds past the post without collision or
+        oscillation (no wrong share: collisions and oscillations are counted instead); on
+        another task by the task's ``success``, with the share of steps the oracle rejects.
+        """
+        if self.task is None:
+            env_kwargs = dict(_trials(library).config.get("env_kwargs", {}))
+            res = run_closed_loop(policy, self.closed_loop_episodes, seed, env_kwargs=env_kwargs)
+            counts = {
+                "episodes": res.episodes,
+                "successes": res.successes,
+                "collisions": res.collisions,
+                "oscillations": res.oscillations,
+                "timeouts": res.timeouts,
+                "unconfident_steps": res.unconfident_steps,
+                "steps": res.steps,
+            }
+            return res.success_rate, counts, None
+        alone = run_alone(policy, self.task, self.closed_loop_episodes, seed)
+        fid = alone.fidelity
+        counts = {
+            "episodes": alone.episodes,
+            "successes": alone.successes,
+            "steps": alone.steps,
             "unconfident_steps": round(fid.asked_share * fid.steps),
             "wrong_steps": round(fid.wrong_share * fid.steps),
         }
-        return res.success_rate, closed, fid.wrong_share
+        return alone.success_rate, counts, fid.wrong_share
 
-    def heldout_task(self, library: TaskLibrary) -> Task:
-        """The task whose live teacher gives the held-out trials."""
-        return self.task
+    def heldout_task(self, library: TrialLibrary | TaskLibrary) -> Task:
+        """The task whose live teacher gives the held-out trials (the library's environment)."""
+        if self.task is not None:
+            return self.task
+        return obstacle_task(
+            env_kwargs=dict(_trials(library).config.get("env_kwargs", {})),
+            strictness=self.strictness,
+            inconsistency=self.inconsistency,
+        )
 
     def heldout_seed(self) -> int:
         """The held-out trials' seed: the same for every evaluation and both arms (paired)."""
@@ -512,6 +424,11 @@ class TaskTable1Config:
 
     def describe(self) -> str:
         """The configuration's knobs, for the printed report."""
+        if self.task is None:
+            return (
+                f"seed={self.seed}, teacher={self.strictness}, "
+                f"distance_multiplier={self.distance_multiplier}, option_scale={self.option_scale}"
+            )
         return (
             f"task={self.task.name}, seed={self.seed}, teacher={self.strictness}, policy: the "
             "library's default ConfidencePolicy"
@@ -520,18 +437,82 @@ class TaskTable1Config:
 
     def to_dict(self) -> dict[str, Any]:
         """The configuration as plain JSON-ready data."""
+        common = {
+            "seed": self.seed,
+            "evaluations": self.evaluations,
+            "trials": self.trials,
+        }
+        params = {k: _jsonable(v) for k, v in self.policy_params}
+        if self.task is None:
+            return {
+                **common,
+                "distance_multiplier": self.distance_multiplier,
+                "option_scale": self.option_scale,
+                "strictness": self.strictness,
+                "sensor_noise": self.sensor_noise,
+                "inconsistency": self.inconsistency,
+                "closed_loop_episodes": self.closed_loop_episodes,
+                "heldout_episodes": self.heldout_episodes,
+                "policy_params": params,
+            }
         return {
             "task": self.task.name,
             "description": self.task.description,
             "actions": [self.task.name_of(a) for a in self.task.actions],
-            "seed": self.seed,
-            "evaluations": self.evaluations,
-            "trials": self.trials,
+            **common,
             "strictness": self.strictness,
             "closed_loop_episodes": self.closed_loop_episodes,
             "heldout_episodes": self.heldout_episodes,
-            "policy_params": {k: _jsonable(v) for k, v in self.policy_params},
+            "policy_params": params,
         }
+
+
+#: The name :class:`Table1Config` had for a task other than the paper's domain
+#: (``TaskTable1Config(task, ...)`` is ``Table1Config(task, ...)``).
+TaskTable1Config = Table1Config
+
+
+def _check_task(config: Table1Config) -> None:
+    task = config.task
+    if not isinstance(task, Task):
+        raise TypeError(f"task must be a choicelfd.tasks.Task; got {type(task).__name__}")
+    if task.valid_actions is None:
+        raise ValueError(
+            f"task {task.name!r} has no oracle (valid_actions): the Table I protocol "
+            "corrects and judges against the valid actions of every recorded step"
+        )
+    changed = [k for k, v in _PAPER_ONLY.items() if getattr(config, k) != v]
+    if changed:
+        raise ValueError(
+            f"{', '.join(changed)} apply to the paper's obstacle domain (task=None) only; on "
+            f"task {task.name!r} give the policy's parameters as policy_params"
+        )
+
+
+def _env_kwargs(sensor_noise: float | None) -> dict[str, float]:
+    return {} if sensor_noise is None else {"sensor_noise": float(sensor_noise)}
+
+
+def _trials(library: TrialLibrary | TaskLibrary) -> TrialLibrary:
+    """The one library behind ``library`` (a :class:`~choicelfd.data.TaskLibrary` is a view)."""
+    return library.library if isinstance(library, TaskLibrary) else library
+
+
+def _tolerated(step: Step, paper: bool) -> frozenset[Hashable]:
+    """What a lenient teacher lets pass at ``step``: recorded, or the obstacle oracle's."""
+    if step.tolerated_actions is not None:
+        return step.tolerated_actions
+    if paper:
+        return tolerated_actions(step.true_state, step.valid_actions)
+    return step.valid_actions
+
+
+def _jsonable(value: Any) -> Any:
+    if isinstance(value, (bool, int, float, str)) or value is None:
+        return value
+    if isinstance(value, (list, tuple, set, frozenset)):
+        return [_jsonable(v) for v in value]
+    return str(value)
 
 
 @dataclass(frozen=True)
@@ -639,17 +620,11 @@ class Evaluation:
         return row
 
 
-def _rejects(strictness: str, step: Any, action: Hashable) -> bool:
-    if strictness == "lenient":
-        return action not in tolerated_actions(step.true_state, step.valid_actions)
-    return action != step.action
-
-
 def evaluate_order(
     library: TrialLibrary | TaskLibrary,
     order: Sequence[int],
     arm: str,
-    config: Table1Config | TaskTable1Config,
+    config: Table1Config,
     *,
     evaluation: int = 0,
     order_seed: int = 0,
@@ -661,12 +636,11 @@ def evaluate_order(
     Parameters
     ----------
     library : TrialLibrary or TaskLibrary
-        The obstacle domain's library for a :class:`Table1Config`, a task's for a
-        :class:`TaskTable1Config`.
+        A library recorded on ``config``'s task.
     order : sequence of int
         Library indices of the trials to present, in order.
     arm : {"CE", "CE-Opt"}
-    config : Table1Config or TaskTable1Config
+    config : Table1Config
     evaluation, order_seed : int
         Recorded in the result.
     policy_seed : int
@@ -679,7 +653,6 @@ def evaluate_order(
     -------
     Evaluation
     """
-    domain: _Protocol = config
     order = [int(i) for i in order]
     if not order or min(order) < 0 or max(order) >= len(library):
         raise ValueError(f"order must hold library indices in 0..{len(library) - 1}; got {order}")
@@ -689,7 +662,7 @@ def evaluate_order(
     n_or = 0
     demos_per_trial: list[int] = []
     autonomy_per_trial: list[float] = []
-    views = {i: domain.trial_view(library, i) for i in dict.fromkeys(order)}
+    views = {i: config.trial_view(library, i) for i in dict.fromkeys(order)}
     for i in order:
         view = views[i]
         learner.teacher = view.teacher
@@ -739,12 +712,12 @@ def evaluate_order(
     success: float | None = None
     closed_wrong: float | None = None
     if config.closed_loop_episodes:
-        success, closed, closed_wrong = domain.closed_loop(policy, library, closed_loop_seed)
+        success, closed, closed_wrong = config.closed_loop(policy, library, closed_loop_seed)
     members = {a: a for a in config.actions}
     fidelity: dict[str, float | None] = {}
     if config.heldout_episodes:
         _, judged = run_on_teacher(
-            policy, domain.heldout_task(library), config.heldout_episodes, config.heldout_seed()
+            policy, config.heldout_task(library), config.heldout_episodes, config.heldout_seed()
         )
         assert judged is not None
         # None where undefined (no choice offered: precision has no denominator)
@@ -784,7 +757,7 @@ def evaluate_order(
 @dataclass(frozen=True)
 class _Task:
     library: TrialLibrary | TaskLibrary
-    config: Table1Config | TaskTable1Config
+    config: Table1Config
     arm: str
     evaluation: int
 
@@ -914,7 +887,7 @@ class Table1Result:
 
     Attributes
     ----------
-    config : Table1Config or TaskTable1Config
+    config : Table1Config
     library : TrialLibrary or TaskLibrary
     evaluations : tuple of Evaluation
         Both arms, evaluation by evaluation (CE then CE-Opt).
@@ -922,7 +895,7 @@ class Table1Result:
         Wall-clock time of the evaluations.
     """
 
-    config: Table1Config | TaskTable1Config
+    config: Table1Config
     library: TrialLibrary | TaskLibrary
     evaluations: tuple[Evaluation, ...]
     seconds: float = 0.0
@@ -1103,8 +1076,33 @@ def _p(p: float) -> str:
     return "<0.001" if p < 0.001 else f"{p:.3f}"
 
 
+def _check_library(config: Table1Config, library: Any) -> None:
+    """Refuse a library that was not recorded on ``config``'s task."""
+    task = config.task
+    if task is None:
+        if not isinstance(library, TrialLibrary):
+            raise TypeError(
+                "library must be a TrialLibrary of the obstacle domain for the paper's "
+                f"Table1Config; got {type(library).__name__}"
+            )
+        return
+    if not isinstance(library, TrialLibrary | TaskLibrary):
+        raise TypeError(
+            f"library must be a TrialLibrary or a TaskLibrary; got {type(library).__name__}"
+        )
+    lib = _trials(library)
+    if lib.config.get("task", task.name) != task.name or tuple(lib.action_values) != tuple(
+        task.actions
+    ):
+        names = [task.name_of(a) for a in task.actions]
+        raise ValueError(
+            f"library was recorded on task {lib.config.get('task')!r} with actions "
+            f"{lib.config.get('action_names')}, not on {task.name!r} with {names}"
+        )
+
+
 def run_table1(
-    config: Table1Config | TaskTable1Config | None = None,
+    config: Table1Config | None = None,
     *,
     library: TrialLibrary | TaskLibrary | None = None,
     jobs: int | None = 1,
@@ -1117,12 +1115,13 @@ def run_table1(
 
     Parameters
     ----------
-    config : Table1Config or TaskTable1Config, optional
+    config : Table1Config, optional
         Defaults to ``Table1Config()`` (the paper's 20 evaluations of 50 trials in the obstacle
-        domain); a :class:`TaskTable1Config` runs the protocol on its task.
+        domain); ``Table1Config(task)`` runs the protocol on ``task``.
     library : TrialLibrary or TaskLibrary, optional
-        The library to replay (a :class:`~choicelfd.data.TaskLibrary` of the same task for a
-        :class:`TaskTable1Config`); recorded from ``config`` when omitted.
+        The library to replay, recorded on the configuration's task (the obstacle domain's
+        :class:`~choicelfd.data.TrialLibrary` for the paper's); recorded from ``config`` when
+        omitted.
     jobs, backend, scheduler, progress
         See :func:`~choicelfd.experiments.runner.run_tasks`. The result does not depend on them.
     arms : sequence of str, default ("CE", "CE-Opt")
@@ -1139,25 +1138,10 @@ def run_table1(
     ['CE', 'CE-Opt']
     """
     config = Table1Config() if config is None else config
-    if not isinstance(config, Table1Config | TaskTable1Config):
-        raise TypeError(
-            f"config must be a Table1Config or a TaskTable1Config; got {type(config).__name__}"
-        )
-    wanted = TrialLibrary if isinstance(config, Table1Config) else TaskLibrary
-    if library is not None and not isinstance(library, wanted):
-        raise TypeError(
-            f"library must be a {wanted.__name__} for a {type(config).__name__}; got "
-            f"{type(library).__name__}"
-        )
-    if isinstance(library, TaskLibrary) and isinstance(config, TaskTable1Config):
-        names = [config.task.name_of(a) for a in config.task.actions]
-        if library.config.get("task", config.task.name) != config.task.name or tuple(
-            library.actions
-        ) != tuple(config.task.actions):
-            raise ValueError(
-                f"library was recorded on task {library.config.get('task')!r} with actions "
-                f"{library.config.get('action_names')}, not on {config.task.name!r} with {names}"
-            )
+    if not isinstance(config, Table1Config):
+        raise TypeError(f"config must be a Table1Config; got {type(config).__name__}")
+    if library is not None:
+        _check_library(config, library)
     for arm in arms:
         if arm not in ARMS:
             raise ValueError(f"arms must be among {ARMS}; got {arm!r}")
