@@ -36,6 +36,7 @@ from choicelfd.choice import (
     NeighbourShares,
 )
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
+from choicelfd.data.library import TrialLibrary
 from choicelfd.experiments.runner import progress_bar
 from choicelfd.experiments.table1 import Table1Config, run_table1
 from choicelfd.options import Algorithm1Options, InseparableOptions
@@ -296,6 +297,7 @@ def run_whole_library(
     for seed in seeds:
         base = Table1Config(seed=int(seed), inconsistency=inconsistency)
         library = base.record()
+        assert isinstance(library, TrialLibrary)  # the paper's domain records the one library
         X, trials = library.states, library.trial_indices
         y = [s.action for t in library for s in t.steps]
         task = base.heldout_task(library)

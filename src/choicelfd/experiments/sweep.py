@@ -17,6 +17,7 @@ from pathlib import Path
 from typing import Any
 
 from choicelfd.data.library import TrialLibrary
+from choicelfd.data.task_library import TaskLibrary
 from choicelfd.experiments.runner import run_tasks
 from choicelfd.experiments.table1 import (
     ARMS,
@@ -108,7 +109,7 @@ def run_sweep(
                 f"expected some of {sorted(DEFAULT_GRID)}"
             )
     points = [(p, v, _point_config(base, p, v)) for p, values in grid.items() for v in values]
-    libraries: dict[tuple[Any, ...], TrialLibrary] = {}
+    libraries: dict[tuple[Any, ...], TrialLibrary | TaskLibrary] = {}
     tasks: list[_Task] = []
     index: dict[tuple[Table1Config, str, int], int] = {}
     for _, _, cfg in points:
