@@ -103,8 +103,6 @@ def plot_policy_map(
     if not hasattr(policy, "classifier_"):
         raise TypeError("policy must be a fitted ConfidencePolicy")
     plt = _pyplot()
-    from matplotlib.patches import Patch
-
     if ax is None:
         _, ax = plt.subplots(figsize=(4.6, 6.0), layout="constrained")
     assert ax is not None
@@ -116,6 +114,45 @@ def plot_policy_map(
     gx, gy = np.meshgrid(xs, ys, indexing="ij")
     grid = np.column_stack([gx.ravel(), gy.ravel()])
     res = policy.classify(grid)
+    img, handles = _background(policy, grid, res, mode)
+    ax.imshow(
+        img.reshape(n_x, n_y, 3),
+        origin="lower",
+        extent=(y1, y0, x0, x1),
+        aspect="equal",
+        interpolation="nearest",
+        zorder=0,
+    )
+    if mode == "option":
+        _outline_options(ax, policy, res, grid, xs, ys)
+    if oracle:
+        handles += _oracle_regions(ax, grid, xs, ys)
+    if X is not None and y is not None:
+        _scatter_demonstrations(ax, np.asarray(X, dtype=float), y)
+    from choicelfd.envs.domain import POST_RADIUS
+
+    ax.add_patch(plt.Circle((0.0, 0.0), POST_RADIUS, color="#B22222", zorder=4))
+    ax.set_xlim(y1, y0)
+    ax.set_ylim(x0, x1)
+    ax.set_xlabel("y: lateral offset, mm (left on the left)")
+    ax.set_ylabel("x: distance ahead of the post, mm")
+    pts, _ = ax.get_legend_handles_labels()
+    ax.legend(handles=handles + pts, fontsize=7, loc="upper right", framealpha=0.9)
+    if title:
+        ax.set_title(title, fontsize=9)
+    return ax
+
+
+def _background(
+    policy: ConfidencePolicy, grid: np.ndarray, res: Any, mode: str
+) -> tuple[np.ndarray, list[Any]]:
+    """The map's colour at each grid point, and the legend's patches.
+
+    By the most likely action (``"action"``) or by label, each option class its own shade
+    (``"option"``); white where the robot would ask, grey where it is far from the data.
+    """
+    from matplotlib.patches import Patch
+
     names = policy.label_names_
     img = np.empty((grid.shape[0], 3))
     handles = []
@@ -140,72 +177,59 @@ def plot_policy_map(
     handles.append(Patch(facecolor="white", edgecolor="#888888", label="asks: low confidence"))
     if res.novel.any():
         handles.append(Patch(color=_NOVEL, label="asks: far from the data"))
-    ax.imshow(
-        img.reshape(n_x, n_y, 3),
-        origin="lower",
-        extent=(y1, y0, x0, x1),
-        aspect="equal",
-        interpolation="nearest",
-        zorder=0,
-    )
-    if mode == "option":
-        for k, labels in enumerate(policy.labels_):
-            if len(labels) < 2:
-                continue
-            sel = (res.label == k) & res.autonomous
-            if sel.sum() < 3:
-                continue
-            ax.contour(
-                ys,
-                xs,
-                sel.reshape(n_x, n_y).astype(float),
-                levels=[0.5],
-                colors="black",
-                linewidths=0.8,
-                zorder=2,
-            )
-            cx, cy = np.median(grid[sel], axis=0)
-            ax.text(
-                cy,
-                cx,
-                names[k],
-                ha="center",
-                va="center",
-                fontsize=9,
-                weight="bold",
-                zorder=5,
-                bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75},
-            )
-    if oracle:
-        handles += _oracle_regions(ax, grid, xs, ys)
-    if X is not None and y is not None:
-        X = np.asarray(X, dtype=float)
-        letters = np.array([_letters([a]) for a in y])
-        for a in ("F", "L", "R"):
-            sel = letters == a
-            if sel.any():
-                ax.scatter(
-                    X[sel, 1],
-                    X[sel, 0],
-                    s=10,
-                    c=ACTION_COLOURS[a],
-                    edgecolors="black",
-                    linewidths=0.3,
-                    zorder=3,
-                    label=f"demo {a} ({sel.sum()})",
-                )
-    from choicelfd.envs.domain import POST_RADIUS
+    return img, handles
 
-    ax.add_patch(plt.Circle((0.0, 0.0), POST_RADIUS, color="#B22222", zorder=4))
-    ax.set_xlim(y1, y0)
-    ax.set_ylim(x0, x1)
-    ax.set_xlabel("y: lateral offset, mm (left on the left)")
-    ax.set_ylabel("x: distance ahead of the post, mm")
-    pts, _ = ax.get_legend_handles_labels()
-    ax.legend(handles=handles + pts, fontsize=7, loc="upper right", framealpha=0.9)
-    if title:
-        ax.set_title(title, fontsize=9)
-    return ax
+
+def _outline_options(
+    ax: Axes, policy: ConfidencePolicy, res: Any, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray
+) -> None:
+    """Outline each option class where the robot acts alone in it, and write its name."""
+    names = policy.label_names_
+    for k, labels in enumerate(policy.labels_):
+        if len(labels) < 2:
+            continue
+        sel = (res.label == k) & res.autonomous
+        if sel.sum() < 3:
+            continue
+        ax.contour(
+            ys,
+            xs,
+            sel.reshape(len(xs), len(ys)).astype(float),
+            levels=[0.5],
+            colors="black",
+            linewidths=0.8,
+            zorder=2,
+        )
+        cx, cy = np.median(grid[sel], axis=0)
+        ax.text(
+            cy,
+            cx,
+            names[k],
+            ha="center",
+            va="center",
+            fontsize=9,
+            weight="bold",
+            zorder=5,
+            bbox={"boxstyle": "round,pad=0.2", "fc": "white", "ec": "none", "alpha": 0.75},
+        )
+
+
+def _scatter_demonstrations(ax: Axes, X: np.ndarray, y: Sequence[Any]) -> None:
+    """The demonstrations as points coloured by action."""
+    letters = np.array([_letters([a]) for a in y])
+    for a in ("F", "L", "R"):
+        sel = letters == a
+        if sel.any():
+            ax.scatter(
+                X[sel, 1],
+                X[sel, 0],
+                s=10,
+                c=ACTION_COLOURS[a],
+                edgecolors="black",
+                linewidths=0.3,
+                zorder=3,
+                label=f"demo {a} ({sel.sum()})",
+            )
 
 
 def _oracle_regions(ax: Axes, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> list[Any]:
