@@ -12,6 +12,7 @@ import sys
 import time
 from collections.abc import Callable
 from pathlib import Path
+from typing import TYPE_CHECKING
 
 __all__ = [
     "METHOD_DESCRIPTIONS",
@@ -24,6 +25,9 @@ __all__ = [
 ]
 
 from choicelfd._cli_options import add_jobs
+
+if TYPE_CHECKING:
+    from choicelfd.experiments.table1 import Table1Result
 
 _Runner = Callable[[argparse.Namespace], int]
 
@@ -82,6 +86,13 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         "--method library, results/<method>-<flag>-<value>... when flags below override parts); "
         "a directory holding another method's table1.json is refused",
     )
+    _add_method_options(p)
+    _add_domain_options(p)
+    return run_reproduce
+
+
+def _add_method_options(p: argparse.ArgumentParser) -> None:
+    """``reproduce``'s method, the flags that override its parts, the teacher and the figures."""
     p.add_argument(
         "--distance-multiplier",
         type=float,
@@ -150,6 +161,10 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         action="store_true",
         help="skip the PNG figures (skipped with a notice when matplotlib is not installed)",
     )
+
+
+def _add_domain_options(p: argparse.ArgumentParser) -> None:
+    """``reproduce --domain``: CE against CE-Opt on a third-party task."""
     from choicelfd.experiments import domains
 
     group = p.add_argument_group(
@@ -174,7 +189,6 @@ def add_reproduce(sub: argparse._SubParsersAction) -> _Runner:
         help="with --domain: the paper's Table I on a recorded library, or CBA episodes taught "
         "live by the scripted teacher",
     )
-    return run_reproduce
 
 
 def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
@@ -308,32 +322,11 @@ def _domain_command(args: argparse.Namespace, out: Path) -> str:
 
 def _run_domain_table1(args: argparse.Namespace) -> int:
     """``choicelfd reproduce --domain NAME``: the Table I protocol on a third-party task."""
-    from choicelfd._extras import available, install_hint, require
     from choicelfd.experiments import domains
     from choicelfd.experiments.table1 import Table1Config, run_table1
 
     start = time.perf_counter()
-    require("highway_env" if args.domain == "highway" else "minigrid", "--domain")
-    overrides = [f"--{n.replace('_', '-')}" for n in _OVERRIDES if getattr(args, n) is not None]
-    if overrides:
-        raise ValueError(
-            f"{', '.join(overrides)} do not apply to --domain: both arms are the library's "
-            "default ConfidencePolicy"
-        )
-    if args.backend == "dask":
-        require("distributed", "--backend dask")
-    default = Path("results") / args.domain
-    out = Path(args.out) if args.out is not None else default
-    method = f"{DOMAIN_METHOD} on {args.domain}"
-    _check_out(out, method, default)
-    figures = not args.no_figures
-    if figures and not available("matplotlib"):
-        figures = False
-        print(
-            "choicelfd reproduce: figure skipped, matplotlib is not installed "
-            f"({install_hint('matplotlib')}); --no-figures silences this",
-            file=sys.stderr,
-        )
+    out, figures = _check_domain_args(args)
     task = domains.domain_task(args.domain)
     config = Table1Config(
         task,
@@ -380,8 +373,53 @@ def _run_domain_table1(args: argparse.Namespace) -> int:
     )
     doc["seconds_total"] = total
     (out / "table1.json").write_text(json.dumps(doc, indent=1, default=str) + "\n")
+    (out / "table1.md").write_text(_domain_markdown(args, result, figures, command, timing))
+    print(f"Table I protocol on {args.domain}, method {DOMAIN_METHOD}: {_DOMAIN_DESCRIPTION}.")
+    print(result.format_table())
+    print(f"\nwrote {', '.join(str(p) for p in written)}")
+    print(timing)
+    return 0
+
+
+def _check_domain_args(args: argparse.Namespace) -> tuple[Path, bool]:
+    """Refuse flags that do not apply to ``--domain``; the output directory, and whether to draw.
+
+    The extras are checked first, and an output directory holding another run is refused
+    before anything runs.
+    """
+    from choicelfd._extras import available, install_hint, require
+
+    require("highway_env" if args.domain == "highway" else "minigrid", "--domain")
+    overrides = [f"--{n.replace('_', '-')}" for n in _OVERRIDES if getattr(args, n) is not None]
+    if overrides:
+        raise ValueError(
+            f"{', '.join(overrides)} do not apply to --domain: both arms are the library's "
+            "default ConfidencePolicy"
+        )
+    if args.backend == "dask":
+        require("distributed", "--backend dask")
+    default = Path("results") / args.domain
+    out = Path(args.out) if args.out is not None else default
+    _check_out(out, f"{DOMAIN_METHOD} on {args.domain}", default)
+    figures = not args.no_figures
+    if figures and not available("matplotlib"):
+        figures = False
+        print(
+            "choicelfd reproduce: figure skipped, matplotlib is not installed "
+            f"({install_hint('matplotlib')}); --no-figures silences this",
+            file=sys.stderr,
+        )
+    return out, figures
+
+
+def _domain_markdown(
+    args: argparse.Namespace, result: Table1Result, figures: bool, command: str, timing: str
+) -> str:
+    """The ``table1.md`` of a ``reproduce --domain`` run."""
+    config, library = result.config, result.library
+    task = config.domain
     alone, fid = result.alone_markdown(), result.fidelity_markdown()
-    (out / "table1.md").write_text(
+    return (
         f"# Table I protocol on {args.domain}\n\n{task.description.rstrip('.')}. Method "
         f"`{DOMAIN_METHOD}`: "
         f"{_DOMAIN_DESCRIPTION}. {len(library)} teacher trials recorded with seed {config.seed} "
@@ -408,11 +446,6 @@ def _run_domain_table1(args: argparse.Namespace) -> int:
         )
         + f"\nGenerated by `{command}`; {timing}.\n"
     )
-    print(f"Table I protocol on {args.domain}, method {DOMAIN_METHOD}: {_DOMAIN_DESCRIPTION}.")
-    print(result.format_table())
-    print(f"\nwrote {', '.join(str(p) for p in written)}")
-    print(timing)
-    return 0
 
 
 def run_reproduce(args: argparse.Namespace) -> int:

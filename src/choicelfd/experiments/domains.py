@@ -507,7 +507,9 @@ def _highway_map(plt: Any, task: Task, policy: ConfidencePolicy, episodes: int, 
     return fig
 
 
-def add_arguments(parser: argparse.ArgumentParser, *, out: bool = True) -> None:
+def add_arguments(
+    parser: argparse.ArgumentParser | argparse._ArgumentGroup, *, out: bool = True
+) -> None:
     """The options of ``reproduce --domain`` (also this module's own command line).
 
     ``out=False`` leaves out ``--out`` for a parser that has its own.
