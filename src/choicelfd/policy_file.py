@@ -54,7 +54,6 @@ integer ``random_state`` first).
 from __future__ import annotations
 
 import hashlib
-import importlib
 import json
 import math
 import os
@@ -66,9 +65,22 @@ from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
-from sklearn.base import BaseEstimator
 from sklearn.exceptions import NotFittedError
 
+from choicelfd._policy_spec import (
+    _USE_PICKLE,
+    ALLOWED_CLASSES,
+    ALLOWED_ENUMS,
+    _action_kind,
+    _clip,
+    _Decoder,
+    _dump,
+    _encode,
+    _encode_action,
+    _enum_name,
+    _Refused,
+    _short,
+)
 from choicelfd.policy import ConfidencePolicy
 
 __all__ = [
@@ -85,45 +97,6 @@ POLICY_FORMAT = "choicelfd-policy"
 #: The version of the policy file format this module writes and reads.
 POLICY_VERSION = 1
 
-#: The classes a policy file may name, and the module each is imported from.
-ALLOWED_CLASSES: dict[str, str] = {
-    "choicelfd.ConfidencePolicy": "choicelfd.policy",
-    "choicelfd.Algorithm1Options": "choicelfd.options",
-    "choicelfd.InseparableOptions": "choicelfd.options",
-    "choicelfd.ClassShares": "choicelfd.choice",
-    "choicelfd.NeighbourShares": "choicelfd.choice",
-    "choicelfd.LocalPosterior": "choicelfd.choice",
-    "choicelfd.ClassifierAction": "choicelfd.choice",
-    "choicelfd.NearestDemonstrations": "choicelfd.choice",
-    "choicelfd.Keep": "choicelfd.commitment",
-    "choicelfd.NoReverse": "choicelfd.commitment",
-    "choicelfd.Hold": "choicelfd.commitment",
-    "choicelfd.GMMClassifier": "choicelfd.classifiers.gmm",
-    "choicelfd.AdaptiveGMMClassifier": "choicelfd.classifiers.adaptive",
-    "choicelfd.ProbabilisticClassifier": "choicelfd.classifiers.adapter",
-    "sklearn.KNeighborsClassifier": "sklearn.neighbors",
-    "sklearn.LogisticRegression": "sklearn.linear_model",
-    "sklearn.GaussianNB": "sklearn.naive_bayes",
-    "sklearn.DecisionTreeClassifier": "sklearn.tree",
-    "sklearn.RandomForestClassifier": "sklearn.ensemble",
-    "sklearn.ExtraTreesClassifier": "sklearn.ensemble",
-    "sklearn.GradientBoostingClassifier": "sklearn.ensemble",
-    "sklearn.HistGradientBoostingClassifier": "sklearn.ensemble",
-    "sklearn.SVC": "sklearn.svm",
-    "sklearn.CalibratedClassifierCV": "sklearn.calibration",
-    "sklearn.MLPClassifier": "sklearn.neural_network",
-    "sklearn.Pipeline": "sklearn.pipeline",
-    "sklearn.StandardScaler": "sklearn.preprocessing",
-    "sklearn.MinMaxScaler": "sklearn.preprocessing",
-}
-
-#: The enum classes whose members a policy file may name without ``load_policy(enum=...)``.
-ALLOWED_ENUMS: dict[str, str] = {
-    "choicelfd.envs.domain.Action": "choicelfd.envs.domain",
-    "choicelfd.tasks.minigrid.GridAction": "choicelfd.tasks.minigrid",
-    "choicelfd.tasks.highway.DriveAction": "choicelfd.tasks.highway",
-}
-
 _KEYS = ("data", "fingerprint", "format", "policy", "rng", "sha256", "version", "written_by")
 _DATA_KEYS = ("X", "classes", "enum", "feature_names_in", "groups", "kind", "y")
 # Written only for a policy fitted with ``corrects`` (a learner's), or with ``action_names``,
@@ -138,217 +111,11 @@ _PRINT_KEYS = (
     "train_labels_sha256",
 )
 _KINDS = ("str", "int", "float", "bool", "enum")
-_TAGS = {"tuple", "set", "frozenset", "dict", "float"}
 _MAX_DIGITS = 100
 _N_PROBES = 16
 # Loaded and saved fingerprints agree to this (the fit is the same arithmetic; rounding may
 # differ where numpy's summation order does).
 _RTOL, _ATOL = 1e-9, 1e-12
-_USE_PICKLE = "share such a policy with pickle or joblib instead (files you trust only)"
-
-
-class _Refused(ValueError):
-    """A value the policy file cannot hold, or a file that breaks the format; ``where`` names it."""
-
-    def __init__(self, where: str, message: str) -> None:
-        super().__init__(f"{where}: {message}" if where else message)
-
-
-def _name_of(cls: type) -> str | None:
-    """The allowed name of ``cls`` (exactly that class, not a subclass), or None."""
-    for name, module in ALLOWED_CLASSES.items():
-        if cls.__name__ == name.rpartition(".")[2] and _import(module, cls.__name__) is cls:
-            return name
-    return None
-
-
-def _import(module: str, attr: str) -> Any:
-    return getattr(importlib.import_module(module), attr, None)
-
-
-def _enum_name(cls: type) -> str:
-    return f"{cls.__module__}.{cls.__qualname__}"
-
-
-# -- encoding -------------------------------------------------------------------------------------
-
-
-def _encode(value: Any, where: str) -> Any:
-    """``value`` as the file's JSON (the module docstring's tags); refuse what it cannot hold."""
-    if value is None or isinstance(value, (bool, np.bool_)):
-        return None if value is None else bool(value)
-    if isinstance(value, Enum):
-        return {"enum": _enum_name(type(value)), "name": value.name}
-    if isinstance(value, (int, np.integer)):
-        return int(value)
-    if isinstance(value, (float, np.floating)):
-        v = float(value)
-        return v if math.isfinite(v) else {"float": repr(v)}
-    if isinstance(value, str):
-        return str(value)
-    if isinstance(value, list):
-        return [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]
-    if isinstance(value, tuple):
-        return {"tuple": [_encode(v, f"{where}[{i}]") for i, v in enumerate(value)]}
-    if isinstance(value, (set, frozenset)):
-        items = [_encode(v, f"{where} item") for v in value]
-        tag = "frozenset" if isinstance(value, frozenset) else "set"
-        return {tag: sorted(items, key=_dump)}
-    if isinstance(value, dict) and all(isinstance(k, str) for k in value):
-        return {"dict": {k: _encode(v, f"{where}[{k!r}]") for k, v in value.items()}}
-    if isinstance(value, BaseEstimator):
-        name = _name_of(type(value))
-        if name is None:
-            raise _Refused(
-                where,
-                f"{type(value).__module__}.{type(value).__qualname__} is not one of the classes a "
-                f"policy file may name (choicelfd's parts and {_sklearn_names()}); " + _USE_PICKLE,
-            )
-        params = value.get_params(deep=False)
-        return {
-            "estimator": name,
-            "params": {k: _encode(v, f"{where}.{k}") for k, v in sorted(params.items())},
-        }
-    if isinstance(value, (np.random.Generator, np.random.RandomState)):
-        raise _Refused(
-            where, f"a {type(value).__name__} cannot be stored: give an integer seed instead"
-        )
-    raise _Refused(
-        where,
-        f"{type(value).__name__} values ({_short(value)}) cannot be stored in a policy file; "
-        + _USE_PICKLE,
-    )
-
-
-def _sklearn_names() -> str:
-    return ", ".join(n.partition(".")[2] for n in ALLOWED_CLASSES if n.startswith("sklearn."))
-
-
-def _action_kind(actions: list[Hashable]) -> tuple[str, type | None]:
-    """The ``kind`` of the actions and, for enum members, their class; refuse other actions."""
-    types = {type(a) for a in actions}
-    if all(isinstance(a, Enum) for a in actions) and len(types) == 1:
-        return "enum", types.pop()
-    if all(isinstance(a, (bool, np.bool_)) for a in actions):
-        return "bool", None
-    if all(isinstance(a, (int, np.integer)) and not isinstance(a, Enum) for a in actions):
-        return "int", None
-    if all(isinstance(a, (float, np.floating)) for a in actions):
-        return "float", None
-    if all(isinstance(a, str) and not isinstance(a, Enum) for a in actions):
-        return "str", None
-    names = ", ".join(sorted({t.__name__ for t in types}))
-    raise _Refused(
-        "",
-        f"the policy's actions are of type {names}: a policy file stores actions that are all "
-        "str, all int, all float, all bool or all members of one enum; " + _USE_PICKLE,
-    )
-
-
-def _encode_action(a: Hashable, kind: str) -> Any:
-    if kind == "enum":
-        return a.name  # type: ignore[attr-defined]
-    return {"str": str, "int": int, "float": float, "bool": bool}[kind](a)
-
-
-# -- decoding -------------------------------------------------------------------------------------
-
-
-class _Decoder:
-    """The file's JSON back into values; enum classes from the allowed list or ``enum``."""
-
-    def __init__(self, enum: type[Enum] | None) -> None:
-        self.enum = enum
-
-    def enum_class(self, name: Any, where: str) -> type[Enum]:
-        if type(name) is not str:
-            raise _Refused(where, f"the enum class is {_short(name)}, expected its name")
-        if self.enum is not None and _enum_name(self.enum) == name:
-            return self.enum
-        if name in ALLOWED_ENUMS:
-            cls = _import(ALLOWED_ENUMS[name], name.rpartition(".")[2])
-            if isinstance(cls, type) and issubclass(cls, Enum):
-                return cls
-        given = "" if self.enum is None else f" (enum={_enum_name(self.enum)} was given)"
-        raise _Refused(
-            where,
-            f"the actions are members of {name}, which a policy file does not import by itself"
-            f"{given}: pass that class, load_policy(path, enum={name.rpartition('.')[2]})",
-        )
-
-    def member(self, cls: type[Enum], name: Any, where: str) -> Enum:
-        if type(name) is not str or name not in cls.__members__:
-            raise _Refused(where, f"{_short(name)} is not a member of {_enum_name(cls)}")
-        return cls[name]
-
-    def value(self, obj: Any, where: str) -> Any:
-        if obj is None or type(obj) in (bool, int, str):
-            return obj
-        if type(obj) is float:
-            return obj
-        if type(obj) is list:
-            return [self.value(v, f"{where}[{i}]") for i, v in enumerate(obj)]
-        if type(obj) is not dict:
-            raise _Refused(where, f"{_short(obj)} is not a value a policy file holds")
-        keys = set(obj)
-        if keys == {"estimator", "params"}:
-            return self.estimator(obj, where)
-        if keys == {"enum", "name"}:
-            return self.member(self.enum_class(obj["enum"], where), obj["name"], where)
-        if len(keys) == 1 and keys <= _TAGS:
-            (tag,) = keys
-            inner = obj[tag]
-            if tag == "float":
-                if inner not in ("inf", "-inf", "nan"):
-                    raise _Refused(where, f"float {_short(inner)} is not 'inf', '-inf' or 'nan'")
-                return float(inner)
-            if tag == "dict":
-                if type(inner) is not dict:
-                    raise _Refused(where, f"dict {_short(inner)} is not an object")
-                return {k: self.value(v, f"{where}[{k!r}]") for k, v in inner.items()}
-            if type(inner) is not list:
-                raise _Refused(where, f"{tag} {_short(inner)} is not a list")
-            items = [self.value(v, f"{where}[{i}]") for i, v in enumerate(inner)]
-            try:
-                return {"tuple": tuple, "set": set, "frozenset": frozenset}[tag](items)
-            except TypeError:
-                raise _Refused(where, f"{tag} of unhashable items") from None
-        raise _Refused(where, f"an object with keys {sorted(keys)!r} is not a value it holds")
-
-    def estimator(self, obj: dict[str, Any], where: str) -> Any:
-        name, params = obj["estimator"], obj["params"]
-        if type(name) is not str or name not in ALLOWED_CLASSES:
-            raise _Refused(
-                where,
-                f"class {_short(name)} is not one a policy file may name (allowed: "
-                f"{', '.join(ALLOWED_CLASSES)}); a policy with another class is shared with "
-                "pickle or joblib",
-            )
-        if type(params) is not dict:
-            raise _Refused(where, f"params {_short(params)} is not an object")
-        cls = _import(ALLOWED_CLASSES[name], name.rpartition(".")[2])
-        kwargs = {k: self.value(v, f"{where}.{k}") for k, v in params.items()}
-        _check_side_effects(kwargs, where)
-        try:
-            return cls(**kwargs)
-        except TypeError as exc:
-            raise _Refused(where, f"{name} refuses its parameters: {exc}") from None
-
-
-def _check_side_effects(kwargs: dict[str, Any], where: str) -> None:
-    """Refuse parameters that would make loading write files or start many processes."""
-    if kwargs.get("memory") is not None:
-        raise _Refused(
-            f"{where}.memory", "must be null: loading a policy file writes no cache files"
-        )
-    jobs = kwargs.get("n_jobs")
-    cores = os.cpu_count() or 1
-    if jobs is not None and not (type(jobs) is int and 0 < abs(jobs) <= cores):
-        raise _Refused(
-            f"{where}.n_jobs",
-            f"is {_short(jobs)}: loading a policy file starts at most one process per core "
-            f"(null, or -{cores}..{cores} but 0)",
-        )
 
 
 # -- the fingerprint ------------------------------------------------------------------------------
@@ -400,19 +167,6 @@ def _difference(want: dict, got: dict) -> str | None:
 
 
 # -- files ----------------------------------------------------------------------------------------
-
-
-def _dump(obj: Any) -> str:
-    return json.dumps(obj, sort_keys=True, separators=(",", ":"), allow_nan=False)
-
-
-def _short(value: Any, limit: int = 80) -> str:
-    text = repr(value)
-    return text if len(text) <= limit else f"{text[: limit - 20]}...({len(text)} characters)"
-
-
-def _clip(text: str, limit: int = 300) -> str:
-    return text if len(text) <= limit else f"{text[: limit - 30]}...({len(text)} characters)"
 
 
 def _versions() -> dict[str, str]:
@@ -537,47 +291,10 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
     X, y = _training_data(policy)
     kind, enum_cls = _action_kind(policy.classes_.tolist())
     spec = _encode(policy, "policy")
-    classes = policy.classes_.tolist()
-    code = {a: i for i, a in enumerate(classes)}
-    names = getattr(policy, "feature_names_in_", None)
-    names = None if names is None else [str(n) for n in names]
-    data = {
-        "X": X.tolist(),
-        "classes": [_encode_action(a, kind) for a in classes],
-        "enum": None if enum_cls is None else _enum_name(enum_cls),
-        "feature_names_in": names,
-        "kind": kind,
-        "y": [code[a] for a in y],
-        "groups": _groups(policy),
-    }
-    corrects = _corrects(policy)
-    if corrects is not None:
-        data["corrects"] = corrects
-    named = getattr(policy, "action_names_", None)
-    if named is not None:
-        data["action_names"] = [named.get(a) for a in classes]
+    data = _data_of(policy, X, y, kind, enum_cls)
     states = _probe_states(X)
     fingerprint = _fingerprint(policy, X, states)
-    # Rebuild it as load_policy will, from the data as they will be read back.
-    decoder = _Decoder(enum_cls)
-    actions = _decode_classes(data, decoder)
-    again = _rebuild(
-        spec,
-        X,
-        [actions[c] for c in data["y"]],
-        names,
-        decoder,
-        data["groups"],
-        _corrected_actions(corrects, actions),
-        _action_names(data.get("action_names"), actions),
-    )
-    diff = _difference(fingerprint, _fingerprint(again, X, states))
-    if diff is not None:
-        raise ValueError(
-            "save_policy: the policy fitted again from its parameters and training data does "
-            f"not decide as this one ({diff}): were its parameters changed after fit? Refit it, "
-            "or " + _USE_PICKLE
-        )
+    _check_rebuilds(spec, data, enum_cls, fingerprint, states)
     bg = policy.choice_rng_.bit_generator
     rng = bg.state if type(bg) is np.random.PCG64 else None
     body = {
@@ -590,18 +307,83 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
         "written_by": _versions(),
     }
     text = _dump({**body, "sha256": hashlib.sha256(_dump(body).encode()).hexdigest()}) + "\n"
+    _write_in_place(path, text.encode("ascii"))
+    return path
+
+
+def _data_of(
+    policy: ConfidencePolicy,
+    X: NDArray[np.float64],
+    y: list[Hashable],
+    kind: str,
+    enum_cls: type | None,
+) -> dict[str, Any]:
+    """The file's ``data``: the training states and actions, and what the fit was given."""
+    classes = policy.classes_.tolist()
+    code = {a: i for i, a in enumerate(classes)}
+    names = getattr(policy, "feature_names_in_", None)
+    data = {
+        "X": X.tolist(),
+        "classes": [_encode_action(a, kind) for a in classes],
+        "enum": None if enum_cls is None else _enum_name(enum_cls),
+        "feature_names_in": None if names is None else [str(n) for n in names],
+        "kind": kind,
+        "y": [code[a] for a in y],
+        "groups": _groups(policy),
+    }
+    corrects = _corrects(policy)
+    if corrects is not None:
+        data["corrects"] = corrects
+    named = getattr(policy, "action_names_", None)
+    if named is not None:
+        data["action_names"] = [named.get(a) for a in classes]
+    return data
+
+
+def _check_rebuilds(
+    spec: Any,
+    data: dict[str, Any],
+    enum_cls: type | None,
+    fingerprint: dict[str, Any],
+    states: NDArray[np.float64],
+) -> None:
+    """Rebuild the policy as :func:`load_policy` will, from the data as they will be read
+    back, and refuse to save it unless it decides as the fingerprint says."""
+    decoder = _Decoder(enum_cls)
+    actions = _decode_classes(data, decoder)
+    X = np.asarray(data["X"], dtype=np.float64)
+    again = _rebuild(
+        spec,
+        X,
+        [actions[c] for c in data["y"]],
+        data["feature_names_in"],
+        decoder,
+        data["groups"],
+        _corrected_actions(data.get("corrects"), actions),
+        _action_names(data.get("action_names"), actions),
+    )
+    diff = _difference(fingerprint, _fingerprint(again, X, states))
+    if diff is not None:
+        raise ValueError(
+            "save_policy: the policy fitted again from its parameters and training data does "
+            f"not decide as this one ({diff}): were its parameters changed after fit? Refit it, "
+            "or " + _USE_PICKLE
+        )
+
+
+def _write_in_place(path: Path, data: bytes) -> None:
+    """Write ``data`` next to ``path`` and move it into place: a failure leaves ``path`` be."""
     tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
     try:
         fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
         with os.fdopen(fd, "wb") as f:
-            f.write(text.encode("ascii"))
+            f.write(data)
             f.flush()
             os.fsync(f.fileno())
         os.replace(tmp, path)
     except BaseException:
         tmp.unlink(missing_ok=True)
         raise
-    return path
 
 
 def _decode_classes(data: dict[str, Any], decoder: _Decoder) -> list[Hashable]:
