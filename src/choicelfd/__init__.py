@@ -11,7 +11,7 @@ from __future__ import annotations
 import importlib
 from typing import TYPE_CHECKING, Any
 
-__version__ = "0.1.0"
+from choicelfd._version import __version__
 
 #: Each public name and the module it comes from.
 _EXPORTS: dict[str, str] = {

@@ -292,7 +292,7 @@ def build_parser(
         others are listed by their help line alone, so nothing they need is imported. Default:
         every subcommand in full.
     """
-    from choicelfd import __version__
+    from choicelfd._version import __version__
 
     parser = _Parser(
         prog="choicelfd",

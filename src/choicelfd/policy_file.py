@@ -173,7 +173,7 @@ def _versions() -> dict[str, str]:
     import scipy
     import sklearn
 
-    from choicelfd import __version__
+    from choicelfd._version import __version__
 
     return {
         "choicelfd": __version__,
