@@ -10,7 +10,8 @@ records the same kind of library with the teacher of any :class:`~choicelfd.task
 from __future__ import annotations
 
 import logging
-from typing import TYPE_CHECKING, Any, Literal
+from collections.abc import Hashable, Sequence
+from typing import Any, Literal, Protocol
 
 import numpy as np
 
@@ -20,12 +21,42 @@ from choicelfd.envs import ENV_ID, MAX_EPISODE_STEPS, ObstacleAvoidanceEnv
 from choicelfd.envs.domain import Action
 from choicelfd.teachers.simulated import SimulatedTeacher
 
-if TYPE_CHECKING:
-    from choicelfd.tasks.base import Task
-
 __all__ = ["record_library", "record_task_library"]
 
 logger = logging.getLogger(__name__)
+
+
+class RecordedTask(Protocol):
+    """What :func:`record_task_library` needs of a task: a :class:`~choicelfd.tasks.Task` has it.
+
+    Declared here so that the teachers, below the tasks, need not import them.
+    """
+
+    @property
+    def name(self) -> str: ...
+    @property
+    def description(self) -> str: ...
+    @property
+    def actions(self) -> Sequence[Hashable]: ...
+    @property
+    def max_steps(self) -> int: ...
+    @property
+    def valid_actions(self) -> Any: ...
+    def make_env(self) -> Any: ...
+    def new_teacher(self, env: Any, rng: np.random.Generator) -> Any: ...
+    def features(self, observation: Any) -> Any: ...
+    def valid(self, env: Any) -> frozenset[Hashable] | None: ...
+    def tolerated(self, env: Any) -> frozenset[Hashable] | None: ...
+    def to_env(self, action: Any) -> Any: ...
+    def succeeded(
+        self,
+        observation: Any,
+        rewards: Sequence[float],
+        terminated: bool,
+        truncated: bool,
+        info: dict[str, Any],
+    ) -> bool: ...
+    def name_of(self, action: Hashable) -> str: ...
 
 
 def _xy(obs: Any) -> tuple[float, float]:
@@ -137,7 +168,7 @@ def record_library(
     return TrialLibrary(tuple(trials), config)
 
 
-def record_task_library(task: Task, n_trials: int = 50, seed: int = 0) -> TaskLibrary:
+def record_task_library(task: RecordedTask, n_trials: int = 50, seed: int = 0) -> TaskLibrary:
     """Record ``n_trials`` trials of ``task``'s own teacher driving its environment.
 
     At each step the teacher demonstrates at the state the robot sees (``task.features`` of the
