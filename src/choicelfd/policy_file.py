@@ -67,6 +67,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.exceptions import NotFittedError
 
+from choicelfd._files import write_in_place
 from choicelfd._policy_spec import (
     _USE_PICKLE,
     ALLOWED_CLASSES,
@@ -307,7 +308,7 @@ def save_policy(policy: ConfidencePolicy, path: str | os.PathLike[str]) -> Path:
         "written_by": _versions(),
     }
     text = _dump({**body, "sha256": hashlib.sha256(_dump(body).encode()).hexdigest()}) + "\n"
-    _write_in_place(path, text.encode("ascii"))
+    write_in_place(path, lambda f: f.write(text.encode("ascii")))
     return path
 
 
@@ -369,21 +370,6 @@ def _check_rebuilds(
             f"not decide as this one ({diff}): were its parameters changed after fit? Refit it, "
             "or " + _USE_PICKLE
         )
-
-
-def _write_in_place(path: Path, data: bytes) -> None:
-    """Write ``data`` next to ``path`` and move it into place: a failure leaves ``path`` be."""
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-        with os.fdopen(fd, "wb") as f:
-            f.write(data)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
 
 
 def _decode_classes(data: dict[str, Any], decoder: _Decoder) -> list[Hashable]:

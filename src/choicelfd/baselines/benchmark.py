@@ -20,7 +20,6 @@ import importlib
 import json
 import math
 import os
-import tempfile
 from collections.abc import Mapping, Sequence
 from dataclasses import dataclass, field
 from pathlib import Path
@@ -29,6 +28,7 @@ from typing import Any
 import numpy as np
 from scipy import stats
 
+from choicelfd._files import write_in_place
 from choicelfd.baselines.methods import (
     METHODS,
     eval_seeds,
@@ -395,15 +395,7 @@ def _plot(name: str, dom: dict[str, Any], path: Path) -> None:
 
 
 def _write_atomic(path: Path, text: str) -> None:
-    fd, tmp = tempfile.mkstemp(dir=path.parent, prefix=path.name, suffix=".tmp")
-    try:
-        with os.fdopen(fd, "w") as fh:
-            fh.write(text)
-        os.replace(tmp, path)
-    except BaseException:
-        if os.path.exists(tmp):
-            os.unlink(tmp)
-        raise
+    write_in_place(path, lambda f: f.write(text.encode("utf-8")))
 
 
 # -- the entry point ---------------------------------------------------------------------------
@@ -427,6 +419,18 @@ def _positive_int(name: str, value: Any) -> int:
     if isinstance(value, bool) or not isinstance(value, int | np.integer) or value < 1:
         raise ValueError(f"{name} must be a positive int; got {value!r}")
     return int(value)
+
+
+def _check_seeds(seeds: Sequence[int]) -> list[int]:
+    """``seeds`` as a list, refused unless it holds distinct ints >= 0 (at least one)."""
+    seeds = list(seeds)
+    if not seeds or any(
+        isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0 for s in seeds
+    ):
+        raise ValueError(f"seeds must be a non-empty list of ints >= 0; got {seeds!r}")
+    if len(set(seeds)) != len(seeds):
+        raise ValueError(f"seeds lists a seed twice: {seeds}")
+    return seeds
 
 
 def run_benchmark(
@@ -487,13 +491,7 @@ def run_benchmark(
     """
     domains = _check_names("domains", domains, DOMAINS)
     methods = _check_names("methods", list(METHODS) if methods is None else methods, METHODS)
-    seeds = list(seeds)
-    if not seeds or any(
-        isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0 for s in seeds
-    ):
-        raise ValueError(f"seeds must be a non-empty list of ints >= 0; got {seeds!r}")
-    if len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds lists a seed twice: {seeds}")
+    seeds = _check_seeds(seeds)
     episodes = _positive_int("episodes", episodes)
     eval_episodes = _positive_int("eval_episodes", eval_episodes)
     if checkpoints is None:

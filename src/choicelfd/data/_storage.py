@@ -23,6 +23,7 @@ from typing import Any, BinaryIO
 import numpy as np
 from numpy.typing import NDArray
 
+from choicelfd._files import write_in_place
 from choicelfd.data._jsonl import (
     DECLARED,
     DIGEST,
@@ -451,14 +452,4 @@ def save(cols: dict[str, Any], meta: dict[str, Any], path: Path) -> None:
     """Write a library to ``path`` through a temporary file in the same directory."""
     if path.is_dir():
         raise IsADirectoryError(f"{path}: is a directory; give a file name to save the library")
-    tmp = path.with_name(f".{path.name}.{os.getpid()}.tmp")
-    try:
-        fd = os.open(tmp, os.O_WRONLY | os.O_CREAT | os.O_TRUNC, 0o666)
-        with os.fdopen(fd, "wb") as f:
-            write(cols, meta, f)
-            f.flush()
-            os.fsync(f.fileno())
-        os.replace(tmp, path)
-    except BaseException:
-        tmp.unlink(missing_ok=True)
-        raise
+    write_in_place(path, lambda f: write(cols, meta, f))
