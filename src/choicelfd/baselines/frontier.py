@@ -33,6 +33,7 @@ import numpy as np
 from choicelfd.baselines.benchmark import (
     DOMAINS,
     _check_names,
+    _check_seeds,
     _jsonable,
     _positive_int,
     _write_atomic,
@@ -233,9 +234,9 @@ def run_frontier(
     episodes: int = 20,
     eval_episodes: int = 20,
     sweeps: Mapping[str, tuple[str, Sequence[float]]] | None = None,
+    plots: bool = True,
     backend: str = "loky",
     scheduler: str | None = None,
-    plots: bool = True,
     progress: bool | None = False,
 ) -> dict[str, Any]:
     """Sweep each method's risk or threshold and measure labels against the wrong rate.
@@ -263,6 +264,7 @@ def run_frontier(
     plots : bool, default True
         Write one PNG per domain (needs matplotlib).
     progress : bool or None, default False
+        Report progress (``None``: a bar on a terminal only), as ``run_tasks`` does.
 
     Returns
     -------
@@ -272,13 +274,7 @@ def run_frontier(
     table_of = {k: (p, tuple(v)) for k, (p, v) in (SWEEPS if sweeps is None else sweeps).items()}
     domains = _check_names("domains", domains, DOMAINS)
     methods = _check_names("methods", list(table_of) if methods is None else methods, table_of)
-    seeds = list(seeds)
-    if not seeds or any(
-        isinstance(s, bool) or not isinstance(s, int | np.integer) or s < 0 for s in seeds
-    ):
-        raise ValueError(f"seeds must be a non-empty list of ints >= 0; got {seeds!r}")
-    if len(set(seeds)) != len(seeds):
-        raise ValueError(f"seeds lists a seed twice: {seeds}")
+    seeds = _check_seeds(seeds)
     episodes = _positive_int("episodes", episodes)
     eval_episodes = _positive_int("eval_episodes", eval_episodes)
     for m in methods:  # fail here, not in a worker, on a bad parameter or value
