@@ -18,12 +18,10 @@ from typing import Any
 
 from choicelfd.data.library import TrialLibrary
 from choicelfd.data.task_library import TaskLibrary
-from choicelfd.experiments.runner import run_tasks
 from choicelfd.experiments.table1 import (
     ARMS,
-    Evaluation,
     Table1Config,
-    _run_task,
+    _evaluate,
     _Task,
     paired_tests,
     summarize,
@@ -122,15 +120,7 @@ def run_sweep(
                     index[cfg, arm, e] = len(tasks)
                     tasks.append(_Task(libraries[key], cfg, arm, e))
     logger.info("sweep: %d points, %d distinct evaluations", len(points), len(tasks))
-    results: list[Evaluation] = run_tasks(
-        _run_task,
-        tasks,
-        jobs=jobs,
-        backend=backend,
-        scheduler=scheduler,
-        progress=progress,
-        desc="sweep",
-    )
+    results = _evaluate(tasks, jobs, backend, scheduler, progress, "sweep")
     rows: list[dict[str, Any]] = []
     for parameter, value, cfg in points:
         evals = [results[index[cfg, arm, e]] for e in range(cfg.evaluations) for arm in ARMS]

@@ -270,6 +270,26 @@ def _p(p: float) -> str:
     return "<0.001" if p < 0.001 else f"{p:.3f}"
 
 
+def _evaluate(
+    tasks: Sequence[_Task],
+    jobs: int | None,
+    backend: str,
+    scheduler: str | None,
+    progress: bool | None,
+    desc: str,
+) -> list[Evaluation]:
+    """Run the evaluations ``tasks``, in order, on :func:`~choicelfd.experiments.run_tasks`."""
+    return run_tasks(
+        _run_task,
+        tasks,
+        jobs=jobs,
+        backend=backend,
+        scheduler=scheduler,
+        progress=progress,
+        desc=desc,
+    )
+
+
 def run_table1(
     config: Table1Config | None = None,
     *,
@@ -317,15 +337,7 @@ def run_table1(
     library = config.record() if library is None else library
     tasks = [_Task(library, config, arm, e) for e in range(config.evaluations) for arm in arms]
     start = time.perf_counter()
-    evaluations = run_tasks(
-        _run_task,
-        tasks,
-        jobs=jobs,
-        backend=backend,
-        scheduler=scheduler,
-        progress=progress,
-        desc="Table I",
-    )
+    evaluations = _evaluate(tasks, jobs, backend, scheduler, progress, "Table I")
     seconds = time.perf_counter() - start
     logger.info("%d evaluations in %.1f s", len(evaluations), seconds)
     return Table1Result(config, library, tuple(evaluations), seconds)
