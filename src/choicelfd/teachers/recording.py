@@ -10,7 +10,7 @@ records the same kind of library with the teacher of any :class:`~choicelfd.task
 from __future__ import annotations
 
 import logging
-from collections.abc import Hashable, Sequence
+from collections.abc import Callable, Hashable, Sequence
 from typing import Any, Literal, Protocol
 
 import numpy as np
@@ -48,14 +48,8 @@ class RecordedTask(Protocol):
     def valid(self, env: Any) -> frozenset[Hashable] | None: ...
     def tolerated(self, env: Any) -> frozenset[Hashable] | None: ...
     def to_env(self, action: Any) -> Any: ...
-    def succeeded(
-        self,
-        observation: Any,
-        rewards: Sequence[float],
-        terminated: bool,
-        truncated: bool,
-        info: dict[str, Any],
-    ) -> bool: ...
+    @property
+    def succeeded(self) -> Callable[..., bool]: ...
     def name_of(self, action: Hashable) -> str: ...
 
 
