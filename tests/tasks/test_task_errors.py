@@ -22,6 +22,16 @@ class Teacher:
         return None
 
 
+class _Answers:
+    """A teacher's demonstrate and correct, without reset."""
+
+    def demonstrate(self, state):
+        return 0
+
+    def correct(self, state, action):
+        return None
+
+
 def _task(**kwargs) -> Task:
     args = {
         "name": "cartpole",
@@ -43,18 +53,12 @@ def test_named_actions_without_to_env_are_refused():
 
 
 def test_a_one_argument_make_teacher_is_told_the_second_is_rng():
-    class OneArgument:
+    class OneArgument(_Answers):
         def __init__(self, env):
             pass
 
         def reset(self):
             pass
-
-        def demonstrate(self, state):
-            return 0
-
-        def correct(self, state, action):
-            return None
 
     with pytest.raises(TypeError) as err:
         _task(make_teacher=OneArgument)
@@ -66,15 +70,9 @@ def test_a_one_argument_make_teacher_is_told_the_second_is_rng():
 
 
 def test_a_teacher_class_without_reset_is_refused_when_the_task_is_made():
-    class NoReset:
+    class NoReset(_Answers):
         def __init__(self, env, rng):
             pass
-
-        def demonstrate(self, state):
-            return 0
-
-        def correct(self, state, action):
-            return None
 
     with pytest.raises(TypeError) as err:
         _task(make_teacher=NoReset)
@@ -82,12 +80,8 @@ def test_a_teacher_class_without_reset_is_refused_when_the_task_is_made():
 
 
 def test_a_factory_whose_teacher_lacks_reset_is_refused_before_the_first_step():
-    class NoReset:
-        def demonstrate(self, state):
-            return 0
-
-        def correct(self, state, action):
-            return None
+    class NoReset(_Answers):
+        pass
 
     task = _task(make_teacher=lambda env, rng: NoReset())
     with pytest.raises(TypeError, match=r"the teacher make_teacher returned \(NoReset\) has no"):

@@ -8,11 +8,13 @@ cannot be built until the test says so.
 
 from __future__ import annotations
 
+import contextlib
 import queue
 import signal
 import subprocess
 import sys
 import threading
+from collections.abc import Iterator
 from pathlib import Path
 
 import pytest
@@ -81,7 +83,9 @@ def _line(proc: subprocess.Popen[str], timeout: float) -> str:
         return ""
 
 
-def test_the_page_is_served_before_the_console_is_built(tmp_path: Path) -> None:
+@contextlib.contextmanager
+def _server(tmp_path: Path) -> Iterator[tuple[subprocess.Popen[str], Path]]:
+    """The console server of _SERVE, and the file that lets it build its console; stopped after."""
     release = tmp_path / "release"
     proc = subprocess.Popen(
         [sys.executable, "-c", _SERVE, str(tmp_path / "corridor.sqlite"), str(release)],
@@ -90,6 +94,18 @@ def test_the_page_is_served_before_the_console_is_built(tmp_path: Path) -> None:
         text=True,
     )
     try:
+        yield proc, release
+    finally:
+        if proc.poll() is None:
+            proc.kill()
+            proc.wait(10)
+        for f in (proc.stdout, proc.stderr):
+            if f is not None:
+                f.close()
+
+
+def test_the_page_is_served_before_the_console_is_built(tmp_path: Path) -> None:
+    with _server(tmp_path) as (proc, release):
         line = _line(proc, timeout=60)
         assert line.startswith("serving http://"), (line, proc.poll())
         url = line.split()[1]
@@ -104,24 +120,10 @@ def test_the_page_is_served_before_the_console_is_built(tmp_path: Path) -> None:
             assert http.post("/api/reset", json={}).json()["phase"] == "ready"
         proc.send_signal(signal.SIGTERM)
         assert proc.wait(30) == 0
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
-        for f in (proc.stdout, proc.stderr):
-            if f is not None:
-                f.close()
 
 
 def test_a_console_that_fails_to_start_stops_the_server_with_its_error(tmp_path: Path) -> None:
-    release = tmp_path / "release"
-    proc = subprocess.Popen(
-        [sys.executable, "-c", _SERVE, str(tmp_path / "corridor.sqlite"), str(release)],
-        stdout=subprocess.PIPE,
-        stderr=subprocess.PIPE,
-        text=True,
-    )
-    try:
+    with _server(tmp_path) as (proc, release):
         line = _line(proc, timeout=60)
         assert line.startswith("serving http://"), (line, proc.poll())
         release.write_text("fail")
@@ -130,10 +132,3 @@ def test_a_console_that_fails_to_start_stops_the_server_with_its_error(tmp_path:
         err = proc.stderr.read()
         assert "the console could not start: the simulator is broken" in err
         assert "RuntimeError: the simulator is broken" in err
-    finally:
-        if proc.poll() is None:
-            proc.kill()
-            proc.wait(10)
-        for f in (proc.stdout, proc.stderr):
-            if f is not None:
-                f.close()
