@@ -394,5 +394,3 @@ def _check_library(config: Table1Config, library: Any) -> None:
             f"library was recorded on task {lib.config.get('task')!r} with actions "
             f"{lib.config.get('action_names')}, not on {task.name!r} with {names}"
         )
-
-
