@@ -39,6 +39,9 @@ FIDELITY: tuple[str, ...] = (
     "invalid_offer_share",
     "wrong_share",
     "wrong_share_tolerated",
+    "alone_wrong_share",
+    "alone_wrong_share_tolerated",
+    "asked_share",
 )
 
 #: Table I of the paper (mean and standard deviation over 20 evaluations).

@@ -18,7 +18,9 @@ Choice-set fidelity, per step with offered set ``C`` and valid set ``V`` (and to
   policy offers at least two of them;
 - ``invalid_offer_share``: the share of all steps whose offered set holds an invalid action;
 - ``wrong_share`` / ``wrong_share_tolerated``: the share of steps whose action is not valid
-  (not tolerated).
+  (not tolerated);
+- ``alone_wrong_share`` / ``alone_wrong_share_tolerated``: the same among the steps where the
+  policy would have acted alone (it would not have asked): what a policy's ``risk`` is about.
 """
 
 from __future__ import annotations
@@ -49,6 +51,9 @@ class _Tally:
     wrong: int = 0
     wrong_tolerated: int = 0
     asked: int = 0
+    alone: int = 0
+    alone_wrong: int = 0
+    alone_wrong_tolerated: int = 0
 
     def add(
         self,
@@ -73,6 +78,10 @@ class _Tally:
         self.invalid_offers += not choices <= valid
         self.wrong += action not in valid
         self.wrong_tolerated += action not in tolerated
+        if not asked:
+            self.alone += 1
+            self.alone_wrong += action not in valid
+            self.alone_wrong_tolerated += action not in tolerated
 
 
 def _share(num: int, den: int) -> float:
@@ -93,6 +102,9 @@ class ChoiceFidelity:
     asked_share: float
     choice_steps: int
     several_valid_steps: int
+    alone_steps: int = 0
+    alone_wrong_share: float = float("nan")
+    alone_wrong_share_tolerated: float = float("nan")
 
     @classmethod
     def _from(cls, t: _Tally) -> ChoiceFidelity:
@@ -107,6 +119,9 @@ class ChoiceFidelity:
             asked_share=_share(t.asked, t.steps),
             choice_steps=t.offered,
             several_valid_steps=t.several_valid,
+            alone_steps=t.alone,
+            alone_wrong_share=_share(t.alone_wrong, t.alone),
+            alone_wrong_share_tolerated=_share(t.alone_wrong_tolerated, t.alone),
         )
 
     def to_dict(self) -> dict[str, Any]:
