@@ -84,11 +84,13 @@ def test_the_mixtures_warning_names_the_users_actions(caplog):
     X = np.c_[rng.integers(0, 2, 200), rng.normal(size=200)]  # a discrete feature
     y = np.where(X[:, 0] > 0, 2, 1)
     caplog.set_level(logging.DEBUG, logger="choicelfd.classifiers.gmm")
-    ConfidencePolicy(classifier=None, random_state=0).fit(X, y, action_names=NAMES)
-    ConfidencePolicy(classifier=None, random_state=0).fit(X, y)
-    said = [r.getMessage() for r in caplog.records if "no spread" in r.getMessage()]
-    assert said[0].startswith("GMMClassifier: labels DOWN, RIGHT have no spread")
-    assert said[1].startswith("GMMClassifier: labels 1, 2 have no spread")
+    said = []
+    for names in (NAMES, None):  # every mixture a fit grows (its folds' too) says the same
+        caplog.clear()
+        ConfidencePolicy(classifier=None, random_state=0).fit(X, y, action_names=names)
+        said.append([r.getMessage() for r in caplog.records if "no spread" in r.getMessage()])
+    assert said[0] and all(m.startswith("GMMClassifier: labels DOWN, RIGHT have") for m in said[0])
+    assert said[1] and all(m.startswith("GMMClassifier: labels 1, 2 have no") for m in said[1])
 
 
 def test_an_unknown_action_is_refused_with_integers_as_integers():

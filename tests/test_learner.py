@@ -3,7 +3,7 @@ from __future__ import annotations
 import numpy as np
 import pytest
 
-from choicelfd import CBALearner, ConfidencePolicy
+from choicelfd import CBALearner, ConfidencePolicy, PaperThresholds
 from choicelfd.data.records import Source
 
 
@@ -71,7 +71,9 @@ def test_correction_replaces_the_action_and_is_stored():
         def correct(self, state, action):
             return "R" if action != "R" else None
 
-    learner = CBALearner(ConfidencePolicy(random_state=0), Contrarian(), random_state=0)
+    # the paper's threshold rule acts after two demonstrations (the calibrated one would ask)
+    policy = ConfidencePolicy(thresholds=PaperThresholds(), random_state=0)
+    learner = CBALearner(policy, Contrarian(), random_state=0)
     learner.demonstrate([0.0, 0.0], "F")
     learner.demonstrate([0.1, 0.0], "F")
     rec = learner.step([0.05, 0.0])

@@ -16,6 +16,7 @@ from choicelfd import (
     NearestDemonstrations,
     NeighbourShares,
     NoReverse,
+    PaperThresholds,
 )
 from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.datasets import make_choice_band, make_random_band, make_separable
@@ -34,7 +35,9 @@ CLEAN = (GRID[:, 0] < 3.6) | (GRID[:, 0] > 6.4)
 
 
 #: The parts these tests were written for: the mixtures on raw features, the mean spacing.
-RAW = {"classifier": None, "scale": None, "novelty_quantile": None}
+# The paper's classifier, raw features and radius, and its in-sample thresholds: these tests
+# are about the option finders (the calibrated thresholds have tests/test_thresholds.py).
+RAW = {"classifier": None, "scale": None, "novelty_quantile": None, "thresholds": PaperThresholds()}
 
 
 def _offers_both(policy: ConfidencePolicy, X: np.ndarray) -> np.ndarray:

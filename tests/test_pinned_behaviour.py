@@ -30,6 +30,7 @@ from choicelfd import (
     NearestDemonstrations,
     NeighbourShares,
     NoReverse,
+    PaperThresholds,
     paper_policy,
 )
 from choicelfd.datasets import make_random_band
@@ -137,11 +138,13 @@ def _legacy(policy: ConfidencePolicy) -> ConfidencePolicy:
     """The policy on raw features, with the mixtures where no classifier is given.
 
     The pins were recorded before the defaults scaled features, chose the classifier, took
-    the between-trial novelty radius and confirmed option classes beyond the local test.
+    the between-trial novelty radius, confirmed option classes beyond the local test and set
+    the thresholds out of sample at a stated risk (the pins hold the paper's in-sample rule).
     """
-    policy.set_params(scale=None, novelty_quantile=None)
+    policy.set_params(scale=None, novelty_quantile=None, thresholds=PaperThresholds())
     if isinstance(policy.options, InseparableOptions):
-        policy.set_params(options=clone(policy.options).set_params(confirm=None))
+        options = clone(policy.options).set_params(confirm=None, refute=False)
+        policy.set_params(options=options)
     if isinstance(policy.classifier, str):
         policy.set_params(classifier=None)
     return policy
@@ -192,9 +195,12 @@ def test_policy_built_from_parts_decides_as_pinned(key: str) -> None:
 @pytest.mark.parametrize("method", ["paper", "library"])
 def test_small_table1_rows_are_as_pinned(method: str) -> None:
     library = ConfidencePolicy().get_params(deep=False)
-    library["options"] = clone(library["options"]).set_params(confirm=None)
+    library["options"] = clone(library["options"]).set_params(confirm=None, refute=False)
+    library["thresholds"] = PaperThresholds()  # the rule of the time of the pins
     parts = (
-        () if method == "paper" else tuple((k, library[k]) for k in ("options", "choice", "novel"))
+        ()
+        if method == "paper"
+        else tuple((k, library[k]) for k in ("options", "choice", "novel", "thresholds"))
     )
     config = Table1Config(
         seed=0, evaluations=2, trials=8, closed_loop_episodes=3, policy_params=parts

@@ -18,6 +18,7 @@ from choicelfd import (
     Keep,
     LocalPosterior,
     NoReverse,
+    PaperThresholds,
     paper_policy,
 )
 from choicelfd.datasets import make_random_band, make_separable
@@ -59,14 +60,20 @@ def test_point_falling_into_its_own_option_class_is_correct(rng):
 
 
 def test_one_demonstration_is_a_valid_start():
-    policy = ConfidencePolicy(random_state=0).fit([[100.0, 0.0]], ["F"])
+    # The paper's rule acts on one demonstration where it was given; the library's calibrated
+    # rule cannot show any risk held with one point and asks again (tests/test_thresholds.py).
+    policy = ConfidencePolicy(thresholds=PaperThresholds(), random_state=0)
+    policy.fit([[100.0, 0.0]], ["F"])
     same = policy.decide([100.0, 0.0])
     assert same.action == "F" and same.confidence == pytest.approx(1.0)
     assert same.autonomous and policy.is_complete_
+    calibrated = ConfidencePolicy(random_state=0).fit([[100.0, 0.0]], ["F"])
+    assert calibrated.decide([100.0, 0.0]).reason == "low_confidence"
     # Any other state is novel: one point gives no scale yet, so the robot asks.
     far = policy.decide([300.0, 20.0])
     assert not far.autonomous and far.reason == "novel"
-    no_distance = ConfidencePolicy(distance_multiplier=None).fit([[100.0, 0.0]], ["F"])
+    no_distance = ConfidencePolicy(distance_multiplier=None, thresholds=PaperThresholds())
+    no_distance.fit([[100.0, 0.0]], ["F"])
     assert no_distance.decide([300.0, 20.0]).autonomous
 
 

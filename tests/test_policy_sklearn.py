@@ -7,7 +7,7 @@ import pytest
 from sklearn.base import clone
 from sklearn.model_selection import cross_val_score
 
-from choicelfd import ConfidencePolicy, Decision, GMMClassifier, paper_policy
+from choicelfd import ConfidencePolicy, Decision, GMMClassifier, PaperThresholds, paper_policy
 from choicelfd.datasets import make_random_band
 from choicelfd.options import option_name
 from choicelfd.teachers import record_library
@@ -19,7 +19,11 @@ Y_INT = np.array([CODES[a] for a in Y_BAND])
 
 @pytest.fixture(scope="module")
 def int_policy() -> ConfidencePolicy:
-    return ConfidencePolicy(classifier=None, scale=None, random_state=0).fit(X_BAND, Y_INT)
+    # the paper's in-sample thresholds, under which these labels and scores were pinned
+    policy = ConfidencePolicy(
+        classifier=None, scale=None, thresholds=PaperThresholds(), random_state=0
+    )
+    return policy.fit(X_BAND, Y_INT)
 
 
 def test_score_is_the_accuracy_of_predict(int_policy: ConfidencePolicy) -> None:

@@ -29,6 +29,7 @@ _EXPORTS: dict[str, str] = {
     "CBALearner": "choicelfd.learner",
     "Algorithm1Options": "choicelfd.options",
     "InseparableOptions": "choicelfd.options",
+    "ChoiceOptions": "choicelfd.options",
     "OptionClass": "choicelfd.options",
     "Classification": "choicelfd.policy",
     "ConfidencePolicy": "choicelfd.policy",
@@ -37,11 +38,14 @@ _EXPORTS: dict[str, str] = {
     "save_policy": "choicelfd.policy_file",
     "paper_policy": "choicelfd.presets",
     "Teacher": "choicelfd.teachers",
+    "PaperThresholds": "choicelfd.thresholds",
+    "RiskThresholds": "choicelfd.thresholds",
 }
 
 __all__ = [
     "Algorithm1Options",
     "CBALearner",
+    "ChoiceOptions",
     "ClassShares",
     "Classification",
     "ClassifierAction",
@@ -57,7 +61,9 @@ __all__ = [
     "NeighbourShares",
     "NoReverse",
     "OptionClass",
+    "PaperThresholds",
     "ProbabilisticClassifier",
+    "RiskThresholds",
     "Teacher",
     "__version__",
     "load_policy",
@@ -76,11 +82,17 @@ if TYPE_CHECKING:
     from choicelfd.classifiers import GMMClassifier, ProbabilisticClassifier
     from choicelfd.commitment import Episode, Hold, Keep, NoReverse
     from choicelfd.learner import CBALearner
-    from choicelfd.options import Algorithm1Options, InseparableOptions, OptionClass
+    from choicelfd.options import (
+        Algorithm1Options,
+        ChoiceOptions,
+        InseparableOptions,
+        OptionClass,
+    )
     from choicelfd.policy import Classification, ConfidencePolicy, Decision
     from choicelfd.policy_file import load_policy, save_policy
     from choicelfd.presets import paper_policy
     from choicelfd.teachers import Teacher
+    from choicelfd.thresholds import PaperThresholds, RiskThresholds
 
 
 def __getattr__(name: str) -> Any:

@@ -38,6 +38,7 @@ from sklearn.utils._param_validation import StrOptions
 
 from choicelfd._params import Number
 from choicelfd.choice_regions import (
+    choice_groups,
     coincident_radius,
     confirm_pairs,
     discrete_states,
@@ -50,13 +51,15 @@ from choicelfd.classifiers.adapter import (
     policy_classifier,
 )
 from choicelfd.classifiers.gmm import GMMClassifier
-from choicelfd.confidence import boundary_thresholds, compatibility_matrix
+from choicelfd.classifiers.held_out import held_out_labels
+from choicelfd.confidence import compatibility_matrix
 from choicelfd.separability import (
     SplitMemo,
     inseparable_groups,
     local_separability,
     neighbour_geometry,
 )
+from choicelfd.thresholds import PaperThresholds, ThresholdRule
 
 __all__ = [
     "Algorithm1Options",
@@ -506,6 +509,11 @@ class OptionFinder(BaseEstimator):
             fit = refit(train, labels)
         return fit, train, labels
 
+    def refutes(self) -> bool:
+        """Whether a correction refutes, at its place, the action it rejected: a policy with
+        this finder never offers that action there (the paper's Algorithm 1 does not)."""
+        return False
+
     def neighbours(self) -> int:
         """How many nearest demonstrations of each demonstration the finder reads (itself
         included): the policy keeps a nearest-neighbour table of that size in the fit cache
@@ -659,6 +667,10 @@ class InseparableOptions(OptionFinder):
         an action in a state says it is not right there, which is what an option class claims
         it is. A teacher who accepts every right action (a lenient one) corrects neither
         action of a real choice.
+    refute : bool, default=True
+        A correction refutes the action it rejected at its place (within the policy's
+        same-place radius, ``place_radius_``): the policy never offers that action there,
+        whatever option class the state falls in. One correction is enough.
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
@@ -672,6 +684,7 @@ class InseparableOptions(OptionFinder):
         "split": ["boolean"],
         "reach": [Number(Real, 0, None, closed="neither")],
         "corrections": ["boolean"],
+        "refute": ["boolean"],
     }
 
     def __init__(
@@ -689,6 +702,7 @@ class InseparableOptions(OptionFinder):
         min_size: int = 3,
         confirm: str | None = "both",
         corrections: bool = True,
+        refute: bool = True,
     ) -> None:
         self.k = k
         self.alpha = alpha
@@ -702,9 +716,13 @@ class InseparableOptions(OptionFinder):
         self.min_size = min_size
         self.confirm = confirm
         self.corrections = corrections
+        self.refute = refute
 
     def neighbours(self) -> int:
         return int(self.k)
+
+    def refutes(self) -> bool:
+        return bool(self.refute)
 
     def prepare(
         self, X: Points, codes: Codes, *, seed: int | None = 0, cache: FitCache | None = None
@@ -853,21 +871,178 @@ def fit_labels(
     seed: int | None,
     cache: FitCache,
     name: Callable[[frozenset[Hashable]], str] | None = None,
+    rule: ThresholdRule | None = None,
+    codes: NDArray[np.intp] | None = None,
+    actions: Sequence[Hashable] | None = None,
+    groups: NDArray[Any] | None = None,
 ) -> LabelFit:
     """Fit a policy classifier on label indices ``train`` and score it on its training points.
 
-    ``classifier`` is the policy's ``classifier`` parameter (``None``: the Gaussian mixtures);
-    the thresholds are the paper's per-boundary ones under the compatibility rule. ``name``
-    writes a label as the user's actions, for the mixtures' messages.
+    ``classifier`` is the policy's ``classifier`` parameter (``None``: the Gaussian mixtures).
+    ``name`` writes a label as the user's actions, for the mixtures' messages. ``rule`` sets the
+    thresholds (default :class:`~choicelfd.thresholds.PaperThresholds`, the paper's
+    per-boundary ones under the compatibility rule); a rule that reads held-out scores gets each
+    point classified by classifiers that did not fit it
+    (:func:`~choicelfd.classifiers.held_out.held_out_labels`, folds of ``groups``). ``codes``
+    and ``actions`` are each point's demonstrated action and the actions (needed by a rule that
+    judges a point by its demonstrated action; by default the points' own labels).
     """
+    rule = PaperThresholds() if rule is None else rule
     clf = policy_classifier(classifier, seed)
+    namer = name if name is not None else (lambda s: label_name(s, list(s)))
+    names = [namer(s) for s in labels]
     if isinstance(clf, GMMClassifier):
-        namer = name if name is not None else (lambda s: label_name(s, list(s)))
         # labels whose points did not change are reused
-        clf.fit(X, train, fit_cache=cache, label_names=[namer(s) for s in labels])
+        clf.fit(X, train, fit_cache=cache, label_names=names)
     else:
         clf.fit(X, train)
-    pred, conf, bnd = classify_training_labels(clf, X)
-    wrong = ~compatibility_matrix(labels)[train, pred]
-    thresholds = boundary_thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
+    if rule.held_out:
+        folds = int(getattr(rule, "folds", 5))
+        pred, conf, bnd = held_out_labels(
+            classifier,
+            clf,
+            X,
+            train,
+            groups=groups,
+            folds=folds,
+            seed=seed,
+            cache=cache,
+            label_names=names,
+        )
+    else:
+        pred, conf, bnd = classify_training_labels(clf, X)
+    compatible = compatibility_matrix(labels)
+    if codes is None or actions is None:
+        # judged by the points' own labels: a label holds those compatible with it
+        codes, contains = train, compatible
+    else:
+        code_of = {a: i for i, a in enumerate(actions)}
+        contains = np.zeros((len(labels), len(actions)), dtype=bool)
+        for k, members in enumerate(labels):
+            contains[k, [code_of[a] for a in members]] = True
+    wrong = rule.errors(compatible, contains, train, codes, pred)
+    thresholds = rule.thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
     return LabelFit(clf, conf, bnd, wrong, thresholds)
+
+
+class ChoiceOptions(OptionFinder):
+    """Option classes where the teacher chose: conflicts without a gradient, shown across trials.
+
+    An alternative to :class:`InseparableOptions` that tests a whole region for a gradient
+    (:func:`~choicelfd.choice_regions.choice_groups`, then
+    :func:`~choicelfd.choice_regions.confirm_pairs`); its measured trade-off is in the docs
+    ("Honest confidence"):
+
+    1. *Conflict points*: a point whose nearest demonstrations (the ``k // 3`` nearest, within
+       ``2 * scale`` mean nearest-neighbour distances) hold another action.
+    2. *Regions*: connected components of the conflict points through those neighbours.
+    3. *Pairs*: two actions of a region are a choice when there are enough of their points to
+       have seen a rule (the majority share to the power of their number at most ``alpha``:
+       otherwise the robot keeps asking, which brings the data that decide) and a logistic
+       regression finds no gradient of their shares across their conflict (a rule's boundary
+       blurred by noise has one; a likelihood-ratio test at level ``alpha``).
+    4. *Evidence of the teacher's choice*: with ``coincide``, when the fit is given two trials
+       or more, more than ``min_size`` of a pair's points have the other action shown at the
+       same place by another trial (the same state where states are discrete, else within half
+       a trial's typical step). With ``corrections``, a pair is refused where the teacher
+       corrected one of its actions into the other on more than ``min_size`` of its points.
+       With ``refute``, a correction refutes the action it rejected at its place: the policy
+       never offers it there (:meth:`refutes`).
+    5. Every maximal set of pairwise chosen actions is an option class over the region's points
+       of those actions.
+
+    Parameters
+    ----------
+    k : int, default=12
+        Neighbourhood size; the conflict test reads the ``k // 3`` nearest.
+    alpha : float, default=0.05
+        Level of the gradient test and of the enough-points rule.
+    degree : {1, 2}, default=1
+        The gradient test's logistic regression: linear, or with the quadratic terms.
+    scale : float, default=1.5
+        Neighbours farther than ``2 * scale`` mean nearest-neighbour distances do not count.
+    passes : int, default=1
+    min_size : int, default=3
+        An option class needs *more than* this many points.
+    coincide : bool, default=True
+        Ask that each pair be shown at the same place by two trials (step 4).
+    local_pairs : bool, default=True
+        Test each pair on its own conflict only (the points of one with the other among their
+        nearest demonstrations), so that one region with two conflicts (F or L on one side, F or
+        R on the other) becomes two options instead of none.
+    corrections : bool, default=True
+        Read the teacher's corrections as evidence against a pair (step 4).
+    refute : bool, default=True
+        A correction refutes the action it rejected at its place: the policy never offers it
+        there (step 4).
+    """
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        **OptionFinder._parameter_constraints,
+        "k": [Number(Integral, 3, None, closed="left")],
+        "alpha": [Number(Real, 0, 1, closed="neither")],
+        "degree": [Number(Integral, 1, 2, closed="both")],
+        "coincide": ["boolean"],
+        "local_pairs": ["boolean"],
+        "corrections": ["boolean"],
+        "refute": ["boolean"],
+    }
+
+    def __init__(
+        self,
+        k: int = 12,
+        alpha: float = 0.05,
+        *,
+        degree: int = 1,
+        scale: float = 1.5,
+        passes: int = 1,
+        min_size: int = 3,
+        coincide: bool = True,
+        local_pairs: bool = True,
+        corrections: bool = True,
+        refute: bool = True,
+    ) -> None:
+        self.corrections = corrections
+        self.refute = refute
+        self.k = k
+        self.alpha = alpha
+        self.degree = degree
+        self.scale = scale
+        self.passes = passes
+        self.min_size = min_size
+        self.coincide = coincide
+        self.local_pairs = local_pairs
+
+    def _one_pass(self, fit_data: FitData) -> OnePass:
+        X, codes, trials = fit_data.X, fit_data.codes, fit_data.trials
+        corrects = fit_data.corrects if self.corrections else None
+        same = _same_place(X, trials) if self.coincide else None
+        groups = choice_groups(
+            X,
+            codes,
+            k=self.k,
+            alpha=float(self.alpha),
+            degree=int(self.degree),
+            min_size=self.min_size,
+            link_scale=self.scale * 2,
+            local_pairs=self.local_pairs,
+        )
+        if groups and (same is not None or corrects is not None):
+            groups = confirm_pairs(
+                X,
+                codes,
+                groups,
+                trials=trials,
+                radius=same,
+                corrects=corrects,
+                alpha=_CONFIRM_ALPHA,
+                min_size=self.min_size,
+            )
+
+        def one_pass(earlier: NDArray[np.bool_], fit: LabelFit) -> Groups:
+            return groups
+
+        return one_pass
+
+    def refutes(self) -> bool:
+        return bool(self.refute)

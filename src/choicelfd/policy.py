@@ -48,6 +48,7 @@ from choicelfd.choice import (
     NeighbourShares,
     NovelStateRule,
 )
+from choicelfd.choice_regions import coincident_radius, discrete_states
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import (
@@ -73,6 +74,7 @@ from choicelfd.options import (
     label_name,
 )
 from choicelfd.separability import nearest_neighbours
+from choicelfd.thresholds import RiskThresholds, ThresholdRule
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
@@ -89,6 +91,7 @@ _OPTIONS: Any = Default(InseparableOptions)
 _CHOICE: Any = Default(NeighbourShares)
 _NOVEL: Any = Default(NearestDemonstrations)
 _COMMITMENT: Any = Default(NoReverse)
+_THRESHOLDS: Any = Default(RiskThresholds)
 
 
 def _check_action_names(names: Any) -> dict[Hashable, str] | None:
@@ -128,6 +131,17 @@ def _correct_codes(
     return out
 
 
+def _place_radius(X: NDArray[np.float64], groups: NDArray[Any] | None, spacing: float) -> float:
+    """How near two states must be to be "the same place": the same state where states are
+    discrete, else half a trial's typical step (half the mean nearest-neighbour distance
+    without trials)."""
+    if discrete_states(X):
+        return 0.0
+    if groups is not None and np.unique(groups).size >= 2:
+        return float(coincident_radius(X, groups))
+    return 0.5 * float(spacing)
+
+
 class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     """Confidence-based policy that learns equivalent action choices as option classes.
 
@@ -144,6 +158,11 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     commitment : CommitmentRule or None, default=NoReverse()
         How an option class honours the action the trial is committed to, and which actions bind
         (:mod:`choicelfd.commitment`). ``None`` draws anew at every step.
+    thresholds : ThresholdRule, default=RiskThresholds()
+        How the confidence thresholds are set at every fit (:mod:`choicelfd.thresholds`):
+        :class:`~choicelfd.thresholds.RiskThresholds` keeps the share of wrong autonomous
+        actions within its ``risk``, from confidences scored out of sample;
+        :class:`~choicelfd.thresholds.PaperThresholds` is the paper's in-sample rule.
     classifier : "auto", estimator or None, default="auto"
         The policy classifier, cloned at every fit. ``None`` uses :class:`~choicelfd.GMMClassifier`
         (the paper's); any scikit-learn classifier with ``predict_proba`` may stand in (its
@@ -219,6 +238,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         "choice": [ChoiceRule],
         "novel": [NovelStateRule],
         "commitment": [CommitmentRule, None],
+        "thresholds": [ThresholdRule],
         "classifier": [
             StrOptions({"auto"}),
             HasMethods(["fit", "predict_proba"]),
@@ -237,6 +257,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         choice: ChoiceRule = _CHOICE,
         novel: NovelStateRule = _NOVEL,
         commitment: CommitmentRule | None = _COMMITMENT,
+        thresholds: ThresholdRule = _THRESHOLDS,
         classifier: Any = "auto",
         scale: str | None = "std",
         distance_multiplier: float | None = 1.0,
@@ -247,6 +268,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.choice = part(choice)
         self.novel = part(novel)
         self.commitment = part(commitment)
+        self.thresholds = part(thresholds)
         self.classifier = classifier
         self.scale = scale
         self.distance_multiplier = distance_multiplier
@@ -258,7 +280,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     def _validate_params(self) -> None:
         """Check the policy's parameters and every part's (a clear error naming the value)."""
         super()._validate_params()
-        for each in (self.options, self.choice, self.novel, self.commitment):
+        for each in (self.options, self.choice, self.novel, self.commitment, self.thresholds):
             if each is not None:
                 each._validate_params()
 
@@ -375,7 +397,18 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 X, y_codes, seed=seed, cache=cache
             )
         name = partial(label_name, order=actions, names=self.action_names_)
-        refit = partial(fit_labels, classifier, X, seed=seed, cache=cache, name=name)
+        refit = partial(
+            fit_labels,
+            classifier,
+            X,
+            seed=seed,
+            cache=cache,
+            name=name,
+            rule=self.thresholds,
+            codes=y_codes,
+            actions=actions,
+            groups=self.groups_,
+        )
         base = refit(y_codes, labels)
         self.base_classifier_ = base.classifier
         fit, train = base, y_codes
@@ -403,6 +436,8 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.thresholds_ = fit.thresholds
         self.train_labels_ = train
         self.misclassified_ = fit.misclassified
+        self.train_confidence_ = fit.confidence
+        self.train_boundary_ = fit.boundary
         self.boundary_label_ = boundary_labels(clf)
         self.is_complete_ = bool(np.all(self.thresholds_ == 0))
         option_labels = [k for k, s in enumerate(labels) if len(s) > 1]
@@ -423,11 +458,32 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             # nearest demonstrations too.
             self.novelty_.choose_layout(self._neighbour_share(train, option_labels))
             cache.query_layout = self.novelty_.layout
+        self._prepare_refutations(X, actions)
         self._prepare_decide()
         logger.debug(
             "fitted %d points: %s, complete=%s", len(X), self.label_names_, self.is_complete_
         )
         return self
+
+    def _prepare_refutations(self, X: NDArray[np.float64], actions: Sequence[Hashable]) -> None:
+        """The corrections' states and rejected actions, for decide() to honour."""
+        self.place_radius_ = _place_radius(X, self.groups_, self.spacing_)
+        self._refute_tree, self._refuted_actions = None, []
+        if self.options is None or not self.options.refutes():
+            return
+        if self.corrects_ is None or not (self.corrects_ >= 0).any():
+            return
+        rows = np.flatnonzero(self.corrects_ >= 0)
+        self._refute_tree = cKDTree(X[rows])
+        self._refuted_actions = [actions[int(c)] for c in self.corrects_[rows]]
+
+    def _refuted_at(self, x: NDArray[np.float64]) -> frozenset[Hashable]:
+        """The actions a correction within the place radius of ``x`` rejected."""
+        tree = self._refute_tree
+        if tree is None:
+            return frozenset()
+        hits = tree.query_ball_point(x, self.place_radius_ * (1 + 1e-9) + 1e-12)
+        return frozenset(self._refuted_actions[i] for i in hits)
 
     def _neighbour_share(self, train: NDArray[np.intp], option_labels: list[int]) -> float:
         """The share of demonstrations whose decision reads their nearest demonstrations: those
@@ -607,7 +663,31 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             k = self._base_label(x)[0]
         label = self.label_names_[k]
         nearest = self.novel.choices(self, x1, query) if novel else None
-        if nearest is not None:
+        offered = self.labels_[k] if nearest is None else nearest.actions
+        refuted = self._refuted_at(x1) if len(offered) > 1 else frozenset()
+        if refuted & offered:
+            # A correction at this place refutes an action: the choice is among the others.
+            allowed = offered - refuted
+            if not allowed:
+                k = self._base_label(x)[0]
+                label, allowed = self.label_names_[k], self.labels_[k]
+            source = nearest if nearest is not None else self._option_of_label.get(k)
+            if source is None or len(allowed) == 1:
+                action, choices = next(iter(allowed)), allowed
+            else:
+                among = allowed
+                if self.commitment is not None:
+                    keep, kept = self.commitment.honour(commitment, allowed)
+                    among = (
+                        frozenset([keep])
+                        if keep is not None
+                        else (
+                            (allowed & frozenset(kept)) or allowed if kept is not None else allowed
+                        )
+                    )
+                picker = self.choice_rng_ if rng is None else rng
+                action, choices = source.choose(picker, among), among
+        elif nearest is not None:
             label = nearest.name
             action, choices = self._choose(
                 k, nearest, nearest.actions, commitment, rng, x, query, fast=False

@@ -11,6 +11,7 @@ from choicelfd.choice import ClassifierAction, ClassShares
 from choicelfd.commitment import NoReverse
 from choicelfd.options import Algorithm1Options
 from choicelfd.policy import ConfidencePolicy
+from choicelfd.thresholds import PaperThresholds
 
 __all__ = ["LIBRARY_PARTS", "library_parts", "paper_policy"]
 
@@ -21,6 +22,7 @@ LIBRARY_PARTS: tuple[str, ...] = (
     "options",
     "choice",
     "novel",
+    "thresholds",
     "classifier",
     "scale",
     "novelty_quantile",
@@ -58,6 +60,7 @@ def paper_policy(**overrides: Any) -> ConfidencePolicy:
         choice=ClassShares(),
         novel=ClassifierAction(),
         commitment=NoReverse(),
+        thresholds=PaperThresholds(),
         classifier=None,
         scale=None,
         novelty_quantile=None,

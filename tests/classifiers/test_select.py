@@ -7,7 +7,7 @@ import numpy as np
 import pytest
 from sklearn.ensemble import RandomForestClassifier
 
-from choicelfd import ConfidencePolicy
+from choicelfd import ConfidencePolicy, PaperThresholds
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers.adapter import ProbabilisticClassifier
 from choicelfd.classifiers.select import FIRST_CHOICE, choose_classifier
@@ -104,8 +104,13 @@ def test_an_out_of_bag_forest_scores_its_training_points_honestly() -> None:
     y = np.where(X[:, 0] < 5, "F", rng.choice(["L", "R"], size=300))
     plain = RandomForestClassifier(30, random_state=0)
     oob = RandomForestClassifier(30, oob_score=True, random_state=0)
-    a = ConfidencePolicy(options=None, classifier=plain, random_state=0).fit(X, y)
-    b = ConfidencePolicy(options=None, classifier=oob, random_state=0).fit(X, y)
+    # The paper's threshold rule reads a forest fitted with oob_score=True out of bag (the
+    # library's default rule scores every classifier out of sample: tests/test_thresholds.py).
+    rule = PaperThresholds()
+    a = ConfidencePolicy(options=None, classifier=plain, thresholds=rule, random_state=0)
+    b = ConfidencePolicy(options=None, classifier=oob, thresholds=rule, random_state=0)
+    a.fit(X, y)
+    b.fit(X, y)
     assert not a.misclassified_.any() and a.is_complete_
     assert b.misclassified_[X[:, 0] > 5].mean() > 0.2
     assert b.thresholds_.max() > 0.3

@@ -65,6 +65,7 @@ def test_methods_write_apart_and_name_themselves(
     assert paper["method"] == "paper" and library["method"] == "library"
     assert paper["config"]["policy_params"] == {}
     assert library["config"]["policy_params"]["options"].startswith("InseparableOptions(")
+    assert library["config"]["policy_params"]["thresholds"].startswith("RiskThresholds(")
     assert Path("results/table1.md").read_text().startswith("Table I, method `paper`:")
     assert Path("results/library/table1.md").read_text().startswith("Table I, method `library`:")
 

@@ -78,12 +78,13 @@ def test_the_library_method_is_the_library_default() -> None:
     defaults = ConfidencePolicy().get_params(deep=False)
     for name in ("options", "choice", "novel", "classifier", "scale", "novelty_quantile"):
         assert repr(getattr(policy, name)) == repr(defaults[name]), name
-    # each variant changes one thing of the finder, and nothing else
+    # each variant changes one part (the finder or the thresholds), and nothing else
     variants = {m: dict(p) for m, p in METHODS.items() if m.startswith("library, ")}
     assert variants
     base = dict(METHODS["library"])
     for m, parts in variants.items():
-        assert {k for k in parts if repr(parts[k]) != repr(base[k])} == {"options"}, m
+        changed = {k for k in parts if repr(parts[k]) != repr(base[k])}
+        assert changed in ({"options"}, {"thresholds"}), m
 
 
 def _row(method: str, seed: int, n: int, precision: float | None) -> MethodResult:

@@ -218,7 +218,15 @@ def test_reproduce_method_flags_name_the_policy_parts() -> None:
     lib = dict(_policy_params(ns(method="library")))
     defaults = ConfidencePolicy().get_params(deep=False)
     assert {k: repr(v) for k, v in lib.items()} == {k: repr(defaults[k]) for k in lib}
-    assert set(lib) == {"options", "choice", "novel", "classifier", "scale", "novelty_quantile"}
+    assert set(lib) == {
+        "options",
+        "choice",
+        "novel",
+        "thresholds",
+        "classifier",
+        "scale",
+        "novelty_quantile",
+    }
     assert isinstance(policy(method="library", novel_action="classifier").novel, ClassifierAction)
     local = policy(option_weights="local", option_split="no")
     assert isinstance(local.choice, LocalPosterior) and isinstance(local.options, Algorithm1Options)
@@ -249,6 +257,9 @@ def test_final_policies_are_judged_on_heldout_trials() -> None:
             "invalid_offer_share",
             "wrong_share",
             "wrong_share_tolerated",
+            "alone_wrong_share",
+            "alone_wrong_share_tolerated",
+            "asked_share",
         }
         assert all(v is None or 0.0 <= v <= 1.0 for v in e.fidelity.values())
     # a plain CE policy never offers a choice: precision undefined, recall 0

@@ -32,7 +32,7 @@ def drive(server: Server, n_steps: int, acked: list[tuple[tuple[float, float], s
             acked.append((tuple(req["state"]), action, "ce"))
         elif st["last_step"]["source"] == "autonomous":
             n_auto += 1
-            if n_auto % 7 == 0:
+            if n_auto % 7 == 1:
                 last = st["last_step"]
                 fix = other(last["action"])
                 st = server.post("/api/correct", {"action": fix, "step": last["id"]})

@@ -85,6 +85,20 @@ def test_ask_demonstrate_step_then_restart_replays_the_policy(
         assert st["last_step"]["action"] == "FORWARD" and st["last_step"]["source"] == "ce"
         assert st["t"] == 1 and st["counts"]["demonstrations"] == 1
         st = _teach(client, minigrid, 60)
+        # A strict teacher also corrects a right move it would not have made: the policy is
+        # calibrated, so the lenient one above may never need to correct it.
+        for _ in range(200):
+            if st["phase"] == "done":
+                st = client.post("/api/reset", json={}).json()
+            st = client.post("/api/step", json={}).json()
+            if st["phase"] == "asking":
+                req = st["request"]["id"]
+                st = client.post("/api/demonstrate", json={"action": "LEFT", "request": req}).json()
+            elif st["last_step"]["source"] == "autonomous":
+                other = "LEFT" if st["last_step"]["action"] != "LEFT" else "RIGHT"
+                step = st["last_step"]["id"]
+                st = client.post("/api/correct", json={"action": other, "step": step}).json()
+                break
         records = client.get("/api/records").json()
     counts = st["counts"]
     assert counts["ce"] > 0 and counts["autonomous"] > 0 and counts["cd"] > 0
@@ -289,7 +303,8 @@ def test_kill_9_of_a_minigrid_server_loses_nothing_acknowledged(session_path: Pa
     server = Server(session_path, "--domain", "minigrid-empty")
     try:
         st = server.post("/api/reset", {})
-        for _ in range(12):
+        # 30 steps: the calibrated policy asks until its demonstrations can show its risk held
+        for _ in range(30):
             if st["phase"] == "done":
                 st = server.post("/api/reset", {})
             st = server.post("/api/step", {})

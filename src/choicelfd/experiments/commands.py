@@ -104,8 +104,9 @@ def _add_method_options(p: argparse.ArgumentParser) -> None:
         choices=("paper", "library"),
         default="paper",
         help="option classes as the paper's Algorithm 1 (paper) or as the library's default "
-        "ConfidencePolicy (library: inseparable regions, split by conflict, choices by the "
-        "nearest demonstrations); the flags below override single parts",
+        "ConfidencePolicy (library: thresholds set out of sample at a stated risk, inseparable "
+        "regions split by conflict, choices by the nearest demonstrations); the flags below "
+        "override single parts",
     )
     p.add_argument(
         "--option-members",
@@ -229,8 +230,8 @@ def _policy_params(args: argparse.Namespace) -> tuple[tuple[str, object], ...]:
 #: What each ``--method`` runs, for the printed header and ``table1.md``.
 METHOD_DESCRIPTIONS: dict[str, str] = {
     "paper": "the paper's Algorithm 1 (low-confidence option classes, class-wide choice weights)",
-    "library": "the library's default option classes (inseparable regions, split by conflict, "
-    "choices by the nearest demonstrations)",
+    "library": "the library's default option classes (thresholds set out of sample at a stated "
+    "risk, inseparable regions split by conflict, choices by the nearest demonstrations)",
 }
 
 _OVERRIDES = ("option_members", "option_weights", "option_split", "novel_action")

@@ -39,8 +39,9 @@ from choicelfd.classifiers.adaptive import AdaptiveGMMClassifier
 from choicelfd.data.library import TrialLibrary
 from choicelfd.experiments.runner import progress_bar
 from choicelfd.experiments.table1 import Table1Config, run_table1
-from choicelfd.options import Algorithm1Options, InseparableOptions
+from choicelfd.options import Algorithm1Options, ChoiceOptions, InseparableOptions
 from choicelfd.presets import library_parts
+from choicelfd.thresholds import PaperThresholds
 
 __all__ = [
     "CONFIRM_SEEDS",
@@ -123,6 +124,10 @@ METHODS: dict[str, Params] = {
     "library, no corrections": library_parts(corrections=False),
     "library, local test alone": library_parts(confirm=None, corrections=False),
     "library, not split": library_parts(split=False),
+    # The thresholds of the paper (in sample) under the library's other parts, and the
+    # region-gradient finder in place of the inseparable regions.
+    "library, in-sample thresholds": _with(library_parts(), thresholds=PaperThresholds()),
+    "library, choice finder": _with(library_parts(), options=ChoiceOptions()),
 }
 
 #: The choice-set fidelity figures a row carries per arm, from
