@@ -83,7 +83,7 @@ def add_benchmark(sub: argparse._SubParsersAction) -> _Runner:
         "--frontier",
         action="store_true",
         help="instead, sweep each gated method's risk or threshold (conformal: alpha, thrifty: "
-        "target rate, ce and ce-opt: distance multiplier) and write frontier.json, frontier.csv "
+        "target rate, ce and ce-opt: the thresholds' risk) and write frontier.json, frontier.csv "
         "and frontier-<domain>.png: labels against the wrong rate of autonomous held-out steps",
     )
     add_jobs(p)

@@ -49,8 +49,8 @@ __all__ = ["SWEEPS", "run_frontier", "sweep_options"]
 SWEEPS: dict[str, tuple[str, tuple[float, ...]]] = {
     "conformal": ("alpha", (0.05, 0.1, 0.15, 0.2, 0.3)),
     "thrifty": ("target_rate", (0.01, 0.02, 0.05, 0.1, 0.2)),
-    "ce": ("policy__distance_multiplier", (0.25, 0.5, 1.0, 2.0, 4.0)),
-    "ce-opt": ("policy__distance_multiplier", (0.25, 0.5, 1.0, 2.0, 4.0)),
+    "ce": ("policy__thresholds__risk", (0.01, 0.02, 0.05, 0.1, 0.2)),
+    "ce-opt": ("policy__thresholds__risk", (0.01, 0.02, 0.05, 0.1, 0.2)),
 }
 
 _POLICY = "policy__"

@@ -36,6 +36,7 @@ __all__ = [
     "calibration_markdown",
     "plot_calibration",
     "run_calibration",
+    "write_calibration",
 ]
 
 logger = logging.getLogger(__name__)
@@ -272,3 +273,33 @@ def rows_from_json(items: Sequence[Mapping[str, Any]]) -> list[CalibrationRow]:
     """Rows read back from :func:`rows_to_json`'s output."""
     fields = CalibrationRow.__dataclass_fields__
     return [CalibrationRow(**{k: v for k, v in item.items() if k in fields}) for item in items]
+
+
+def write_calibration(
+    out: str | Path,
+    domain: str = "obstacle",
+    seeds: Sequence[int] = (0,),
+    *,
+    figure: bool = True,
+    **kwargs: Any,
+) -> list[Path]:
+    """Run :func:`run_calibration` and write ``calibration.json``, ``calibration.md`` and (with
+    ``figure`` and matplotlib) ``calibration.png`` into ``out``; return their paths."""
+    import json
+
+    rows = run_calibration(domain, seeds, **kwargs)
+    out = Path(out)
+    out.mkdir(parents=True, exist_ok=True)
+    paths = [out / "calibration.json", out / "calibration.md"]
+    paths[0].write_text(json.dumps(rows_to_json(rows), indent=1) + "\n")
+    paths[1].write_text(
+        "Stated risk against the share of held-out autonomous steps outside the valid set "
+        f"({domain}, seeds {', '.join(map(str, seeds))}):\n\n" + calibration_markdown(rows)
+    )
+    if figure:
+        try:
+            plot_calibration(rows, out / "calibration.png")
+            paths.append(out / "calibration.png")
+        except ImportError:
+            logger.info("calibration.png skipped: matplotlib is not installed")
+    return paths

@@ -510,6 +510,11 @@ def run_reproduce(args: argparse.Namespace) -> int:
         from choicelfd.experiments.figures import write_figures
 
         written += write_figures(result, out)
+    if method == "library":
+        from choicelfd.experiments.calibration import write_calibration
+
+        # the library's thresholds keep a stated risk: shown on this seed's recorded trials
+        written += write_calibration(out, seeds=(config.seed,), figure=figures)
     print(f"\nwrote {', '.join(str(p) for p in written)}")
     print(f"evaluations {result.seconds:.1f} s, total {time.perf_counter() - start:.1f} s")
     return 0
