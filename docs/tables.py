@@ -228,14 +228,16 @@ def results_table(figures: Path = FIGURES) -> str:
     """The README's one results table: the paper's Table I beside the two committed runs.
 
     Per arm: strictly complete, demonstrations (total, requests CE, corrections CD, in regions of
-    equivalent choice OR) and success alone, from each run's ``table1.json``.
+    equivalent choice OR), success alone, and on held-out trials the share of the steps it
+    would take alone whose action is not valid and the recall of the choices, from each run's
+    ``table1.json``.
     """
     import json
 
     lines = [
         "| | arm | strictly complete | demonstrations | requests (CE) | corrections (CD) "
-        "| in choice regions (OR) | success alone |",
-        "|---|---|---|---|---|---|---|---|",
+        "| in choice regions (OR) | success alone | held-out wrong, alone | choices recalled |",
+        "|---|---|---|---|---|---|---|---|---|---|",
     ]
     for arm in ("CE", "CE-Opt"):
         paper = PAPER[arm]
@@ -243,17 +245,22 @@ def results_table(figures: Path = FIGURES) -> str:
             f"| {'the paper (IROS 2008)' if arm == 'CE' else ''} | {arm} | "
             f"{_pct(paper['complete_rate'])} | {_mean_sd(paper['total'], 0)} | "
             f"{_mean_sd(paper['ce'], 0 if arm == 'CE' else 1)} | {_mean_sd(paper['cd'], 0)} | "
-            f"{_mean_sd(paper['or'], 0)} | – |"
+            f"{_mean_sd(paper['or'], 0)} | – | – | – |"
         )
     for label, name in TABLE1_RUNS.items():
         doc = json.loads((figures / name).read_text(encoding="utf-8"))
         for arm in ("CE", "CE-Opt"):
             a = doc["arms"][arm]
             alone = a["closed_loop_success"]
+            fid = a.get("fidelity", {})
+            wrong = fid.get("alone_wrong_share", {}).get("mean")
+            recall = fid.get("recall", {}).get("mean")
             lines.append(
                 f"| {label if arm == 'CE' else ''} | {arm} | {_pct(a['complete_rate'])} | "
                 f"{_mean_sd(a['total'])} | {_mean_sd(a['ce'])} | {_mean_sd(a['cd'])} | "
-                f"{_mean_sd(a['or'])} | {100 * alone['mean']:.0f}% ± {100 * alone['std']:.0f} |"
+                f"{_mean_sd(a['or'])} | {100 * alone['mean']:.0f}% ± {100 * alone['std']:.0f} | "
+                f"{'–' if wrong is None else f'{100 * wrong:.1f}%'} | "
+                f"{'–' if recall is None else f'{recall:.2f}'} |"
             )
     return "\n".join(lines).replace("|  |", "| |")
 
@@ -267,7 +274,58 @@ def tables(figures: Path = FIGURES) -> dict[str, str]:
         "ablations": ablation_table(sets),
         "fidelity": fidelity_table(figures),
         "whole library": whole_library_table(figures),
+        "confidence": confidence_table(figures),
     }
+
+
+#: The seeds of the honest-confidence page's Table I summary: the default seed and three fresh
+#: ones (run once the default was fixed), each with the paper's method and the library's.
+CONFIDENCE_SEEDS: tuple[int, ...] = (0, 7001, 7002, 7003)
+
+
+def confidence_table(figures: Path = FIGURES) -> str:
+    """The Table I protocol, 20 orders per seed, the paper's method against the library's.
+
+    From ``calibration/table1/{paper,library}_<seed>.json`` (the ``arms`` and paired ``tests``
+    of each run's ``table1.json``).
+    """
+    import json
+
+    lines = [
+        "| seed | method | arm | strictly complete | demonstrations | CE-Opt < CE (p) "
+        "| success alone | held-out wrong, alone | choices recalled | precision vs tolerated "
+        "| steps offering an invalid action |",
+        "|---|---|---|---|---|---|---|---|---|---|---|",
+    ]
+    for seed in CONFIDENCE_SEEDS:
+        for method in ("paper", "library"):
+            path = figures / "calibration" / "table1" / f"{method}_{seed}.json"
+            doc = json.loads(path.read_text(encoding="utf-8"))
+            p_total = doc["tests"]["total"]["p_value"]
+            for arm in ("CE", "CE-Opt"):
+                a = doc["arms"][arm]
+                fid = a["fidelity"]
+
+                def cell(key: str, pct: bool, fid: Mapping[str, Any] = fid) -> str:
+                    value = fid.get(key, {}).get("mean")
+                    if value is None or value != value:  # none, or NaN: nothing offered
+                        return "–"
+                    return f"{100 * value:.1f}%" if pct else f"{value:.2f}"
+
+                alone = a["closed_loop_success"]
+                test = "" if arm == "CE" else ("<0.001" if p_total < 0.001 else f"{p_total:.3f}")
+                lines.append(
+                    f"| {seed if method == 'paper' and arm == 'CE' else ''} "
+                    f"| {method if arm == 'CE' else ''} | {arm} | {_pct(a['complete_rate'])} "
+                    f"| {_mean_sd(a['total'])} | {test} "
+                    f"| {100 * alone['mean']:.0f}% | {cell('alone_wrong_share', True)} "
+                    f"| {cell('recall', False)} | {cell('precision_tolerated', False)} "
+                    f"| {cell('invalid_offer_share', True)} |"
+                )
+    text = "\n".join(lines)
+    while "|  |" in text:
+        text = text.replace("|  |", "| |")
+    return text + "\n"
 
 
 if __name__ == "__main__":  # pragma: no cover

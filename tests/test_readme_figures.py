@@ -45,6 +45,12 @@ def test_study_tables_are_generated_from_the_committed_rows(name: str) -> None:
     )
 
 
+def test_the_confidence_pages_table_is_generated_from_the_committed_runs() -> None:
+    table = _tables_module().tables()["confidence"]
+    committed = (ROOT / "docs" / "figures" / "calibration" / "table1.md").read_text()
+    assert table in committed, "calibration/table1.md differs from `python docs/tables.py`"
+
+
 @pytest.mark.parametrize("run", ["", "library/"])
 def test_table1_json_and_md_are_one_run(run: str) -> None:
     """The committed table1.json (the README's figures) and table1.md (the docs' Table I) agree."""

@@ -435,8 +435,9 @@ class CBALearner:
             self._warned_asking = True
             logger.warning(
                 "CBALearner: the robot asked the teacher on %d of the last %d steps after %d "
-                "steps: the policy is not becoming confident (features on very different "
-                "scales, discrete or one-hot states, or a distance_multiplier too small?)",
+                "steps: the policy is not becoming confident (the teacher's answers conflict "
+                "where no option class holds them, as in plain CE; features on very different "
+                "scales; a risk or distance_multiplier too small?)",
                 sum(self._recent_asks),
                 len(self._recent_asks),
                 len(self.records_),

@@ -215,40 +215,50 @@ def calibration_markdown(rows: Sequence[CalibrationRow]) -> str:
 def plot_calibration(
     rows: Sequence[CalibrationRow], path: str | Path | None = None, ax: Any = None
 ) -> Any:
-    """Stated risk against measured risk (one marker per fit), the diagonal and its +1 point."""
+    """Stated risk against measured risk, the diagonal and its +1 point.
+
+    One marker per domain and fit (first trials, or the whole library), the seeds pooled: the
+    wrong autonomous steps over all the autonomous steps, with the one-sided 95% bound.
+    """
     from choicelfd.plotting import _pyplot
 
     plt = _pyplot()
     fig = None
     if ax is None:
-        fig, ax = plt.subplots(figsize=(5.5, 4.5))
-    top = max([r.risk for r in rows] + [0.1]) * 1.6
+        fig, ax = plt.subplots(figsize=(6, 4.8))
+    risks = sorted({r.risk for r in rows})
+    top = max(risks + [0.1]) * 1.5
     grid = np.linspace(0, top, 2)
     ax.plot(grid, grid, color="0.3", lw=1, label="stated = measured")
     ax.plot(grid, grid + 0.01, color="0.3", lw=1, ls="--", label="stated + 1 point")
     markers = {"obstacle": "o", "minigrid": "s", "minigrid-empty": "D", "highway": "^"}
-    fits: dict[tuple[str, str], list[CalibrationRow]] = {}
-    for r in rows:
-        fit = (
-            "whole library"
-            if r.trials == max(x.trials for x in rows if x.domain == r.domain)
-            else (f"first {r.trials} trials")
-        )
-        fits.setdefault((r.domain, fit), []).append(r)
-    for (domain, fit), group in fits.items():
-        pts = [(r.risk, r.measured, r.upper) for r in group if r.measured is not None]
-        if not pts:
+    domains = list(dict.fromkeys(r.domain for r in rows))
+    whole = {d: max(r.trials for r in rows if r.domain == d) for d in domains}
+    fits = sorted({(r.domain, r.trials) for r in rows}, key=lambda f: (domains.index(f[0]), f[1]))
+    width = 0.6 * (min(np.diff(risks)) if len(risks) > 1 else 0.01)
+    for i, (domain, trials) in enumerate(fits):
+        xs, ms, us = [], [], []
+        for risk in risks:
+            group = [r for r in rows if (r.domain, r.trials, r.risk) == (domain, trials, risk)]
+            alone = sum(r.alone for r in group)
+            if not alone:
+                continue
+            wrong = sum(r.wrong for r in group)
+            offset = width * ((i + 0.5) / len(fits) - 0.5)
+            xs.append(risk + offset)
+            ms.append(wrong / alone)
+            us.append(_upper(wrong, alone))
+        if not xs:
             continue
-        x, m, u = (np.array(v, dtype=float) for v in zip(*pts, strict=True))
-        jitter = 1 + 0.04 * (hash(fit) % 5 - 2)
+        fit = "whole library" if trials == whole[domain] else f"first {trials} trials"
+        m, u = np.array(ms), np.array(us)
         ax.errorbar(
-            x * jitter,
+            xs,
             m,
             yerr=[np.zeros_like(m), u - m],
             fmt=markers.get(domain, "o"),
             ms=5,
             capsize=2,
-            alpha=0.8,
             label=f"{domain}, {fit}",
         )
     ax.set_xlabel("stated risk (thresholds__risk)")
@@ -256,7 +266,7 @@ def plot_calibration(
     ax.set_xlim(0, top)
     ax.set_ylim(0, top)
     ax.legend(fontsize=7, loc="upper left")
-    ax.set_title("Calibration on held-out teacher trials")
+    ax.set_title("Calibration on held-out teacher trials (seeds pooled)")
     if path is not None and fig is not None:
         fig.tight_layout()
         fig.savefig(path, dpi=110)
@@ -303,3 +313,41 @@ def write_calibration(
         except ImportError:
             logger.info("calibration.png skipped: matplotlib is not installed")
     return paths
+
+
+def main(argv: Sequence[str] | None = None) -> int:
+    """``python -m choicelfd.experiments.calibration``: the calibration of several domains.
+
+    Writes ``calibration.json``, ``calibration.md`` and ``calibration.png`` for every domain and
+    seed given into ``--out`` (the docs' figure is made this way).
+    """
+    import argparse
+    import json
+
+    from choicelfd._cli_options import seed_list
+
+    parser = argparse.ArgumentParser(prog="python -m choicelfd.experiments.calibration")
+    parser.add_argument("--domains", default="obstacle", help="comma-separated domains")
+    parser.add_argument("--seeds", type=seed_list, default=[0], help="seeds, e.g. 0-2")
+    parser.add_argument("--out", type=Path, default=Path("results/calibration"))
+    args = parser.parse_args(argv)
+    rows = [
+        row
+        for domain in args.domains.split(",")
+        for row in run_calibration(domain.strip(), args.seeds)
+    ]
+    args.out.mkdir(parents=True, exist_ok=True)
+    (args.out / "calibration.json").write_text(json.dumps(rows_to_json(rows), indent=1) + "\n")
+    held = sum(r.holds for r in rows)
+    (args.out / "calibration.md").write_text(
+        f"The stated risk held in {held} of {len(rows)} fits (measured at most the risk plus "
+        "one point, beyond the binomial margin of the held-out count):\n\n"
+        + calibration_markdown(rows)
+    )
+    plot_calibration(rows, args.out / "calibration.png")
+    print(calibration_markdown(rows))
+    return 0
+
+
+if __name__ == "__main__":  # pragma: no cover
+    raise SystemExit(main())
