@@ -227,7 +227,7 @@ def plot_calibration(
     if ax is None:
         fig, ax = plt.subplots(figsize=(6, 4.8))
     risks = sorted({r.risk for r in rows})
-    top = max(risks + [0.1]) * 1.5
+    top = max([*risks, 0.1]) * 1.5
     grid = np.linspace(0, top, 2)
     ax.plot(grid, grid, color="0.3", lw=1, label="stated = measured")
     ax.plot(grid, grid + 0.01, color="0.3", lw=1, ls="--", label="stated + 1 point")
