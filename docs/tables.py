@@ -275,6 +275,7 @@ def tables(figures: Path = FIGURES) -> dict[str, str]:
         "fidelity": fidelity_table(figures),
         "whole library": whole_library_table(figures),
         "confidence": confidence_table(figures),
+        "anchors": anchors_table(figures),
     }
 
 
@@ -326,6 +327,50 @@ def confidence_table(figures: Path = FIGURES) -> str:
     while "|  |" in text:
         text = text.replace("|  |", "| |")
     return text + "\n"
+
+
+#: The benchmark frontier's file, and the wrong rates at which the anchors table reads it.
+FRONTIER = "benchmark/frontier/frontier.csv"
+ANCHOR_LEVELS: tuple[float, ...] = (0.03, 0.10)
+ANCHOR_METHODS: dict[str, str] = {
+    "ce-opt": "CE-Opt (option classes)",
+    "ce": "CE",
+    "conformal": "conformal gate (KnowNo-style)",
+    "thrifty": "ThriftyDAgger",
+}
+
+
+def anchors_table(figures: Path = FIGURES) -> str:
+    """The README's method table: the fewest labels each method needed, in the benchmark's
+    frontier, at a measured wrong rate of at most each of :data:`ANCHOR_LEVELS`.
+
+    From ``benchmark/frontier/frontier.csv`` (``choicelfd benchmark --frontier``): each method
+    swept over its own knob, the labels the teacher gave (demonstrations and corrections) against
+    the share of held-out autonomous steps outside the valid set.
+    """
+    import csv
+
+    rows = list(csv.DictReader((figures / FRONTIER).read_text(encoding="utf-8").splitlines()))
+    domains = list(dict.fromkeys(r["domain"] for r in rows))
+    head = " | ".join(
+        f"{d}, wrong <= {100 * level:.0f}%" for d in domains for level in ANCHOR_LEVELS
+    )
+    lines = [f"| method | {head} |", "|---|" + "---|" * (len(domains) * len(ANCHOR_LEVELS))]
+    for method, label in ANCHOR_METHODS.items():
+        cells = []
+        for d in domains:
+            for level in ANCHOR_LEVELS:
+                ok = [
+                    float(r["labels"])
+                    for r in rows
+                    if r["domain"] == d
+                    and r["method"] == method
+                    and r["wrong_rate"] not in ("", "nan")
+                    and float(r["wrong_rate"]) <= level
+                ]
+                cells.append(f"{min(ok):.0f}" if ok else "–")
+        lines.append(f"| {label} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
 
 
 if __name__ == "__main__":  # pragma: no cover

@@ -45,6 +45,11 @@ def test_study_tables_are_generated_from_the_committed_rows(name: str) -> None:
     )
 
 
+def test_readme_method_table_is_generated_from_the_benchmark_frontier() -> None:
+    table = _tables_module().tables()["anchors"]
+    assert table in README, "README's method table differs from `python docs/tables.py`"
+
+
 def test_the_confidence_pages_table_is_generated_from_the_committed_runs() -> None:
     table = _tables_module().tables()["confidence"]
     committed = (ROOT / "docs" / "figures" / "calibration" / "table1.md").read_text()
