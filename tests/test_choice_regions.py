@@ -222,37 +222,21 @@ def test_coincident_radius_is_half_a_step_within_a_trial() -> None:
     assert coincident_radius(X[:2], [0, 1]) == 0.0  # no trial of two distinct states
 
 
-@pytest.mark.parametrize(
-    ("n", "d", "n_codes"), [(30, 2, 2), (400, 3, 4), (300, 9, 3), (60, 1, 2), (5000, 2, 3)]
-)
-def test_out_of_bag_votes_built_lean_equal_the_forests(n, d, n_codes):
-    # The fast path builds the trees through scikit-learn's tree builder (in threads for the
-    # 5,000 points); the reference path asks RandomForestClassifier itself. The same numbers to
-    # the bit, NaN rows included.
-    import warnings
-
-    from sklearn.ensemble import RandomForestClassifier
-
-    from choicelfd.choice_regions import _bagged_oob
-    from choicelfd.classifiers._fast import reference_path
-
+@pytest.mark.parametrize(("n", "d", "n_codes"), [(30, 2, 2), (400, 3, 4), (60, 1, 2)])
+def test_out_of_bag_votes_are_shares_of_the_trees_that_did_not_see_a_point(n, d, n_codes):
+    # Each row with an estimate is a distribution over the codes; a point every tree drew has
+    # a row of NaN; a seed gives the same votes again; a sharp rule is predicted out of bag.
     rng = np.random.default_rng(n + d)
     X = rng.normal(size=(n, d))
-    codes = ((X[:, 0] > 0).astype(int) + (rng.random(n) < 0.3) * rng.integers(0, n_codes, n)) % (
-        n_codes
-    )
-    for seed in (0, 11):
-        # the lean build itself (out_of_bag_votes would fall back to the forest on an error)
-        oob, classes = _bagged_oob(X, codes, 10, seed)
-        with warnings.catch_warnings():
-            warnings.simplefilter("ignore", UserWarning)
-            forest = RandomForestClassifier(10, oob_score=True, random_state=seed).fit(X, codes)
-        np.testing.assert_array_equal(classes, forest.classes_)
-        np.testing.assert_array_equal(oob, forest.oob_decision_function_)
-        fast = out_of_bag_votes(X, codes, seed=seed)
-        with reference_path():
-            ref = out_of_bag_votes(X, codes, seed=seed)
-        np.testing.assert_array_equal(fast, ref)  # NaN where NaN
+    codes = np.digitize(X[:, 0], np.quantile(X[:, 0], np.linspace(0, 1, n_codes + 1)[1:-1]))
+    votes = out_of_bag_votes(X, codes, seed=11)
+    assert votes.shape == (n, n_codes)
+    known = np.isfinite(votes).all(axis=1)
+    assert np.isnan(votes[~known]).all()
+    np.testing.assert_allclose(votes[known].sum(axis=1), 1.0)
+    np.testing.assert_array_equal(out_of_bag_votes(X, codes, seed=11), votes)
+    right = votes[known, codes[known]] > 0.5
+    assert right.mean() > 0.8
 
 
 def _band_corrections(band: np.ndarray, codes: np.ndarray, share: float) -> np.ndarray:

@@ -426,21 +426,3 @@ def test_warm_start_from_is_checked():
     X, y = make_separable(40, random_state=0)
     with pytest.raises(InvalidParameterError, match="warm_start_from"):
         GMMClassifier(warm_start_from=1).fit(X, y)
-
-
-def test_seeded_streams_draw_as_fresh_random_states():
-    import threading
-
-    from choicelfd._random import seeded
-
-    for seed in (0, 7, 2**31 - 1):
-        np.testing.assert_array_equal(
-            seeded(seed, "a").randint(0, 1000, 50), np.random.RandomState(seed).randint(0, 1000, 50)
-        )
-        assert seeded(seed, "a").standard_normal() == np.random.RandomState(seed).standard_normal()
-    assert seeded(1, "a") is seeded(2, "a") and seeded(1, "a") is not seeded(1, "b")
-    other: list[object] = []
-    thread = threading.Thread(target=lambda: other.append(seeded(1, "a")))
-    thread.start()
-    thread.join()
-    assert other[0] is not seeded(1, "a")  # one stream per thread

@@ -23,8 +23,6 @@ finds a gradient. The local k-NN test of :mod:`choicelfd.separability` reads bot
 
 from __future__ import annotations
 
-import os
-from concurrent.futures import ThreadPoolExecutor
 from itertools import combinations
 from typing import Any
 
@@ -33,9 +31,6 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.stats import binom, chi2
 
-from choicelfd._random import random_state as legacy_state
-from choicelfd._random import seeded
-from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.separability import _among, _components_within, _distinct
 
 __all__ = [
@@ -288,13 +283,10 @@ def out_of_bag_votes(
     forest that did not see it; a row of NaN for a point every tree saw.
 
     These are predictions made without the point itself, by a classifier flexible enough to
-    follow a sharp rule in any number of dimensions: what :func:`confirm_pairs` reads. Ten trees,
-    as the policy retrains after every demonstration: scikit-learn's forest cost about 6 ms a
-    tree (50 trees 320-400 ms at 50-1,000 demonstrations on this project's 2-core machine);
-    on the random bands of ``make_choice_band`` 10 and 25 trees kept the same options, and a
-    single tree per fold of a 5-fold split (45 ms) lost half of one band. Outside
-    ``reference_path()`` the same forest is built without its per-tree checks
-    (:func:`_bagged_oob`: 12 ms for the ten trees at 200 demonstrations).
+    follow a sharp rule in any number of dimensions: what :func:`confirm_pairs` reads. Ten
+    trees, as the policy retrains after every demonstration (on the random bands of
+    ``make_choice_band`` 10 and 25 trees kept the same options; the cost is in the docs,
+    Performance).
     """
     import warnings
 
@@ -302,13 +294,6 @@ def out_of_bag_votes(
 
     X = np.asarray(X, dtype=np.float64)
     codes = np.asarray(codes, dtype=np.intp)
-    if fast_enabled():
-        try:
-            oob, classes = _bagged_oob(X, codes, int(n_estimators), seed)
-        except (ImportError, TypeError, AttributeError, ValueError):  # another scikit-learn
-            pass
-        else:
-            return _votes(oob, classes, codes)
     forest = RandomForestClassifier(
         n_estimators=int(n_estimators), oob_score=True, random_state=seed, n_jobs=1
     )
@@ -317,85 +302,11 @@ def out_of_bag_votes(
         warnings.simplefilter("ignore", UserWarning)
         warnings.simplefilter("ignore", RuntimeWarning)
         forest.fit(X, codes)
-        oob = np.asarray(forest.oob_decision_function_, dtype=np.float64)
-    return _votes(oob, forest.classes_, codes)
-
-
-def _votes(
-    oob: NDArray[np.float64], classes: NDArray[np.intp], codes: NDArray[np.intp]
-) -> NDArray[np.float64]:
+    oob = np.asarray(forest.oob_decision_function_, dtype=np.float64)
     votes = np.full((codes.size, int(codes.max()) + 1), np.nan)
-    votes[:, classes] = oob
+    votes[:, forest.classes_] = oob
     votes[~np.isfinite(oob).all(axis=1) | (oob.sum(axis=1) == 0)] = np.nan
     return votes
-
-
-def _bagged_oob(
-    X: NDArray[np.float64], codes: NDArray[np.intp], n_estimators: int, seed: int | None
-) -> tuple[NDArray[np.float64], NDArray[np.intp]]:
-    """``RandomForestClassifier(n_estimators, oob_score=True, random_state=seed)``'s
-    ``oob_decision_function_`` and ``classes_``, built through scikit-learn's own tree builder.
-
-    The same seeds, bootstrap draws, splitter, trees and out-of-bag sums in the same order, so
-    the same numbers to the bit (``tests/test_choice_regions.py`` compares them), without the
-    forest's and each tree's input checks and parameter handling, which are most of its cost
-    on a policy's few demonstrations. Ten trees, measured here: 12 ms against 35 ms at 200
-    obstacle demonstrations, 29 against 68 ms at 2,000, 266 against 302 ms at 20,000.
-    The builder is scikit-learn's private API: with another version's signatures the caller
-    falls back to the forest itself.
-    """
-    from sklearn.tree._criterion import Gini
-    from sklearn.tree._splitter import BestSplitter
-    from sklearn.tree._tree import DepthFirstTreeBuilder, Tree
-
-    X32 = np.ascontiguousarray(X, dtype=np.float32)
-    classes, encoded = np.unique(codes, return_inverse=True)
-    y = np.ascontiguousarray(encoded.reshape(-1, 1), dtype=np.float64)
-    n, d = X32.shape
-    n_classes = np.array([classes.size], dtype=np.intp)
-    max_features = max(1, int(np.sqrt(d)))  # max_features="sqrt"
-    most = np.iinfo(np.int32).max
-    forest_rng = legacy_state(seed, "forest")
-    # _set_random_states: one draw per tree, in order, whoever builds the trees
-    tree_seeds = [forest_rng.randint(most) for _ in range(n_estimators)]
-
-    def grow(tree_seed: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
-        drawn = np.asarray(seeded(tree_seed, "bootstrap").randint(0, n, n), dtype=np.int32)
-        weight = np.bincount(drawn, minlength=n).astype(np.float64)
-        splitter = BestSplitter(
-            Gini(1, n_classes), max_features, 1, 0.0, seeded(tree_seed, "splitter"), None
-        )
-        tree = Tree(d, n_classes, 1)
-        DepthFirstTreeBuilder(splitter, 2, 1, 0.0, most, 0.0).build(tree, X32, y, weight, None)
-        out = np.flatnonzero(weight == 0)
-        proba = tree.predict(X32[out]).reshape(out.size, -1)[:, : classes.size]
-        norm = proba.sum(axis=1)[:, None]
-        norm[norm == 0.0] = 1.0
-        return out, proba / norm
-
-    # scikit-learn builds and applies a tree without the GIL, so many points' trees grow in
-    # threads (as its forest's n_jobs does); the sums below stay in tree order, so the votes are
-    # the same to the bit. Ten trees on 20,000 obstacle states: 0.23 s in one thread, 0.12 s in
-    # two (measured here); below _OOB_THREADS_FROM points a thread costs more than it saves.
-    workers = min(n_estimators, os.cpu_count() or 1, _OOB_THREADS)
-    if workers > 1 and n * d >= _OOB_THREADS_FROM:
-        with ThreadPoolExecutor(workers) as pool:
-            grown = list(pool.map(grow, tree_seeds))
-    else:
-        grown = [grow(s) for s in tree_seeds]
-    oob = np.zeros((n, classes.size))
-    count = np.zeros(n, dtype=np.int64)
-    for out, share in grown:
-        oob[out] += share
-        count[out] += 1
-    count[count == 0] = 1
-    return oob / count[:, None], classes
-
-
-#: Most threads :func:`_bagged_oob` grows its trees in, and the size of the data
-#: (points x features) from which it uses more than one.
-_OOB_THREADS = 4
-_OOB_THREADS_FROM = 8192
 
 
 def coincident_radius(X: ArrayLike, trials: ArrayLike) -> float:

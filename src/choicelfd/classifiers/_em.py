@@ -33,9 +33,9 @@ from dataclasses import dataclass
 import numpy as np
 from numpy.typing import NDArray
 from scipy.linalg import lapack
+from sklearn.utils import check_random_state
 
 from choicelfd._columns import column_mean, column_var
-from choicelfd._random import random_state as legacy_state
 
 __all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"]
 
@@ -362,7 +362,7 @@ def fit_full_mixture(
             f"Expected n_samples >= n_components but got n_components = {n_components}, "
             f"n_samples = {n}"
         )
-    random_state = legacy_state(seed, "mixture")
+    random_state = check_random_state(seed)
     best: tuple[NDArray, NDArray, NDArray, NDArray, int] | None = None
     max_lower_bound = -np.inf
     data = _Centred.of(X)  # k-means centres the points the same way: it reads these

@@ -20,12 +20,12 @@ from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
+from sklearn.utils import check_random_state
 from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from choicelfd._columns import column_mean, column_var
-from choicelfd._random import random_state as legacy_state
 from choicelfd.classifiers._cache import FitCache, points_key
 from choicelfd.classifiers._em import MixtureFit, fit_full_mixture, fit_mixture_from
 from choicelfd.classifiers._fast import ComponentTable, fast_enabled
@@ -479,7 +479,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         Xv, y = validate_data(self, X, y, dtype=np.float64)
         check_classification_targets(y)
         self.classes_, y_codes = np.unique(y, return_inverse=True)
-        rng = legacy_state(self.random_state, "classifier")
+        rng = check_random_state(self.random_state)
         seed = int(rng.randint(np.iinfo(np.int32).max))
         self.reg_covar_ = regularisation(self.reg_covar, Xv)
         settings = self._label_settings(Xv)
