@@ -3,6 +3,8 @@
 from __future__ import annotations
 
 import os
+import sys
+from pathlib import Path
 
 import matplotlib
 import numpy as np
@@ -46,3 +48,7 @@ def round_trip(request: pytest.FixtureRequest):
 @pytest.fixture
 def rng() -> np.random.Generator:
     return np.random.default_rng(20081)
+
+
+# The straightforward twins of the acceleration wing (tests/twins.py), importable from every test.
+sys.path.insert(0, str(Path(__file__).resolve().parent))

@@ -4,7 +4,8 @@ The graph is built from the import statements of every module of ``src/choicelfd
 the top, those inside functions and those under ``TYPE_CHECKING`` alike. ``from a.b import c``
 is an edge to the module ``a.b.c`` where there is one, else to ``a.b``.
 
-The layers, bottom to top: the private helpers, the classifiers, the paper's maths; the policy
+The layers, bottom to top: the acceleration wing (which imports nothing of the package outside
+itself) and the private helpers, the classifiers, the paper's maths; the policy
 and its presets; the environments, the data, the teachers, the learner (and the policy files),
 the tasks; the package root; and the applications (experiments, baselines, web, the command
 line). A module may import its own layer or those below it.
@@ -25,6 +26,7 @@ if not PACKAGE.is_dir():  # an installed copy without the source tree
 #: The paper's maths, as pure functions and the parts built on them.
 MATHS = (
     "confidence",
+    "novelty",
     "separability",
     "choice_regions",
     "options",
@@ -37,6 +39,7 @@ MATHS = (
 #: Each layer's rank, bottom (0) to top, by the module's first name under ``choicelfd``.
 RANKS: dict[str, int] = {
     **dict.fromkeys(("_private",), 0),
+    "accel": 0,  # the acceleration wing: it imports nothing of the package outside itself
     "classifiers": 1,
     **dict.fromkeys(MATHS, 2),
     "policy": 3,
@@ -191,6 +194,17 @@ def test_no_module_imports_a_higher_layer() -> None:
         if rank(b) > rank(a)
     ]
     assert not upward, "imports from a lower layer to a higher one:\n" + "\n".join(upward)
+
+
+def test_the_acceleration_wing_imports_nothing_outside_itself() -> None:
+    outside = [
+        f"{a} imports {b}"
+        for a, targets in sorted(import_graph().items())
+        if a.startswith("choicelfd.accel")
+        for b in sorted(targets)
+        if not b.startswith("choicelfd.accel")
+    ]
+    assert not outside, "the wing must stand alone:\n" + "\n".join(outside)
 
 
 def test_the_graph_sees_imports_in_functions_and_under_type_checking(tmp_path: Path) -> None:

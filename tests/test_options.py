@@ -7,8 +7,9 @@ import pytest
 from scipy import stats
 
 from choicelfd import paper_policy
-from choicelfd.confidence import boundary_thresholds, mean_nearest_neighbor_distance
+from choicelfd.confidence import boundary_thresholds
 from choicelfd.datasets import make_random_band, make_separable
+from choicelfd.novelty import mean_nearest_neighbor_distance
 from choicelfd.options import (
     OptionClass,
     conflict_mask,

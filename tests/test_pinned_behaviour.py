@@ -220,13 +220,15 @@ def _cases() -> list[str]:
 CASES = _cases()
 
 
-def _fit(key: str, cache: FitCache | None = None, upto: int | None = None) -> ConfidencePolicy:
+def _fit(
+    key: str, cache: FitCache | None = None, upto: int | None = None, **params: Any
+) -> ConfidencePolicy:
     data, name = key.split("|", 1)
     d = DATA[data]
     n = len(d["y"]) if upto is None else upto
     groups = None if d["groups"] is None else d["groups"][:n]
     corrects = None if d["corrects"] is None else d["corrects"][:n]
-    policy = CONFIGS[name]().set_params(random_state=3)
+    policy = CONFIGS[name]().set_params(random_state=3, **params)
     return policy.fit(d["X"][:n], d["y"][:n], groups=groups, corrects=corrects, fit_cache=cache)
 
 
@@ -385,6 +387,40 @@ PINNED = _pinned() if PINNED_FILE.exists() else {"policies": {}, "draws": {}, "t
 @pytest.mark.parametrize("key", CASES)
 def test_policy_decides_as_pinned(key: str) -> None:
     got = fingerprint(_fit(key), DATA[key.split("|")[0]]["X"])
+    assert_same_behaviour(got, PINNED["policies"][key])
+
+
+#: The cases every neighbour route is checked on (the cubes where they apply: at most three
+#: features, and a novelty test).
+ROUTE_CASES = (
+    "band|default",
+    "band|paper",
+    "band|study:split",
+    "band|forest",
+    "band|no-distance",
+    "mixed|default:local",
+    "band8|default",
+    "band32|paper",
+    "cells|default",
+    "cells|paper",
+)
+
+
+def _routes() -> list[tuple[str, str]]:
+    out = []
+    for key in ROUTE_CASES:
+        d = DATA[key.split("|")[0]]["X"].shape[1]
+        for algorithm in ("brute", "kd_tree", "cubes"):
+            if algorithm != "cubes" or (d <= 3 and not key.endswith("no-distance")):
+                out.append((key, algorithm))
+    return out
+
+
+@pytest.mark.parametrize(("key", "algorithm"), _routes())
+def test_every_neighbour_route_decides_as_pinned(key: str, algorithm: str) -> None:
+    policy = _fit(key, neighbour_algorithm=algorithm)
+    assert policy.neighbourhood_.index.algorithm_ == algorithm
+    got = fingerprint(policy, DATA[key.split("|")[0]]["X"])
     assert_same_behaviour(got, PINNED["policies"][key])
 
 

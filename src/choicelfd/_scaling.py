@@ -21,7 +21,7 @@ from __future__ import annotations
 import numpy as np
 from numpy.typing import NDArray
 
-from choicelfd._columns import column_var
+from choicelfd.accel.columns import column_var
 
 __all__ = ["feature_scale"]
 

@@ -25,12 +25,11 @@ from typing import TYPE_CHECKING, Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
-from scipy.spatial import cKDTree
 from sklearn.base import BaseEstimator
 
 from choicelfd._params import Number
+from choicelfd.accel.neighbours import NearestIndex, NearestQuery
 from choicelfd.classifiers.gmm import GMMClassifier
-from choicelfd.confidence import NearestQuery
 from choicelfd.options import OptionClass, draw_by_weights, label_name
 
 if TYPE_CHECKING:
@@ -58,8 +57,8 @@ class Neighbourhood:
 
     Attributes
     ----------
-    tree : cKDTree
-        Over the demonstrated states.
+    index : NearestIndex
+        Over the demonstrated states (:class:`~choicelfd.accel.neighbours.NearestIndex`).
     codes : ndarray of int
         Each demonstration's action, as an index into ``actions``.
     actions : sequence
@@ -70,7 +69,7 @@ class Neighbourhood:
         The index of each action in ``actions``.
     """
 
-    tree: cKDTree
+    index: NearestIndex
     codes: NDArray[np.intp]
     actions: Sequence[Hashable]
     spacing: float
@@ -83,21 +82,21 @@ class Neighbourhood:
 
         The weights are taken relative to the nearest demonstration's, so they stay finite
         however far ``x`` lies. ``query``, decide()'s nearest-demonstration query of ``x`` for
-        the novelty test (:meth:`~choicelfd.confidence.NoveltyTest.query`), gives the same
-        neighbours from the same scan or tree search, so there is no second one.
+        the novelty test (:meth:`~choicelfd.novelty.NoveltyTest.query`), gives the same
+        neighbours from the same search, so there is no second one.
         """
         k = min(int(k), self.codes.size)
-        if query is not None:
-            dist, idx = query.nearest(k)
-            sq = dist**2
-        else:
-            dist, idx = self.tree.query(x, k=k)
-            idx = np.atleast_1d(idx)
-            sq = np.atleast_1d(dist) ** 2
+        dist, idx = (query if query is not None else self.index.query(x, k)).nearest(k)
+        sq = dist**2
         h2 = self.spacing**2 if self.spacing > 0 else 1.0
         w = np.exp((sq.min() - sq) / (2.0 * h2))
         sums = np.bincount(self.codes[idx], weights=w, minlength=len(self.actions))
         return sums / sums.sum()
+
+    @property
+    def states(self) -> NDArray[np.float64]:
+        """The demonstrated states, as the policy sees them (scaled)."""
+        return self.index.X_
 
 
 def _normalised(w: Sequence[float]) -> list[float] | None:
@@ -125,7 +124,7 @@ class ChoiceRule(BaseEstimator):
 
         The flag says whether they are the class-wide shares (``option``'s own weights).
         ``query``, when decide() has one, holds ``x``'s nearest demonstrations
-        (:class:`~choicelfd.confidence.NearestQuery`).
+        (:class:`~choicelfd.accel.neighbours.NearestQuery`).
         """
         raise NotImplementedError
 

@@ -41,6 +41,8 @@ from choicelfd._params import (
     seed_of,
 )
 from choicelfd._scaling import feature_scale
+from choicelfd.accel.neighbours import ALGORITHMS, NearestIndex, NearestQuery
+from choicelfd.accel.table import nearest_neighbours
 from choicelfd.choice import (
     ChoiceRule,
     NearestDemonstrations,
@@ -60,11 +62,8 @@ from choicelfd.classifiers.adapter import (
 from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.classifiers.select import choose_classifier
 from choicelfd.commitment import CommitmentRule, Episode, NoReverse
-from choicelfd.confidence import (
-    NearestQuery,
-    NoveltyTest,
-)
 from choicelfd.decision import Classification, Decision, _decision
+from choicelfd.novelty import NoveltyTest
 from choicelfd.options import (
     InseparableOptions,
     OptionClass,
@@ -73,7 +72,6 @@ from choicelfd.options import (
     fit_labels,
     label_name,
 )
-from choicelfd.separability import nearest_neighbours
 from choicelfd.thresholds import RiskThresholds, ThresholdRule
 
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
@@ -182,8 +180,15 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     novelty_quantile : float in (0, 1] or None, default=0.95
         The novelty radius: this quantile of each demonstration's distance to the nearest
         demonstration of another trial (``groups`` in :meth:`fit`), a radius that means the
-        same in any number of dimensions (:class:`~choicelfd.confidence.NoveltyTest`). ``None``
+        same in any number of dimensions (:class:`~choicelfd.novelty.NoveltyTest`). ``None``
         takes the mean nearest-neighbour distance instead (the paper's).
+    neighbour_algorithm : {"auto", "brute", "kd_tree", "cubes"}, default="auto"
+        How the nearest demonstrations of a state are searched for (the novelty test, the
+        neighbour rules): ``"auto"`` by a fixed rule on the number of demonstrations and
+        features, as scikit-learn's ``KNeighborsClassifier(algorithm=)``
+        (:class:`~choicelfd.accel.neighbours.NearestIndex`). Every route gives the same
+        decisions; only the time differs. ``"cubes"`` needs at most three features and the
+        novelty test.
     random_state : int, RandomState or None, default=None
         Seeds the classifier's initialisations and the choice among an option's actions.
 
@@ -248,6 +253,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         "scale": [StrOptions({"std"}), None],
         "distance_multiplier": [Number(Real, 0, None, closed="neither"), None],
         "novelty_quantile": [Number(Real, 0, 1, closed="right"), None],
+        "neighbour_algorithm": [StrOptions(set(ALGORITHMS))],
         "random_state": ["random_state"],
     }
 
@@ -262,6 +268,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         scale: str | None = "std",
         distance_multiplier: float | None = 1.0,
         novelty_quantile: float | None = 0.95,
+        neighbour_algorithm: str = "auto",
         random_state: int | np.random.Generator | None = None,
     ) -> None:
         self.options = part(options)
@@ -273,6 +280,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.scale = scale
         self.distance_multiplier = distance_multiplier
         self.novelty_quantile = novelty_quantile
+        self.neighbour_algorithm = neighbour_algorithm
         self.random_state = random_state
 
     # -- validation ----------------------------------------------------------------------------
@@ -373,8 +381,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             tree = cKDTree(X)
         self.novelty_ = None
         if self.distance_multiplier is not None:
-            # Built now, beside the option finder's forest; how it answers queries is chosen
-            # once the option classes are known (choose_layout, below).
             self.novelty_ = NoveltyTest(
                 X,
                 self.distance_multiplier,
@@ -382,11 +388,13 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 neighbours=table,
                 quantile=self.novelty_quantile,
                 groups=groups,
-                layout=cache.query_layout,
-                neighbour_share=None,
+                algorithm=self.neighbour_algorithm,
             )
+            index = self.novelty_.index
+        else:
+            index = NearestIndex(self.neighbour_algorithm).fit(X, tree=tree)
         self.neighbourhood_ = Neighbourhood(
-            tree, y_codes, list(actions), self.spacing_, dict(code_of)
+            index, y_codes, list(actions), self.spacing_, dict(code_of)
         )
 
         labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
@@ -453,11 +461,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._actions = list(actions)
         self.n_samples_ = X.shape[0]
         self.choice_rng_ = np.random.default_rng(seed)
-        if self.novelty_ is not None:
-            # Its ways of answering a query weighed by the share of decisions that read the
-            # nearest demonstrations too.
-            self.novelty_.choose_layout(self._neighbour_share(train, option_labels))
-            cache.query_layout = self.novelty_.layout
         self._prepare_refutations(X, actions)
         self._prepare_decide()
         logger.debug(
@@ -484,13 +487,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             return frozenset()
         hits = tree.query_ball_point(x, self.place_radius_ * (1 + 1e-9) + 1e-12)
         return frozenset(self._refuted_actions[i] for i in hits)
-
-    def _neighbour_share(self, train: NDArray[np.intp], option_labels: list[int]) -> float:
-        """The share of demonstrations whose decision reads their nearest demonstrations: those
-        in an option class, where the choice rule reads neighbours."""
-        if not option_labels or self.choice.neighbours() < 1 or train.size == 0:
-            return 0.0
-        return float(np.isin(train, option_labels).mean())
 
     def _prepare_decide(self) -> None:
         """Precompute what the single-state path of decide() looks up (see decide)."""
@@ -651,13 +647,11 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         if self.novelty_ is None:
             distance, novel = float("inf"), False
         else:
-            if fast:  # one query for the novelty test and the neighbour weights
-                # a state in an option class whose rule reads neighbours asks for them at once
-                eager = k in self._option_of_label and self.choice.neighbours() > 0
-                query = self.novelty_.query(x1, self._query_k, eager=eager)
-                distance = query.distance
-            else:
-                distance = float(self.novelty_.distance(x)[0])
+            # one query for the novelty test and the neighbour weights; a state in an option
+            # class whose rule reads neighbours asks for them at once
+            eager = k in self._option_of_label and self.choice.neighbours() > 0
+            query = self.novelty_.query(x1, self._query_k, eager=eager)
+            distance = query.distance
             novel = distance > self.novelty_.threshold
         if novel and k in self._option_of_label and not self.novel.keeps_options():
             k = self._base_label(x)[0]
@@ -774,7 +768,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         [('O-LR', 291)]
         """
         check_is_fitted(self)
-        X = np.asarray(self.neighbourhood_.tree.data, dtype=np.float64)
+        X = self.neighbourhood_.states
         if self.scale_ is not None:
             X = X * self.scale_  # powers of two: the states as fitted, exactly
         order = {a: i for i, a in enumerate(self._actions)}

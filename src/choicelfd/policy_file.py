@@ -187,7 +187,7 @@ def _versions() -> dict[str, str]:
 def _training_data(policy: ConfidencePolicy) -> tuple[NDArray[np.float64], list[Hashable]]:
     """The states and actions the policy was fitted on, in their order."""
     nb = policy.neighbourhood_
-    X = np.asarray(nb.tree.data, dtype=np.float64)
+    X = np.array(nb.states, dtype=np.float64)
     scale = getattr(policy, "scale_", None)
     if scale is not None:
         X = X * scale  # the scales are powers of two: the raw states, exactly

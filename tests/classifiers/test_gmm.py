@@ -5,7 +5,7 @@ import pytest
 from sklearn.exceptions import NotFittedError
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
-from choicelfd import GMMClassifier
+from choicelfd import ConfidencePolicy, GMMClassifier
 
 
 @parametrize_with_checks([GMMClassifier(random_state=0)])
@@ -127,3 +127,29 @@ def test_a_collapsed_component_survives_a_large_scale() -> None:
     assert big.reg_covar_ == pytest.approx(1e-12 * var)
     # at the data's own scale (variance ~1e5) reg_covar stays 1e-6 in its units
     assert GMMClassifier().fit(X, y).reg_covar_ == 1e-6
+
+
+def _embedded(rng: np.random.Generator, n: int, d: int) -> tuple[np.ndarray, np.ndarray]:
+    """Two actions separated in the plane, a band of random choice, in ``d`` features."""
+    P = rng.uniform(0, 10, size=(n, 2))
+    y = np.where(P[:, 0] < 4, "F", rng.choice(["L", "R"], size=n)).astype(object)
+    rotation, _ = np.linalg.qr(rng.normal(size=(d, d)))
+    X = np.hstack([P, rng.normal(scale=0.3, size=(n, d - 2))]) @ rotation.T
+    return X, y
+
+
+def test_streamed_classification_equals_the_posterior_path(rng):
+    X, y = _embedded(rng, 300, 4)
+    policy = ConfidencePolicy(classifier=None, scale=None, random_state=0).fit(X, y)
+    states = rng.normal(size=(70_000, 4)) * 4 + 5  # more than two blocks of rows
+    res = policy.classify(states)
+    clf = policy.classifier_
+    _, pred, conf, bnd = clf.classify_codes(states)
+    np.testing.assert_array_equal(res.label, clf.classes_[pred])
+    np.testing.assert_array_equal(res.confidence, conf)
+    np.testing.assert_array_equal(res.boundary, bnd)
+    labels, confidence, boundary = clf.classify(states)
+    np.testing.assert_array_equal(labels, clf.classes_[pred])
+    np.testing.assert_array_equal(confidence, conf)
+    np.testing.assert_array_equal(boundary, bnd)
+    np.testing.assert_array_equal(clf.predict(states), clf.classes_[pred])

@@ -76,9 +76,6 @@ class FitCache:
         #: :meth:`choicelfd.options.InseparableOptions.prepare`).
         self.read_votes = False
         self.pending_votes: Any = None
-        #: How the last fit's novelty test answers queries (a
-        #: :class:`~choicelfd.confidence.QueryLayout`, kept by the next fit where it holds).
-        self.query_layout: Any = None
         #: The last fit's region splits (a :class:`~choicelfd.separability.SplitMemo`).
         self.split_memo: Any = None
 

@@ -35,7 +35,7 @@ from numpy.typing import NDArray
 from scipy.linalg import lapack
 from sklearn.utils import check_random_state
 
-from choicelfd._columns import column_mean, column_var
+from choicelfd.accel.columns import column_mean, column_var
 
 __all__ = ["MixtureFit", "fit_full_mixture", "fit_mixture_from", "kmeans_labels"]
 

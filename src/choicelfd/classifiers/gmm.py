@@ -25,7 +25,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from choicelfd._columns import column_mean, column_var
+from choicelfd.accel.columns import column_mean, column_var
 from choicelfd.classifiers._cache import FitCache, points_key
 from choicelfd.classifiers._em import MixtureFit, fit_full_mixture, fit_mixture_from
 from choicelfd.classifiers._fast import ComponentTable, fast_enabled

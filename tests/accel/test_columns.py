@@ -1,11 +1,11 @@
-"""choicelfd._columns reduces as numpy does: sums to rounding, ranges exactly."""
+"""choicelfd.accel.columns reduces as numpy does: sums to rounding, ranges exactly."""
 
 from __future__ import annotations
 
 import numpy as np
 import pytest
 
-from choicelfd._columns import column_max, column_mean, column_min, column_sum, column_var
+from choicelfd.accel.columns import column_max, column_mean, column_min, column_sum, column_var
 
 
 @pytest.mark.parametrize("n, d", [(1, 1), (7, 2), (1000, 3), (5000, 8), (300, 32)])
