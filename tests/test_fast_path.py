@@ -24,7 +24,6 @@ from choicelfd import (
     ClassShares,
     ConfidencePolicy,
     GMMClassifier,
-    NeighbourShares,
 )
 from choicelfd.classifiers._cache import FitCache
 from choicelfd.classifiers._em import fit_full_mixture
@@ -211,38 +210,6 @@ def test_lean_decide_matches_the_batch_path(rng, name):
         assert da.threshold == pytest.approx(db.threshold, rel=1e-9, abs=1e-12)
     # The option draws consumed the same random numbers.
     assert rng_a.random() == rng_b.random()
-
-
-class _WeighedAsNeighbours(NeighbourShares):
-    """The default rule under another type: decide() takes its general path for it."""
-
-
-def test_an_option_draw_by_neighbours_in_place_is_the_rules_draw(rng):
-    """The default rule's draw in an option class, done in place, takes the action the rule's
-    reweighted class would draw, from the same stream (given or the policy's own)."""
-    X, y = DATASETS["band"](np.random.default_rng(20081))
-    fast = ConfidencePolicy(random_state=0).fit(X, y)
-    general = ConfidencePolicy(random_state=0, choice=_WeighedAsNeighbours()).fit(X, y)
-    assert fast._near_draw is not None and general._near_draw is None
-    assert fast.option_classes_, "the random band should give an option class"
-    inside = X[np.concatenate([o.indices for o in fast.option_classes_])]
-    states = np.vstack([inside, inside[:40] + rng.normal(scale=0.05, size=(40, 2))])
-    a, b = np.random.default_rng(3), np.random.default_rng(3)
-    drawn = 0
-    for s in states:
-        for given in (a, None):
-            da = fast.decide(s, rng=given)
-            db = general.decide(s, rng=b if given is not None else None)
-            assert (da.action, da.label, da.reason, da.choices) == (
-                db.action,
-                db.label,
-                db.reason,
-                db.choices,
-            )
-            drawn += len(da.choices) > 1
-    assert drawn > 50
-    assert a.random() == b.random()
-    assert fast.choice_rng_.random() == general.choice_rng_.random()
 
 
 def test_option_choice_draws_like_option_class_choose(rng):

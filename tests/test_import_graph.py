@@ -61,14 +61,10 @@ RANKS: dict[str, int] = {
 }
 
 #: Edges of the policy core that its own refactor removes; every other edge obeys the rules.
-#: - choice -> policy and commitment -> policy: the choice rules and the commitment receive
-#:   the whole fitted policy, which imports them (two cycles);
 #: - classifiers.select -> choice_regions: the classifier choice reads a region test of the
 #:   paper's maths, a layer above the classifiers.
 KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset(
     {
-        ("choicelfd.choice", "choicelfd.policy"),
-        ("choicelfd.commitment", "choicelfd.policy"),
         ("choicelfd.classifiers.select", "choicelfd.choice_regions"),
     }
 )

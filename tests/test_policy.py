@@ -386,3 +386,28 @@ def test_groups_of_the_wrong_length_are_refused_at_fit() -> None:
     X = np.arange(8.0).reshape(4, 2)
     with pytest.raises(ValueError, match="groups must give one trial per state"):
         ConfidencePolicy(novelty_quantile=None).fit(X, ["a", "b", "a", "b"], groups=[0, 1])
+
+
+def test_a_choice_rule_of_ones_own_sees_the_view_and_draws_by_its_weights(band) -> None:
+    """A rule gives weights from what the fitted policy shows it (PolicyView: the
+    neighbourhood, the option-free posterior, the actions); the policy draws once by them."""
+    from choicelfd.choice import ChoiceRule, PolicyView
+
+    seen = []
+
+    class AlwaysLeft(ChoiceRule):
+        def weights(self, view, option, x, query):
+            seen.append(view)
+            assert x.shape == (2,)
+            return {a: float(a == "L") for a in option.weights}
+
+    X, y, _ = band
+    policy = ConfidencePolicy(choice=AlwaysLeft(), random_state=0).fit(X, y)
+    assert policy.option_classes_
+    inside = X[policy.option_classes_[0].indices[:30]]
+    decisions = [policy.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(inside)]
+    drawn = [d.action for d in decisions if len(d.choices) > 1]
+    assert drawn and set(drawn) == {"L"}
+    assert all(isinstance(v, PolicyView) for v in seen)
+    assert seen[0].classes == policy.classes_.tolist()
+    assert set(seen[0].posterior(inside[0])) == set(policy.classes_.tolist())

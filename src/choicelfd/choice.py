@@ -10,18 +10,25 @@ Inside an option class any of its actions may be taken; a *choice rule* says wit
   robot is);
 - :class:`LocalPosterior`: the option-free classifier's posterior at the robot's state.
 
+A rule gives the weights (:meth:`ChoiceRule.weights`) and draws once from them
+(:meth:`ChoiceRule.draw`, through :func:`~choicelfd.options.weighted_draw`, the package's one
+weighted draw).
+
 A *novel-state rule* says what the robot does far from every demonstration (where it asks when a
 teacher is there and acts alone when none is): :class:`ClassifierAction` takes the acting
 classifier's label, :class:`NearestDemonstrations` the actions of the nearest demonstrations.
+
+Rules see the fitted policy through a :class:`PolicyView`: its demonstrations' neighbourhood, the
+option-free classifier's posterior and the actions, nothing more.
 """
 
 from __future__ import annotations
 
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from dataclasses import dataclass
 from numbers import Integral, Real
 from types import MappingProxyType
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import NDArray
@@ -29,15 +36,11 @@ from sklearn.base import BaseEstimator
 
 from choicelfd._params import Number
 from choicelfd.accel.neighbours import NearestIndex, NearestQuery
-from choicelfd.classifiers.gmm import GMMClassifier
-from choicelfd.options import OptionClass, draw_by_weights, label_name
-
-if TYPE_CHECKING:
-    from choicelfd.policy import ConfidencePolicy as Policy
+from choicelfd.options import OptionClass, label_name, weighted_draw
 
 Vec = NDArray[np.float64]
-Pick = tuple[OptionClass, bool]
 Query = NearestQuery | None
+Weights = Mapping[Hashable, float]
 
 __all__ = [
     "ChoiceRule",
@@ -48,6 +51,7 @@ __all__ = [
     "NeighbourShares",
     "Neighbourhood",
     "NovelStateRule",
+    "PolicyView",
 ]
 
 
@@ -75,9 +79,7 @@ class Neighbourhood:
     spacing: float
     code_of: Mapping[Hashable, int]
 
-    def shares(
-        self, x: NDArray[np.float64], k: int, query: NearestQuery | None = None
-    ) -> NDArray[np.float64]:
+    def shares(self, x: Vec, k: int, query: Query = None) -> NDArray[np.float64]:
         """Kernel-weighted share of each action among the ``k`` nearest demonstrations to ``x``.
 
         The weights are taken relative to the nearest demonstration's, so they stay finite
@@ -99,34 +101,61 @@ class Neighbourhood:
         return self.index.X_
 
 
-def _normalised(w: Sequence[float]) -> list[float] | None:
-    """``w`` over its sum, or ``None`` where nothing weighs in."""
-    total = sum(w)
+@dataclass(frozen=True, eq=False)
+class PolicyView:
+    """What a fitted policy shows its choice and novel-state rules.
+
+    Attributes
+    ----------
+    neighbourhood : Neighbourhood
+        The demonstrations, for rules that weigh the nearest ones.
+    posterior : callable
+        ``posterior(x)``: the option-free classifier's probability of each action at the state
+        ``x`` (shape ``(n_features,)``), a mapping of action to probability.
+    classes : sequence
+        The demonstrated actions, in the policy's order (``classes_``).
+    action_names : mapping or None
+        How to write actions (``fit(action_names=)``).
+    """
+
+    neighbourhood: Neighbourhood
+    posterior: Callable[[Vec], Weights]
+    classes: Sequence[Hashable]
+    action_names: Mapping[Hashable, str] | None = None
+
+
+def _normalised(option: OptionClass, w: dict[Hashable, float]) -> Weights:
+    """``w`` over its sum; the option's own weights where nothing weighs in."""
+    total = sum(w.values())
     if not total > 0:
-        return None
-    return [v / total for v in w]
-
-
-def _reweighted(option: OptionClass, w: dict[Hashable, float]) -> OptionClass | None:
-    p = _normalised(list(w.values()))
-    if p is None:
-        return None
-    return OptionClass(option.actions, option.indices, dict(zip(w, p, strict=True)), option.name)
+        return option.weights
+    return {a: v / total for a, v in w.items()}
 
 
 class ChoiceRule(BaseEstimator):
-    """How the action is chosen among an option class's actions; subclasses say how."""
+    """How the action is chosen among an option class's actions; subclasses say with which
+    weights (:meth:`weights`)."""
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
-        """``option`` with the weights to draw with at state ``x`` (shape ``(1, n_features)``).
-
-        The flag says whether they are the class-wide shares (``option``'s own weights).
-        ``query``, when decide() has one, holds ``x``'s nearest demonstrations
-        (:class:`~choicelfd.accel.neighbours.NearestQuery`).
-        """
+    def weights(self, view: PolicyView, option: OptionClass, x: Vec, query: Query) -> Weights:
+        """The probability of each of ``option``'s actions at the state ``x`` (shape
+        ``(n_features,)``). ``query``, when decide() has one, holds ``x``'s nearest
+        demonstrations (:class:`~choicelfd.accel.neighbours.NearestQuery`)."""
         raise NotImplementedError
+
+    def draw(
+        self,
+        view: PolicyView,
+        option: OptionClass,
+        x: Vec,
+        query: Query,
+        rng: np.random.Generator,
+        among: frozenset[Hashable] | set[Hashable] | None = None,
+    ) -> Hashable:
+        """One action of ``option`` at ``x``, drawn by :meth:`weights` (restricted to ``among``
+        when given, as :func:`~choicelfd.options.weighted_draw` restricts)."""
+        return weighted_draw(rng, self.weights(view, option, x, query), among)
 
     def neighbours(self) -> int:
         """How many nearest demonstrations the rule reads at a state (0: none); decide() fetches
@@ -137,12 +166,14 @@ class ChoiceRule(BaseEstimator):
 class ClassShares(ChoiceRule):
     """By each action's share of the option class's demonstrated points (paper, section V)."""
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
-        return option, True
+    def weights(self, view: PolicyView, option: OptionClass, x: Vec, query: Query) -> Weights:
+        return option.weights
 
 
 class NeighbourShares(ChoiceRule):
     """By the actions of the ``k`` nearest demonstrations, kernel-weighted by their distance.
+
+    Where none of the option's actions is among them, the class-wide shares.
 
     Parameters
     ----------
@@ -160,45 +191,18 @@ class NeighbourShares(ChoiceRule):
     def neighbours(self) -> int:
         return int(self.k)
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
-        near = policy.neighbourhood_
-        share = near.shares(x[0], self.k, query)
-        w = {a: float(share[near.code_of[a]]) for a in option.weights}
-        return _reweighted(option, w) or option, False
-
-    def draw_at(
-        self,
-        policy: Policy,
-        actions: Sequence[Hashable],
-        codes: Sequence[int],
-        x: NDArray[np.float64],
-        query: Query,
-        rng: np.random.Generator,
-    ) -> Hashable | None:
-        """The action :meth:`option_at`'s class would draw at one state ``x`` (shape
-        ``(n_features,)``), without building it: an option class's ``actions`` in the order of
-        its weights and their ``codes`` in the neighbourhood's shares. ``None`` where no
-        neighbour weighs in (the class-wide shares are drawn from then). The same action from
-        the same stream as ``option_at(...)[0].choose(rng)`` (tested): 43-50 against 58-73 µs
-        of a decision in an option class, measured with 1k and 10k demonstrations."""
-        share = policy.neighbourhood_.shares(x, self.k, query).tolist()
-        p = _normalised([share[c] for c in codes])
-        if p is None:
-            return None
-        return draw_by_weights(actions, p, sum(p), rng)
+    def weights(self, view: PolicyView, option: OptionClass, x: Vec, query: Query) -> Weights:
+        near = view.neighbourhood
+        share = near.shares(x, self.k, query)
+        return _normalised(option, {a: float(share[near.code_of[a]]) for a in option.weights})
 
 
 class LocalPosterior(ChoiceRule):
     """By the option-free classifier's posterior of each action at the robot's state."""
 
-    def option_at(self, policy: Policy, option: OptionClass, x: Vec, query: Query) -> Pick:
-        clf = policy.base_classifier_
-        if isinstance(clf, GMMClassifier):
-            proba = clf.classify_codes(x)[0][0]
-        else:
-            proba = clf.predict_proba(x)[0]
-        post = {policy.classes_[int(c)]: float(p) for c, p in zip(clf.classes_, proba, strict=True)}
-        return _reweighted(option, {a: post.get(a, 0.0) for a in option.weights}) or option, False
+    def weights(self, view: PolicyView, option: OptionClass, x: Vec, query: Query) -> Weights:
+        post = view.posterior(x)
+        return _normalised(option, {a: post.get(a, 0.0) for a in option.weights})
 
 
 class NovelStateRule(BaseEstimator):
@@ -210,7 +214,7 @@ class NovelStateRule(BaseEstimator):
         """Whether an option class of the acting classifier also governs novel states."""
         return True
 
-    def choices(self, policy: Policy, x: Vec, query: Query) -> OptionClass | None:
+    def choices(self, view: PolicyView, x: Vec, query: Query) -> OptionClass | None:
         """The actions to choose among at the novel state ``x``; ``None``: the classifier's."""
         return None
 
@@ -267,12 +271,10 @@ class NearestDemonstrations(NovelStateRule):
     def neighbours(self) -> int:
         return int(self.k)
 
-    def choices(self, policy: Policy, x: Vec, query: Query) -> OptionClass:
-        share = policy.neighbourhood_.shares(x, self.k, query)
+    def choices(self, view: PolicyView, x: Vec, query: Query) -> OptionClass:
+        share = view.neighbourhood.shares(x, self.k, query)
         keep = np.flatnonzero(share >= self.min_share)
-        acts = [policy.classes_[i] for i in keep]
+        acts = [view.classes[i] for i in keep]
         weights = MappingProxyType(dict(zip(acts, share[keep] / share[keep].sum(), strict=True)))
-        name = label_name(
-            frozenset(acts), list(policy.classes_), getattr(policy, "action_names_", None)
-        )
+        name = label_name(frozenset(acts), list(view.classes), view.action_names)
         return OptionClass(frozenset(acts), np.empty(0, dtype=np.intp), weights, name)

@@ -17,16 +17,15 @@ through one episode and carries its commitment from step to step.
 from __future__ import annotations
 
 from collections.abc import Hashable, Iterable
-from typing import TYPE_CHECKING, Any, ClassVar
+from typing import Any, ClassVar, Protocol
 
 import numpy as np
 from numpy.typing import ArrayLike
 from sklearn.base import BaseEstimator
 
-if TYPE_CHECKING:
-    from choicelfd.policy import ConfidencePolicy, Decision
+from choicelfd.decision import Decision
 
-__all__ = ["CommitmentRule", "Episode", "Hold", "Keep", "NoReverse"]
+__all__ = ["CommitmentRule", "Decider", "Episode", "Hold", "Keep", "NoReverse"]
 
 
 class CommitmentRule(BaseEstimator):
@@ -47,13 +46,7 @@ class CommitmentRule(BaseEstimator):
 
     def binds(self, action: Hashable) -> bool:
         """Whether taking ``action`` commits the trial to it."""
-        # Built once per value of ``actions``: decide() asks several times per decision.
-        cached = self.__dict__.get("_binding")
-        if cached is None or cached[0] is not self.actions:
-            acts = self.actions
-            cached = (acts, None if acts is None else frozenset(acts))
-            self.__dict__["_binding"] = cached
-        return cached[1] is None or action in cached[1]
+        return self.actions is None or action in frozenset(self.actions)
 
     def next(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
         """The commitment after taking ``action``: ``action`` if it binds, else unchanged.
@@ -82,11 +75,6 @@ class CommitmentRule(BaseEstimator):
 
     def _unreversed(self, committed: Hashable, choices: frozenset[Hashable]) -> set[Hashable]:
         return {a for a in choices if a == committed or not self.binds(a)}
-
-    def __getstate__(self) -> dict[str, Any]:
-        state = super().__getstate__()
-        state.pop("_binding", None)
-        return state
 
 
 class Keep(CommitmentRule):
@@ -120,6 +108,20 @@ class Hold(CommitmentRule):
         return None, self._unreversed(committed, choices)
 
 
+class Decider(Protocol):
+    """What an :class:`Episode` runs: a fitted :class:`~choicelfd.ConfidencePolicy`."""
+
+    def decide(
+        self,
+        state: ArrayLike,
+        *,
+        commitment: Hashable | None = None,
+        rng: np.random.Generator | None = None,
+    ) -> Decision: ...
+
+    def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None: ...
+
+
 class Episode:
     """A policy run through one episode (a trial), carrying its commitment.
 
@@ -147,7 +149,7 @@ class Episode:
     'F'
     """
 
-    def __init__(self, policy: ConfidencePolicy, rng: np.random.Generator | None = None) -> None:
+    def __init__(self, policy: Decider, rng: np.random.Generator | None = None) -> None:
         self.policy = policy
         self.rng = rng
         self.commitment: Hashable | None = None

@@ -3,8 +3,7 @@
 from __future__ import annotations
 
 from collections.abc import Hashable
-from dataclasses import dataclass, fields
-from typing import Any
+from dataclasses import dataclass
 
 import numpy as np
 from numpy.typing import NDArray
@@ -50,18 +49,6 @@ class Decision:
     reason: str
     label: str
     distance: float
-
-
-_DECISION_FIELDS = tuple(f.name for f in fields(Decision))
-
-
-def _decision(*values: Any) -> Decision:
-    """A :class:`Decision` of these field values, in the order of its fields, made without the
-    frozen dataclass's ``__init__`` (nine ``object.__setattr__`` calls: 3 µs of a 100 µs
-    decide(), against 1.7 µs here). The same object: equal, printed and still frozen alike."""
-    made = object.__new__(Decision)
-    object.__setattr__(made, "__dict__", dict(zip(_DECISION_FIELDS, values, strict=True)))
-    return made
 
 
 @dataclass(frozen=True, eq=False)

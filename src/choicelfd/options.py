@@ -74,6 +74,7 @@ __all__ = [
     "option_name",
     "radius_components",
     "relabel",
+    "weighted_draw",
 ]
 
 Groups = list[tuple[NDArray[np.intp], frozenset[int]]]
@@ -123,16 +124,34 @@ def label_name(
     return option_name(label, order, names)
 
 
-def draw_by_weights(
-    acts: Sequence[Hashable], p: Sequence[float], total: float, rng: np.random.Generator
+def weighted_draw(
+    rng: np.random.Generator,
+    weights: Mapping[Hashable, float],
+    among: frozenset[Hashable] | set[Hashable] | None = None,
 ) -> Hashable:
-    """One of ``acts``, drawn with probability ``p / total`` (positive ``total``).
+    """One action of ``weights``, drawn with probability proportional to its weight.
 
-    ``rng.choice(len(acts), p=p / total)``, step by step: the same sequential cumulative sum,
-    the same single ``rng.random()`` and the same search (side="right"), so the same draw to
-    the bit (tested), in plain floats: 1.5 µs where ``choice`` takes 7 (its checks on ``p``
-    dominate one draw of a few actions).
+    The one weighted draw of the package: every choice among an option's actions goes through
+    it, with one ``rng.random()`` a draw. ``among`` restricts the draw to some of the actions
+    (their weights renormalised, or equal when none of them has any); when it leaves none, all
+    are drawn from.
+
+    Examples
+    --------
+    >>> rng = np.random.default_rng(0)
+    >>> draws = [weighted_draw(rng, {"L": 0.75, "R": 0.25}) for _ in range(1000)]
+    >>> 0.7 < draws.count("L") / 1000 < 0.8
+    True
+    >>> weighted_draw(rng, {"L": 0.75, "R": 0.25}, among={"R"})
+    'R'
     """
+    acts = list(weights)
+    if among is not None and any(a in among for a in acts):
+        acts = [a for a in acts if a in among]
+    p = [float(weights[a]) for a in acts]
+    total = sum(p)
+    if not total > 0:
+        p, total = [1.0] * len(acts), float(len(acts))
     cdf, run = [], 0.0
     for w in p:
         run += w / total
@@ -187,35 +206,14 @@ class OptionClass:
         weights = MappingProxyType({a: c / total for a, c in counts.items()})
         return cls(frozenset(counts), idx, weights, option_name(counts, order, names))
 
-    def cdf(self) -> tuple[list[Hashable], NDArray[np.float64]]:
-        """(actions, cumulative weights): a draw is ``acts[cdf.searchsorted(u, "right")]``.
-
-        The same action from the same ``u`` as :meth:`choose` without ``among``: the policy's
-        single-state path draws with it, without the per-call bookkeeping.
-        """
-        p = np.fromiter(self.weights.values(), dtype=np.float64, count=len(self.weights))
-        cdf = p.cumsum()
-        cdf /= cdf[-1]
-        return list(self.weights), cdf
-
     def choose(
         self,
         rng: np.random.Generator,
         among: frozenset[Hashable] | set[Hashable] | None = None,
     ) -> Hashable:
-        """Draw one action, with probability proportional to how often it was demonstrated.
-
-        ``among`` restricts the draw to some of the class's actions (their weights renormalised,
-        or equal when none of them has any); when it leaves none, all are drawn from.
-        """
-        acts = list(self.weights)
-        if among is not None and any(a in among for a in acts):
-            acts = [a for a in acts if a in among]
-        p = [float(self.weights[a]) for a in acts]
-        total = sum(p)
-        if not total > 0:
-            p, total = [1.0] * len(acts), float(len(acts))
-        return draw_by_weights(acts, p, total, rng)
+        """Draw one action, with probability proportional to how often it was demonstrated
+        (:func:`weighted_draw` of :attr:`weights`, restricted to ``among`` when given)."""
+        return weighted_draw(rng, self.weights, among)
 
     def __reduce__(self) -> tuple[Any, ...]:
         # A mappingproxy does not pickle: the weights travel as a dict and are wrapped again, so

@@ -13,8 +13,9 @@ Paper, sections IV-A (classifier, thresholds) and V (option classes); ALGORITHM.
 from __future__ import annotations
 
 import logging
-from collections.abc import Hashable, Mapping, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from concurrent.futures import ThreadPoolExecutor
+from dataclasses import dataclass
 from functools import partial
 from numbers import Real
 from typing import Any, ClassVar
@@ -49,23 +50,23 @@ from choicelfd.choice import (
     Neighbourhood,
     NeighbourShares,
     NovelStateRule,
+    PolicyView,
 )
 from choicelfd.choice_regions import coincident_radius, discrete_states
 from choicelfd.classifiers._cache import FitCache
-from choicelfd.classifiers._fast import fast_enabled
 from choicelfd.classifiers.adapter import (
-    ProbabilisticClassifier,
     boundary_labels,
     classify_labels,
+    classify_one,
     label_posterior,
 )
-from choicelfd.classifiers.gmm import GMMClassifier
 from choicelfd.classifiers.select import choose_classifier
 from choicelfd.commitment import CommitmentRule, Episode, NoReverse
-from choicelfd.decision import Classification, Decision, _decision
+from choicelfd.decision import Classification, Decision
 from choicelfd.novelty import NoveltyTest
 from choicelfd.options import (
     InseparableOptions,
+    LabelFit,
     OptionClass,
     OptionFinder,
     action_shares,
@@ -77,8 +78,7 @@ from choicelfd.thresholds import RiskThresholds, ThresholdRule
 __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 
 # From this many states on, classify() runs the novelty test's nearest-demonstration search in a
-# second thread beside the classifier (a thread costs ~0.1 ms to start; a block of 2^17 states
-# takes ~0.1 s of each).
+# second thread beside the classifier (both release the GIL; docs, Performance).
 _OVERLAP_ROWS = 1 << 17
 
 logger = logging.getLogger(__name__)
@@ -138,6 +138,31 @@ def _place_radius(X: NDArray[np.float64], groups: NDArray[Any] | None, spacing: 
     if groups is not None and np.unique(groups).size >= 2:
         return float(coincident_radius(X, groups))
     return 0.5 * float(spacing)
+
+
+@dataclass(frozen=True, eq=False)
+class _Demonstrations:
+    """One fit's demonstrations as its steps read them: the scaled states, the actions (in the
+    order of ``classes_``), each demonstration's action and its code, and the fit's seed."""
+
+    X: NDArray[np.float64]
+    y: list[Hashable]
+    actions: list[Hashable]
+    code_of: dict[Hashable, int]
+    codes: NDArray[np.intp]
+    seed: int | None
+
+
+class _Posterior:
+    """The option-free classifier's posterior at one state, by action (``PolicyView.posterior``)."""
+
+    def __init__(self, classifier: Any, classes: Sequence[Hashable]) -> None:
+        self.classifier, self.classes = classifier, list(classes)
+
+    def __call__(self, x: NDArray[np.float64]) -> dict[Hashable, float]:
+        proba = label_posterior(self.classifier, x[None, :])[0]
+        codes = self.classifier.classes_
+        return {self.classes[int(c)]: float(p) for c, p in zip(codes, proba, strict=True)}
 
 
 class ConfidencePolicy(ClassifierMixin, BaseEstimator):
@@ -337,6 +362,30 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self : ConfidencePolicy
         """
         self._validate_params()
+        data = self._demonstrations(X, y, groups, corrects, action_names)
+        cache = FitCache() if fit_cache is None else fit_cache
+        if self.options is not None and len(data.actions) > 1:
+            # what the option finder reads of the demonstrations alone, begun before the rest
+            self.options.prepare(data.X, data.codes, seed=data.seed, cache=cache)
+        tree = self._fit_neighbours(data, cache)
+        self._fit_novelty(data, tree)
+        fit, train, labels = self._fit_labels(data, cache)
+        self._keep_labels(data, fit, train, labels)
+        self._prepare_decisions(data)
+        logger.debug(
+            "fitted %d points: %s, complete=%s", len(data.y), self.label_names_, self.is_complete_
+        )
+        return self
+
+    def _demonstrations(
+        self,
+        X: ArrayLike,
+        y: ArrayLike | Sequence[Hashable],
+        groups: ArrayLike | None,
+        corrects: Sequence[Hashable | None] | None,
+        action_names: Mapping[Hashable, str] | None,
+    ) -> _Demonstrations:
+        """Fit step 1: check the demonstrations, scale the states, code the actions."""
         self.action_names_ = _check_action_names(action_names)
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
@@ -351,21 +400,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         check_actions(y_list, "y")
         actions = order_actions(y_list)
         code_of = {a: i for i, a in enumerate(actions)}
-        y_codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
-        seed = seed_of(self.random_state)
-        cache = FitCache() if fit_cache is None else fit_cache
-        if self.options is not None and len(actions) > 1:
-            # what the option finder reads of the demonstrations alone, begun before the rest
-            self.options.prepare(X, y_codes, seed=seed, cache=cache)
-
-        self.n_features_in_ = X.shape[1]
-        self.classes_ = action_array(actions)
-        # One nearest-neighbour table of the demonstrations, updated from the last retrain's
-        # (one more demonstration: one scan): the mean spacing, the novelty test's, and the
-        # neighbourhoods the option finder reads.
-        wanted = 1 if self.options is None else int(self.options.neighbours())
-        table = nearest_neighbours(X, wanted, cache.neighbours)
-        cache.neighbours = table
+        codes = np.fromiter((code_of[a] for a in y_list), dtype=np.intp, count=len(y_list))
         self.groups_ = None if groups is None else np.asarray(groups)
         if self.groups_ is not None and self.groups_.shape != (X.shape[0],):
             raise ValueError(
@@ -375,98 +410,136 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self.corrects_ = (
             None if corrects is None else _correct_codes(corrects, code_of, len(y_list))
         )
+        self.n_features_in_ = X.shape[1]
+        self.classes_ = action_array(actions)
+        return _Demonstrations(X, y_list, list(actions), code_of, codes, seed_of(self.random_state))
+
+    def _fit_neighbours(self, data: _Demonstrations, cache: FitCache) -> cKDTree:
+        """Fit step 2: one nearest-neighbour table of the demonstrations, updated from the last
+        retrain's (one more demonstration: one scan), for the spacing, the novelty test and the
+        option finder's neighbourhoods; a KD-tree over them."""
+        wanted = 1 if self.options is None else int(self.options.neighbours())
+        table = nearest_neighbours(data.X, wanted, cache.neighbours)
+        cache.neighbours = table
         self.spacing_ = float(table.mean_distance)
-        tree = table.tree
-        if tree is None:  # a table updated point by point holds none
-            tree = cKDTree(X)
+        self._table = table
+        return table.tree if table.tree is not None else cKDTree(data.X)
+
+    def _fit_novelty(self, data: _Demonstrations, tree: cKDTree) -> None:
+        """Fit step 3: the novelty test and the neighbourhood the neighbour rules read, over one
+        nearest-neighbour index."""
         self.novelty_ = None
         if self.distance_multiplier is not None:
             self.novelty_ = NoveltyTest(
-                X,
+                data.X,
                 self.distance_multiplier,
                 tree,
-                neighbours=table,
+                neighbours=self._table,
                 quantile=self.novelty_quantile,
-                groups=groups,
+                groups=self.groups_,
                 algorithm=self.neighbour_algorithm,
             )
             index = self.novelty_.index
         else:
-            index = NearestIndex(self.neighbour_algorithm).fit(X, tree=tree)
+            index = NearestIndex(self.neighbour_algorithm).fit(data.X, tree=tree)
+        del self._table
         self.neighbourhood_ = Neighbourhood(
-            index, y_codes, list(actions), self.spacing_, dict(code_of)
+            index, data.codes, list(data.actions), self.spacing_, dict(data.code_of)
         )
 
-        labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
+    def _fit_labels(
+        self, data: _Demonstrations, cache: FitCache
+    ) -> tuple[LabelFit, NDArray[np.intp], list[frozenset[Hashable]]]:
+        """Fit step 4: the classifier on the actions, then the option finder's passes (each
+        relabels the option points and refits): the final fit, each point's label, the labels."""
+        X, actions, codes = data.X, data.actions, data.codes
         classifier = self.classifier
         self.classifier_choice_ = "given" if classifier is not None else "gmm"
         if isinstance(classifier, str):  # "auto"
             self.classifier_choice_, classifier = choose_classifier(
-                X, y_codes, seed=seed, cache=cache
+                X, codes, seed=data.seed, cache=cache
             )
-        name = partial(label_name, order=actions, names=self.action_names_)
         refit = partial(
             fit_labels,
             classifier,
             X,
-            seed=seed,
+            seed=data.seed,
             cache=cache,
-            name=name,
+            name=partial(label_name, order=actions, names=self.action_names_),
             rule=self.thresholds,
-            codes=y_codes,
+            codes=codes,
             actions=actions,
             groups=self.groups_,
         )
-        base = refit(y_codes, labels)
+        labels: list[frozenset[Hashable]] = [frozenset([a]) for a in actions]
+        base = refit(codes, labels)
         self.base_classifier_ = base.classifier
-        fit, train = base, y_codes
-        if self.options is not None and len(actions) > 1:
-            fit, train, labels = self.options.find(
-                X,
-                y_codes,
-                actions,
-                base,
-                refit,
-                spacing=self.spacing_,
-                cache=cache,
-                seed=seed,
-                trials=self.groups_,
-                corrects=self.corrects_,
-            )
+        if self.options is None or len(actions) < 2:
+            return base, codes, labels
+        return self.options.find(
+            X,
+            codes,
+            actions,
+            base,
+            refit,
+            spacing=self.spacing_,
+            cache=cache,
+            seed=data.seed,
+            trials=self.groups_,
+            corrects=self.corrects_,
+        )
 
+    def _keep_labels(
+        self,
+        data: _Demonstrations,
+        fit: LabelFit,
+        train: NDArray[np.intp],
+        labels: list[frozenset[Hashable]],
+    ) -> None:
+        """Fit step 5: the labels, the acting classifier, its thresholds and the option
+        classes, as the fitted attributes."""
+        actions = data.actions
         # Every action keeps a label of its own, even one whose points all went into option
         # classes: a state outside the data's support may fall back to it (ClassifierAction).
         labels = labels + [frozenset([a]) for a in actions if frozenset([a]) not in labels]
         self._singleton = {next(iter(s)): k for k, s in enumerate(labels) if len(s) == 1}
         self.labels_ = labels
-        self.label_names_ = [name(s) for s in labels]
-        self.classifier_ = clf = fit.classifier
+        self.label_names_ = [label_name(s, actions, self.action_names_) for s in labels]
+        self.classifier_ = fit.classifier
         self.thresholds_ = fit.thresholds
         self.train_labels_ = train
         self.misclassified_ = fit.misclassified
         self.train_confidence_ = fit.confidence
         self.train_boundary_ = fit.boundary
-        self.boundary_label_ = boundary_labels(clf)
+        self.boundary_label_ = boundary_labels(fit.classifier)
         self.is_complete_ = bool(np.all(self.thresholds_ == 0))
         option_labels = [k for k, s in enumerate(labels) if len(s) > 1]
         self.option_classes_ = [
-            OptionClass.from_points(np.flatnonzero(train == k), y_list, actions, self.action_names_)
+            OptionClass.from_points(np.flatnonzero(train == k), data.y, actions, self.action_names_)
             for k in option_labels
         ]
         self._option_of_label = dict(zip(option_labels, self.option_classes_, strict=True))
         # The action predict() gives for each label: an option class's most demonstrated action.
         self._label_action = [self._representative(k) for k in range(len(labels))]
-        self._label_action_code = np.array([code_of[a] for a in self._label_action], dtype=np.intp)
-        self._action_code = dict(code_of)
-        self._actions = list(actions)
-        self.n_samples_ = X.shape[0]
-        self.choice_rng_ = np.random.default_rng(seed)
-        self._prepare_refutations(X, actions)
-        self._prepare_decide()
-        logger.debug(
-            "fitted %d points: %s, complete=%s", len(X), self.label_names_, self.is_complete_
+        self._label_action_code = np.array(
+            [data.code_of[a] for a in self._label_action], dtype=np.intp
         )
-        return self
+        self._action_code = dict(data.code_of)
+        self._actions = list(actions)
+        self.n_samples_ = data.X.shape[0]
+        self.choice_rng_ = np.random.default_rng(data.seed)
+
+    def _prepare_decisions(self, data: _Demonstrations) -> None:
+        """Fit step 6: what decide() reads: the corrections' refutations, how many nearest
+        demonstrations its query fetches, and the view its rules get."""
+        self._prepare_refutations(data.X, data.actions)
+        self._query_k = max(1, int(self.choice.neighbours()), int(self.novel.neighbours()))
+        self._view = PolicyView(
+            self.neighbourhood_,
+            _Posterior(self.base_classifier_, data.actions),
+            list(data.actions),
+            self.action_names_,
+        )
 
     def _prepare_refutations(self, X: NDArray[np.float64], actions: Sequence[Hashable]) -> None:
         """The corrections' states and rejected actions, for decide() to honour."""
@@ -487,32 +560,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
             return frozenset()
         hits = tree.query_ball_point(x, self.place_radius_ * (1 + 1e-9) + 1e-12)
         return frozenset(self._refuted_actions[i] for i in hits)
-
-    def _prepare_decide(self) -> None:
-        """Precompute what the single-state path of decide() looks up (see decide)."""
-        clf = self.classifier_
-        self._label_of_code = (
-            [int(k) for k in clf.classes_]
-            if isinstance(clf, GMMClassifier | ProbabilisticClassifier)
-            else None
-        )
-        # How many nearest demonstrations decide()'s one query fetches: what the rules read.
-        self._query_k = max(1, int(self.choice.neighbours()), int(self.novel.neighbours()))
-        # OptionClass.choose's draw done with numpy on precomputed cumulative weights: the same
-        # action from the same stream, without its per-call bookkeeping.
-        self._option_cdf = {k: opt.cdf() for k, opt in self._option_of_label.items()}
-        # For the default rule (exactly NeighbourShares: a subclass may weigh otherwise), each
-        # option label's actions in the order its draw reads them and their codes in the
-        # neighbourhood's shares: decide() draws with them in place (NeighbourShares.draw_at).
-        near = self.neighbourhood_
-        self._near_draw = (
-            {
-                k: (list(opt.weights), [near.code_of[a] for a in opt.weights])
-                for k, opt in self._option_of_label.items()
-            }
-            if type(self.choice) is NeighbourShares
-            else None
-        )
 
     def _scaled(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
         return X if self.scale_ is None else X / self.scale_
@@ -535,11 +582,9 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         _check_feature_names(self, X, reset=False)
         X = self._scaled(check_float_matrix(X, "X", self.n_features_in_))
         search = None
-        if self.novelty_ is not None and X.shape[0] >= _OVERLAP_ROWS and fast_enabled():
+        if self.novelty_ is not None and X.shape[0] >= _OVERLAP_ROWS:
             # A large batch (a policy map) searches the nearest demonstrations in a second
-            # thread while this one runs the classifier: both release the GIL, and the answer
-            # is the same. 10^6 states: 1.26 s -> 0.89-0.99 s on 2 cores (make bench); with the
-            # search from the cube index, 1.04-1.10 s in one thread, 0.60-0.69 s in two.
+            # thread while this one runs the classifier; the answer is the same.
             pool = ThreadPoolExecutor(max_workers=1)
             search = pool.submit(self.novelty_.distance, X, exact=False)
             pool.shutdown(wait=False)
@@ -615,14 +660,45 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         -------
         Decision
         """
+        x = self._decision_state(state, commitment)
+        k, confidence, boundary = classify_one(self.classifier_, x)
+        threshold = float(self.thresholds_[boundary])
+        query: NearestQuery | None = None
+        distance, novel = float("inf"), False
+        if self.novelty_ is not None:
+            # one query for the novelty test and the neighbour weights; a state in an option
+            # class whose rule reads neighbours asks for them at once
+            eager = k in self._option_of_label and self.choice.neighbours() > 0
+            query = self.novelty_.query(x, self._query_k, eager=eager)
+            distance = query.distance
+            novel = distance > self.novelty_.threshold
+        if novel and k in self._option_of_label and not self.novel.keeps_options():
+            k = self._base_label(x[None, :])[0]
+        picker = self.choice_rng_ if rng is None else rng
+        label, action, choices = self._act(k, x, query, novel, commitment, picker)
+        confident = confidence > threshold
+        return Decision(
+            action=action,
+            confidence=confidence,
+            boundary=boundary,
+            threshold=threshold,
+            autonomous=confident and not novel,
+            choices=choices,
+            reason="novel" if novel else ("confident" if confident else "low_confidence"),
+            label=label,
+            distance=distance,
+        )
+
+    def _decision_state(self, state: ArrayLike, commitment: Hashable | None) -> NDArray[np.float64]:
+        """decide()'s state, checked and scaled, once the policy and the commitment are."""
         if not hasattr(self, "classifier_"):
             raise NotFittedError(
                 "This ConfidencePolicy is not fitted yet: call fit(X, y) with at least one "
                 "demonstration before decide()"
             )
-        x1 = check_state(state, self.n_features_in_)
+        x = check_state(state, self.n_features_in_)
         if self.scale_ is not None:
-            x1 = x1 / self.scale_
+            x = x / self.scale_
         if commitment is not None:
             check_commitment(
                 commitment,
@@ -630,84 +706,83 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 self._action_code,
                 None if self.commitment is None else self.commitment.actions,
             )
-        x = x1[None, :]
-        query: NearestQuery | None = None
-        # The single-state path: the classifier's one-state classification, one query for the
-        # nearest demonstrations (NoveltyTest.query: the novelty test's distance, reused by the
-        # neighbour rules) and the option draw done inline; tests/test_fast_path.py checks that
-        # it decides as the batch code does.
-        fast = fast_enabled() and self._label_of_code is not None
-        if fast:
-            code, c, b = self.classifier_.classify_one(x1)
-            k = self._label_of_code[code]  # type: ignore[index]
-        else:
-            pred, conf, bnd = classify_labels(self.classifier_, x)
-            k, c, b = int(pred[0]), float(conf[0]), int(bnd[0])
-        threshold = float(self.thresholds_[b])
-        if self.novelty_ is None:
-            distance, novel = float("inf"), False
-        else:
-            # one query for the novelty test and the neighbour weights; a state in an option
-            # class whose rule reads neighbours asks for them at once
-            eager = k in self._option_of_label and self.choice.neighbours() > 0
-            query = self.novelty_.query(x1, self._query_k, eager=eager)
-            distance = query.distance
-            novel = distance > self.novelty_.threshold
-        if novel and k in self._option_of_label and not self.novel.keeps_options():
-            k = self._base_label(x)[0]
-        label = self.label_names_[k]
-        nearest = self.novel.choices(self, x1, query) if novel else None
+        return x
+
+    def _act(
+        self,
+        k: int,
+        x: NDArray[np.float64],
+        query: NearestQuery | None,
+        novel: bool,
+        committed: Hashable | None,
+        rng: np.random.Generator,
+    ) -> tuple[str, Hashable, frozenset[Hashable]]:
+        """The label, the action taken and the actions left open at ``x``, classified as label
+        ``k``: an option class's choice rule draws, a novel state's rule offers its own choice,
+        and the commitment and the corrections' refutations narrow them."""
+        nearest = self.novel.choices(self._view, x, query) if novel else None
         offered = self.labels_[k] if nearest is None else nearest.actions
-        refuted = self._refuted_at(x1) if len(offered) > 1 else frozenset()
+        refuted = self._refuted_at(x) if len(offered) > 1 else frozenset()
         if refuted & offered:
-            # A correction at this place refutes an action: the choice is among the others.
-            allowed = offered - refuted
-            if not allowed:
-                k = self._base_label(x)[0]
-                label, allowed = self.label_names_[k], self.labels_[k]
-            source = nearest if nearest is not None else self._option_of_label.get(k)
-            if source is None or len(allowed) == 1:
-                action, choices = next(iter(allowed)), allowed
-            else:
-                among = allowed
-                if self.commitment is not None:
-                    keep, kept = self.commitment.honour(commitment, allowed)
-                    among = (
-                        frozenset([keep])
-                        if keep is not None
-                        else (
-                            (allowed & frozenset(kept)) or allowed if kept is not None else allowed
-                        )
-                    )
-                picker = self.choice_rng_ if rng is None else rng
-                action, choices = source.choose(picker, among), among
-        elif nearest is not None:
-            label = nearest.name
-            action, choices = self._choose(
-                k, nearest, nearest.actions, commitment, rng, x, query, fast=False
-            )
-        else:
-            choices = self.labels_[k]
-            option = self._option_of_label.get(k)
-            near = self._near_draw if fast and commitment is None else None
-            if option is None:
-                action = next(iter(choices))
-            elif near is not None:
-                picker = self.choice_rng_ if rng is None else rng
-                drawn = self.choice.draw_at(self, *near[k], x1, query, picker)
-                # no neighbour weighs in: the class-wide shares, as option_at gives them
-                action = option.choose(picker) if drawn is None else drawn
-            else:
-                option, class_wide = self.choice.option_at(self, option, x, query)
-                fast = fast and class_wide
-                action, choices = self._choose(
-                    k, option, choices, commitment, rng, x, query, fast=fast
-                )
-        confident = c > threshold
-        reason = "novel" if novel else ("confident" if confident else "low_confidence")
-        return _decision(
-            action, c, b, threshold, confident and not novel, choices, reason, label, distance
-        )
+            return self._act_refuted(k, x, nearest, offered - refuted, committed, rng)
+        if nearest is not None:
+            action, choices = self._honoured(nearest.choose, nearest.actions, committed, rng)
+            return nearest.name, action, choices
+        option = self._option_of_label.get(k)
+        if option is None:
+            return self.label_names_[k], next(iter(offered)), offered
+
+        def draw(rng: np.random.Generator, among: set[Hashable] | None) -> Hashable:
+            return self.choice.draw(self._view, option, x, query, rng, among)
+
+        action, choices = self._honoured(draw, offered, committed, rng)
+        return self.label_names_[k], action, choices
+
+    def _honoured(
+        self,
+        draw: Callable[[np.random.Generator, Any], Hashable],
+        choices: frozenset[Hashable],
+        committed: Hashable | None,
+        rng: np.random.Generator,
+    ) -> tuple[Hashable, frozenset[Hashable]]:
+        """The action ``draw(rng, among)`` takes among ``choices`` as the commitment rule
+        honours the committed action, and the actions it leaves open."""
+        if self.commitment is not None:
+            keep, among = self.commitment.honour(committed, choices)
+            if keep is not None:
+                return keep, frozenset([keep])
+            if among is not None:
+                # a rule that leaves none of the choices leaves the draw all of them
+                return draw(rng, among), (choices & frozenset(among)) or choices
+        return draw(rng, None), choices
+
+    def _act_refuted(
+        self,
+        k: int,
+        x: NDArray[np.float64],
+        nearest: OptionClass | None,
+        allowed: frozenset[Hashable],
+        committed: Hashable | None,
+        rng: np.random.Generator,
+    ) -> tuple[str, Hashable, frozenset[Hashable]]:
+        """As :meth:`_act` where a correction at this place refutes some of the offered
+        actions: the choice is among the others, by the class-wide (or the novel state's)
+        weights; with none left, the option-free classifier's action."""
+        label = self.label_names_[k]
+        if not allowed:
+            k = self._base_label(x[None, :])[0]
+            label, allowed = self.label_names_[k], self.labels_[k]
+        source = nearest if nearest is not None else self._option_of_label.get(k)
+        if source is None or len(allowed) == 1:
+            return label, next(iter(allowed)), allowed
+        among = allowed
+        if self.commitment is not None:
+            keep, kept = self.commitment.honour(committed, allowed)
+            if keep is not None:
+                among = frozenset([keep])
+            elif kept is not None:
+                among = (allowed & frozenset(kept)) or allowed
+        return label, source.choose(rng, among), among
 
     def next_commitment(self, commitment: Hashable | None, action: Hashable) -> Hashable | None:
         """The trial's commitment after taking ``action`` (``None`` without a commitment rule)."""
@@ -716,32 +791,6 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
     def episode(self, rng: np.random.Generator | None = None) -> Episode:
         """A new :class:`~choicelfd.commitment.Episode` of this policy (no commitment yet)."""
         return Episode(self, rng)
-
-    def _choose(
-        self,
-        k: int,
-        option: OptionClass,
-        choices: frozenset[Hashable],
-        committed: Hashable | None,
-        rng: np.random.Generator | None,
-        x: NDArray[np.float64],
-        query: NearestQuery | None,
-        *,
-        fast: bool,
-    ) -> tuple[Hashable, frozenset[Hashable]]:
-        """The action taken among ``option``'s, and the actions the commitment leaves open."""
-        rng = self.choice_rng_ if rng is None else rng
-        if self.commitment is not None:
-            keep, among = self.commitment.honour(committed, choices)
-            if keep is not None:
-                return keep, frozenset([keep])
-            if among is not None:
-                # a rule that leaves none of the option's actions leaves the draw all of them
-                return option.choose(rng, among), (choices & frozenset(among)) or choices
-        if fast:
-            acts, cdf = self._option_cdf[k]
-            return acts[int(cdf.searchsorted(rng.random(), side="right"))], choices
-        return option.choose(rng), choices
 
     def _base_label(self, X: NDArray[np.float64]) -> NDArray[np.intp]:
         """Index into ``labels_`` of the action the option-free classifier gives each row."""

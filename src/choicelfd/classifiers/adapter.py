@@ -22,6 +22,7 @@ from choicelfd.classifiers.gmm import GMMClassifier
 __all__ = [
     "ProbabilisticClassifier",
     "classify_labels",
+    "classify_one",
     "classify_training_labels",
     "policy_classifier",
 ]
@@ -153,6 +154,17 @@ def classify_labels(
         return clf.classify_labels(X)
     lab, conf, bnd = clf.classify(X)
     return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
+
+
+def classify_one(clf: Any, x: NDArray[np.float64]) -> tuple[int, float, int]:
+    """(label, confidence, boundary) of one validated state ``x`` (shape (n_features,)) by a
+    classifier fitted on integer labels: its own ``classify_one`` where it has one (the
+    mixtures, a wrapped classifier), else :func:`classify_labels` of one row."""
+    if isinstance(clf, GMMClassifier | ProbabilisticClassifier):
+        code, confidence, boundary = clf.classify_one(x)
+        return int(clf.classes_[code]), confidence, boundary
+    lab, conf, bnd = classify_labels(clf, x[None, :])
+    return int(lab[0]), float(conf[0]), int(bnd[0])
 
 
 def classify_training_labels(
