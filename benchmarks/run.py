@@ -28,9 +28,10 @@ Every comparison runs both arms in this one process, on the same data, one after
 - *memory*: ``classify`` on 10^7 states with under 600 MiB of peak traced memory (tracemalloc),
   and its outputs identical to the path that forms the posterior per block and concatenates.
 
-The straightforward build is the package's own reference path (``reference_path()``): the same
-algorithm with scikit-learn's ``GaussianMixture`` for every candidate with two or more components,
-no cache, the einsum/logsumexp classifier and the batch code on one row. (Its one-component
+The straightforward build is the policy with the acceleration wing's twins (``tests/twins.py``,
+``straightforward``): the same algorithm with scikit-learn's ``GaussianMixture`` for every
+candidate with two or more components, no cache, the einsum/logsumexp classifier and the
+KD-tree for the neighbours. (Its one-component
 candidate is the package's closed-form shrunk Gaussian, cheaper than a ``GaussianMixture(1)``, so
 the baseline is if anything faster than the literal "one GaussianMixture per label and k".)
 
@@ -70,10 +71,12 @@ from sklearn.mixture import GaussianMixture
 from threadpoolctl import threadpool_limits
 
 from choicelfd import ConfidencePolicy, GMMClassifier, ProbabilisticClassifier
-from choicelfd.classifiers._cache import FitCache
-from choicelfd.classifiers._fast import reference_path
-from choicelfd.classifiers._forest import CompiledForest
+from choicelfd.accel.cache import FitCache
+from choicelfd.accel.forest import CompiledForest
 from choicelfd.teachers import record_library
+
+sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
+from twins import straightforward  # the wing's twins live with the tests
 
 SCALING_N = (50, 100, 200, 500, 1000, 2000, 5000, 10000, 20000)
 GRID_D = (2, 8, 16, 32)
@@ -291,15 +294,15 @@ def bench_decide(X: np.ndarray, y: list[Any], calls: int) -> bool:
     )
     t_sk, t_fast = t["sk"], t["fast"]
     it = itertools.cycle(states)
-    with reference_path():
-        t_ref = per_call(lambda: fitted.decide(next(it)), max(calls // 4, 50))
+    twin = straightforward(policy()).fit(X, y)
+    t_ref = per_call(lambda: twin.decide(next(it)), max(calls // 4, 50))
     ratio = t_sk / t_fast
     line(f"demonstrations: {X.shape[0]}, policy components: {fitted.classifier_.n_boundaries_}")
     line("| path | µs per state | vs predict_proba |")
     line("|---|---:|---:|")
     line(f"| GaussianMixture(4).predict_proba(x[None]) | {t_sk * 1e6:.1f} | 1.0x |")
     line(
-        f"| decide(), reference path (batch code on one row) | {t_ref * 1e6:.1f} | "
+        f"| decide(), straightforward build | {t_ref * 1e6:.1f} | "
         f"{t_sk / t_ref:.1f}x |"
     )
     line(f"| decide(), fast path | {t_fast * 1e6:.1f} | {ratio:.1f}x |")
@@ -325,8 +328,7 @@ def bench_update(X: np.ndarray, y: list[Any], sizes: tuple[int, ...], updates: i
     line("|---:|---:|---:|---:|---:|:---:|")
     ok = True
     for n in sizes:
-        with reference_path():
-            t_ref, ref = timed(lambda n=n: policy().fit(X[:n], y[:n]))
+        t_ref, ref = timed(lambda n=n: straightforward(policy()).fit(X[:n], y[:n]))
         t_cold, cold = timed(lambda n=n: policy().fit(X[:n], y[:n]))
         times, looped = update_times(X, y, n, updates)
         t_upd = statistics.median(times)
@@ -361,8 +363,8 @@ def bench_batch(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     t_sk, _ = timed(lambda: gm.predict_proba(states))
     t_fast, res = timed(lambda: fitted.classify(states))
     t_clf, _ = timed(lambda: fitted.classifier_.classify_codes(states))
-    with reference_path():
-        t_ref, ref = timed(lambda: fitted.classify(states))
+    twin = straightforward(policy()).fit(X, y)
+    t_ref, ref = timed(lambda: twin.classify(states))
     same = np.array_equal(res.label, ref.label) and np.allclose(
         res.confidence, ref.confidence, rtol=1e-9, atol=1e-12
     )
@@ -402,8 +404,7 @@ def bench_scaling(
         t_upd = statistics.median(times)
         t_cold, _ = timed(lambda n=n: policy().fit(X[:n], y[:n]))
         if n <= reference_max:
-            with reference_path():
-                t_ref, _ = timed(lambda n=n: policy().fit(X[:n], y[:n]))
+            t_ref, _ = timed(lambda n=n: straightforward(policy()).fit(X[:n], y[:n]))
             ref_txt = f"{t_ref:.3f}"
         else:
             ref_txt = "-"
@@ -512,9 +513,8 @@ def bench_grid(
         rows, rows_warm = [], []
         for n in sizes:
             updates = 3 if n >= 10000 or quick else 5
-            with reference_path():
-                t_ref, ref = timed(lambda n=n, X=X: policy().fit(X[:n], y[:n]))
-                warm_ref = warm_policy().fit(X[:n], y[:n])
+            t_ref, ref = timed(lambda n=n, X=X: straightforward(policy()).fit(X[:n], y[:n]))
+            warm_ref = straightforward(warm_policy()).fit(X[:n], y[:n])
             times, looped = update_times(X, y, n, updates)
             warm_times, warm = update_times(X, y, n, updates, warm_policy)
             t_upd, t_warm = statistics.median(times), statistics.median(warm_times)

@@ -13,10 +13,10 @@ from choicelfd.choice_regions import (
     coincident_radius,
     confirm_choices,
     confirm_pairs,
-    discrete_states,
     gradient_pvalue,
     out_of_bag_votes,
 )
+from choicelfd.classifiers.select import discrete_states
 from choicelfd.data import TrialLibrary
 from choicelfd.datasets import make_random_band
 from choicelfd.options import InseparableOptions
@@ -307,11 +307,12 @@ def test_a_retrain_reads_the_forest_it_grew_beside_the_option_free_fit(monkeypat
     # arrays are never read.
     import threading
 
-    import choicelfd.options as options_module
-    from choicelfd.classifiers._cache import FitCache
+    import choicelfd.options.inseparable as options_module
+    from choicelfd.accel.cache import FitCache
 
-    X, y, _ = make_random_band(400, 400, random_state=3)
-    monkeypatch.setattr(options_module, "_PREFETCH_FROM", 100)
+    # enough point-features (demonstrations x features) for the forest to grow in a thread
+    X, y, _ = make_random_band(2100, 2100, random_state=3)
+    assert X.size >= options_module._PREFETCH_FROM
     grown: list[tuple[int, str]] = []
     real = options_module.out_of_bag_votes
 
@@ -341,16 +342,13 @@ def test_a_retrain_reads_the_forest_it_grew_beside_the_option_free_fit(monkeypat
             raise AssertionError("votes started for other arrays were read")
 
     codes = np.zeros(len(X), dtype=np.intp)
-    codes[200:] = 1
+    codes[2100:] = 1
     cache.pending_votes = (X.copy(), codes, 0, Unread())
     np.testing.assert_array_equal(options_module._votes(X, codes, 0, cache), real(X, codes, seed=0))
     assert cache.pending_votes is None
-    # The straightforward build starts no thread: it computes the votes where it reads them.
-    from choicelfd.classifiers._fast import reference_path
-
-    cache.read_votes = True
-    with reference_path():
-        options_module.InseparableOptions().prepare(X, codes, seed=0, cache=cache)
+    # A fit whose last one did not read the votes starts no thread.
+    cache.read_votes = False
+    options_module.InseparableOptions().prepare(X, codes, seed=0, cache=cache)
     assert cache.pending_votes is None
 
 

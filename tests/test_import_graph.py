@@ -60,16 +60,6 @@ RANKS: dict[str, int] = {
     "cli": 10,
 }
 
-#: Edges of the policy core that its own refactor removes; every other edge obeys the rules.
-#: - classifiers.select -> choice_regions: the classifier choice reads a region test of the
-#:   paper's maths, a layer above the classifiers.
-KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("choicelfd.classifiers.select", "choicelfd.choice_regions"),
-    }
-)
-
-
 def module_name(path: Path) -> str:
     """The dotted name of the module at ``path`` (under the package's parent)."""
     parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)
@@ -165,24 +155,18 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-def _without_known(graph: dict[str, set[str]]) -> dict[str, set[str]]:
-    return {
-        a: {b for b in targets if (a, b) not in KNOWN_EXCEPTIONS} for a, targets in graph.items()
-    }
-
-
 def test_every_module_is_in_a_layer() -> None:
     for name in modules():
         rank(name)
 
 
 def test_the_import_graph_has_no_cycle() -> None:
-    found = cycles(_without_known(import_graph()))
+    found = cycles(import_graph())
     assert not found, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in found)
 
 
 def test_no_module_imports_a_higher_layer() -> None:
-    graph = _without_known(import_graph())
+    graph = import_graph()
     upward = [
         f"{a} (layer {rank(a)}) imports {b} (layer {rank(b)})"
         for a, targets in sorted(graph.items())

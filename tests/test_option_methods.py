@@ -256,7 +256,7 @@ def test_the_split_memo_gives_split_region_and_finds_what_read_the_same() -> Non
 
 
 def test_a_retrain_through_the_split_memo_equals_a_fresh_fit() -> None:
-    from choicelfd.classifiers._cache import FitCache
+    from choicelfd.accel.cache import FitCache
 
     X, y = _patches(1)
     cache = FitCache()
@@ -401,7 +401,7 @@ def test_neighbourhoods_updated_point_by_point_equal_the_full_computation(rounde
 
 def test_a_retrained_policy_equals_one_fitted_from_scratch() -> None:
     """The fit cache's neighbourhoods change the time of a retrain, never its policy."""
-    from choicelfd.classifiers._cache import FitCache
+    from choicelfd.accel.cache import FitCache
 
     X, y, _ = make_choice_band(200, random_state=1)
     cache = FitCache()

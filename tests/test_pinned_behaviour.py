@@ -48,7 +48,7 @@ from choicelfd import (
     RiskThresholds,
     paper_policy,
 )
-from choicelfd.classifiers._cache import FitCache
+from choicelfd.accel.cache import FitCache
 from choicelfd.datasets import make_random_band
 from choicelfd.experiments.research import METHODS
 from choicelfd.experiments.table1 import Table1Config, run_table1

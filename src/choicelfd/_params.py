@@ -3,7 +3,7 @@
 from __future__ import annotations
 
 import math
-from collections.abc import Callable, Hashable, Sequence
+from collections.abc import Callable, Hashable, Mapping, Sequence
 from typing import Any
 
 import numpy as np
@@ -14,10 +14,12 @@ __all__ = [
     "Default",
     "Number",
     "action_kind",
+    "check_action_names",
     "check_actions",
     "check_float_matrix",
     "check_squares",
     "check_state",
+    "correct_codes",
     "order_actions",
     "part",
     "seed_of",
@@ -270,3 +272,40 @@ def check_commitment(
             f"one of {list(actions)} or another action of their kind"
             + ("" if binding is None else f" that binds (commitment.actions={binding!r})")
         )
+
+
+def check_action_names(names: Any) -> dict[Hashable, str] | None:
+    """``fit(action_names=)`` as a dict of action to str (``None`` stays ``None``)."""
+    if names is None:
+        return None
+    if not isinstance(names, Mapping) or not all(isinstance(v, str) for v in names.values()):
+        raise TypeError(
+            f"action_names must map each action to its name (a str), such as "
+            f"{{1: 'DOWN', 2: 'RIGHT'}}; got {names!r:.80}"
+        )
+    return dict(names)
+
+
+def correct_codes(
+    corrects: Sequence[Hashable | None], code_of: dict[Any, int], n: int
+) -> NDArray[np.intp]:
+    """``fit(corrects=)`` as action codes: -1 for ``None`` and for an action never demonstrated
+    (no option can hold it)."""
+    if isinstance(corrects, (str, bytes)) or not hasattr(corrects, "__len__"):
+        raise TypeError(
+            f"corrects must be a sequence with one entry per demonstration; got {corrects!r:.80}"
+        )
+    values = corrects.tolist() if isinstance(corrects, np.ndarray) else list(corrects)
+    if len(values) != n:
+        raise ValueError(f"corrects must give one entry per demonstration ({n}); got {len(values)}")
+    out = np.full(n, -1, dtype=np.intp)
+    for i, a in enumerate(values):
+        if a is None:
+            continue
+        try:
+            out[i] = code_of.get(a, -1)
+        except TypeError:
+            raise TypeError(
+                f"corrects[{i}] must be an action (hashable) or None; got {a!r:.80}"
+            ) from None
+    return out

@@ -36,6 +36,7 @@ from sklearn.base import BaseEstimator
 
 from choicelfd._params import Number
 from choicelfd.accel.neighbours import NearestIndex, NearestQuery
+from choicelfd.classifiers.adapter import label_posterior
 from choicelfd.options import OptionClass, label_name, weighted_draw
 
 Vec = NDArray[np.float64]
@@ -46,6 +47,7 @@ __all__ = [
     "ChoiceRule",
     "ClassShares",
     "ClassifierAction",
+    "ClassifierPosterior",
     "LocalPosterior",
     "NearestDemonstrations",
     "NeighbourShares",
@@ -122,6 +124,19 @@ class PolicyView:
     posterior: Callable[[Vec], Weights]
     classes: Sequence[Hashable]
     action_names: Mapping[Hashable, str] | None = None
+
+
+class ClassifierPosterior:
+    """A fitted classifier's posterior at one state, by action (``PolicyView.posterior``):
+    ``classifier`` fitted on action codes, indices into ``classes``."""
+
+    def __init__(self, classifier: Any, classes: Sequence[Hashable]) -> None:
+        self.classifier, self.classes = classifier, list(classes)
+
+    def __call__(self, x: NDArray[np.float64]) -> dict[Hashable, float]:
+        proba = label_posterior(self.classifier, x[None, :])[0]
+        codes = self.classifier.classes_
+        return {self.classes[int(c)]: float(p) for c, p in zip(codes, proba, strict=True)}
 
 
 def _normalised(option: OptionClass, w: dict[Hashable, float]) -> Weights:

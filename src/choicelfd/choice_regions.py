@@ -31,6 +31,7 @@ from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 from scipy.stats import binom, chi2
 
+from choicelfd.classifiers.select import discrete_states
 from choicelfd.separability import _among, _components_within, _distinct
 
 __all__ = [
@@ -38,9 +39,9 @@ __all__ = [
     "coincident_radius",
     "confirm_choices",
     "confirm_pairs",
-    "discrete_states",
     "gradient_pvalue",
     "out_of_bag_votes",
+    "same_place_radius",
 ]
 
 Group = tuple[NDArray[np.intp], frozenset[int]]
@@ -328,15 +329,15 @@ def coincident_radius(X: ArrayLike, trials: ArrayLike) -> float:
     return 0.5 * float(np.median(np.concatenate(steps))) if steps else 0.0
 
 
-def discrete_states(X: ArrayLike) -> bool:
-    """Whether the states are discrete: every feature takes at most half as many distinct
-    values as there are states (a grid's positions and headings, one-hot codes), so that the
-    same state recurs across trials. Continuous features (positions, speeds) never repeat."""
-    X = np.asarray(X, dtype=np.float64)
-    n = X.shape[0]
-    if X.ndim != 2 or n < 2:
-        return False
-    return all(np.unique(X[:, j]).size <= n // 2 for j in range(X.shape[1]))
+def same_place_radius(X: NDArray[np.float64], groups: NDArray[Any] | None, spacing: float) -> float:
+    """How near two states must be to be "the same place": the same state where states are
+    discrete, else half a trial's typical step (half the mean nearest-neighbour distance
+    without trials)."""
+    if discrete_states(X):
+        return 0.0
+    if groups is not None and np.unique(groups).size >= 2:
+        return float(coincident_radius(X, groups))
+    return 0.5 * float(spacing)
 
 
 def confirm_pairs(
@@ -367,10 +368,10 @@ def confirm_pairs(
       the points of ``core`` count, if given (the points in local conflict: a candidate's rim
       of clean ground is predictable whether or not its heart is a choice);
     - *they were shown at the same place* (``radius``: 0, the same state, where
-      :func:`discrete_states` holds; else e.g. :func:`coincident_radius`): more than
-      ``min_size`` of the points have a
-      demonstration of the other action, from another trial (``trials``; without them, any
-      other point), within ``radius``. Where the teacher chose, two trials passing the same
+      :func:`~choicelfd.classifiers.select.discrete_states` holds; else e.g.
+      :func:`coincident_radius`): more than ``min_size`` of the points have a demonstration
+      of the other action, from another trial (``trials``; without them, any other point),
+      within ``radius``. Where the teacher chose, two trials passing the same
       state show different actions there; scattered disagreements between states that never
       coincide are a rule the data are too thin to show, not a choice;
     - *the teacher did not correct one into the other* (``corrects``: each point's code of the

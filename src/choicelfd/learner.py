@@ -21,7 +21,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import clone
 
-from choicelfd.classifiers._cache import FitCache
+from choicelfd.accel.cache import FitCache
 from choicelfd.commitment import Episode
 from choicelfd.data.records import Source, StepRecord
 from choicelfd.policy import ConfidencePolicy, Decision

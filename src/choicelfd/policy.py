@@ -32,28 +32,31 @@ from choicelfd._params import (
     Default,
     Number,
     action_array,
+    check_action_names,
     check_actions,
     check_commitment,
     check_float_matrix,
     check_squares,
     check_state,
+    correct_codes,
     order_actions,
     part,
     seed_of,
 )
 from choicelfd._scaling import feature_scale
+from choicelfd.accel.cache import FitCache
 from choicelfd.accel.neighbours import ALGORITHMS, NearestIndex, NearestQuery
 from choicelfd.accel.table import nearest_neighbours
 from choicelfd.choice import (
     ChoiceRule,
+    ClassifierPosterior,
     NearestDemonstrations,
     Neighbourhood,
     NeighbourShares,
     NovelStateRule,
     PolicyView,
 )
-from choicelfd.choice_regions import coincident_radius, discrete_states
-from choicelfd.classifiers._cache import FitCache
+from choicelfd.choice_regions import same_place_radius
 from choicelfd.classifiers.adapter import (
     boundary_labels,
     classify_labels,
@@ -92,54 +95,6 @@ _COMMITMENT: Any = Default(NoReverse)
 _THRESHOLDS: Any = Default(RiskThresholds)
 
 
-def _check_action_names(names: Any) -> dict[Hashable, str] | None:
-    """``fit(action_names=)`` as a dict of action to str (``None`` stays ``None``)."""
-    if names is None:
-        return None
-    if not isinstance(names, Mapping) or not all(isinstance(v, str) for v in names.values()):
-        raise TypeError(
-            f"action_names must map each action to its name (a str), such as "
-            f"{{1: 'DOWN', 2: 'RIGHT'}}; got {names!r:.80}"
-        )
-    return dict(names)
-
-
-def _correct_codes(
-    corrects: Sequence[Hashable | None], code_of: dict[Any, int], n: int
-) -> NDArray[np.intp]:
-    """``fit(corrects=)`` as action codes: -1 for ``None`` and for an action never demonstrated
-    (no option can hold it)."""
-    if isinstance(corrects, (str, bytes)) or not hasattr(corrects, "__len__"):
-        raise TypeError(
-            f"corrects must be a sequence with one entry per demonstration; got {corrects!r:.80}"
-        )
-    values = corrects.tolist() if isinstance(corrects, np.ndarray) else list(corrects)
-    if len(values) != n:
-        raise ValueError(f"corrects must give one entry per demonstration ({n}); got {len(values)}")
-    out = np.full(n, -1, dtype=np.intp)
-    for i, a in enumerate(values):
-        if a is None:
-            continue
-        try:
-            out[i] = code_of.get(a, -1)
-        except TypeError:
-            raise TypeError(
-                f"corrects[{i}] must be an action (hashable) or None; got {a!r:.80}"
-            ) from None
-    return out
-
-
-def _place_radius(X: NDArray[np.float64], groups: NDArray[Any] | None, spacing: float) -> float:
-    """How near two states must be to be "the same place": the same state where states are
-    discrete, else half a trial's typical step (half the mean nearest-neighbour distance
-    without trials)."""
-    if discrete_states(X):
-        return 0.0
-    if groups is not None and np.unique(groups).size >= 2:
-        return float(coincident_radius(X, groups))
-    return 0.5 * float(spacing)
-
-
 @dataclass(frozen=True, eq=False)
 class _Demonstrations:
     """One fit's demonstrations as its steps read them: the scaled states, the actions (in the
@@ -151,18 +106,6 @@ class _Demonstrations:
     code_of: dict[Hashable, int]
     codes: NDArray[np.intp]
     seed: int | None
-
-
-class _Posterior:
-    """The option-free classifier's posterior at one state, by action (``PolicyView.posterior``)."""
-
-    def __init__(self, classifier: Any, classes: Sequence[Hashable]) -> None:
-        self.classifier, self.classes = classifier, list(classes)
-
-    def __call__(self, x: NDArray[np.float64]) -> dict[Hashable, float]:
-        proba = label_posterior(self.classifier, x[None, :])[0]
-        codes = self.classifier.classes_
-        return {self.classes[int(c)]: float(p) for c, p in zip(codes, proba, strict=True)}
 
 
 class ConfidencePolicy(ClassifierMixin, BaseEstimator):
@@ -386,7 +329,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         action_names: Mapping[Hashable, str] | None,
     ) -> _Demonstrations:
         """Fit step 1: check the demonstrations, scale the states, code the actions."""
-        self.action_names_ = _check_action_names(action_names)
+        self.action_names_ = check_action_names(action_names)
         _check_feature_names(self, X, reset=True)
         X = check_float_matrix(X, "X")
         check_squares(X, "X")
@@ -407,9 +350,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
                 f"groups must give one trial per state ({X.shape[0]}); got shape "
                 f"{self.groups_.shape}"
             )
-        self.corrects_ = (
-            None if corrects is None else _correct_codes(corrects, code_of, len(y_list))
-        )
+        self.corrects_ = None if corrects is None else correct_codes(corrects, code_of, len(y_list))
         self.n_features_in_ = X.shape[1]
         self.classes_ = action_array(actions)
         return _Demonstrations(X, y_list, list(actions), code_of, codes, seed_of(self.random_state))
@@ -536,14 +477,14 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         self._query_k = max(1, int(self.choice.neighbours()), int(self.novel.neighbours()))
         self._view = PolicyView(
             self.neighbourhood_,
-            _Posterior(self.base_classifier_, data.actions),
+            ClassifierPosterior(self.base_classifier_, data.actions),
             list(data.actions),
             self.action_names_,
         )
 
     def _prepare_refutations(self, X: NDArray[np.float64], actions: Sequence[Hashable]) -> None:
         """The corrections' states and rejected actions, for decide() to honour."""
-        self.place_radius_ = _place_radius(X, self.groups_, self.spacing_)
+        self.place_radius_ = same_place_radius(X, self.groups_, self.spacing_)
         self._refute_tree, self._refuted_actions = None, []
         if self.options is None or not self.options.refutes():
             return

@@ -8,7 +8,7 @@ import pytest
 from sklearn.ensemble import RandomForestClassifier
 
 from choicelfd import ConfidencePolicy, PaperThresholds
-from choicelfd.classifiers._cache import FitCache
+from choicelfd.accel.cache import FitCache
 from choicelfd.classifiers.adapter import ProbabilisticClassifier
 from choicelfd.classifiers.select import FIRST_CHOICE, choose_classifier
 

@@ -15,8 +15,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from choicelfd.classifiers._fast import fast_enabled
-from choicelfd.classifiers._forest import CompiledForest, compilable
+from choicelfd.accel.forest import CompiledForest, compilable
 from choicelfd.classifiers.gmm import GMMClassifier
 
 __all__ = [
@@ -80,9 +79,9 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         return self
 
     def _fast_forest(self) -> CompiledForest | None:
-        """The compiled trees when they are on (not inside ``reference_path()``)."""
+        """The compiled trees of a fitted tree or forest (``None`` for other estimators)."""
         compiled: CompiledForest | None = getattr(self, "_compiled", None)
-        return compiled if compiled is not None and fast_enabled() else None
+        return compiled
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Class probabilities in the order of ``classes_``."""

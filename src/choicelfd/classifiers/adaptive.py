@@ -22,7 +22,7 @@ from numpy.typing import ArrayLike, NDArray
 from sklearn.mixture import GaussianMixture
 from sklearn.utils._param_validation import Interval
 
-from choicelfd.classifiers._cache import FitCache
+from choicelfd.accel.cache import FitCache
 from choicelfd.classifiers.gmm import GMMClassifier, LabelMixture, fitted_mixture
 
 __all__ = ["AdaptiveGMMClassifier"]

@@ -16,7 +16,6 @@ from typing import Any, ClassVar
 
 import numpy as np
 from numpy.typing import ArrayLike, NDArray
-from scipy.special import logsumexp
 from sklearn.base import BaseEstimator, ClassifierMixin
 from sklearn.exceptions import ConvergenceWarning
 from sklearn.mixture import GaussianMixture
@@ -25,10 +24,10 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd.accel.cache import FitCache, points_key
 from choicelfd.accel.columns import column_mean, column_var
-from choicelfd.classifiers._cache import FitCache, points_key
-from choicelfd.classifiers._em import MixtureFit, fit_full_mixture, fit_mixture_from
-from choicelfd.classifiers._fast import ComponentTable, fast_enabled
+from choicelfd.accel.components import ComponentTable
+from choicelfd.accel.em import MixtureFit, fit_full_mixture, fit_mixture_from
 
 __all__ = ["GMMClassifier", "LabelMixture", "fit_label_mixture"]
 
@@ -112,17 +111,18 @@ def fit_label_mixture(
     seed: int,
     cache: FitCache | None = None,
     warm_start_from: int | None = None,
+    fitter: type[EMFitter] | None = None,
 ) -> LabelMixture:
     """Fit the mixture of one label, choosing its number of components by BIC.
 
     Candidates are 1 .. ``min(max_components, n // min_points_per_component)`` components. The
     one-component candidate is the shrunk Gaussian of :func:`_shrunk_gaussian` (so a label with
-    one point works); larger candidates are scikit-learn ``GaussianMixture`` fits. The result is a
-    pure function of its arguments, so a caller may cache it by the label's points: with
-    ``cache`` (a :class:`~choicelfd.classifiers._cache.FitCache`), the candidates with two or more
-    components are looked up by the label's points and settings before they are fitted. They
-    are fitted by :func:`~choicelfd.classifiers._em.fit_full_mixture`, which computes what
-    ``GaussianMixture`` computes about 3x faster (outside ``_fast.reference_path()``).
+    one point works); larger candidates are the fits scikit-learn's ``GaussianMixture`` makes,
+    computed by ``fitter`` (default :class:`EMFitter`: the wing's vectorised EM,
+    :func:`~choicelfd.accel.em.fit_full_mixture`). The result is a pure function of its
+    arguments, so a caller may cache it by the label's points: with ``cache`` (a
+    :class:`~choicelfd.accel.cache.FitCache`), the candidates with two or more components are
+    looked up by the label's points and settings before they are fitted.
 
     With ``warm_start_from`` (an int), a label of more points than that starts each
     candidate's EM from the same candidate fitted on its first points instead of from
@@ -138,11 +138,10 @@ def fit_label_mixture(
         bic=-2.0 * _gaussian_loglik(X, mean, cov) + n_params_1 * np.log(n),
     )
     k_max = min(max_components, n // max(min_points_per_component, 1))
-    fitter = _Candidates(
-        reg_covar, n_init, max_iter, tol, seed, cache if fast_enabled() else None, warm_start_from
-    )
+    make = EMFitter if fitter is None else fitter
+    candidates = _Candidates(make(reg_covar, n_init, max_iter, tol, seed), cache, warm_start_from)
     for k in range(2, k_max + 1):
-        candidate = fitter.fit(X, k)
+        candidate = candidates.fit(X, k)
         if candidate is None:  # GaussianMixture would have raised: stop
             break
         if candidate.bic < best.bic:
@@ -163,21 +162,64 @@ def _checkpoint(n: int, first: int) -> int | None:
     return c
 
 
+class EMFitter:
+    """The candidate mixtures of one label, cold (from k-means) or warm (from an earlier
+    candidate), by the wing's vectorised EM (:mod:`choicelfd.accel.em`); ``None`` where
+    ``GaussianMixture`` would refuse the data."""
+
+    def __init__(self, reg_covar: float, n_init: int, max_iter: int, tol: float, seed: int) -> None:
+        self.reg_covar, self.n_init, self.max_iter, self.tol, self.seed = (
+            reg_covar,
+            n_init,
+            max_iter,
+            tol,
+            seed,
+        )
+
+    @property
+    def settings(self) -> tuple[float, int, int, float, int]:
+        """What a candidate depends on besides its points and its number of components."""
+        return self.reg_covar, self.n_init, self.max_iter, self.tol, self.seed
+
+    def cold(self, X: NDArray[np.float64], k: int) -> LabelMixture | None:
+        try:
+            fit = fit_full_mixture(
+                X,
+                k,
+                reg_covar=self.reg_covar,
+                n_init=self.n_init,
+                max_iter=self.max_iter,
+                tol=self.tol,
+                seed=self.seed,
+            )
+        except ValueError:
+            return None
+        return _from_em(fit)
+
+    def warm(self, X: NDArray[np.float64], init: LabelMixture) -> LabelMixture | None:
+        try:
+            fit = fit_mixture_from(
+                X,
+                init.weights,
+                init.means,
+                init.covariances,
+                reg_covar=self.reg_covar,
+                max_iter=self.max_iter,
+                tol=self.tol,
+            )
+        except ValueError:
+            return None
+        return _from_em(fit)
+
+
 class _Candidates:
-    """The ``k``-component candidates of one label's fit: from the cache, the vectorised EM
-    (fast path) or ``GaussianMixture`` (reference path), cold or warm-started."""
+    """The ``k``-component candidates of one label's fit: from the cache, else from the
+    fitter, cold or warm-started."""
 
     def __init__(
-        self,
-        reg_covar: float,
-        n_init: int,
-        max_iter: int,
-        tol: float,
-        seed: int,
-        cache: FitCache | None,
-        warm_start_from: int | None,
+        self, fitter: EMFitter, cache: FitCache | None, warm_start_from: int | None
     ) -> None:
-        self.settings = (reg_covar, n_init, max_iter, tol, seed)
+        self.fitter = fitter
         self.cache = cache
         self.first = warm_start_from
         self._keys: dict[int, tuple[bytes, tuple[int, ...]]] = {}  # prefix length -> key
@@ -191,7 +233,7 @@ class _Candidates:
             if n not in self._keys:
                 self._keys[n] = points_key(X)
             warm = None if start is None else self.first  # cold and warm fits differ
-            key = (self._keys[n], k, *self.settings, warm)
+            key = (self._keys[n], k, *self.fitter.settings, warm)
             found, value = self.cache.get(key)
             if found:
                 return value
@@ -199,62 +241,12 @@ class _Candidates:
         if start is not None:
             init = self.fit(X[:start], k)
             if init is not None:
-                candidate = self._fit_from(X, init)
+                candidate = self.fitter.warm(X, init)
         if candidate is None:  # cold, or a warm start that failed
-            candidate = self._fit_cold(X, k)
+            candidate = self.fitter.cold(X, k)
         if key is not None:
             self.cache.put(key, candidate)  # type: ignore[union-attr]
         return candidate
-
-    def _fit_cold(self, X: NDArray[np.float64], k: int) -> LabelMixture | None:
-        reg_covar, n_init, max_iter, tol, seed = self.settings
-        if fast_enabled():
-            try:
-                fit = fit_full_mixture(
-                    X, k, reg_covar=reg_covar, n_init=n_init, max_iter=max_iter, tol=tol, seed=seed
-                )
-            except ValueError:
-                return None
-            return _from_em(fit)
-        gm = GaussianMixture(
-            n_components=k,
-            covariance_type="full",
-            reg_covar=reg_covar,
-            n_init=n_init,
-            max_iter=max_iter,
-            tol=tol,
-            random_state=seed,
-        )
-        return fitted_mixture(gm, X)
-
-    def _fit_from(self, X: NDArray[np.float64], init: LabelMixture) -> LabelMixture | None:
-        reg_covar, _, max_iter, tol, seed = self.settings
-        if fast_enabled():
-            try:
-                fit = fit_mixture_from(
-                    X,
-                    init.weights,
-                    init.means,
-                    init.covariances,
-                    reg_covar=reg_covar,
-                    max_iter=max_iter,
-                    tol=tol,
-                )
-            except ValueError:
-                return None
-            return _from_em(fit)
-        gm = GaussianMixture(
-            n_components=init.n_components,
-            covariance_type="full",
-            reg_covar=reg_covar,
-            max_iter=max_iter,
-            tol=tol,
-            random_state=seed,
-            weights_init=init.weights,
-            means_init=init.means,
-            precisions_init=np.linalg.inv(init.covariances),
-        )
-        return fitted_mixture(gm, X)
 
 
 def _from_em(fit: MixtureFit) -> LabelMixture:
@@ -399,6 +391,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
     True
     """
 
+    #: How the candidates with two or more components are fitted (the wing's EM).
+    _FITTER: ClassVar[type[EMFitter]] = EMFitter
+
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
         "max_components": [Interval(Integral, 1, None, closed="left")],
         "confidence": [StrOptions({"posterior", "component"})],
@@ -484,7 +479,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         self.reg_covar_ = regularisation(self.reg_covar, Xv)
         settings = self._label_settings(Xv)
         mixtures = [
-            fit_label_mixture(Xv[y_codes == c], seed=seed, cache=fit_cache, **settings)
+            fit_label_mixture(
+                Xv[y_codes == c], seed=seed, cache=fit_cache, fitter=self._FITTER, **settings
+            )
             for c in range(len(self.classes_))
         ]
         counts = np.bincount(y_codes, minlength=len(self.classes_))
@@ -582,28 +579,12 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         z -= np.einsum("kd,kde->ke", self.means_, self.precisions_cholesky_)[None, :, :]
         return self.log_component_offset_ - 0.5 * np.einsum("nke,nke->nk", z, z)
 
-    def _classify_block(
-        self, X: NDArray[np.float64]
-    ) -> tuple[NDArray[np.float64], NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
-        """Posterior (n, C), predicted class, confidence and boundary for one block of rows."""
-        log_dens = self._log_component_density(X)
-        n_classes = len(self.classes_)
-        log_class = np.full((X.shape[0], n_classes), -np.inf)
-        for c in range(n_classes):
-            cols = self.component_class_ == c
-            log_class[:, c] = logsumexp(log_dens[:, cols], axis=1)
-        log_total = logsumexp(log_class, axis=1, keepdims=True)
-        posterior = np.exp(log_class - log_total)
-        pred = np.argmax(log_class, axis=1)
-        own = self.component_class_[None, :] == pred[:, None]
-        masked = np.where(own, log_dens, -np.inf)
-        boundary = np.argmax(masked, axis=1)
-        if self.confidence == "posterior":
-            confidence = posterior[np.arange(X.shape[0]), pred]
-        else:
-            best = masked[np.arange(X.shape[0]), boundary]
-            confidence = np.exp(best - log_total[:, 0])
-        return posterior, pred, confidence, boundary
+    def _classify_rows(
+        self, X: NDArray[np.float64], posterior: bool = True
+    ) -> tuple[NDArray[np.float64] | None, NDArray[np.intp], NDArray[np.float64], NDArray[np.intp]]:
+        """Posterior (n, C) or ``None``, predicted class, confidence and boundary of one block
+        of validated rows, from the component table."""
+        return self._table.classify(X, posterior=posterior)
 
     def classify_codes(
         self, X: NDArray[np.float64]
@@ -612,8 +593,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
         No checks: ``X`` must be a float64 array of shape (n_samples, ``n_features_in_``).
         """
-        # The table computes what _classify_block computes, ~2.6x faster (measured in _fast.py).
-        block = self._table.classify if fast_enabled() else self._classify_block
+        block = self._classify_rows
         if X.shape[0] <= _BLOCK_ROWS:
             return block(X)  # type: ignore[return-value]
         parts = [block(X[i : i + _BLOCK_ROWS]) for i in range(0, X.shape[0], _BLOCK_ROWS)]
@@ -630,21 +610,16 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
 
         The outputs are allocated once and filled a block of rows at a time, and the
         posterior, which only ``predict_proba`` returns, is never formed: the working memory
-        stays near ``_BLOCK_ROWS`` rows whatever the batch (10^7 states: 1.5 GiB traced
-        when the blocks' posteriors were concatenated and discarded). No checks: ``X`` must be
-        a float64 array of shape (n_samples, ``n_features_in_``).
+        stays near ``_BLOCK_ROWS`` rows whatever the batch. No checks: ``X`` must be a float64
+        array of shape (n_samples, ``n_features_in_``).
         """
         n = X.shape[0]
-        fast = fast_enabled()
         labels = np.empty(n, dtype=self.classes_.dtype)
         confidence = np.empty(n)
         boundary = np.empty(n, dtype=np.intp)
         for i in range(0, n, _BLOCK_ROWS):
             rows = slice(i, min(i + _BLOCK_ROWS, n))
-            if fast:
-                _, pred, conf, bnd = self._table.classify(X[rows], posterior=False)
-            else:
-                _, pred, conf, bnd = self._classify_block(X[rows])
+            _, pred, conf, bnd = self._classify_rows(X[rows], posterior=False)
             labels[rows] = self.classes_[pred]
             confidence[rows] = conf
             boundary[rows] = bnd

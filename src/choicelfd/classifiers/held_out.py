@@ -22,7 +22,7 @@ from typing import Any
 import numpy as np
 from numpy.typing import NDArray
 
-from choicelfd.classifiers._cache import FitCache
+from choicelfd.accel.cache import FitCache
 from choicelfd.classifiers.adapter import (
     ProbabilisticClassifier,
     classify_labels,

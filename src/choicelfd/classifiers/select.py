@@ -15,7 +15,7 @@ nothing changes). A significance test instead (one-sided sign test at level 0.05
 mixtures for most of a MiniGrid run: 74 demonstrations and 96% success alone, where the forest
 from the start needs 27 and succeeds in 99%.
 
-On discrete states (:func:`~choicelfd.choice_regions.discrete_states`: every feature takes at
+On discrete states (:func:`discrete_states`: every feature takes at
 most half as many values as there are states, as a grid's positions and headings or one-hot codes
 do) the forest is taken without a comparison. A mixture models a density over continuous
 features; where the same states recur exactly its covariances collapse to ``reg_covar`` and its
@@ -36,19 +36,29 @@ from __future__ import annotations
 from typing import Any
 
 import numpy as np
-from numpy.typing import NDArray
+from numpy.typing import ArrayLike, NDArray
 from sklearn.ensemble import RandomForestClassifier
 from sklearn.model_selection import KFold, cross_val_predict
 
-from choicelfd.choice_regions import discrete_states
-from choicelfd.classifiers._cache import FitCache, points_key
+from choicelfd.accel.cache import FitCache, points_key
 from choicelfd.classifiers.gmm import GMMClassifier
 
-__all__ = ["FIRST_CHOICE", "choose_classifier", "default_forest"]
+__all__ = ["FIRST_CHOICE", "choose_classifier", "default_forest", "discrete_states"]
 
 #: The number of demonstrations at which the choice is first made (then at every doubling).
 FIRST_CHOICE = 32
 _FOLDS = 5
+
+
+def discrete_states(X: ArrayLike) -> bool:
+    """Whether the states are discrete: every feature takes at most half as many distinct
+    values as there are states (a grid's positions and headings, one-hot codes), so that the
+    same state recurs across trials. Continuous features (positions, speeds) never repeat."""
+    X = np.asarray(X, dtype=np.float64)
+    n = X.shape[0]
+    if X.ndim != 2 or n < 2:
+        return False
+    return all(np.unique(X[:, j]).size <= n // 2 for j in range(X.shape[1]))
 
 
 def default_forest(seed: int | None) -> RandomForestClassifier:

@@ -1,69 +1,25 @@
-"""The fast evaluation of a fitted policy classifier, and the switch back to the reference path.
+"""The component table: a fitted mixture classifier's components, laid out to classify fast.
 
 :class:`ComponentTable` lays out the Gaussian components of a fitted
 :class:`~choicelfd.GMMClassifier` so that classifying states takes one matrix product and a handful
 of whole-array operations: the whitened residuals ``x U_k - mu_k U_k`` of *all* ``K`` components
 come from ``x @ [U_1 | ... | U_K]`` (a ``(d, K d)`` matrix), and the per-label sums of the
-weighted densities from a product with a ``(K, n_labels)`` indicator matrix. The reference path
-(``GMMClassifier._classify_block``) computes the same numbers with ``einsum`` over a
-``(n, K, d)`` array and one ``scipy.special.logsumexp`` per label.
-
-Measured on this project's machine (2 cores shared with other jobs, load 4-5, one BLAS
-thread; a 15-component policy fitted on the 954 states of the obstacle library):
-
-- one state: ~23 µs for :meth:`ComponentTable.classify_one` against ~1.9 ms for the
-  reference's ``_classify_codes`` on a ``(1, d)`` array (one ``scipy.special.logsumexp`` per
-  label, each going through scipy's array-API layer) and ~0.5 ms for
-  ``GaussianMixture.predict_proba`` on one sample;
-- a block of 32,768 states: ~33 ms against ~87 ms.
-
-Both agree with the reference to rounding (``tests/test_fast_path.py``).
-
-:func:`reference_path` turns every fast path of the package off within a ``with`` block (the EM
-of :mod:`._em`, the fit cache, the table, the compiled trees of :mod:`._forest` and the lean
-``decide``), so benchmarks and tests can run the straightforward build side by side with the fast
-one.
+weighted densities from a product with a ``(K, n_labels)`` indicator matrix. Its straightforward
+twin (``einsum`` over a ``(n, K, d)`` array and one ``scipy.special.logsumexp`` per label) is in
+the tests; they agree to rounding, and the table is several times faster (docs, Performance).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ComponentTable", "fast_enabled", "reference_path"]
+__all__ = ["ComponentTable"]
 
 _EXP_FLOOR = -700.0
-
-_FAST: ContextVar[bool] = ContextVar("choicelfd_fast_path", default=True)
-
-
-def fast_enabled() -> bool:
-    """Whether the fast paths are on (they are, except inside :func:`reference_path`)."""
-    return _FAST.get()
-
-
-@contextmanager
-def reference_path() -> Iterator[None]:
-    """Run the straightforward scikit-learn build inside this block (for tests and benchmarks).
-
-    Examples
-    --------
-    >>> from choicelfd.classifiers._fast import fast_enabled, reference_path
-    >>> with reference_path():
-    ...     fast_enabled()
-    False
-    """
-    token = _FAST.set(False)
-    try:
-        yield
-    finally:
-        _FAST.reset(token)
 
 
 @dataclass(frozen=True, eq=False)

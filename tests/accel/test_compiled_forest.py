@@ -14,9 +14,9 @@ from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from choicelfd import ConfidencePolicy, ProbabilisticClassifier
-from choicelfd.classifiers._fast import reference_path
-from choicelfd.classifiers._forest import CompiledForest, compilable
+from choicelfd.accel.forest import CompiledForest, compilable
 from choicelfd.datasets import make_random_band
+from twins import UncompiledClassifier
 
 ESTIMATORS = {
     "random forest": lambda: RandomForestClassifier(25, random_state=0),
@@ -153,13 +153,13 @@ def test_sklearn_estimator_checks_of_a_wrapped_forest(estimator, check) -> None:
     check(estimator)
 
 
-def test_the_adapter_uses_the_compiled_trees_only_on_the_fast_path(rng) -> None:
+def test_the_adapter_classifies_by_the_compiled_trees_as_scikit_learn_does(rng) -> None:
     X, y = _rules(rng)
     clf = ProbabilisticClassifier(RandomForestClassifier(20, random_state=0)).fit(X, y * 10)
+    twin = UncompiledClassifier(RandomForestClassifier(20, random_state=0)).fit(X, y * 10)
     Q = rng.normal(size=(300, 3))
-    with reference_path():
-        ref = clf.predict_proba(Q)
-        ref_labels, ref_conf, ref_bnd = clf.classify(Q)
+    ref = twin.predict_proba(Q)
+    ref_labels, ref_conf, ref_bnd = twin.classify(Q)
     fast = clf.predict_proba(Q)
     assert_array_equal(fast, ref)
     labels, conf, bnd = clf.classify(Q)
@@ -175,8 +175,6 @@ def test_the_adapter_uses_the_compiled_trees_only_on_the_fast_path(rng) -> None:
     clf.estimator_.predict_proba = refuse
     clf.predict_proba(Q)  # the compiled trees alone
     clf.classify_one(Q[0])
-    with reference_path(), pytest.raises(AssertionError, match="fast path"):
-        clf.predict_proba(Q)
 
 
 def test_the_adapter_without_trees_or_with_one_class(rng) -> None:
@@ -195,16 +193,19 @@ def test_a_forest_policy_decides_as_with_sklearn() -> None:
     policy = ConfidencePolicy(
         classifier=RandomForestClassifier(50, random_state=0), random_state=0
     ).fit(X, y)
+    twin = ConfidencePolicy(
+        classifier=UncompiledClassifier(RandomForestClassifier(50, random_state=0)),
+        random_state=0,
+    ).fit(X, y)
     policy = pickle.loads(pickle.dumps(policy))
     assert policy.classifier_._compiled is not None
     states = np.random.default_rng(1).uniform(X.min(axis=0), X.max(axis=0), size=(40, 2))
 
-    def decisions() -> list[Any]:
-        return [policy.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(states)]
+    def decisions(p: ConfidencePolicy) -> list[Any]:
+        return [p.decide(s, rng=np.random.default_rng(i)) for i, s in enumerate(states)]
 
-    fast, classified = decisions(), policy.classify(states)
-    with reference_path():
-        ref, ref_classified = decisions(), policy.classify(states)
+    fast, classified = decisions(policy), policy.classify(states)
+    ref, ref_classified = decisions(twin), twin.classify(states)
     assert fast == ref
     assert_array_equal(classified.confidence, ref_classified.confidence)
     assert_array_equal(classified.label, ref_classified.label)

@@ -69,7 +69,7 @@ class FitCache:
         #: :func:`choicelfd.separability.neighbour_geometry`).
         self.geometry: Any = None
         #: The nearest-neighbour table of the last fit's demonstrations (one slot, updated the
-        #: same way; see :func:`choicelfd.separability.nearest_neighbours`).
+        #: same way; see :func:`choicelfd.accel.table.nearest_neighbours`).
         self.neighbours: Any = None
         #: Whether the last fit read the option finder's out-of-bag votes, and the votes a
         #: finder's ``prepare`` started for this fit (see
