@@ -2,11 +2,10 @@
 
 A function's length runs from its first decorator (or its ``def``) to its last line, its
 docstring aside; nested functions count within the function that holds them and on their own.
-The policy core is brought under the limits separately (:data:`CORE`); it is measured and
-reported, not asserted, here.
+The whole package is held to the limits, the policy core included.
 
 Run as a script (``python tests/test_code_shape.py``) to print every file and function over the
-limits, the core included.
+limits.
 """
 
 from __future__ import annotations
@@ -20,32 +19,6 @@ PACKAGE = Path(__file__).resolve().parents[1] / "src" / "choicelfd"
 
 MAX_FILE_LINES = 800
 MAX_FUNCTION_LINES = 80
-
-#: The policy core, outside these limits for now (its own refactor brings it under them).
-CORE = frozenset(
-    {
-        "policy.py",
-        "options.py",
-        "confidence.py",
-        "separability.py",
-        "choice_regions.py",
-        "choice.py",
-        "commitment.py",
-        "decision.py",
-        "presets.py",
-        "thresholds.py",
-        "_distances.py",
-        "_columns.py",
-        "_random.py",
-        "_scaling.py",
-        "_params.py",
-    }
-)
-
-
-def is_core(path: Path) -> bool:
-    """Whether ``path`` (relative to the package) is part of the policy core."""
-    return path.parts[0] == "classifiers" or str(path) in CORE
 
 
 def sources() -> list[Path]:
@@ -94,32 +67,27 @@ def function_lengths(path: Path) -> list[tuple[str, int, int]]:
     return out
 
 
-def long_files(core: bool = False) -> list[tuple[Path, int]]:
-    """The files over :data:`MAX_FILE_LINES`, the core's only when ``core`` is true."""
-    return [
-        (p, n)
-        for p in sources()
-        if (core or not is_core(p)) and (n := file_lines(p)) > MAX_FILE_LINES
-    ]
+def long_files() -> list[tuple[Path, int]]:
+    """The files over :data:`MAX_FILE_LINES`."""
+    return [(p, n) for p in sources() if (n := file_lines(p)) > MAX_FILE_LINES]
 
 
-def long_functions(core: bool = False) -> list[tuple[Path, str, int, int]]:
-    """The functions over :data:`MAX_FUNCTION_LINES`, the core's only when ``core`` is true."""
+def long_functions() -> list[tuple[Path, str, int, int]]:
+    """The functions over :data:`MAX_FUNCTION_LINES`."""
     return [
         (p, name, line, n)
         for p in sources()
-        if core or not is_core(p)
         for name, line, n in function_lengths(p)
         if n > MAX_FUNCTION_LINES
     ]
 
 
-def test_no_source_file_outside_the_core_is_over_800_lines() -> None:
+def test_no_source_file_is_over_800_lines() -> None:
     over = [f"{p}: {n} lines" for p, n in long_files()]
     assert not over, "split these files by concept:\n" + "\n".join(over)
 
 
-def test_no_function_outside_the_core_is_over_80_lines_of_code() -> None:
+def test_no_function_is_over_80_lines_of_code() -> None:
     over = [f"{p}:{line} {name}: {n} lines" for p, name, line, n in long_functions()]
     assert not over, "split these functions into named steps:\n" + "\n".join(over)
 
@@ -139,10 +107,10 @@ def test_the_measure_counts_code_and_leaves_the_docstring_aside(tmp_path: Path) 
 
 if __name__ == "__main__":
     print(f"files over {MAX_FILE_LINES} lines:")
-    for p, n in long_files(core=True):
-        print(f"  {p}: {n}" + ("  (core)" if is_core(p) else ""))
+    for p, n in long_files():
+        print(f"  {p}: {n}")
     print(f"functions over {MAX_FUNCTION_LINES} lines of code, docstring aside:")
-    for p, name, line, n in long_functions(core=True):
-        print(f"  {p}:{line} {name}: {n}" + ("  (core)" if is_core(p) else ""))
+    for p, name, line, n in long_functions():
+        print(f"  {p}:{line} {name}: {n}")
 elif not PACKAGE.is_dir():  # an installed copy without the source tree
     pytest.skip("the source tree is not beside the tests", allow_module_level=True)

@@ -60,6 +60,7 @@ RANKS: dict[str, int] = {
     "cli": 10,
 }
 
+
 def module_name(path: Path) -> str:
     """The dotted name of the module at ``path`` (under the package's parent)."""
     parts = list(path.relative_to(PACKAGE.parent).with_suffix("").parts)

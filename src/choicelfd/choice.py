@@ -289,7 +289,7 @@ class NearestDemonstrations(NovelStateRule):
     def choices(self, view: PolicyView, x: Vec, query: Query) -> OptionClass:
         share = view.neighbourhood.shares(x, self.k, query)
         keep = np.flatnonzero(share >= self.min_share)
-        acts = [view.classes[i] for i in keep]
+        acts = [view.classes[int(i)] for i in keep]
         weights = MappingProxyType(dict(zip(acts, share[keep] / share[keep].sum(), strict=True)))
         name = label_name(frozenset(acts), list(view.classes), view.action_names)
         return OptionClass(frozenset(acts), np.empty(0, dtype=np.intp), weights, name)

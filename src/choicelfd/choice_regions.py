@@ -120,7 +120,7 @@ def choice_groups(
     ----------
     X : array-like of shape (n_samples, n_features)
     codes : array-like of int, shape (n_samples,)
-        The demonstrated action of each point, as an integer code.
+        Each point's demonstrated action, as an integer code.
     k : int, default=12
         Neighbourhood size (only ``near`` of them define conflict and regions).
     near : int or None, default=None
@@ -391,8 +391,8 @@ def confirm_pairs(
     if known is not None and core is not None:
         known = known & np.asarray(core, dtype=bool)
     # First every pair's points and its forest statistics, then one vectorised binomial tail
-    # for all of them: scipy's per-call cost (0.5 ms) over the 160 candidates of 20,000
-    # obstacle demonstrations was 80 ms of a retrain (the same values, measured).
+    # for all of them: scipy's per-call cost made most of a retrain's confirmation otherwise (the
+    # same values; docs, Performance).
     pairs: list[tuple[tuple[int, int], NDArray[np.intp]]] = []
     tests: list[tuple[int, int, float]] = []  # (correct, points, majority share) per pair
     group_acts: list[NDArray[np.intp]] = []

@@ -111,8 +111,8 @@ def _among(values: NDArray[np.intp], acts: Any) -> NDArray[np.bool_]:
 
 def _distinct(values: NDArray[np.intp]) -> NDArray[np.intp]:
     """``np.unique(values)`` of action codes, by counting where they are non-negative: the
-    same sorted codes, 2-13x faster on the 20-2,000 codes of one region (measured; a split
-    asks it thousands of times per fit at 20k demonstrations)."""
+    same sorted codes, faster on the few codes of one region (a split asks it thousands of
+    times per fit at 20k demonstrations; docs, Performance)."""
     if values.size and values.min() >= 0:
         return np.flatnonzero(np.bincount(values))
     return np.unique(values)
@@ -167,9 +167,8 @@ def _nearest_within(
     """For each valid member of each neighbourhood, its nearest other valid member (an index)."""
     n, kk = nb.shape
     pts = X[nb]  # (n, kk, d)
-    # Squared distances inside each neighbourhood, one coordinate at a time: in 2-D the same
-    # numbers as einsum over the (n, k, k, d) differences, in 1.2 ms instead of 4.1 at 2,000
-    # points, without building that array.
+    # Squared distances inside each neighbourhood, one coordinate at a time: the same numbers
+    # as einsum over the (n, k, k, d) differences, without building that array.
     d2 = np.zeros((n, kk, kk))
     for j in range(pts.shape[2]):
         col = pts[:, :, j]
@@ -342,7 +341,7 @@ def extend_ring(
         i, j = table.pairs_within(radius)
     else:
         # Every pair within ``radius`` at once, both ways round: the same neighbours as one
-        # ``query_ball_point`` per point, in one call (2 ms instead of 14 at 2,000 points).
+        # ``query_ball_point`` per point, in one call.
         pairs = cKDTree(X).query_pairs(radius, output_type="ndarray")
         i = np.concatenate([pairs[:, 0], pairs[:, 1]])
         j = np.concatenate([pairs[:, 1], pairs[:, 0]])
@@ -486,7 +485,7 @@ class SplitMemo:
     A split reads a region's points, their actions, their neighbourhoods' rows, the actions
     of those neighbours and which points are members; nothing else. A retrain after one more
     demonstration leaves most regions with all of these the same, and finds their splits here
-    (a fifth of a retrain with 20,000 demonstrations, measured). It keeps the splits its fit
+    (what it saves: docs, Performance). It keeps the splits its fit
     used and those of the fit before (``previous``), so it never holds more than two fits'.
     """
 

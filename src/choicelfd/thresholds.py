@@ -34,6 +34,10 @@ from choicelfd.confidence import boundary_thresholds
 
 __all__ = ["PaperThresholds", "RiskThresholds", "ThresholdRule", "risk_threshold"]
 
+Bools = NDArray[np.bool_]
+Ints = NDArray[np.intp]
+Floats = NDArray[np.float64]
+
 
 class ThresholdRule(BaseEstimator):
     """Sets the confidence thresholds of a fitted policy classifier (subclasses say how).
@@ -48,13 +52,8 @@ class ThresholdRule(BaseEstimator):
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}
 
     def errors(
-        self,
-        compatible: NDArray[np.bool_],
-        contains: NDArray[np.bool_],
-        train: NDArray[np.intp],
-        codes: NDArray[np.intp],
-        predicted: NDArray[np.intp],
-    ) -> NDArray[np.bool_]:
+        self, compatible: Bools, contains: Bools, train: Ints, codes: Ints, predicted: Ints
+    ) -> Bools:
         """Which training points the rule counts as errors.
 
         Parameters
@@ -69,12 +68,8 @@ class ThresholdRule(BaseEstimator):
         raise NotImplementedError
 
     def thresholds(
-        self,
-        confidence: NDArray[np.float64],
-        boundary: NDArray[np.intp],
-        wrong: NDArray[np.bool_],
-        n_boundaries: int,
-    ) -> NDArray[np.float64]:
+        self, confidence: Floats, boundary: Ints, wrong: Bools, n_boundaries: int
+    ) -> Floats:
         """One threshold per decision boundary from the scored training points."""
         raise NotImplementedError
 
@@ -96,22 +91,13 @@ class PaperThresholds(ThresholdRule):
     """
 
     def errors(
-        self,
-        compatible: NDArray[np.bool_],
-        contains: NDArray[np.bool_],
-        train: NDArray[np.intp],
-        codes: NDArray[np.intp],
-        predicted: NDArray[np.intp],
-    ) -> NDArray[np.bool_]:
+        self, compatible: Bools, contains: Bools, train: Ints, codes: Ints, predicted: Ints
+    ) -> Bools:
         return ~compatible[train, predicted]
 
     def thresholds(
-        self,
-        confidence: NDArray[np.float64],
-        boundary: NDArray[np.intp],
-        wrong: NDArray[np.bool_],
-        n_boundaries: int,
-    ) -> NDArray[np.float64]:
+        self, confidence: Floats, boundary: Ints, wrong: Bools, n_boundaries: int
+    ) -> Floats:
         return boundary_thresholds(confidence, boundary, wrong, n_boundaries)
 
 
@@ -215,22 +201,13 @@ class RiskThresholds(ThresholdRule):
         self.min_points = min_points
 
     def errors(
-        self,
-        compatible: NDArray[np.bool_],
-        contains: NDArray[np.bool_],
-        train: NDArray[np.intp],
-        codes: NDArray[np.intp],
-        predicted: NDArray[np.intp],
-    ) -> NDArray[np.bool_]:
+        self, compatible: Bools, contains: Bools, train: Ints, codes: Ints, predicted: Ints
+    ) -> Bools:
         return ~contains[predicted, codes]
 
     def thresholds(
-        self,
-        confidence: NDArray[np.float64],
-        boundary: NDArray[np.intp],
-        wrong: NDArray[np.bool_],
-        n_boundaries: int,
-    ) -> NDArray[np.float64]:
+        self, confidence: Floats, boundary: Ints, wrong: Bools, n_boundaries: int
+    ) -> Floats:
         risk = float(self.risk)
         pooled = risk_threshold(confidence, wrong, risk)
         out = np.full(n_boundaries, pooled)

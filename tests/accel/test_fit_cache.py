@@ -21,17 +21,8 @@ from twins import assert_same_policy, straightforward
 RAW = {"classifier": None, "scale": None, "novelty_quantile": None}
 
 
-def _random_labels(rng: np.random.Generator, n: int = 180) -> tuple[np.ndarray, np.ndarray]:
-    """Overlapping blobs with three actions, some of them mixed at random."""
-    X = rng.normal(size=(n, 2)) * [300.0, 150.0] + [800.0, 0.0]
-    y = np.where(X[:, 0] > 900, "F", np.where(X[:, 1] > 0, "L", "R")).astype(object)
-    mixed = rng.random(n) < 0.2
-    y[mixed] = rng.choice(["L", "R"], mixed.sum())
-    return X, y
-
-
 def test_a_learner_through_the_cache_ends_with_the_twins_policy(rng):
-    X, y = _random_labels(rng, 100)
+    X, y, _ = make_random_band(40, 60, random_state=rng)
 
     class Teacher:
         def __init__(self) -> None:

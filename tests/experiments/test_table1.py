@@ -20,7 +20,9 @@ from choicelfd.experiments import (
     run_table1,
 )
 from choicelfd.experiments.sweep import SWEEP_COLUMNS, write_csv
+from choicelfd.experiments.table1 import FIDELITY
 from choicelfd.policy import ConfidencePolicy
+from choicelfd.presets import LIBRARY_PARTS
 
 SMALL = Table1Config(seed=3, evaluations=2, trials=4, closed_loop_episodes=2)
 
@@ -218,15 +220,7 @@ def test_reproduce_method_flags_name_the_policy_parts() -> None:
     lib = dict(_policy_params(ns(method="library")))
     defaults = ConfidencePolicy().get_params(deep=False)
     assert {k: repr(v) for k, v in lib.items()} == {k: repr(defaults[k]) for k in lib}
-    assert set(lib) == {
-        "options",
-        "choice",
-        "novel",
-        "thresholds",
-        "classifier",
-        "scale",
-        "novelty_quantile",
-    }
+    assert set(lib) == set(LIBRARY_PARTS)
     assert isinstance(policy(method="library", novel_action="classifier").novel, ClassifierAction)
     local = policy(option_weights="local", option_split="no")
     assert isinstance(local.choice, LocalPosterior) and isinstance(local.options, Algorithm1Options)
@@ -250,17 +244,7 @@ def test_final_policies_are_judged_on_heldout_trials() -> None:
     judged = run_table1(replace(SMALL, heldout_episodes=3), library=library, progress=False)
     skipped = run_table1(replace(SMALL, heldout_episodes=0), library=library, progress=False)
     for e in judged.evaluations:
-        assert set(e.fidelity) == {
-            "precision",
-            "precision_tolerated",
-            "recall",
-            "invalid_offer_share",
-            "wrong_share",
-            "wrong_share_tolerated",
-            "alone_wrong_share",
-            "alone_wrong_share_tolerated",
-            "asked_share",
-        }
+        assert set(e.fidelity) == set(FIDELITY)
         assert all(v is None or 0.0 <= v <= 1.0 for v in e.fidelity.values())
     # a plain CE policy never offers a choice: precision undefined, recall 0
     assert all(e.fidelity["recall"] == 0.0 for e in judged.arm("CE"))

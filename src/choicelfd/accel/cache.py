@@ -11,11 +11,8 @@ What is cached is each candidate with two or more components (the EM fits, which
 the one-component candidate depends on the prior covariance, which every new point moves, and is
 recomputed in closed form at every fit. Keys are a BLAKE2b digest of the points' bytes (order
 included), their shape, the number of components and every setting of the fit; the result is the
-same object the fit would return, so a cache hit changes nothing but the time.
-
-Measured on the obstacle library, one demonstration added then a retrain, at 200 and at 2,000
-demonstrations: 6 candidate mixtures refitted (occasionally 18, when Algorithm 1 regroups),
-of the ~18 the straightforward build fits.
+same object the fit would return, so a cache hit changes nothing but the time (how many fits a
+retrain saves: docs, Performance).
 """
 
 from __future__ import annotations

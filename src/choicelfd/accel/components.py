@@ -112,8 +112,8 @@ class ComponentTable:
         With ``posterior=False`` the posterior is not formed (None in its place).
 
         Works component-major, on (K, n) arrays: numpy reduces over a leading axis of a few
-        rows about 10x faster than over a trailing axis of a few columns, and the per-row
-        maxima, sums and arg-maxima over components and labels are most of the work.
+        rows much faster than over a trailing axis of a few columns, and the per-row maxima,
+        sums and arg-maxima over components and labels are most of the work.
         """
         n = X.shape[0]
         k, n_classes = self.indicator.shape
@@ -122,7 +122,7 @@ class ComponentTable:
         z *= z
         # Each component's squared norm: add its d rows of z (rows k*d .. k*d+d-1) as whole
         # vectors; on 2-D states this is 1 add where a (K, K d) indicator product spent
-        # K d multiply-adds per state (0.084 s -> 0.01 s per 10^6 states, measured here).
+        # K d multiply-adds per state (docs, Performance).
         zz = z.reshape(k, -1, n)
         sq = zz[:, 0].copy()
         for i in range(1, zz.shape[1]):
@@ -132,8 +132,7 @@ class ComponentTable:
         log_dens = sq  # (K, n): offset - |z|^2 / 2, the same number, in place
         # Densities relative to each state's largest, so the largest is exactly 1 and sums >= 1.
         # Below -700 a term is under 1e-304, far below rounding of a sum >= 1; flooring it there
-        # keeps np.exp off its slow subnormal path (about half of the terms on a policy map):
-        # 0.20 s -> 0.14 s per 10^6 states with 15 components, measured on this machine.
+        # keeps np.exp off its slow subnormal path (about half of the terms on a policy map).
         rel = log_dens - log_dens.max(axis=0)
         np.maximum(rel, _EXP_FLOOR, out=rel)
         dens = np.exp(rel, out=rel)
@@ -141,9 +140,7 @@ class ComponentTable:
         total = per_class.sum(axis=0)
         # First maximum over the labels, then over the predicted label's components, as
         # argmax would pick them, by running comparisons along the short axis; the masked
-        # copies write in place where boolean indexing gathered and scattered (the whole
-        # selection 0.26 -> 0.18-0.20 s per 10^6 states with 11 components in 5 labels,
-        # measured here).
+        # copies write in place where boolean indexing gathered and scattered.
         pred = np.zeros(n, dtype=np.intp)
         best = per_class[0].copy()
         better = np.empty(n, dtype=bool)

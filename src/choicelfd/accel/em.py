@@ -9,18 +9,14 @@ E and M steps, the same stopping rule
 and the same BIC. Only the arithmetic is arranged differently: scikit-learn loops over the
 components in Python and goes through its array-API and ``scipy.linalg`` wrappers at every step,
 which for the small data of a policy (tens to thousands of points, 2-4 components, 2 features)
-costs more than the arithmetic itself; ``KMeans.fit`` alone spends ~1.5 ms in input validation,
-thread-pool set-up and its Cython kernels' wrappers for a few hundred points. Here each step is
-a few whole-array numpy calls, on the label's points centred on their mean (which only makes
-the whitened residuals more exact than scikit-learn's ``X U - mu U``).
+costs more than the arithmetic itself (input validation, thread-pool set-up, wrappers). Here
+each step is a few whole-array numpy calls, on the label's points centred on their mean (which
+only makes the whitened residuals more exact than scikit-learn's ``X U - mu U``); the time each
+saves is in the docs (Performance).
 
-Measured on this project's machine (2 cores shared with other jobs, scikit-learn 1.9.1, one
-BLAS thread; 300 obstacle-domain states, 4 components, 11 EM iterations): a whole fit takes
-~21 ms with ``GaussianMixture`` and ~6 ms here, of which the k-means initialisation ~2.9 ms in
-``KMeans`` and ~1.8 ms here (its Lloyd loop is a dozen numpy calls per iteration). The k-means
-labels are
-identical to ``KMeans``'s, and the fitted parameters agree with ``GaussianMixture``'s to rounding
-(relative differences below 1e-9, ``tests/test_fast_path.py``), unless a run's last change
+The k-means labels are identical to ``KMeans``'s, and the fitted parameters agree with
+``GaussianMixture``'s to rounding (relative differences below 1e-9, ``tests/accel/test_em.py``,
+against the twin in ``tests/twins.py``), unless a run's last change
 of the lower bound falls within rounding of ``tol``, or two points are equidistant from two
 centres to the last bit; neither happened in the tests. (scikit-learn's own k-means sums in
 a thread-count-dependent order, so it too differs from itself by rounding between machines.)
@@ -95,8 +91,7 @@ def _assign(X_t: NDArray[np.float64], centers: NDArray[np.float64]) -> NDArray[n
     kernel, the first of equal ones.
 
     The first minimum row by row (a strict ``<`` against the best so far), not ``argmin``
-    along the short axis, which numpy runs point by point: 0.26 against 0.75 ms for 16,967
-    points and 2 centres, 0.70 against 0.95 ms for 4 (measured).
+    along the short axis, which numpy runs point by point (docs, Performance).
     """
     scores = np.einsum("ij,ij->i", centers, centers)[:, None] - 2.0 * (centers @ X_t)
     best = scores[0].copy()
@@ -114,9 +109,9 @@ def _cluster_sums(
     """The sum of each cluster's points (``X``, and ``X_t`` its transpose), shape (k, d).
 
     Feature by feature with ``bincount`` in up to :data:`_BINCOUNT_UP_TO` features, else one
-    matrix product with the clusters' indicator rows: 22 µs against 153 µs for 846 points in
-    32 features, 4 clusters; 9 µs against 5 µs in 2 features (measured). Either sums in
-    another order than scikit-learn's chunked kernel, which differs by rounding only.
+    matrix product with the clusters' indicator rows, whichever is faster there (docs,
+    Performance). Either sums in another order than scikit-learn's chunked kernel, which
+    differs by rounding only.
     """
     if X.shape[1] <= _BINCOUNT_UP_TO:
         return np.stack([np.bincount(labels, col, minlength=k) for col in X_t], axis=1)
@@ -186,10 +181,9 @@ def _lloyd(
 
 
 # The EM below keeps per-component arrays as (k, n), components first: numpy reduces over a
-# leading axis of a few rows about 10x faster than over a trailing axis of a few columns
-# (measured: max over a (13, 32768) array 0.14 ms, over (32768, 13) 1.4 ms), and such
-# reductions are most of an E step. It works on the label's points centred on their mean
-# (:class:`_Centred`); the means it returns are moved back.
+# leading axis of a few rows much faster than over a trailing axis of a few columns (docs,
+# Performance), and such reductions are most of an E step. It works on the label's points
+# centred on their mean (:class:`_Centred`); the means it returns are moved back.
 
 
 @dataclass(frozen=True, eq=False)
@@ -220,10 +214,8 @@ def _m_step(
     means = (resp @ data.X) / nk[:, None]
     k, d = means.shape
     cov = np.empty((k, d, d))
-    # scikit-learn's formula, one product per component's weighted residuals, feature-major:
-    # 0.06 against 0.12 ms per M step with 846 points in 2 features, 0.58 against 1.94 ms with
-    # 16,967 points, 3.7 against 6.1 ms with 16,967 in 8 features, 0.67 against 0.53 ms with
-    # 846 in 32 (4 components, measured against the point-major residuals). The second
+    # scikit-learn's formula, one product per component's weighted residuals, feature-major
+    # (faster than point-major residuals but in 32 features; docs, Performance). The second
     # moments less the means' outer products would take one product for all components, but
     # lose the small variances of a component far from the label's mean (a relative error of
     # eps * |mean|^2 / variance, 1e-5 on a two-point component in the tests).
@@ -245,8 +237,8 @@ def _precision_cholesky(cov: NDArray[np.float64]) -> NDArray[np.float64]:
             "empirical covariance (for instance caused by singleton or collapsed samples)."
         ) from None
     # The inverse of each triangular factor (LAPACK's trtri, as scikit-learn's
-    # solve_triangular against the identity): 93 µs against 239 µs for numpy's batched
-    # general inverse of four 32x32 factors, the same 19 µs for four 2x2 (measured).
+    # solve_triangular against the identity), faster than numpy's batched general inverse in
+    # many features (docs, Performance).
     prec = np.empty_like(chol)
     for j, factor in enumerate(chol):
         prec[j] = lapack.dtrtri(factor, lower=1)[0].T

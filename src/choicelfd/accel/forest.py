@@ -22,13 +22,10 @@ scikit-learn refuses the latter. scikit-learn's trees would send a NaN down the 
 states before they get here, so the walk does not carry that test.
 """
 
-# Hand-written because it measurably beats the library: on this project's machine (2 cores shared
-# with other jobs, load 6-9; best of 5 loops; two runs of ``python benchmarks/run.py --only
-# forest``), one state through a RandomForestClassifier costs 10-38 ms in scikit-learn's
-# predict_proba (input validation, joblib dispatch, one validated predict_proba per tree) and
-# 0.11-0.67 ms here, 38x to 137x less, over 50/100 trees fitted on N = 300/3,000 states of
-# d = 3/10 features (50 trees, N = 3,000, d = 3: 12.8-13.9 ms against 0.29-0.34 ms). Blocks
-# beyond a few states use scikit-learn's own compiled tree_.apply.
+# Hand-written because it beats the library by far on one state (scikit-learn's predict_proba
+# validates its input, dispatches through joblib and validates each tree's call; the figures are
+# in the docs, Performance, and make bench's forest case). Blocks beyond a few states use
+# scikit-learn's own compiled tree_.apply.
 
 from __future__ import annotations
 

@@ -351,7 +351,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         local optimum than the cold fit's: on the obstacle demonstrations the parameters
         mostly moved by 1e-5 to 1e-2 of their size, and a label may choose another number of
         components. A retrain after one more demonstration then runs a few EM iterations
-        where the cold fit runs k-means and 4-25 (README, "Performance"). For sessions of
+        where the cold fit runs k-means and 4-25 (docs, Performance). For sessions of
         thousands of demonstrations; labels of at most ``m`` points are fitted as without it.
     random_state : int, RandomState instance or None, default=None
         Seeds the mixture initialisations.

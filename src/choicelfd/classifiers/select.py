@@ -4,27 +4,19 @@ The paper's classifier is a Gaussian mixture per action (:class:`~choicelfd.GMMC
 suits smooth, noisy boundaries in a few continuous features, such as the paper's own domain. A
 teacher that follows sharp rules on single features (a gap below 25 m, a heading equal to 2, a
 grid cell) draws boundaries that a few Gaussians cannot follow, and a random forest learns them
-from far fewer demonstrations (third-party domains: held-out accuracy after 10 teacher episodes,
-MiniGrid 0.84 against 0.98, highway-env 0.78 against 0.98).
+from far fewer demonstrations (measured on the third-party domains: docs, research, domains).
 
 :func:`choose_classifier` decides between the two from the demonstrations themselves: both are
 cross-validated on the same folds, and the forest is taken when it is right more often than the
 mixtures on the demonstrations where exactly one of the two is right (the better cross-validated
 accuracy, as a grid search picks; a tie keeps the mixtures, so on data where both do equally well
-nothing changes). A significance test instead (one-sided sign test at level 0.05) kept the
-mixtures for most of a MiniGrid run: 74 demonstrations and 96% success alone, where the forest
-from the start needs 27 and succeeds in 99%.
+nothing changes). A significance test instead kept the mixtures too long (the same page).
 
-On discrete states (:func:`discrete_states`: every feature takes at
-most half as many values as there are states, as a grid's positions and headings or one-hot codes
-do) the forest is taken without a comparison. A mixture models a density over continuous
-features; where the same states recur exactly its covariances collapse to ``reg_covar`` and its
-confidence stops meaning anything (0.9997 everywhere on one-hot features). Measured on the
-MiniGrid domains (CBA, development seeds 0-4, CE / CE-Opt; demonstrations and success alone):
-the wall room 43.4 / 94% and 43.2 / 94% with the mixtures up to the first comparison, 27.4 / 98%
-and 27.8 / 98% with the forest from the start; the Empty room 26.2 / 93% and 27.2 / 97% against
-17.4 / 100% and 18.0 / 100%. Making the first comparison at 16 demonstrations on discrete states
-instead gave the wall room 41.6-42.4 / 94% and the Empty room 21.0-21.4 / 99%.
+On discrete states (:func:`discrete_states`: every feature takes at most half as many values as
+there are states, as a grid's positions and headings or one-hot codes do) the forest is taken
+without a comparison. A mixture models a density over continuous features; where the same
+states recur exactly its covariances collapse to ``reg_covar`` and its confidence stops meaning
+anything (near 1 everywhere on one-hot features).
 
 Elsewhere the choice is made on the first ``2**k`` demonstrations for the largest ``2**k`` at
 most their number (from 32 on; below, the mixtures): a pure function of the demonstrations,

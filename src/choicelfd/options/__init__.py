@@ -35,12 +35,20 @@ from choicelfd.options.classes import (
     option_name,
     weighted_draw,
 )
-from choicelfd.options.finder import FitData, LabelFit, OptionFinder, fit_labels, relabel
+from choicelfd.options.finder import (
+    EvidenceFinder,
+    FitData,
+    LabelFit,
+    OptionFinder,
+    fit_labels,
+    relabel,
+)
 from choicelfd.options.inseparable import InseparableOptions
 
 __all__ = [
     "Algorithm1Options",
     "ChoiceOptions",
+    "EvidenceFinder",
     "FitData",
     "InseparableOptions",
     "LabelFit",

@@ -2,7 +2,7 @@
 
 from __future__ import annotations
 
-from numbers import Integral, Real
+from numbers import Integral
 from typing import Any, ClassVar
 
 import numpy as np
@@ -13,13 +13,19 @@ from choicelfd.choice_regions import (
     choice_groups,
     confirm_pairs,
 )
-from choicelfd.options.finder import FitData, Groups, LabelFit, OnePass, OptionFinder
+from choicelfd.options.finder import (
+    EvidenceFinder,
+    FitData,
+    Groups,
+    LabelFit,
+    OnePass,
+)
 from choicelfd.options.inseparable import _CONFIRM_ALPHA, _same_place
 
 __all__ = ["ChoiceOptions"]
 
 
-class ChoiceOptions(OptionFinder):
+class ChoiceOptions(EvidenceFinder):
     """Option classes where the teacher chose: conflicts without a gradient, shown across trials.
 
     An alternative to :class:`InseparableOptions` that tests a whole region for a gradient
@@ -72,14 +78,10 @@ class ChoiceOptions(OptionFinder):
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
-        **OptionFinder._parameter_constraints,
-        "k": [Number(Integral, 3, None, closed="left")],
-        "alpha": [Number(Real, 0, 1, closed="neither")],
+        **EvidenceFinder._parameter_constraints,
         "degree": [Number(Integral, 1, 2, closed="both")],
         "coincide": ["boolean"],
         "local_pairs": ["boolean"],
-        "corrections": ["boolean"],
-        "refute": ["boolean"],
     }
 
     def __init__(
@@ -137,6 +139,3 @@ class ChoiceOptions(OptionFinder):
             return groups
 
         return one_pass
-
-    def refutes(self) -> bool:
-        return bool(self.refute)

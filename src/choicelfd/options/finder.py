@@ -25,7 +25,7 @@ from choicelfd.confidence import compatibility_matrix
 from choicelfd.options.classes import label_name
 from choicelfd.thresholds import PaperThresholds, ThresholdRule
 
-__all__ = ["FitData", "LabelFit", "OptionFinder", "fit_labels", "relabel"]
+__all__ = ["EvidenceFinder", "FitData", "LabelFit", "OptionFinder", "fit_labels", "relabel"]
 
 Groups = list[tuple[NDArray[np.intp], frozenset[int]]]
 Codes = NDArray[np.intp]
@@ -264,3 +264,25 @@ def fit_labels(
     wrong = rule.errors(compatible, contains, train, codes, pred)
     thresholds = rule.thresholds(conf, bnd, wrong, int(clf.n_boundaries_))
     return LabelFit(clf, conf, bnd, wrong, thresholds)
+
+
+class EvidenceFinder(OptionFinder):
+    """An option finder that tests each point's ``k`` nearest demonstrations at level ``alpha``
+    and may read the teacher's corrections (``corrections``: as evidence against a pair of
+    actions; ``refute``: a correction refutes the action it rejected at its place)."""
+
+    _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
+        **OptionFinder._parameter_constraints,
+        "k": [Number(Integral, 3, None, closed="left")],
+        "alpha": [Number(Real, 0, 1, closed="neither")],
+        "corrections": ["boolean"],
+        "refute": ["boolean"],
+    }
+
+    k: int
+    alpha: float
+    corrections: bool
+    refute: bool
+
+    def refutes(self) -> bool:
+        return bool(self.refute)

@@ -4,7 +4,7 @@ from __future__ import annotations
 
 import contextvars
 from concurrent.futures import ThreadPoolExecutor
-from numbers import Integral, Real
+from numbers import Real
 from typing import Any, ClassVar
 
 import numpy as np
@@ -19,7 +19,15 @@ from choicelfd.choice_regions import (
     out_of_bag_votes,
 )
 from choicelfd.classifiers.select import discrete_states
-from choicelfd.options.finder import Codes, FitData, Groups, LabelFit, OnePass, OptionFinder, Points
+from choicelfd.options.finder import (
+    Codes,
+    EvidenceFinder,
+    FitData,
+    Groups,
+    LabelFit,
+    OnePass,
+    Points,
+)
 from choicelfd.separability import (
     SplitMemo,
     inseparable_groups,
@@ -54,7 +62,7 @@ def _same_place(X: Points, trials: NDArray[Any] | None) -> float | None:
 _CONFIRM_ALPHA = 0.01
 
 
-class InseparableOptions(OptionFinder):
+class InseparableOptions(EvidenceFinder):
     """Option classes where the demonstrations are not separable (:mod:`choicelfd.separability`).
 
     A point belongs to an option region when a leave-one-out nearest-neighbour classifier over
@@ -113,17 +121,13 @@ class InseparableOptions(OptionFinder):
     """
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {
-        **OptionFinder._parameter_constraints,
+        **EvidenceFinder._parameter_constraints,
         "confirm": [StrOptions(set(_CONFIRM) - {None}), None],
-        "k": [Number(Integral, 3, None, closed="left")],
-        "alpha": [Number(Real, 0, 1, closed="neither")],
         "throughout": [Number(Real, 0, 1, closed="both"), None],
         "ring": ["boolean"],
         "absorb": ["boolean"],
         "split": ["boolean"],
         "reach": [Number(Real, 0, None, closed="neither")],
-        "corrections": ["boolean"],
-        "refute": ["boolean"],
     }
 
     def __init__(
@@ -159,9 +163,6 @@ class InseparableOptions(OptionFinder):
 
     def neighbours(self) -> int:
         return int(self.k)
-
-    def refutes(self) -> bool:
-        return bool(self.refute)
 
     def prepare(
         self, X: Points, codes: Codes, *, seed: int | None = 0, cache: FitCache | None = None
