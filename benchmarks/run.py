@@ -301,10 +301,7 @@ def bench_decide(X: np.ndarray, y: list[Any], calls: int) -> bool:
     line("| path | µs per state | vs predict_proba |")
     line("|---|---:|---:|")
     line(f"| GaussianMixture(4).predict_proba(x[None]) | {t_sk * 1e6:.1f} | 1.0x |")
-    line(
-        f"| decide(), straightforward build | {t_ref * 1e6:.1f} | "
-        f"{t_sk / t_ref:.1f}x |"
-    )
+    line(f"| decide(), straightforward build | {t_ref * 1e6:.1f} | {t_sk / t_ref:.1f}x |")
     line(f"| decide(), fast path | {t_fast * 1e6:.1f} | {ratio:.1f}x |")
     ok = ratio >= 8.0
     line(f"target: decide at least 8x faster than predict_proba -> {ratio:.1f}x {verdict(ok)}")

@@ -112,8 +112,8 @@ class StraightforwardGMMClassifier(GMMClassifier):
 
     _FITTER = GaussianMixtureFitter
 
-    def fit(self, X, y, *, fit_cache=None, label_names=None):  # type: ignore[no-untyped-def]
-        return super().fit(X, y, fit_cache=None, label_names=label_names)
+    def fit(self, X, y, *, fit_cache=None, label_names=None, check_input=True):  # type: ignore[no-untyped-def]
+        return super().fit(X, y, label_names=label_names, check_input=check_input)
 
     def _classify_rows(self, X, posterior=True):  # type: ignore[no-untyped-def]
         return classify_block(self, X)

@@ -13,6 +13,7 @@ from sklearn.utils._param_validation import Interval
 __all__ = [
     "Default",
     "Number",
+    "ParamNamesOnce",
     "action_kind",
     "check_action_names",
     "check_actions",
@@ -36,6 +37,24 @@ class Number(Interval):
         if isinstance(val, (bool, np.bool_)):
             return False
         return bool(super().is_satisfied_by(val))
+
+
+#: Each estimator class's parameter names, read from its constructor once (ParamNamesOnce).
+_PARAM_NAMES: dict[type, list[str]] = {}
+
+
+class ParamNamesOnce:
+    """An estimator whose parameter names are read from its constructor's signature once per
+    class. scikit-learn reads the signature at every ``get_params``, which ``clone`` and
+    parameter validation call for the policy and each of its parts at every retrain (the cost:
+    docs, Performance). Put it before ``BaseEstimator`` among the bases."""
+
+    @classmethod
+    def _get_param_names(cls) -> list[str]:
+        names = _PARAM_NAMES.get(cls)
+        if names is None:
+            names = _PARAM_NAMES[cls] = super()._get_param_names()  # type: ignore[misc]
+        return list(names)
 
 
 class Default:

@@ -34,7 +34,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.base import BaseEstimator
 
-from choicelfd._params import Number
+from choicelfd._params import Number, ParamNamesOnce
 from choicelfd.accel.neighbours import NearestIndex, NearestQuery
 from choicelfd.classifiers.adapter import label_posterior
 from choicelfd.options import OptionClass, label_name, weighted_draw
@@ -147,7 +147,7 @@ def _normalised(option: OptionClass, w: dict[Hashable, float]) -> Weights:
     return {a: v / total for a, v in w.items()}
 
 
-class ChoiceRule(BaseEstimator):
+class ChoiceRule(ParamNamesOnce, BaseEstimator):
     """How the action is chosen among an option class's actions; subclasses say with which
     weights (:meth:`weights`)."""
 
@@ -220,7 +220,7 @@ class LocalPosterior(ChoiceRule):
         return _normalised(option, {a: post.get(a, 0.0) for a in option.weights})
 
 
-class NovelStateRule(BaseEstimator):
+class NovelStateRule(ParamNamesOnce, BaseEstimator):
     """What the robot does in a novel state (far from every demonstration)."""
 
     _parameter_constraints: ClassVar[dict[str, list[Any]]] = {}

@@ -322,10 +322,16 @@ def coincident_radius(X: ArrayLike, trials: ArrayLike) -> float:
     trial = np.unique(np.asarray(trials), return_inverse=True)[1].ravel()
     steps: list[NDArray[np.float64]] = []
     for t in np.unique(trial):
-        rows, inverse = np.unique(X[trial == t], axis=0, return_inverse=True)
-        if rows.shape[0] >= 2:
-            nearest = cKDTree(rows).query(rows, k=2)[0][:, 1]  # distinct rows: never 0
-            steps.append(nearest[inverse.ravel()])
+        points = X[trial == t]
+        if points.shape[0] < 2:
+            continue
+        nearest = cKDTree(points).query(points, k=2)[0][:, 1]
+        if not (nearest > 0).all():  # a repeated state: distances to distinct states
+            rows, inverse = np.unique(points, axis=0, return_inverse=True)
+            if rows.shape[0] < 2:
+                continue
+            nearest = cKDTree(rows).query(rows, k=2)[0][:, 1][inverse.ravel()]
+        steps.append(nearest)
     return 0.5 * float(np.median(np.concatenate(steps))) if steps else 0.0
 
 

@@ -23,12 +23,13 @@ import numpy as np
 from numpy.typing import ArrayLike
 from sklearn.base import BaseEstimator
 
+from choicelfd._params import ParamNamesOnce
 from choicelfd.decision import Decision
 
 __all__ = ["CommitmentRule", "Decider", "Episode", "Hold", "Keep", "NoReverse"]
 
 
-class CommitmentRule(BaseEstimator):
+class CommitmentRule(ParamNamesOnce, BaseEstimator):
     """How an option class honours the trial's commitment; subclasses say how.
 
     Parameters

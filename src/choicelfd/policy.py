@@ -31,6 +31,7 @@ from sklearn.utils.validation import _check_feature_names, check_is_fitted
 from choicelfd._params import (
     Default,
     Number,
+    ParamNamesOnce,
     action_array,
     check_action_names,
     check_actions,
@@ -108,7 +109,7 @@ class _Demonstrations:
     seed: int | None
 
 
-class ConfidencePolicy(ClassifierMixin, BaseEstimator):
+class ConfidencePolicy(ParamNamesOnce, ClassifierMixin, BaseEstimator):
     """Confidence-based policy that learns equivalent action choices as option classes.
 
     Parameters
@@ -483,13 +484,15 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         )
 
     def _prepare_refutations(self, X: NDArray[np.float64], actions: Sequence[Hashable]) -> None:
-        """The corrections' states and rejected actions, for decide() to honour."""
-        self.place_radius_ = same_place_radius(X, self.groups_, self.spacing_)
+        """The corrections' states and rejected actions, for decide() to honour, and the radius
+        of their place (``place_radius_``; ``None`` where no correction refutes anything)."""
+        self.place_radius_ = None
         self._refute_tree, self._refuted_actions = None, []
         if self.options is None or not self.options.refutes():
             return
         if self.corrects_ is None or not (self.corrects_ >= 0).any():
             return
+        self.place_radius_ = same_place_radius(X, self.groups_, self.spacing_)
         rows = np.flatnonzero(self.corrects_ >= 0)
         self._refute_tree = cKDTree(X[rows])
         self._refuted_actions = [actions[int(c)] for c in self.corrects_[rows]]
@@ -499,7 +502,7 @@ class ConfidencePolicy(ClassifierMixin, BaseEstimator):
         tree = self._refute_tree
         if tree is None:
             return frozenset()
-        hits = tree.query_ball_point(x, self.place_radius_ * (1 + 1e-9) + 1e-12)
+        hits = tree.query_ball_point(x, self.place_radius_ * (1 + 1e-9) + 1e-12)  # type: ignore[operator]
         return frozenset(self._refuted_actions[i] for i in hits)
 
     def _scaled(self, X: NDArray[np.float64]) -> NDArray[np.float64]:

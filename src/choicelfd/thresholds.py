@@ -29,7 +29,7 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from sklearn.base import BaseEstimator
 
-from choicelfd._params import Number
+from choicelfd._params import Number, ParamNamesOnce
 from choicelfd.confidence import boundary_thresholds
 
 __all__ = ["PaperThresholds", "RiskThresholds", "ThresholdRule", "risk_threshold"]
@@ -39,7 +39,7 @@ Ints = NDArray[np.intp]
 Floats = NDArray[np.float64]
 
 
-class ThresholdRule(BaseEstimator):
+class ThresholdRule(ParamNamesOnce, BaseEstimator):
     """Sets the confidence thresholds of a fitted policy classifier (subclasses say how).
 
     Attributes

@@ -15,6 +15,7 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd._params import ParamNamesOnce
 from choicelfd.accel.forest import CompiledForest, compilable
 from choicelfd.classifiers.gmm import GMMClassifier
 
@@ -27,7 +28,7 @@ __all__ = [
 ]
 
 
-class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
+class ProbabilisticClassifier(ParamNamesOnce, ClassifierMixin, BaseEstimator):
     """Wrap a scikit-learn classifier with ``predict_proba`` as a policy classifier.
 
     Parameters
@@ -133,7 +134,8 @@ def policy_classifier(given: Any, seed: int | None) -> Any:
     :class:`ProbabilisticClassifier`. One given without a seed of its own gets ``seed``, so the
     same policy seed gives the same policy whatever classifier stands in.
     """
-    given = GMMClassifier() if given is None else given
+    if given is None:
+        return GMMClassifier(random_state=seed)
     if hasattr(given, "classify") and hasattr(given, "fit"):
         clf = clone(given)
     else:

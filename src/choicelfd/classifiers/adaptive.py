@@ -94,9 +94,10 @@ class AdaptiveGMMClassifier(GMMClassifier):
         *,
         fit_cache: FitCache | None = None,
         label_names: Sequence[str] | None = None,
+        check_input: bool = True,
     ) -> AdaptiveGMMClassifier:
         """Fit as :class:`~choicelfd.GMMClassifier`, then refine where training points err."""
-        super().fit(X, y, fit_cache=fit_cache, label_names=label_names)
+        super().fit(X, y, fit_cache=fit_cache, label_names=label_names, check_input=check_input)
         Xv = np.asarray(X, dtype=np.float64)
         _, codes = np.unique(np.asarray(y), return_inverse=True)
         self.n_adapted_ = 0

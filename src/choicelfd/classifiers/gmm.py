@@ -7,6 +7,7 @@ ALGORITHM.md, section 1, settles the details this module implements.
 
 from __future__ import annotations
 
+import functools
 import logging
 import warnings
 from collections.abc import Sequence
@@ -24,6 +25,7 @@ from sklearn.utils._param_validation import Interval, StrOptions
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
+from choicelfd._params import ParamNamesOnce
 from choicelfd.accel.cache import FitCache, points_key
 from choicelfd.accel.columns import column_mean, column_var
 from choicelfd.accel.components import ComponentTable
@@ -67,6 +69,19 @@ class LabelMixture:
     @property
     def n_components(self) -> int:
         return int(self.weights.shape[0])
+
+
+def _mixture_seed(random_state: Any) -> int:
+    """The seed of a fit's candidate mixtures: one draw from ``random_state``'s stream (a
+    seed's draw kept, as it is the same every time)."""
+    if isinstance(random_state, (int, np.integer)) and not isinstance(random_state, bool):
+        return _seed_of_int(int(random_state))
+    return int(check_random_state(random_state).randint(np.iinfo(np.int32).max))
+
+
+@functools.lru_cache(maxsize=256)
+def _seed_of_int(seed: int) -> int:
+    return int(np.random.RandomState(seed).randint(np.iinfo(np.int32).max))
 
 
 def _shrunk_gaussian(
@@ -307,7 +322,7 @@ def prior_covariance(X: NDArray[np.float64], prior_scale: float, reg_covar: floa
     return np.diag(prior_scale * var + reg_covar)
 
 
-class GMMClassifier(ClassifierMixin, BaseEstimator):
+class GMMClassifier(ParamNamesOnce, ClassifierMixin, BaseEstimator):
     """Gaussian-mixture policy classifier with per-component decision boundaries.
 
     One Gaussian mixture per label, its number of components chosen by BIC over
@@ -449,6 +464,7 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         *,
         fit_cache: FitCache | None = None,
         label_names: Sequence[str] | None = None,
+        check_input: bool = True,
     ) -> GMMClassifier:
         """Fit one Gaussian mixture per label.
 
@@ -464,6 +480,9 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         label_names : sequence of str, optional
             How the log names each label of ``classes_`` (default: ``str`` of the label), for a
             caller that fits on codes of its own.
+        check_input : bool, default=True
+            ``False`` skips the checks of ``X`` and ``y``, as scikit-learn's trees allow: for a
+            caller that gives a finite float64 array and integer labels (the policy does).
 
         Returns
         -------
@@ -471,11 +490,14 @@ class GMMClassifier(ClassifierMixin, BaseEstimator):
         """
         self._validate_params()
         Xv: NDArray[np.float64]
-        Xv, y = validate_data(self, X, y, dtype=np.float64)
-        check_classification_targets(y)
+        if check_input:
+            Xv, y = validate_data(self, X, y, dtype=np.float64)
+            check_classification_targets(y)
+        else:
+            Xv = X  # type: ignore[assignment]
+            self.n_features_in_ = Xv.shape[1]
         self.classes_, y_codes = np.unique(y, return_inverse=True)
-        rng = check_random_state(self.random_state)
-        seed = int(rng.randint(np.iinfo(np.int32).max))
+        seed = _mixture_seed(self.random_state)
         self.reg_covar_ = regularisation(self.reg_covar, Xv)
         settings = self._label_settings(Xv)
         mixtures = [

@@ -159,7 +159,13 @@ def held_out_labels(
         with warnings.catch_warnings():
             warnings.simplefilter("ignore")
             if isinstance(clf, GMMClassifier):
-                clf.fit(X[~test], train[~test], fit_cache=cache, label_names=label_names)
+                clf.fit(
+                    X[~test],
+                    train[~test],
+                    fit_cache=cache,
+                    label_names=label_names,
+                    check_input=False,
+                )
             else:
                 clf.fit(X[~test], train[~test])
         lab, conf, _ = classify_labels(clf, X[test])

@@ -13,7 +13,7 @@ import numpy as np
 from numpy.typing import NDArray
 from sklearn.base import BaseEstimator
 
-from choicelfd._params import Number
+from choicelfd._params import Number, ParamNamesOnce
 from choicelfd.accel.cache import FitCache
 from choicelfd.classifiers.adapter import (
     classify_training_labels,
@@ -100,7 +100,7 @@ def relabel(
     return remap[train], [all_labels[i] for i in used]
 
 
-class OptionFinder(BaseEstimator):
+class OptionFinder(ParamNamesOnce, BaseEstimator):
     """Finds option classes at every fit; subclasses say which points form them.
 
     Each pass relabels the option points and refits the classifier; up to ``passes`` passes,
@@ -234,7 +234,7 @@ def fit_labels(
     names = [namer(s) for s in labels]
     if isinstance(clf, GMMClassifier):
         # labels whose points did not change are reused
-        clf.fit(X, train, fit_cache=cache, label_names=names)
+        clf.fit(X, train, fit_cache=cache, label_names=names, check_input=False)
     else:
         clf.fit(X, train)
     if rule.held_out:
