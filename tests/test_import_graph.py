@@ -4,7 +4,8 @@ The graph is built from the import statements of every module of ``src/choicelfd
 the top, those inside functions and those under ``TYPE_CHECKING`` alike. ``from a.b import c``
 is an edge to the module ``a.b.c`` where there is one, else to ``a.b``.
 
-The layers, bottom to top: the private helpers, the classifiers, the paper's maths; the policy
+The layers, bottom to top: the acceleration wing (which imports nothing of the package outside
+itself) and the private helpers, the classifiers, the paper's maths; the policy
 and its presets; the environments, the data, the teachers, the learner (and the policy files),
 the tasks; the package root; and the applications (experiments, baselines, web, the command
 line). A module may import its own layer or those below it.
@@ -25,6 +26,7 @@ if not PACKAGE.is_dir():  # an installed copy without the source tree
 #: The paper's maths, as pure functions and the parts built on them.
 MATHS = (
     "confidence",
+    "novelty",
     "separability",
     "choice_regions",
     "options",
@@ -37,6 +39,7 @@ MATHS = (
 #: Each layer's rank, bottom (0) to top, by the module's first name under ``choicelfd``.
 RANKS: dict[str, int] = {
     **dict.fromkeys(("_private",), 0),
+    "accel": 0,  # the acceleration wing: it imports nothing of the package outside itself
     "classifiers": 1,
     **dict.fromkeys(MATHS, 2),
     "policy": 3,
@@ -56,19 +59,6 @@ RANKS: dict[str, int] = {
     "web": 10,
     "cli": 10,
 }
-
-#: Edges of the policy core that its own refactor removes; every other edge obeys the rules.
-#: - choice -> policy and commitment -> policy: the choice rules and the commitment receive
-#:   the whole fitted policy, which imports them (two cycles);
-#: - classifiers.select -> choice_regions: the classifier choice reads a region test of the
-#:   paper's maths, a layer above the classifiers.
-KNOWN_EXCEPTIONS: frozenset[tuple[str, str]] = frozenset(
-    {
-        ("choicelfd.choice", "choicelfd.policy"),
-        ("choicelfd.commitment", "choicelfd.policy"),
-        ("choicelfd.classifiers.select", "choicelfd.choice_regions"),
-    }
-)
 
 
 def module_name(path: Path) -> str:
@@ -166,24 +156,18 @@ def cycles(graph: dict[str, set[str]]) -> list[list[str]]:
     return found
 
 
-def _without_known(graph: dict[str, set[str]]) -> dict[str, set[str]]:
-    return {
-        a: {b for b in targets if (a, b) not in KNOWN_EXCEPTIONS} for a, targets in graph.items()
-    }
-
-
 def test_every_module_is_in_a_layer() -> None:
     for name in modules():
         rank(name)
 
 
 def test_the_import_graph_has_no_cycle() -> None:
-    found = cycles(_without_known(import_graph()))
+    found = cycles(import_graph())
     assert not found, "import cycles:\n" + "\n".join(" <-> ".join(c) for c in found)
 
 
 def test_no_module_imports_a_higher_layer() -> None:
-    graph = _without_known(import_graph())
+    graph = import_graph()
     upward = [
         f"{a} (layer {rank(a)}) imports {b} (layer {rank(b)})"
         for a, targets in sorted(graph.items())
@@ -191,6 +175,17 @@ def test_no_module_imports_a_higher_layer() -> None:
         if rank(b) > rank(a)
     ]
     assert not upward, "imports from a lower layer to a higher one:\n" + "\n".join(upward)
+
+
+def test_the_acceleration_wing_imports_nothing_outside_itself() -> None:
+    outside = [
+        f"{a} imports {b}"
+        for a, targets in sorted(import_graph().items())
+        if a.startswith("choicelfd.accel")
+        for b in sorted(targets)
+        if not b.startswith("choicelfd.accel")
+    ]
+    assert not outside, "the wing must stand alone:\n" + "\n".join(outside)
 
 
 def test_the_graph_sees_imports_in_functions_and_under_type_checking(tmp_path: Path) -> None:

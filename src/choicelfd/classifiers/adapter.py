@@ -15,19 +15,20 @@ from sklearn.base import BaseEstimator, ClassifierMixin, clone
 from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
-from choicelfd.classifiers._fast import fast_enabled
-from choicelfd.classifiers._forest import CompiledForest, compilable
+from choicelfd._params import ParamNamesOnce
+from choicelfd.accel.forest import CompiledForest, compilable
 from choicelfd.classifiers.gmm import GMMClassifier
 
 __all__ = [
     "ProbabilisticClassifier",
     "classify_labels",
+    "classify_one",
     "classify_training_labels",
     "policy_classifier",
 ]
 
 
-class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
+class ProbabilisticClassifier(ParamNamesOnce, ClassifierMixin, BaseEstimator):
     """Wrap a scikit-learn classifier with ``predict_proba`` as a policy classifier.
 
     Parameters
@@ -79,9 +80,9 @@ class ProbabilisticClassifier(ClassifierMixin, BaseEstimator):
         return self
 
     def _fast_forest(self) -> CompiledForest | None:
-        """The compiled trees when they are on (not inside ``reference_path()``)."""
+        """The compiled trees of a fitted tree or forest (``None`` for other estimators)."""
         compiled: CompiledForest | None = getattr(self, "_compiled", None)
-        return compiled if compiled is not None and fast_enabled() else None
+        return compiled
 
     def predict_proba(self, X: ArrayLike) -> NDArray[np.float64]:
         """Class probabilities in the order of ``classes_``."""
@@ -133,7 +134,8 @@ def policy_classifier(given: Any, seed: int | None) -> Any:
     :class:`ProbabilisticClassifier`. One given without a seed of its own gets ``seed``, so the
     same policy seed gives the same policy whatever classifier stands in.
     """
-    given = GMMClassifier() if given is None else given
+    if given is None:
+        return GMMClassifier(random_state=seed)
     if hasattr(given, "classify") and hasattr(given, "fit"):
         clf = clone(given)
     else:
@@ -153,6 +155,17 @@ def classify_labels(
         return clf.classify_labels(X)
     lab, conf, bnd = clf.classify(X)
     return np.asarray(lab, dtype=np.intp), np.asarray(conf, dtype=np.float64), bnd
+
+
+def classify_one(clf: Any, x: NDArray[np.float64]) -> tuple[int, float, int]:
+    """(label, confidence, boundary) of one validated state ``x`` (shape (n_features,)) by a
+    classifier fitted on integer labels: its own ``classify_one`` where it has one (the
+    mixtures, a wrapped classifier), else :func:`classify_labels` of one row."""
+    if isinstance(clf, GMMClassifier | ProbabilisticClassifier):
+        code, confidence, boundary = clf.classify_one(x)
+        return int(clf.classes_[code]), confidence, boundary
+    lab, conf, bnd = classify_labels(clf, x[None, :])
+    return int(lab[0]), float(conf[0]), int(bnd[0])
 
 
 def classify_training_labels(

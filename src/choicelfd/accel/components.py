@@ -1,69 +1,25 @@
-"""The fast evaluation of a fitted policy classifier, and the switch back to the reference path.
+"""The component table: a fitted mixture classifier's components, laid out to classify fast.
 
 :class:`ComponentTable` lays out the Gaussian components of a fitted
 :class:`~choicelfd.GMMClassifier` so that classifying states takes one matrix product and a handful
 of whole-array operations: the whitened residuals ``x U_k - mu_k U_k`` of *all* ``K`` components
 come from ``x @ [U_1 | ... | U_K]`` (a ``(d, K d)`` matrix), and the per-label sums of the
-weighted densities from a product with a ``(K, n_labels)`` indicator matrix. The reference path
-(``GMMClassifier._classify_block``) computes the same numbers with ``einsum`` over a
-``(n, K, d)`` array and one ``scipy.special.logsumexp`` per label.
-
-Measured on this project's machine (2 cores shared with other jobs, load 4-5, one BLAS
-thread; a 15-component policy fitted on the 954 states of the obstacle library):
-
-- one state: ~23 µs for :meth:`ComponentTable.classify_one` against ~1.9 ms for the
-  reference's ``_classify_codes`` on a ``(1, d)`` array (one ``scipy.special.logsumexp`` per
-  label, each going through scipy's array-API layer) and ~0.5 ms for
-  ``GaussianMixture.predict_proba`` on one sample;
-- a block of 32,768 states: ~33 ms against ~87 ms.
-
-Both agree with the reference to rounding (``tests/test_fast_path.py``).
-
-:func:`reference_path` turns every fast path of the package off within a ``with`` block (the EM
-of :mod:`._em`, the fit cache, the table, the compiled trees of :mod:`._forest` and the lean
-``decide``), so benchmarks and tests can run the straightforward build side by side with the fast
-one.
+weighted densities from a product with a ``(K, n_labels)`` indicator matrix. Its straightforward
+twin (``einsum`` over a ``(n, K, d)`` array and one ``scipy.special.logsumexp`` per label) is in
+the tests; they agree to rounding, and the table is several times faster (docs, Performance).
 """
 
 from __future__ import annotations
 
-from collections.abc import Iterator
-from contextlib import contextmanager
-from contextvars import ContextVar
 from dataclasses import dataclass
 from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
 
-__all__ = ["ComponentTable", "fast_enabled", "reference_path"]
+__all__ = ["ComponentTable"]
 
 _EXP_FLOOR = -700.0
-
-_FAST: ContextVar[bool] = ContextVar("choicelfd_fast_path", default=True)
-
-
-def fast_enabled() -> bool:
-    """Whether the fast paths are on (they are, except inside :func:`reference_path`)."""
-    return _FAST.get()
-
-
-@contextmanager
-def reference_path() -> Iterator[None]:
-    """Run the straightforward scikit-learn build inside this block (for tests and benchmarks).
-
-    Examples
-    --------
-    >>> from choicelfd.classifiers._fast import fast_enabled, reference_path
-    >>> with reference_path():
-    ...     fast_enabled()
-    False
-    """
-    token = _FAST.set(False)
-    try:
-        yield
-    finally:
-        _FAST.reset(token)
 
 
 @dataclass(frozen=True, eq=False)
@@ -156,8 +112,8 @@ class ComponentTable:
         With ``posterior=False`` the posterior is not formed (None in its place).
 
         Works component-major, on (K, n) arrays: numpy reduces over a leading axis of a few
-        rows about 10x faster than over a trailing axis of a few columns, and the per-row
-        maxima, sums and arg-maxima over components and labels are most of the work.
+        rows much faster than over a trailing axis of a few columns, and the per-row maxima,
+        sums and arg-maxima over components and labels are most of the work.
         """
         n = X.shape[0]
         k, n_classes = self.indicator.shape
@@ -166,7 +122,7 @@ class ComponentTable:
         z *= z
         # Each component's squared norm: add its d rows of z (rows k*d .. k*d+d-1) as whole
         # vectors; on 2-D states this is 1 add where a (K, K d) indicator product spent
-        # K d multiply-adds per state (0.084 s -> 0.01 s per 10^6 states, measured here).
+        # K d multiply-adds per state (docs, Performance).
         zz = z.reshape(k, -1, n)
         sq = zz[:, 0].copy()
         for i in range(1, zz.shape[1]):
@@ -176,8 +132,7 @@ class ComponentTable:
         log_dens = sq  # (K, n): offset - |z|^2 / 2, the same number, in place
         # Densities relative to each state's largest, so the largest is exactly 1 and sums >= 1.
         # Below -700 a term is under 1e-304, far below rounding of a sum >= 1; flooring it there
-        # keeps np.exp off its slow subnormal path (about half of the terms on a policy map):
-        # 0.20 s -> 0.14 s per 10^6 states with 15 components, measured on this machine.
+        # keeps np.exp off its slow subnormal path (about half of the terms on a policy map).
         rel = log_dens - log_dens.max(axis=0)
         np.maximum(rel, _EXP_FLOOR, out=rel)
         dens = np.exp(rel, out=rel)
@@ -185,9 +140,7 @@ class ComponentTable:
         total = per_class.sum(axis=0)
         # First maximum over the labels, then over the predicted label's components, as
         # argmax would pick them, by running comparisons along the short axis; the masked
-        # copies write in place where boolean indexing gathered and scattered (the whole
-        # selection 0.26 -> 0.18-0.20 s per 10^6 states with 11 components in 5 labels,
-        # measured here).
+        # copies write in place where boolean indexing gathered and scattered.
         pred = np.zeros(n, dtype=np.intp)
         best = per_class[0].copy()
         better = np.empty(n, dtype=bool)

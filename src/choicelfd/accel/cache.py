@@ -11,11 +11,8 @@ What is cached is each candidate with two or more components (the EM fits, which
 the one-component candidate depends on the prior covariance, which every new point moves, and is
 recomputed in closed form at every fit. Keys are a BLAKE2b digest of the points' bytes (order
 included), their shape, the number of components and every setting of the fit; the result is the
-same object the fit would return, so a cache hit changes nothing but the time.
-
-Measured on the obstacle library, one demonstration added then a retrain, at 200 and at 2,000
-demonstrations: 6 candidate mixtures refitted (occasionally 18, when Algorithm 1 regroups),
-of the ~18 the straightforward build fits.
+same object the fit would return, so a cache hit changes nothing but the time (how many fits a
+retrain saves: docs, Performance).
 """
 
 from __future__ import annotations
@@ -69,16 +66,13 @@ class FitCache:
         #: :func:`choicelfd.separability.neighbour_geometry`).
         self.geometry: Any = None
         #: The nearest-neighbour table of the last fit's demonstrations (one slot, updated the
-        #: same way; see :func:`choicelfd.separability.nearest_neighbours`).
+        #: same way; see :func:`choicelfd.accel.table.nearest_neighbours`).
         self.neighbours: Any = None
         #: Whether the last fit read the option finder's out-of-bag votes, and the votes a
         #: finder's ``prepare`` started for this fit (see
         #: :meth:`choicelfd.options.InseparableOptions.prepare`).
         self.read_votes = False
         self.pending_votes: Any = None
-        #: How the last fit's novelty test answers queries (a
-        #: :class:`~choicelfd.confidence.QueryLayout`, kept by the next fit where it holds).
-        self.query_layout: Any = None
         #: The last fit's region splits (a :class:`~choicelfd.separability.SplitMemo`).
         self.split_memo: Any = None
 
