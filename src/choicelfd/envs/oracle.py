@@ -23,6 +23,7 @@ the actions that do not collide, so the set is never empty.
 
 from __future__ import annotations
 
+import math
 from collections.abc import Iterable
 from typing import Any
 
@@ -51,11 +52,18 @@ def _xy(state: Any) -> tuple[float, float]:
         arr = np.asarray(state, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"state must be a finite (x, y) pair in mm, got {state!r}") from None
-    if arr.shape != (2,) or not np.all(np.isfinite(arr)):
+    if arr.shape != (2,):
         raise ValueError(
             f"state must be a finite (x, y) pair in mm, got {state!r} (shape {arr.shape})"
         )
-    return float(arr[0]), float(arr[1])
+    x, y = arr.tolist()
+    if not (math.isfinite(x) and math.isfinite(y)):
+        raise ValueError(f"state must be a finite (x, y) pair in mm, got {state!r} (shape (2,))")
+    return x, y
+
+
+def _hits_post(x: float, y: float) -> bool:
+    return abs(x) < CONTACT_X and abs(y) < CLEARANCE
 
 
 def _check_side(side: Any) -> Action | None:
@@ -72,8 +80,7 @@ def _check_side(side: Any) -> Action | None:
 
 def collides(state: Any) -> bool:
     """Return whether the robot's body at true position ``state`` overlaps the post."""
-    x, y = _xy(state)
-    return abs(x) < CONTACT_X and abs(y) < CLEARANCE
+    return _hits_post(*_xy(state))
 
 
 def committed_side(actions: Iterable[Any]) -> Action | None:
@@ -132,7 +139,7 @@ def valid_actions(state: Any, side: Any = None) -> frozenset[Action]:
     if abs(y) >= SAFE_CLEARANCE or x < -CONTACT_X or x > AVOID_FAR:
         return frozenset({Action.F})
     open_sides = {s for s in _SIDES if committed is None or s is committed}
-    open_sides = {s for s in open_sides if not collides(_after(x, y, s))}
+    open_sides = {s for s in open_sides if not _hits_post(*_after(x, y, s))}
     if x >= AVOID_NEAR:
         valid = {Action.F} | open_sides
     elif committed is None:
@@ -141,7 +148,7 @@ def valid_actions(state: Any, side: Any = None) -> frozenset[Action]:
         room = x - STEP >= CONTACT_X + FORWARD_MARGIN
         valid = open_sides | ({Action.F} if room else set())
     if not valid:
-        valid = {a for a in _ALL if not collides(_after(x, y, a))} or set(_ALL)
+        valid = {a for a in _ALL if not _hits_post(*_after(x, y, a))} or set(_ALL)
     return frozenset(valid)
 
 

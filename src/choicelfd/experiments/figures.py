@@ -8,6 +8,7 @@ distance ``x`` still ahead of the post vertically. matplotlib is imported when a
 
 from __future__ import annotations
 
+import functools
 import logging
 from collections.abc import Mapping, Sequence
 from pathlib import Path
@@ -126,7 +127,7 @@ def plot_policy_map(
     if mode == "option":
         _outline_options(ax, policy, res, grid, xs, ys)
     if oracle:
-        handles += _oracle_regions(ax, grid, xs, ys)
+        handles += _oracle_regions(ax, xs, ys)
     if X is not None and y is not None:
         _scatter_demonstrations(ax, np.asarray(X, dtype=float), y)
     from choicelfd.envs.domain import POST_RADIUS
@@ -232,17 +233,15 @@ def _scatter_demonstrations(ax: Axes, X: np.ndarray, y: Sequence[Any]) -> None:
             )
 
 
-def _oracle_regions(ax: Axes, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray) -> list[Any]:
-    """Outline the oracle's multi-valid regions on ``grid``; return their legend handles.
-
-    Before a sidestep: F, L or R (the avoidance band) and L or R (close to the post), solid.
-    Once committed, the region where F or the committed side is valid is the same for either
-    side: one dotted outline. Positions inside the post's contact zone are left out.
-    """
-    from matplotlib.lines import Line2D
-
+@functools.lru_cache(maxsize=4)
+def _oracle_keys(xs: tuple[float, ...], ys: tuple[float, ...]) -> tuple[np.ndarray, np.ndarray]:
+    """The oracle's valid actions at each position of the grid ``xs`` by ``ys`` (``ij`` order),
+    as letters ("" inside the post's contact zone): before a sidestep, and committed to the left.
+    Kept for the figures that outline the same grid."""
     from choicelfd.envs import Action, collides, valid_actions
-    from choicelfd.plotting import _REGION_STYLE
+
+    gx, gy = np.meshgrid(np.asarray(xs), np.asarray(ys), indexing="ij")
+    grid = np.column_stack([gx.ravel(), gy.ravel()])
 
     def keys(side: Action | None) -> np.ndarray:
         return np.array(
@@ -253,6 +252,23 @@ def _oracle_regions(ax: Axes, grid: np.ndarray, xs: np.ndarray, ys: np.ndarray) 
         )
 
     free, committed = keys(None), keys(Action.L)
+    free.setflags(write=False)
+    committed.setflags(write=False)
+    return free, committed
+
+
+def _oracle_regions(ax: Axes, xs: np.ndarray, ys: np.ndarray) -> list[Any]:
+    """Outline the oracle's multi-valid regions on ``grid``; return their legend handles.
+
+    Before a sidestep: F, L or R (the avoidance band) and L or R (close to the post), solid.
+    Once committed, the region where F or the committed side is valid is the same for either
+    side: one dotted outline. Positions inside the post's contact zone are left out.
+    """
+    from matplotlib.lines import Line2D
+
+    from choicelfd.plotting import _REGION_STYLE
+
+    free, committed = _oracle_keys(tuple(xs.tolist()), tuple(ys.tolist()))
     regions = (
         (free == "FLR", _REGION_STYLE["FLR"], "valid F, L or R (before a sidestep)"),
         (free == "LR", _REGION_STYLE["LR"], "valid L or R (before a sidestep)"),
