@@ -39,6 +39,10 @@ _LOG_2PI = np.log(2.0 * np.pi)
 _EPS10 = 10 * np.finfo(np.float64).eps
 #: Most features for which k-means sums its clusters feature by feature (:func:`_cluster_sums`).
 _BINCOUNT_UP_TO = 4
+#: Up to this many values (points times features) in a label, the M step forms every
+#: component's covariance in one stacked product; beyond, one product per component is
+#: cheaper (docs, Performance).
+_BATCHED_UP_TO = 8192
 
 
 @dataclass(frozen=True, eq=False)
@@ -213,12 +217,18 @@ def _m_step(
     nk = resp.sum(axis=1) + _EPS10
     means = (resp @ data.X) / nk[:, None]
     k, d = means.shape
-    cov = np.empty((k, d, d))
-    # scikit-learn's formula, one product per component's weighted residuals, feature-major
-    # (faster than point-major residuals but in 32 features; docs, Performance). The second
-    # moments less the means' outer products would take one product for all components, but
-    # lose the small variances of a component far from the label's mean (a relative error of
+    # scikit-learn's formula on each component's weighted residuals, feature-major (faster
+    # than point-major residuals but in 32 features; docs, Performance). The second moments
+    # less the means' outer products would take one product for all components, but lose the
+    # small variances of a component far from the label's mean (a relative error of
     # eps * |mean|^2 / variance, 1e-5 on a two-point component in the tests).
+    if data.X.size <= _BATCHED_UP_TO:
+        # a small label: all components' residual products in one stacked product
+        diff_t = data.X_t[None, :, :] - means[:, :, None]
+        cov = (resp[:, None, :] * diff_t) @ diff_t.transpose(0, 2, 1) / nk[:, None, None]
+        cov[:, np.arange(d), np.arange(d)] += reg_covar
+        return nk, means, cov
+    cov = np.empty((k, d, d))
     for j in range(k):
         diff = data.X_t - means[j][:, None]
         cov[j] = (diff * resp[j]) @ diff.T
