@@ -14,7 +14,8 @@ from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
 from sklearn.utils.estimator_checks import parametrize_with_checks
 
 from choicelfd import ConfidencePolicy, ProbabilisticClassifier
-from choicelfd.accel.forest import CompiledForest, compilable
+from choicelfd.accel.forest import CompiledForest, compilable, threads
+from choicelfd.accel.tree_grid import TreeGrid
 from choicelfd.datasets import make_random_band
 from twins import UncompiledClassifier
 
@@ -39,10 +40,15 @@ def _rules(rng: np.random.Generator, n: int = 240, d: int = 3) -> tuple[np.ndarr
 
 
 def _same_as_sklearn(est: Any, Q: np.ndarray) -> None:
-    """Batch (both the walk and the per-tree block path) and one state at a time."""
-    compiled = CompiledForest.build(est)
+    """Batch (the walk, and blocks by either route, in one or more threads) and one state."""
     ref = est.predict_proba(Q)
-    assert_array_equal(compiled.predict_proba(Q), ref)
+    for route in ("grid", "apply"):
+        compiled = CompiledForest.build(est, route=route)
+        assert_array_equal(compiled.predict_proba(Q), ref)
+        assert_array_equal(compiled.predict_proba(Q, n_threads=2, block_rows=64), ref)
+        best, conf = compiled.classify(Q, n_threads=3, block_rows=50)
+        assert_array_equal(best, ref.argmax(axis=1))
+        assert_array_equal(conf, ref.max(axis=1))
     assert_array_equal(compiled.predict_proba(Q[:3]), ref[:3])
     for q, r in zip(Q[:60], ref[:60], strict=True):
         assert_array_equal(compiled.predict_proba_one(q), r)
@@ -132,6 +138,62 @@ def test_states_beyond_float32_are_refused_as_sklearn_refuses_them(rng) -> None:
         compiled.predict_proba_one(np.array([0.0, np.nan, 0.0]))
 
 
+@pytest.mark.parametrize("route", ["auto", "grid", "apply"])
+def test_any_block_size_and_thread_count_give_the_same_numbers(route: str, rng) -> None:
+    """Each row's sum over the trees is the same whatever the blocks and the threads."""
+    X, y = _rules(rng, n=300, d=2)
+    est = RandomForestClassifier(40, random_state=0).fit(X, y)
+    compiled = CompiledForest.build(est, route=route)
+    Q = rng.normal(scale=1.5, size=(3001, 2))
+    ref = est.predict_proba(Q)
+    ref_best, ref_conf = ref.argmax(axis=1), ref.max(axis=1)
+    for block_rows, n_threads in [(1, 1), (7, 2), (13, 1), (500, 3), (4096, 2), (10**6, 4)]:
+        proba = compiled.predict_proba(Q, n_threads=n_threads, block_rows=block_rows)
+        assert_array_equal(proba, ref)
+        best, conf = compiled.classify(Q, n_threads=n_threads, block_rows=block_rows)
+        assert_array_equal(best, ref_best)
+        assert_array_equal(conf, ref_conf)
+
+
+def test_the_cell_tables_by_a_fixed_budget(rng) -> None:
+    """ "auto" uses the cell tables on few features and each tree's apply beyond the budget."""
+    X, y = _rules(rng, n=240, d=2)
+    few = RandomForestClassifier(10, random_state=0).fit(X, y)
+    assert CompiledForest.build(few).grid is not None
+    assert CompiledForest.build(few, route="apply").grid is None
+    trees = tuple(e.tree_ for e in few.estimators_)
+    assert TreeGrid.build(trees, 2, max_entries=10) is None
+    X = rng.normal(size=(400, 12))
+    many = RandomForestClassifier(10, random_state=0).fit(X, rng.integers(0, 4, 400))
+    assert CompiledForest.build(many).grid is None  # a cell per bin of 12 features: too many
+    with pytest.raises(ValueError, match="route"):
+        CompiledForest.build(few, route="fast")
+
+
+@pytest.mark.filterwarnings("ignore:overflow encountered in cast:RuntimeWarning")
+def test_a_block_beyond_float32_is_refused_in_any_thread(rng) -> None:
+    X, y = _rules(rng, n=60)
+    compiled = CompiledForest.build(RandomForestClassifier(5, random_state=0).fit(X, y))
+    Q = rng.normal(size=(1000, 3))
+    Q[777, 1] = 1e39
+    for n_threads in (1, 2):
+        with pytest.raises(ValueError, match="float32"):
+            compiled.classify(Q, n_threads=n_threads, block_rows=100)
+        with pytest.raises(ValueError, match="float32"):
+            compiled.predict_proba(Q, n_threads=n_threads, block_rows=100)
+    with pytest.raises(ValueError, match="n_threads"):
+        compiled.classify(Q, n_threads=0)
+
+
+def test_the_thread_count_is_the_forests_n_jobs_rule() -> None:
+    cpus = threads(None)
+    assert cpus >= 1 and threads(-1) == cpus
+    assert threads(3) == 3
+    assert threads(-2) == max(1, cpus - 1)
+    with pytest.raises(ValueError, match="n_jobs"):
+        threads(0)
+
+
 def test_only_fitted_single_output_trees_and_forests_compile(rng) -> None:
     X, y = _rules(rng, n=60)
 
@@ -175,6 +237,21 @@ def test_the_adapter_classifies_by_the_compiled_trees_as_scikit_learn_does(rng) 
     clf.estimator_.predict_proba = refuse
     clf.predict_proba(Q)  # the compiled trees alone
     clf.classify_one(Q[0])
+
+
+@pytest.mark.parametrize("n_jobs", [None, 1, 2])
+def test_the_adapter_classifies_a_large_batch_by_blocks_as_scikit_learn_does(
+    n_jobs: int | None, rng
+) -> None:
+    """Many blocks of rows, in the threads the forest's ``n_jobs`` gives: the same labels."""
+    X, y = _rules(rng, n=200, d=2)
+    forest = RandomForestClassifier(15, random_state=0, n_jobs=n_jobs)
+    clf = ProbabilisticClassifier(forest).fit(X, y + 3)
+    twin = UncompiledClassifier(RandomForestClassifier(15, random_state=0)).fit(X, y + 3)
+    Q = rng.normal(scale=2.0, size=(40_000, 2))
+    for got, ref in zip(clf.classify(Q), twin.classify(Q), strict=True):
+        assert_array_equal(got, ref)
+    assert_array_equal(clf.predict_proba(Q), twin.predict_proba(Q))
 
 
 def test_the_adapter_without_trees_or_with_one_class(rng) -> None:

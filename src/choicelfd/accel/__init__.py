@@ -13,7 +13,9 @@ twin of each is in the tests (``tests/twins.py``), which compare the two.
   scikit-learn's ``GaussianMixture`` fits them;
 - :mod:`~choicelfd.accel.components`: a fitted mixture classifier's components laid out to
   classify in a few matrix products;
-- :mod:`~choicelfd.accel.forest`: a fitted tree or forest's nodes in flat arrays, for one state;
+- :mod:`~choicelfd.accel.forest`: a fitted tree or forest's nodes in flat arrays, for one state,
+  and large batches by blocks of rows over threads;
+- :mod:`~choicelfd.accel.tree_grid`: each tree of a forest on few features as a table of cells;
 - :mod:`~choicelfd.accel.cache`: a cache of per-label mixture fits and of what a retrain reuses;
 - :mod:`~choicelfd.accel.columns`: per-feature reductions of the states.
 

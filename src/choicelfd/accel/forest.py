@@ -12,9 +12,15 @@ compared with the float64 thresholds as ``Tree.apply`` does, each tree's probabi
 leaf's ``tree_.value`` (already class fractions), and a forest's are their sum, tree by tree in
 the order of ``estimators_`` starting from zero, divided by the number of trees, as
 ``ForestClassifier.predict_proba`` does with ``n_jobs=1``. The results are bitwise identical
-(``tests/classifiers/test_forest.py``). Blocks of many states go through each tree's
-``tree_.apply`` (compiled, without the estimators' per-call validation and joblib dispatch), with
-the same summation.
+(``tests/accel/test_compiled_forest.py``).
+
+A larger batch goes a block of rows at a time (:data:`BLOCK_ROWS`), blocks spread over threads:
+each tree gives every row of a block its leaf, and the leaf's row of the tree's values is added
+to the row's sum, tree after tree, so each row's sum is the same whatever the blocks or the
+threads. The leaves come from the trees' cell tables (:class:`~choicelfd.accel.tree_grid.TreeGrid`)
+where those are small, on forests of few features, else from each tree's compiled
+``tree_.apply``; both release the GIL, so threads share the work. The working memory is a few
+blocks of rows per thread, whatever the batch.
 
 States with NaN or with values beyond float32's range are refused with a ``ValueError``, as
 scikit-learn refuses the latter. scikit-learn's trees would send a NaN down the side
@@ -24,13 +30,16 @@ states before they get here, so the walk does not carry that test.
 
 # Hand-written because it beats the library by far on one state (scikit-learn's predict_proba
 # validates its input, dispatches through joblib and validates each tree's call; the figures are
-# in the docs, Performance, and make bench's forest case). Blocks beyond a few states use
-# scikit-learn's own compiled tree_.apply.
+# in the docs, Performance, and make bench's forest and forest_batch cases).
 
 from __future__ import annotations
 
 import math
+import os
+from collections.abc import Callable, Iterator
+from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
+from functools import cached_property
 from typing import Any
 
 import numpy as np
@@ -38,12 +47,16 @@ from numpy.typing import NDArray
 from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
 from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
 
-__all__ = ["CompiledForest", "compilable"]
+from choicelfd.accel.tree_grid import MAX_ENTRIES, TreeGrid
+
+__all__ = ["CompiledForest", "compilable", "threads"]
 
 #: Estimator types whose ``predict_proba`` the view reproduces (exact types: a subclass may
 #: override ``predict_proba``).
 _FORESTS = (RandomForestClassifier, ExtraTreesClassifier)
 _TREES = (DecisionTreeClassifier, ExtraTreeClassifier)
+
+_ROUTES = ("auto", "grid", "apply")
 
 #: Up to this many (state, tree) pairs a batch is walked in numpy; beyond, each tree's compiled
 #: ``apply`` is cheaper than numpy's per-level calls.
@@ -56,6 +69,27 @@ _NOT_FINITE = (
 
 #: The walk checks whether every tree has reached its leaf once in this many levels.
 _EXIT_EVERY = 4
+
+#: Rows per block of a large batch: each block's working arrays stay in the cache, and the
+#: working memory stays near a block per thread whatever the batch.
+BLOCK_ROWS = 8192
+
+
+def threads(n_jobs: int | None) -> int:
+    """The number of threads for a batch, from a scikit-learn style ``n_jobs``.
+
+    ``None`` or ``-1``: every CPU this process may run on; ``k > 0``: ``k``; ``k < -1``: all
+    the CPUs but ``-k - 1`` (at least one), as joblib counts.
+    """
+    try:
+        cpus = len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        cpus = os.cpu_count() or 1
+    if n_jobs is None or n_jobs == -1:
+        return cpus
+    if n_jobs == 0:
+        raise ValueError("n_jobs must be a non-zero integer or None, got 0")
+    return n_jobs if n_jobs > 0 else max(1, cpus + 1 + n_jobs)
 
 
 def compilable(estimator: Any) -> bool:
@@ -104,14 +138,20 @@ class CompiledForest:
         Each node's class fractions, ``tree_.value[:, 0, :]``.
     roots : ndarray of shape (n_trees,)
         The root of each tree.
-    positions : tuple of ndarray
-        Each tree's map from its own node numbers to the flat arrays.
     depth : int
         The deepest tree's depth: the walk's number of levels at most.
     average : bool
         A forest (the trees' mean); else a single tree.
     estimators : tuple
         The fitted trees, whose ``apply`` classifies large blocks.
+    tree_values : tuple of ndarray
+        Each tree's class fractions by its own node numbers (those ``apply`` gives).
+    n_features : int
+        The number of features.
+    route : {"auto", "grid", "apply"}
+        How large blocks find their leaves: by the cell tables ("grid"), by each tree's
+        ``apply`` ("apply"), or by the tables where they hold at most
+        :data:`~choicelfd.accel.tree_grid.MAX_ENTRIES` entries ("auto").
     """
 
     left: NDArray[np.intp]
@@ -119,14 +159,22 @@ class CompiledForest:
     threshold: NDArray[np.float64]
     value: NDArray[np.float64]
     roots: NDArray[np.intp]
-    positions: tuple[NDArray[np.intp], ...]
     depth: int
     average: bool
     estimators: tuple[Any, ...]
+    tree_values: tuple[NDArray[np.float64], ...]
+    n_features: int
+    route: str = "auto"
 
     @classmethod
-    def build(cls, estimator: Any) -> CompiledForest:
-        """Lay out a fitted tree or forest classifier (see :func:`compilable`)."""
+    def build(cls, estimator: Any, *, route: str = "auto") -> CompiledForest:
+        """Lay out a fitted tree or forest classifier (see :func:`compilable`).
+
+        ``route`` picks how large blocks find their leaves (see the class); the result is the
+        same.
+        """
+        if route not in _ROUTES:
+            raise ValueError(f"route must be one of {_ROUTES}, got {route!r}")
         if not compilable(estimator):
             raise TypeError(
                 "estimator must be a fitted single-output RandomForestClassifier, "
@@ -136,7 +184,7 @@ class CompiledForest:
         average = type(estimator) in _FORESTS
         trees = tuple(estimator.estimators_) if average else (estimator,)
         n_classes = int(estimator.n_classes_)
-        lefts, features, thresholds, values, roots, positions = [], [], [], [], [], []
+        lefts, features, thresholds, values, roots = [], [], [], [], []
         start = 0
         for est in trees:
             tree = est.tree_
@@ -149,7 +197,6 @@ class CompiledForest:
             thresholds.append(np.where(leaf, np.inf, tree.threshold[order]))
             values.append(tree.value[order, 0, :n_classes])
             roots.append(start)
-            positions.append(new + start)
             start += tree.node_count
         return cls(
             left=np.concatenate(lefts).astype(np.intp),
@@ -157,10 +204,15 @@ class CompiledForest:
             threshold=np.concatenate(thresholds).astype(np.float64),
             value=np.ascontiguousarray(np.concatenate(values), dtype=np.float64),
             roots=np.asarray(roots, dtype=np.intp),
-            positions=tuple(positions),
             depth=max(int(est.tree_.max_depth) for est in trees),
             average=average,
             estimators=trees,
+            tree_values=tuple(
+                np.ascontiguousarray(est.tree_.value[:, 0, :n_classes], dtype=np.float64)
+                for est in trees
+            ),
+            n_features=int(estimator.n_features_in_),
+            route=route,
         )
 
     @property
@@ -185,16 +237,76 @@ class CompiledForest:
             node = left[node] + (x64[feature[node]] > t)
         return self._mean(self.value[node][None])[0]
 
-    def predict_proba(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
-        """Class probabilities of states of shape (n_samples, n_features), as scikit-learn's."""
-        X32 = _as_float32(X)
-        n = X32.shape[0]
+    @cached_property
+    def grid(self) -> TreeGrid | None:
+        """The trees' cell tables, built on first use; ``None`` on the route by ``apply``."""
+        if self.route == "apply":
+            return None
+        limit = None if self.route == "grid" else MAX_ENTRIES
+        return TreeGrid.build(
+            tuple(est.tree_ for est in self.estimators), self.n_features, max_entries=limit
+        )
+
+    def predict_proba(
+        self, X: NDArray[np.float64], *, n_threads: int = 1, block_rows: int = BLOCK_ROWS
+    ) -> NDArray[np.float64]:
+        """Class probabilities of states of shape (n_samples, n_features), as scikit-learn's.
+
+        A batch of more than ``block_rows`` states is classified a block of rows at a time, by
+        up to ``n_threads`` threads; each state's probabilities do not depend on either.
+        """
+        X = np.asarray(X)
+        n = X.shape[0]
         if n * self.n_trees <= _WALK_MAX_PAIRS:
-            return self._mean(self.value[self._walk_block(X32)])
-        # Tree by tree through the compiled apply, summed in estimators_ order from zero.
-        proba = np.zeros((n, self.value.shape[1]))
-        for est, pos in zip(self.estimators, self.positions, strict=True):
-            proba += self.value.take(pos.take(est.tree_.apply(X32)), axis=0)
+            return self._mean(self.value[self._walk_block(_as_float32(X))])
+        proba = np.empty((n, self.value.shape[1]))
+
+        def rows(start: int, stop: int) -> None:
+            proba[start:stop] = self._block_proba(X[start:stop])
+
+        _by_blocks(n, rows, n_threads, block_rows)
+        return proba
+
+    def classify(
+        self, X: NDArray[np.float64], *, n_threads: int = 1, block_rows: int = BLOCK_ROWS
+    ) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+        """Each state's most probable class (its column) and that class's probability.
+
+        The same as the arg-max of :meth:`predict_proba` and its value, without forming the
+        probabilities of the whole batch: the working memory is a few blocks of rows.
+        """
+        X = np.asarray(X)
+        n = X.shape[0]
+        pred = np.empty(n, dtype=np.intp)
+        conf = np.empty(n)
+
+        def rows(start: int, stop: int) -> None:
+            block = X[start:stop]
+            if block.shape[0] * self.n_trees <= _WALK_MAX_PAIRS:
+                proba = self._mean(self.value[self._walk_block(_as_float32(block))])
+            else:
+                proba = self._block_proba(block)
+            best = proba.argmax(axis=1)
+            pred[start:stop] = best
+            conf[start:stop] = np.take_along_axis(proba, best[:, None], axis=1)[:, 0]
+
+        _by_blocks(n, rows, n_threads, block_rows)
+        return pred, conf
+
+    def _block_proba(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Probabilities of one block of rows, tree by tree, summed in ``estimators_`` order."""
+        X32 = _as_float32(X)
+        grid = self.grid
+        leaves: Iterator[NDArray[np.intp]]
+        if grid is None:
+            leaves = (est.tree_.apply(X32) for est in self.estimators)
+        else:
+            leaves = _grid_leaves(grid, X32)
+        proba = np.zeros((X32.shape[0], self.value.shape[1]))
+        part = np.empty_like(proba)
+        for values, leaf in zip(self.tree_values, leaves, strict=True):
+            np.take(values, leaf, axis=0, out=part)
+            proba += part
         if self.average:
             proba /= self.n_trees
         return proba
@@ -224,6 +336,40 @@ class CompiledForest:
         total = np.cumsum(leaf_values, axis=1)[:, -1, :]
         out: NDArray[np.float64] = total / self.n_trees
         return out
+
+
+def _by_blocks(n: int, rows: Callable[[int, int], None], n_threads: int, block_rows: int) -> None:
+    """Call ``rows(start, stop)`` on each block of ``block_rows`` rows, in up to ``n_threads``
+    threads; an error in one is raised here."""
+    if block_rows < 1 or n_threads < 1:
+        raise ValueError(f"block_rows and n_threads must be >= 1, got {block_rows}, {n_threads}")
+    spans = [(s, min(s + block_rows, n)) for s in range(0, n, block_rows)]
+    if n_threads == 1 or len(spans) <= 1:
+        for start, stop in spans:
+            rows(start, stop)
+        return
+    with ThreadPoolExecutor(max_workers=min(n_threads, len(spans))) as pool:
+        for done in [pool.submit(rows, start, stop) for start, stop in spans]:
+            done.result()
+
+
+def _grid_leaves(grid: TreeGrid, X32: NDArray[np.float32]) -> Iterator[NDArray[np.intp]]:
+    """Each tree's leaf of every row of ``X32``, tree after tree, by its cell table."""
+    bins = grid.bins(np.ascontiguousarray(X32.T, dtype=np.float64))
+    cell = np.empty(X32.shape[0], dtype=np.intp)
+    part = np.empty_like(cell)
+    leaf = np.empty_like(cell)
+    for tree in grid.trees:
+        if not tree.features:
+            leaf.fill(tree.leaves[0])
+            yield leaf
+            continue
+        np.take(tree.strides[0], bins[tree.features[0]], out=cell)
+        for j, stride in zip(tree.features[1:], tree.strides[1:], strict=True):
+            np.take(stride, bins[j], out=part)
+            cell += part
+        np.take(tree.leaves, cell, out=leaf)
+        yield leaf
 
 
 def _as_float32(X: NDArray[np.float64]) -> NDArray[np.float32]:

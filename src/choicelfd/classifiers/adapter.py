@@ -16,7 +16,7 @@ from sklearn.utils.multiclass import check_classification_targets
 from sklearn.utils.validation import check_is_fitted, validate_data
 
 from choicelfd._params import ParamNamesOnce
-from choicelfd.accel.forest import CompiledForest, compilable
+from choicelfd.accel.forest import CompiledForest, compilable, threads
 from choicelfd.classifiers.gmm import GMMClassifier
 
 __all__ = [
@@ -41,7 +41,9 @@ class ProbabilisticClassifier(ParamNamesOnce, ClassifierMixin, BaseEstimator):
         A ``RandomForestClassifier``, ``ExtraTreesClassifier``, ``DecisionTreeClassifier``
         or ``ExtraTreeClassifier`` is also laid out in flat arrays after fitting, which give
         its probabilities exactly, without scikit-learn's per-call costs (tens of
-        milliseconds for one state through a forest).
+        milliseconds for one state through a forest). Large batches through it go by blocks
+        of rows in as many threads as the forest's ``n_jobs`` says (``None``: every CPU);
+        the results do not depend on it.
 
     Attributes
     ----------
@@ -93,13 +95,26 @@ class ProbabilisticClassifier(ParamNamesOnce, ClassifierMixin, BaseEstimator):
         proba = np.zeros((Xv.shape[0], len(self.classes_)))
         compiled = self._fast_forest()
         if compiled is not None:
-            proba[:, self.estimator_.classes_] = compiled.predict_proba(Xv)
+            n_threads = self._threads()
+            proba[:, self.estimator_.classes_] = compiled.predict_proba(Xv, n_threads=n_threads)
         else:
             proba[:, self.estimator_.classes_] = self.estimator_.predict_proba(Xv)
         return proba
 
+    def _threads(self) -> int:
+        """Threads for a batch through the compiled trees: the forest's ``n_jobs`` rule."""
+        return threads(getattr(self.estimator_, "n_jobs", None))
+
     def classify(self, X: ArrayLike) -> tuple[NDArray, NDArray[np.float64], NDArray[np.intp]]:
         """Label, confidence (its probability) and boundary (the class index) of each state."""
+        check_is_fitted(self)
+        compiled = self._fast_forest()
+        if compiled is not None and self.estimator_ is not None:
+            # By blocks, without the batch's probabilities (the arg-max of the same numbers).
+            Xv: NDArray[np.float64] = validate_data(self, X, reset=False, dtype=np.float64)
+            best, conf = compiled.classify(Xv, n_threads=self._threads())
+            codes = np.asarray(self.estimator_.classes_, dtype=np.intp)[best]
+            return self.classes_[codes], conf, codes
         proba = self.predict_proba(X)
         pred = np.argmax(proba, axis=1)
         return self.classes_[pred], proba[np.arange(len(pred)), pred], pred
