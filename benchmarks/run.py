@@ -26,7 +26,12 @@ Every comparison runs both arms in this one process, on the same data, one after
   around it). Targets: identical probabilities, the compiled path at least 10x faster and under
   1 ms per state everywhere;
 - *memory*: ``classify`` on 10^7 states with under 600 MiB of peak traced memory (tracemalloc),
-  and its outputs identical to the path that forms the posterior per block and concatenates.
+  and its outputs identical to the path that forms the posterior per block and concatenates;
+- *forest_batch*: ``classify`` by policies whose classifier is a ``RandomForestClassifier`` of
+  50 trees (the one ``classifier="auto"`` may pick) and 100 trees, with and without option
+  classes, fitted on 3,000 demonstrations: 10^6 states in under a second (best of 5 runs) and
+  10^7 states under 600 MiB of peak traced memory, with the same labels, boundaries and
+  reasons as the policy asking scikit-learn's ``predict_proba`` (on 10^5 states).
 
 The straightforward build is the policy with the acceleration wing's twins (``tests/twins.py``,
 ``straightforward``): the same algorithm with scikit-learn's ``GaussianMixture`` for every
@@ -717,8 +722,87 @@ def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     return ok
 
 
+#: The forest policies of ``forest_batch``: the 50-tree forest ``classifier="auto"`` may pick,
+#: and a user's 100-tree ``RandomForestClassifier()``, each with and without option classes.
+FOREST_POLICIES: dict[str, dict[str, Any]] = {
+    "50 trees, option classes": {"trees": 50},
+    "50 trees, options=None": {"trees": 50, "options": None},
+    "100 trees, option classes": {"trees": 100},
+    "100 trees, options=None": {"trees": 100, "options": None},
+}
+
+
+def bench_forest_batch(n_states: int, n_memory: int, repeats: int) -> bool:
+    """``classify`` of forest policies: 10^6 states' time, 10^7 states' peak traced memory."""
+    from choicelfd.accel.forest import threads
+    from twins import UncompiledClassifier  # scikit-learn's own predict_proba
+
+    line(f"## Batch classification by a forest policy ({n_states:,} and {n_memory:,} states)")
+    X, y = demonstrations(3000)
+    rng = np.random.default_rng(2)
+    lo, hi = X.min(axis=0), X.max(axis=0)
+    states = rng.uniform(lo, hi, size=(n_states, X.shape[1]))
+    big = rng.uniform(lo, hi, size=(n_memory, X.shape[1]))
+    line(
+        f"3,000 obstacle-domain demonstrations, d = 2; {threads(None)} thread(s) through the "
+        "compiled trees (the forest's n_jobs=None rule: every CPU)"
+    )
+    line("| policy | labels | seconds (best of runs) | peak traced MiB | same as sklearn |")
+    line("|---|---:|---:|---:|:---:|")
+    ok = True
+    for name, kw in FOREST_POLICIES.items():
+        kw = dict(kw)
+        trees = kw.pop("trees")
+        fitted = ConfidencePolicy(
+            random_state=0, classifier=RandomForestClassifier(trees), **kw
+        ).fit(X, y)
+        twin = ConfidencePolicy(
+            random_state=0, classifier=UncompiledClassifier(RandomForestClassifier(trees)), **kw
+        ).fit(X, y)
+        check = states[:100_000]
+        got, ref = fitted.classify(check), twin.classify(check)
+        same = all(
+            np.array_equal(getattr(got, f), getattr(ref, f))
+            for f in ("label", "boundary", "confident", "novel")
+        ) and np.allclose(got.confidence, ref.confidence, rtol=1e-9, atol=0)
+        times = [timed(lambda p=fitted: p.classify(states))[0] for _ in range(repeats)]
+        tracemalloc.start()
+        out = fitted.classify(big)
+        peak = tracemalloc.get_traced_memory()[1] / 2**20
+        tracemalloc.stop()
+        del out
+        met = min(times) < 1.0 and peak < 600 and same
+        ok &= met
+        line(
+            f"| {name} | {len(fitted.labels_)} | {_span(times, '.2f')} | {peak:.0f} | "
+            f"{'yes' if same else 'NO'} |"
+        )
+        summary(
+            f"forest policy ({name}) `classify`: {n_states:,} states; peak of {n_memory:,}",
+            "< 1 s; < 600 MiB; the same decisions",
+            f"{min(times):.2f} s; {peak:.0f} MiB" + ("" if same else "; **not the same**"),
+            met,
+        )
+    line(
+        f"target: {n_states:,} states under 1 s and {n_memory:,} under 600 MiB traced, the "
+        f"same decisions as scikit-learn's predict_proba -> {verdict(ok)}"
+    )
+    line()
+    return ok
+
+
 #: The cases, in the order they run (``--only`` picks some).
-CASES = ("decide", "update", "batch", "scaling", "grid", "decide_large", "forest", "memory")
+CASES = (
+    "decide",
+    "update",
+    "batch",
+    "scaling",
+    "grid",
+    "decide_large",
+    "forest",
+    "memory",
+    "forest_batch",
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -756,7 +840,7 @@ def main(argv: list[str] | None = None) -> int:
     grid_d = GRID_D if not args.quick else (2, 32)
     n_large = DECIDE_LARGE_N if not args.quick else 10000
     only = set(args.only or CASES)
-    if only - {"forest"}:
+    if only - {"forest", "forest_batch"}:
         X, y = demonstrations(max(max(sizes), max(grid_n)) + updates + 1)
         line(
             f"data: {X.shape[0]} obstacle-domain demonstrations "
@@ -774,6 +858,9 @@ def main(argv: list[str] | None = None) -> int:
         "decide_large": lambda: bench_decide_large(*tiled(X, y, n_large), n_large),
         "forest": lambda: bench_forest(args.quick),
         "memory": lambda: bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
+        "forest_batch": lambda: bench_forest_batch(
+            10**5 if args.quick else 10**6, 10**6 if args.quick else 10**7, 2 if args.quick else 5
+        ),
     }
     ticks = cpu_ticks()
     with threadpool_limits(limits=args.threads):
