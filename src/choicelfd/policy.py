@@ -361,7 +361,9 @@ class ConfidencePolicy(ParamNamesOnce, ClassifierMixin, BaseEstimator):
         retrain's (one more demonstration: one scan), for the spacing, the novelty test and the
         option finder's neighbourhoods; a KD-tree over them."""
         wanted = 1 if self.options is None else int(self.options.neighbours())
-        table = nearest_neighbours(data.X, wanted, cache.neighbours)
+        table = nearest_neighbours(
+            data.X, wanted, cache.neighbours, algorithm=self.neighbour_algorithm
+        )
         cache.neighbours = table
         self.spacing_ = float(table.mean_distance)
         self._table = table

@@ -10,6 +10,7 @@ import numpy as np
 import pytest
 from scipy.spatial import cKDTree
 
+from choicelfd.accel.allpoints import brute_kneighbors, brute_pairs
 from choicelfd.accel.table import nearest_neighbours
 from choicelfd.novelty import NoveltyTest, mean_nearest_neighbor_distance
 from choicelfd.separability import extend_ring, neighbour_geometry
@@ -66,6 +67,75 @@ def test_kept_pairs_equal_query_pairs_as_points_arrive(rng, d, ties):
             pairs = cKDTree(X[:n]).query_pairs(radius, output_type="ndarray")
             want = {(int(a), int(b)) for a, b in pairs} | {(int(b), int(a)) for a, b in pairs}
             assert got == want
+
+
+def _duplicated(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
+    """Random points, a fifth of them copies of others (distance 0, tied distances)."""
+    X = _points(rng, n, d, ties=False)
+    copies = rng.choice(n, n // 5, replace=False)
+    X[copies] = X[rng.choice(n, n // 5)]
+    return X
+
+
+_KINDS = ["random", "grid", "duplicates"]
+
+
+def _data(rng: np.random.Generator, kind: str, n: int, d: int) -> np.ndarray:
+    if kind == "duplicates":
+        return _duplicated(rng, n, d)
+    return _points(rng, n, d, ties=kind == "grid")
+
+
+@pytest.mark.parametrize("route", ["brute", "kd_tree"])
+@pytest.mark.parametrize("kind", _KINDS)
+@pytest.mark.parametrize(("n", "d"), [(1, 3), (5, 16), (300, 2), (700, 16), (400, 32)])
+def test_every_route_gives_the_trees_table(rng, route, kind, n, d):
+    X = _data(rng, kind, n, d)
+    for k in (1, 6):
+        table = nearest_neighbours(X, k, algorithm=route)
+        assert table.algorithm == route
+        kk = min(k + 1, n)
+        dist, nb = cKDTree(X).query(X, k=kk)
+        np.testing.assert_array_equal(table.neighbours, np.reshape(nb, (n, kk)))
+        np.testing.assert_allclose(table.distances, np.reshape(dist, (n, kk)), rtol=1e-9)
+        assert table.ties == bool(np.any(np.diff(np.reshape(dist, (n, kk)), axis=1) == 0))
+
+
+@pytest.mark.parametrize("route", ["brute", "kd_tree"])
+@pytest.mark.parametrize("kind", _KINDS)
+@pytest.mark.parametrize("d", [2, 16, 32])
+def test_every_route_gives_the_trees_pairs(rng, route, kind, d):
+    X = _data(rng, kind, 500, d)
+    table = nearest_neighbours(X, 3, algorithm=route)
+    spacing = 1.0 if kind == "grid" else float(table.distances[:, 1].mean())
+    for radius in (0.0, 1.5 * spacing, 1.2 * spacing, 3.0 * spacing):
+        i, j = table.pairs_within(radius)
+        got = set(zip(i.tolist(), j.tolist(), strict=True))
+        pairs = cKDTree(X).query_pairs(radius, output_type="ndarray")
+        want = {(int(a), int(b)) for a, b in pairs} | {(int(b), int(a)) for a, b in pairs}
+        assert got == want
+
+
+def test_the_brute_kernels_leave_tied_rows_to_the_tree(rng):
+    X = _duplicated(rng, 200, 16)
+    nb, dist, open_rows = brute_kneighbors(X, 4)
+    _, tree_nb = cKDTree(X).query(X, k=4)
+    shut = np.setdiff1d(np.arange(200), open_rows)
+    dup = np.flatnonzero((np.diff(dist, axis=1) == 0).any(axis=1))
+    assert open_rows.size and np.isin(dup, open_rows).all()
+    np.testing.assert_array_equal(nb[shut], tree_nb[shut])
+    i, j, sq = brute_pairs(X, 0.0)  # the duplicates only
+    assert (i < j).all() and (sq == 0).all() and i.size == cKDTree(X).query_pairs(0.0).__len__()
+
+
+def test_the_incremental_brute_table_equals_the_whole(rng):
+    X = _duplicated(rng, 90, 16)
+    table = None
+    for n in range(1, X.shape[0] + 1):
+        table = nearest_neighbours(X[:n], 4, previous=table, algorithm="brute")
+        whole = nearest_neighbours(X[:n], 4, algorithm="kd_tree")
+        np.testing.assert_allclose(table.distances, whole.distances, rtol=1e-9, atol=1e-12)
+        np.testing.assert_array_equal(table.neighbours, whole.neighbours)
 
 
 def test_extend_ring_with_the_table_equals_the_query(rng):

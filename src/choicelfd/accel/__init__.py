@@ -9,6 +9,8 @@ twin of each is in the tests (``tests/twins.py``), which compare the two.
   index of :mod:`~choicelfd.accel.cubes`) chosen by a fixed rule on the data's shape;
 - :mod:`~choicelfd.accel.table`: the demonstrations' nearest-neighbour table, updated from one
   retrain to the next;
+- :mod:`~choicelfd.accel.allpoints`: every point against every other by blocks of a matrix
+  product (the table's brute-force route);
 - :mod:`~choicelfd.accel.em`: a vectorised EM for full-covariance Gaussian mixtures, as
   scikit-learn's ``GaussianMixture`` fits them;
 - :mod:`~choicelfd.accel.components`: a fitted mixture classifier's components laid out to

@@ -11,6 +11,10 @@ rules that weigh neighbours). It answers them by one of three routes:
   most three features: the nearest distance within ``radius`` from a state's own and
   neighbouring cubes; the ``k`` nearest, and distances beyond ``radius``, from the KD-tree.
 
+The demonstrations' own table (each one's nearest demonstrations, every pair within a radius:
+:mod:`choicelfd.accel.table`) is computed by the KD-tree or by ``"brute"``, blocks of a matrix
+product (:mod:`choicelfd.accel.allpoints`).
+
 ``"auto"`` takes a route by a fixed rule on the number of points ``n`` and of features ``d``
 (:func:`auto_algorithm`), measured with ``benchmarks/neighbours.py`` (the table is in the docs,
 Performance). Whatever the route, the answers are the same to rounding: distances to a relative
@@ -20,7 +24,7 @@ returns the KD-tree's choice among them.
 
 from __future__ import annotations
 
-from typing import Any
+from typing import Any, NamedTuple
 
 import numpy as np
 from numpy.typing import NDArray
@@ -28,13 +32,19 @@ from scipy.spatial import cKDTree
 
 from choicelfd.accel.cubes import MAX_FEATURES, Cubes
 
-__all__ = ["ALGORITHMS", "NearestIndex", "NearestQuery", "auto_algorithm"]
+__all__ = ["ALGORITHMS", "NearestIndex", "NearestQuery", "Routes", "auto_algorithm"]
 
 #: The routes :class:`NearestIndex` takes (``"auto"`` chooses one of the others).
 ALGORITHMS = ("auto", "brute", "kd_tree", "cubes")
 
 #: ``"auto"`` scans the points for one state while ``n * (d + 4)`` is at most this.
 BRUTE_BUDGET = 10_000
+
+#: ``"auto"`` compares every point with every other by brute force from this many features on
+#: (fewer: a KD-tree prunes well) ...
+TABLE_BRUTE_FEATURES = 16
+#: ... and up to this many points (beyond, the ``n**2`` products cost more than the tree).
+TABLE_BRUTE_MAX = 20_000
 
 # The smallest bound whose square cKDTree does not flush to 0: a bounded search keeps distances
 # strictly below its bound, compared squared, so a bound of nextafter(0) would drop distance 0.
@@ -50,20 +60,36 @@ _BRUTE_PAIRS = 1 << 20
 _SCAN_ROWS_FROM = 5
 
 
-def auto_algorithm(n: int, d: int, radius: float | None) -> tuple[str, str]:
-    """The routes ``"auto"`` takes for ``n`` points of ``d`` features: (one state, a batch).
+class Routes(NamedTuple):
+    """The routes ``"auto"`` takes (:func:`auto_algorithm`)."""
+
+    #: One state's nearest points (:meth:`NearestIndex.query`).
+    one: str
+    #: Many states' nearest distances (:meth:`NearestIndex.distances`).
+    batch: str
+    #: Every point against every other: each one's nearest points and the pairs within a radius
+    #: (:func:`~choicelfd.accel.table.nearest_neighbours`), ``"brute"`` or ``"kd_tree"``.
+    table: str
+
+
+def auto_algorithm(n: int, d: int, radius: float | None) -> Routes:
+    """The routes ``"auto"`` takes for ``n`` points of ``d`` features.
 
     One state: ``"brute"`` while ``n * (d + 4) <= 10,000`` (a scan beats a tree query's call
     overhead); beyond, ``"cubes"`` in at most three features (a lookup of a few points), else
     ``"kd_tree"``. A batch: ``"cubes"`` in at most three features, else ``"kd_tree"``. The cubes
-    need a ``radius``.
+    need a ``radius``. Every point against every other: ``"brute"`` (blocks of a matrix
+    product, :mod:`choicelfd.accel.allpoints`) from ``TABLE_BRUTE_FEATURES`` features on,
+    while ``n <= TABLE_BRUTE_MAX``, else ``"kd_tree"``.
 
     Examples
     --------
-    >>> auto_algorithm(954, 2, 0.5), auto_algorithm(3000, 2, 0.5), auto_algorithm(3000, 2, None)
-    (('brute', 'cubes'), ('cubes', 'cubes'), ('kd_tree', 'kd_tree'))
+    >>> auto_algorithm(954, 2, 0.5)
+    Routes(one='brute', batch='cubes', table='kd_tree')
+    >>> auto_algorithm(3000, 2, None)
+    Routes(one='kd_tree', batch='kd_tree', table='kd_tree')
     >>> auto_algorithm(20_000, 16, 0.5)
-    ('kd_tree', 'kd_tree')
+    Routes(one='kd_tree', batch='kd_tree', table='brute')
     """
     cubes = radius is not None and d <= MAX_FEATURES
     if n * (d + 4) <= BRUTE_BUDGET:
@@ -72,7 +98,8 @@ def auto_algorithm(n: int, d: int, radius: float | None) -> tuple[str, str]:
         one = "cubes"
     else:
         one = "kd_tree"
-    return one, "cubes" if cubes else "kd_tree"
+    table = "brute" if d >= TABLE_BRUTE_FEATURES and n <= TABLE_BRUTE_MAX else "kd_tree"
+    return Routes(one, "cubes" if cubes else "kd_tree", table)
 
 
 class NearestIndex:
@@ -132,7 +159,7 @@ class NearestIndex:
         self.radius_ = None if radius is None else float(radius)
         self.n_samples_, self.n_features_in_ = n, d
         if self.algorithm == "auto":
-            self.algorithm_, self.batch_algorithm_ = auto_algorithm(n, d, self.radius_)
+            self.algorithm_, self.batch_algorithm_, _ = auto_algorithm(n, d, self.radius_)
         else:
             self.algorithm_ = self.batch_algorithm_ = self.algorithm
         self._tree = tree

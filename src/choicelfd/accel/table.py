@@ -16,6 +16,9 @@ import numpy as np
 from numpy.typing import ArrayLike, NDArray
 from scipy.spatial import cKDTree
 
+from choicelfd.accel.allpoints import brute_kneighbors, brute_pairs
+from choicelfd.accel.neighbours import auto_algorithm
+
 __all__ = ["NeighbourTable", "nearest_neighbours"]
 
 
@@ -51,7 +54,10 @@ class NeighbourTable:
         Two of a row's distances are equal: the order of those neighbours is the tree's, and
         the next update recomputes the whole (the order a new tree gives may differ).
     tree : cKDTree or None
-        The tree the table was computed with, when it was computed whole.
+        The tree the table was computed with, when it was computed whole by the KD-tree.
+    algorithm : {"kd_tree", "brute"}
+        The route of the whole computations, this table's and :meth:`pairs_within`'s
+        (:func:`~choicelfd.accel.neighbours.auto_algorithm`, ``table``).
     """
 
     X: NDArray[np.float64]
@@ -60,6 +66,7 @@ class NeighbourTable:
     distances: NDArray[np.float64]
     ties: bool
     tree: cKDTree | None = None
+    algorithm: str = "kd_tree"
     _pairs: dict[str, Any] = field(default_factory=dict, repr=False)
 
     @property
@@ -79,18 +86,23 @@ class NeighbourTable:
     def pairs_within(self, radius: float) -> tuple[NDArray[np.intp], NDArray[np.intp]]:
         """Every pair of points at most ``radius`` apart, both ways round: ``(i, j)``.
 
-        The pairs ``cKDTree(X).query_pairs(radius)`` finds, kept for a slightly larger radius
-        and extended by each appended point, so a retrain does not query all pairs again.
+        The pairs ``cKDTree(X).query_pairs(radius)`` finds (by the table's route), kept for a
+        slightly larger radius and extended by each appended point, so a retrain does not query
+        all pairs again.
         """
         radius = float(radius)
         held = self._pairs
         outer = held.get("radius", -1.0)
         if not (radius <= outer <= radius * _PAIRS_MAX_SLACK):
             outer = radius * _PAIRS_SLACK
-            pairs = cKDTree(self.X).query_pairs(outer, output_type="ndarray")
-            i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
+            if self.algorithm == "brute":
+                i, j, sq = brute_pairs(self.X, outer)
+            else:
+                pairs = cKDTree(self.X).query_pairs(outer, output_type="ndarray")
+                i, j = pairs[:, 0].astype(np.intp), pairs[:, 1].astype(np.intp)
+                sq = _row_squares(self.X[i] - self.X[j])
             held.clear()
-            held.update(radius=outer, i=i, j=j, sq=_row_squares(self.X[i] - self.X[j]))
+            held.update(radius=outer, i=i, j=j, sq=sq)
         keep = held["sq"] <= radius * radius
         i, j = held["i"][keep], held["j"][keep]
         return np.concatenate([i, j]), np.concatenate([j, i])
@@ -104,12 +116,22 @@ def _table_rows(
     return np.asarray(nb, dtype=np.intp).reshape(n, kk), np.asarray(dist).reshape(n, kk)
 
 
+def _brute_rows(X: NDArray[np.float64], kk: int) -> tuple[NDArray[np.intp], NDArray[np.float64]]:
+    """:func:`_table_rows` by blocks of a matrix product; the rows with tied distances from
+    the KD-tree (its choice among the tied points)."""
+    nb, dist, open_rows = brute_kneighbors(X, kk)
+    if open_rows.size:
+        tree_nb, tree_dist = _table_rows(cKDTree(X), X[open_rows], kk)
+        nb[open_rows], dist[open_rows] = tree_nb, tree_dist
+    return nb, dist
+
+
 def _has_ties(dist: NDArray[np.float64]) -> bool:
     return bool(np.any(dist[:, 1:] == dist[:, :-1]))
 
 
 def nearest_neighbours(
-    X: ArrayLike, k: int, previous: NeighbourTable | None = None
+    X: ArrayLike, k: int, previous: NeighbourTable | None = None, *, algorithm: str = "auto"
 ) -> NeighbourTable:
     """The :class:`NeighbourTable` of ``X``, updated from ``previous`` when it can be.
 
@@ -125,6 +147,10 @@ def nearest_neighbours(
     k : int
         Neighbours per point, the point itself included (at least 1).
     previous : NeighbourTable, optional
+    algorithm : {"auto", "brute", "kd_tree", "cubes"}, default="auto"
+        The route of a whole computation (a :class:`~choicelfd.accel.neighbours.NearestIndex`
+        algorithm; ``"cubes"`` answers these by the KD-tree). ``"auto"``:
+        :func:`~choicelfd.accel.neighbours.auto_algorithm`. Every route gives the same table.
 
     Returns
     -------
@@ -136,6 +162,7 @@ def nearest_neighbours(
     k = int(k)
     n = X.shape[0]
     kk1 = min(k + 1, n)
+    route = table_algorithm(algorithm, n, X.shape[1])
     prev = previous
     if prev is not None and prev.k == k and prev.X.shape[1] == X.shape[1]:
         m = prev.X.shape[0]
@@ -147,18 +174,31 @@ def nearest_neighbours(
             and prev.neighbours.shape[1] == kk1
             and np.array_equal(prev.X, X[:m])
         ):
-            table = _append_point(prev, X, k)
+            table = _append_point(prev, X, k, route)
             if table is not None:
                 return table
     if n == 0:
         empty = np.empty((0, 0))
         return NeighbourTable(X.copy(), k, empty.astype(np.intp), empty, False)
+    if route == "brute":
+        nb, dist = _brute_rows(X, kk1)
+        return NeighbourTable(X.copy(), k, nb, dist, _has_ties(dist), None, route)
     tree = cKDTree(X)
     nb, dist = _table_rows(tree, X, kk1)
-    return NeighbourTable(X.copy(), k, nb, dist, _has_ties(dist), tree)
+    return NeighbourTable(X.copy(), k, nb, dist, _has_ties(dist), tree, route)
 
 
-def _append_point(prev: NeighbourTable, X: NDArray[np.float64], k: int) -> NeighbourTable | None:
+def table_algorithm(algorithm: str, n: int, d: int) -> str:
+    """The route of the all-points questions for ``algorithm`` on ``n`` points of ``d``
+    features: ``"brute"`` or ``"kd_tree"``."""
+    if algorithm == "auto":
+        return auto_algorithm(n, d, None).table
+    return "brute" if algorithm == "brute" else "kd_tree"
+
+
+def _append_point(
+    prev: NeighbourTable, X: NDArray[np.float64], k: int, route: str
+) -> NeighbourTable | None:
     """``prev`` updated for the last row of ``X``; None where a tie asks for the whole."""
     m, kk1 = prev.neighbours.shape
     n = m + 1
@@ -189,7 +229,7 @@ def _append_point(prev: NeighbourTable, X: NDArray[np.float64], k: int) -> Neigh
         shift_d = np.concatenate([old_d[:, :1], old_d[:, :-1]], axis=1)
         nb[enter] = np.where(before, old_nb, np.where(at, new, shift_nb))
         dist[enter] = np.where(before, old_d, np.where(at, r[enter, None], shift_d))
-    table = NeighbourTable(X.copy(), k, nb, dist, False)
+    table = NeighbourTable(X.copy(), k, nb, dist, False, algorithm=route)
     held = prev._pairs
     if held:  # extend the pairs kept within a radius by the new point's
         close = np.flatnonzero(d2 <= held["radius"] ** 2)
