@@ -141,8 +141,8 @@ def test_auto_follows_its_fixed_rule():
     assert auto_algorithm(20_000, 3, 1.0) == ("cubes", "cubes", "kd_tree")
     assert auto_algorithm(20_000, 3, None) == ("kd_tree", "kd_tree", "kd_tree")
     assert auto_algorithm(200, 32, 1.0) == ("brute", "kd_tree", "brute")
-    assert auto_algorithm(20_000, 16, 1.0) == ("kd_tree", "kd_tree", "brute")
-    assert auto_algorithm(8000, 8, None).table == "kd_tree"
+    assert auto_algorithm(20_000, 16, 1.0) == ("kd_tree", "kd_tree", "kd_tree")
+    assert auto_algorithm(20_000, 24, 1.0) == ("kd_tree", "kd_tree", "brute")
     assert auto_algorithm(20_001, 32, None).table == "kd_tree"
     X = np.random.default_rng(0).normal(size=(5000, 2))
     index = NearestIndex().fit(X, radius=0.1)

@@ -42,7 +42,7 @@ BRUTE_BUDGET = 10_000
 
 #: ``"auto"`` compares every point with every other by brute force from this many features on
 #: (fewer: a KD-tree prunes well) ...
-TABLE_BRUTE_FEATURES = 16
+TABLE_BRUTE_FEATURES = 24
 #: ... and up to this many points (beyond, the ``n**2`` products cost more than the tree).
 TABLE_BRUTE_MAX = 20_000
 
@@ -79,8 +79,8 @@ def auto_algorithm(n: int, d: int, radius: float | None) -> Routes:
     overhead); beyond, ``"cubes"`` in at most three features (a lookup of a few points), else
     ``"kd_tree"``. A batch: ``"cubes"`` in at most three features, else ``"kd_tree"``. The cubes
     need a ``radius``. Every point against every other: ``"brute"`` (blocks of a matrix
-    product, :mod:`choicelfd.accel.allpoints`) from ``TABLE_BRUTE_FEATURES`` features on,
-    while ``n <= TABLE_BRUTE_MAX``, else ``"kd_tree"``.
+    product, :mod:`choicelfd.accel.allpoints`) from 24 features on, while ``n <= 20,000``,
+    else ``"kd_tree"``.
 
     Examples
     --------
@@ -88,7 +88,7 @@ def auto_algorithm(n: int, d: int, radius: float | None) -> Routes:
     Routes(one='brute', batch='cubes', table='kd_tree')
     >>> auto_algorithm(3000, 2, None)
     Routes(one='kd_tree', batch='kd_tree', table='kd_tree')
-    >>> auto_algorithm(20_000, 16, 0.5)
+    >>> auto_algorithm(20_000, 32, 0.5)
     Routes(one='kd_tree', batch='kd_tree', table='brute')
     """
     cubes = radius is not None and d <= MAX_FEATURES
