@@ -26,7 +26,12 @@ Every comparison runs both arms in this one process, on the same data, one after
   around it). Targets: identical probabilities, the compiled path at least 10x faster and under
   1 ms per state everywhere;
 - *memory*: ``classify`` on 10^7 states with under 600 MiB of peak traced memory (tracemalloc),
-  and its outputs identical to the path that forms the posterior per block and concatenates.
+  and its outputs identical to the path that forms the posterior per block and concatenates;
+- *cold_fit*: a cold ``fit`` of the default ``ConfidencePolicy()`` on the random band
+  (``make_random_band``, half clean, half conflicting) embedded in d = 16 and 32 features
+  (:func:`embed`), at N = 2,000, 4,000 and 8,000 demonstrations, each time the best of three
+  rounds taken in turn. Target: growing as N^1.2 or slower at each d (the log-log slope from
+  2,000 to 8,000), with the same policy as the KD-tree's route at 2,000.
 
 The straightforward build is the policy with the acceleration wing's twins (``tests/twins.py``,
 ``straightforward``): the same algorithm with scikit-learn's ``GaussianMixture`` for every
@@ -73,6 +78,7 @@ from threadpoolctl import threadpool_limits
 from choicelfd import ConfidencePolicy, GMMClassifier, ProbabilisticClassifier
 from choicelfd.accel.cache import FitCache
 from choicelfd.accel.forest import CompiledForest
+from choicelfd.datasets import make_random_band
 from choicelfd.teachers import record_library
 
 sys.path.insert(0, str(Path(__file__).resolve().parents[1] / "tests"))
@@ -717,8 +723,66 @@ def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     return ok
 
 
+COLD_D = (16, 32)
+COLD_N = (2000, 4000, 8000)
+
+
+def bench_cold_fit(quick: bool) -> bool:
+    line("## Cold fit of the default policy (random band embedded in d features)")
+    sizes = COLD_N if not quick else tuple(n // 4 for n in COLD_N)
+    rounds = 3 if not quick else 1
+    data = {}
+    for d in COLD_D:
+        for n in sizes:
+            X2, y, _ = make_random_band(n // 2, n - n // 2, random_state=0)
+            data[d, n] = embed(X2, d, seed=0), y
+    ConfidencePolicy(random_state=0).fit(*data[COLD_D[0], sizes[0]])  # imports, caches
+    best = dict.fromkeys(data, math.inf)
+    for _ in range(rounds):  # the sizes in turn, so that each meets the same phases
+        for key, (X, y) in data.items():
+            t, _ = timed(lambda X=X, y=y: ConfidencePolicy(random_state=0).fit(X, y))
+            best[key] = min(best[key], t)
+    ok_all = True
+    line("| d | " + " | ".join(f"N = {n:,} s" for n in sizes) + " | slope | same policy |")
+    line("|---:|" + "---:|" * len(sizes) + "---:|:---:|")
+    for d in COLD_D:
+        times = [best[d, n] for n in sizes]
+        slope = math.log(times[-1] / times[0]) / math.log(sizes[-1] / sizes[0])
+        X, y = data[d, sizes[0]]
+        same = same_policy(
+            ConfidencePolicy(random_state=0).fit(X, y),
+            ConfidencePolicy(random_state=0, neighbour_algorithm="kd_tree").fit(X, y),
+        )
+        ok = slope <= 1.2 and same
+        ok_all &= ok
+        line(
+            f"| {d} | " + " | ".join(f"{t:.2f}" for t in times) + f" | {slope:.2f} | "
+            f"{'yes' if same else 'NO'} |"
+        )
+        summary(
+            f"cold fit, N = {sizes[0]:,} to {sizes[-1]:,} (d = {d})",
+            "≤ N^1.2, the KD-tree's policy",
+            f"{_span(times, '.2f')} s, log-log slope {slope:.2f}"
+            + ("" if same else ", **not the same policy**"),
+            ok,
+        )
+    line(f"target: log-log slope <= 1.2 at every d, same policy -> {verdict(ok_all)}")
+    line()
+    return ok_all
+
+
 #: The cases, in the order they run (``--only`` picks some).
-CASES = ("decide", "update", "batch", "scaling", "grid", "decide_large", "forest", "memory")
+CASES = (
+    "decide",
+    "update",
+    "batch",
+    "scaling",
+    "grid",
+    "decide_large",
+    "forest",
+    "memory",
+    "cold_fit",
+)
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -756,7 +820,7 @@ def main(argv: list[str] | None = None) -> int:
     grid_d = GRID_D if not args.quick else (2, 32)
     n_large = DECIDE_LARGE_N if not args.quick else 10000
     only = set(args.only or CASES)
-    if only - {"forest"}:
+    if only - {"forest", "cold_fit"}:
         X, y = demonstrations(max(max(sizes), max(grid_n)) + updates + 1)
         line(
             f"data: {X.shape[0]} obstacle-domain demonstrations "
@@ -774,6 +838,7 @@ def main(argv: list[str] | None = None) -> int:
         "decide_large": lambda: bench_decide_large(*tiled(X, y, n_large), n_large),
         "forest": lambda: bench_forest(args.quick),
         "memory": lambda: bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
+        "cold_fit": lambda: bench_cold_fit(args.quick),
     }
     ticks = cpu_ticks()
     with threadpool_limits(limits=args.threads):
