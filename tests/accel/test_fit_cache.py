@@ -79,6 +79,33 @@ def test_fit_cache_is_bounded_and_pickles_empty():
         FitCache(0)
 
 
+def test_fit_cache_is_bounded_in_bytes():
+    # Entries are counted by their arrays: a bound of three 32-feature candidates' bytes keeps
+    # three of them, the most recently used, and the count follows what is dropped or replaced.
+    from choicelfd.classifiers.gmm import LabelMixture
+
+    def candidate(k: int = 4, d: int = 32) -> LabelMixture:
+        return LabelMixture(np.ones(k), np.zeros((k, d)), np.zeros((k, d, d)), 0.0)
+
+    one = FitCache(max_entries=1)
+    one.put("a", candidate())
+    size = one.nbytes
+    assert size > candidate().covariances.nbytes
+    cache = FitCache(max_bytes=3 * size)
+    for key in "abcd":
+        cache.put(key, candidate())
+    assert len(cache) == 3 and cache.nbytes == 3 * size and cache.get("a") == (False, None)
+    cache.put("d", candidate())  # replaced, not counted twice
+    assert len(cache) == 3 and cache.nbytes == 3 * size
+    big = FitCache(max_bytes=1)  # an entry larger than the bound is kept alone
+    big.put("a", candidate())
+    big.put("b", candidate())
+    assert len(big) == 1 and big.get("b")[0]
+    assert pickle.loads(pickle.dumps(cache)).max_bytes == 3 * size
+    with pytest.raises(ValueError, match="max_bytes"):
+        FitCache(max_bytes=0)
+
+
 def _warm_policy(m: int = 40) -> ConfidencePolicy:
     return ConfidencePolicy(classifier=GMMClassifier(warm_start_from=m), random_state=3)
 

@@ -34,14 +34,32 @@ def points_key(X: NDArray[np.float64]) -> tuple[bytes, tuple[int, ...]]:
     return hashlib.blake2b(data.tobytes(), digest_size=16).digest(), data.shape
 
 
+def _entry_bytes(value: Any) -> int:
+    """The bytes of a cached value's arrays (a candidate mixture's), and a fixed overhead."""
+    arrays = vars(value).values() if hasattr(value, "__dict__") else ()
+    if hasattr(value, "__dataclass_fields__"):
+        arrays = (getattr(value, f) for f in value.__dataclass_fields__)
+    return _ENTRY_OVERHEAD + sum(a.nbytes for a in arrays if isinstance(a, np.ndarray))
+
+
+#: The bytes an entry is counted beyond its arrays (its key and the objects around them).
+_ENTRY_OVERHEAD = 512
+
+
 class FitCache:
     """A bounded least-recently-used map from fit keys to fitted candidates.
 
     Parameters
     ----------
-    max_entries : int, default=1024
-        Entries kept; the least recently used is dropped beyond it. An entry is a few small
-        arrays (one candidate mixture), so the default holds well under a megabyte.
+    max_entries : int, default=16384
+        Entries kept; the least recently used is dropped beyond it.
+    max_bytes : int, default=64 MiB
+        Bytes kept, counting each entry's arrays (one candidate mixture: its weights, means and
+        covariances) and a fixed overhead; the least recently used entries are dropped beyond
+        it. A label's candidates take ``k d^2`` floats each, so the bound holds tens of
+        thousands of entries on few features and about two thousand at 32 features. The held-out
+        folds of the calibrated thresholds and the warm starts' checkpoints each multiply the
+        entries a retrain reads; a cache smaller than that refits what it just dropped.
 
     Attributes
     ----------
@@ -54,11 +72,15 @@ class FitCache:
     policy sent to a worker process should not carry them along.
     """
 
-    def __init__(self, max_entries: int = 1024) -> None:
+    def __init__(self, max_entries: int = 16384, max_bytes: int = 64 * 2**20) -> None:
         if max_entries < 1:
             raise ValueError(f"max_entries must be at least 1; got {max_entries!r}")
+        if max_bytes < 1:
+            raise ValueError(f"max_bytes must be at least 1; got {max_bytes!r}")
         self.max_entries = int(max_entries)
-        self._entries: OrderedDict[Hashable, Any] = OrderedDict()
+        self.max_bytes = int(max_bytes)
+        self._entries: OrderedDict[Hashable, tuple[Any, int]] = OrderedDict()
+        self._bytes = 0
         self.hits = 0
         self.misses = 0
         #: The neighbourhoods of the last fit's demonstrations (one slot, not an LRU entry:
@@ -82,7 +104,7 @@ class FitCache:
     def get(self, key: Hashable) -> tuple[bool, Any]:
         """``(True, value)`` for a cached key (marking it recently used), else ``(False, None)``."""
         try:
-            value = self._entries[key]
+            value, _ = self._entries[key]
         except KeyError:
             self.misses += 1
             return False, None
@@ -91,22 +113,34 @@ class FitCache:
         return True, value
 
     def put(self, key: Hashable, value: Any) -> None:
-        """Store ``value`` under ``key``, dropping the least recently used entry when full."""
-        self._entries[key] = value
-        self._entries.move_to_end(key)
-        while len(self._entries) > self.max_entries:
-            self._entries.popitem(last=False)
+        """Store ``value`` under ``key``, dropping the least recently used entries when full."""
+        old = self._entries.pop(key, None)
+        if old is not None:
+            self._bytes -= old[1]
+        size = _entry_bytes(value)
+        self._entries[key] = (value, size)
+        self._bytes += size
+        while len(self._entries) > 1 and (
+            len(self._entries) > self.max_entries or self._bytes > self.max_bytes
+        ):
+            self._bytes -= self._entries.popitem(last=False)[1][1]
+
+    @property
+    def nbytes(self) -> int:
+        """The bytes the entries are counted at (see ``max_bytes``)."""
+        return self._bytes
 
     def clear(self) -> None:
         """Drop every entry and reset the counters."""
         self._entries.clear()
+        self._bytes = 0
         self.hits = self.misses = 0
 
     def __getstate__(self) -> dict[str, Any]:
-        return {"max_entries": self.max_entries}
+        return {"max_entries": self.max_entries, "max_bytes": self.max_bytes}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["max_entries"])  # type: ignore[misc]
+        self.__init__(state["max_entries"], state.get("max_bytes", 64 * 2**20))  # type: ignore[misc]
 
     def __repr__(self) -> str:
         return (
