@@ -411,3 +411,27 @@ def test_a_choice_rule_of_ones_own_sees_the_view_and_draws_by_its_weights(band) 
     assert all(isinstance(v, PolicyView) for v in seen)
     assert seen[0].classes == policy.classes_.tolist()
     assert set(seen[0].posterior(inside[0])) == set(policy.classes_.tolist())
+
+
+@pytest.mark.parametrize("classifier", [None, "auto"])
+def test_classify_by_blocks_gives_what_one_block_gives(classifier):
+    # classify() goes by blocks beyond _CLASSIFY_ROWS states; any block size gives the same
+    # decisions as one pass over every state, options and novel states included (the
+    # confidences to rounding: a matrix product of another number of rows may round otherwise).
+    from choicelfd.decision import Classification
+
+    X, y, _ = make_random_band(120, 120, random_state=np.random.default_rng(3))
+    policy = ConfidencePolicy(classifier=classifier, random_state=0).fit(X, y)
+    states = np.random.default_rng(4).uniform(-3, 13, size=(1001, 2))
+    whole = policy._classify_block(states)
+    assert whole.novel.any() and (~whole.novel).any()
+    for rows in (1, 7, 1000, 1001, 5000):
+        blocks = Classification.by_blocks(policy._classify_block, states, rows)
+        for name in Classification.__dataclass_fields__:
+            got, want = getattr(blocks, name), getattr(whole, name)
+            assert got.dtype == want.dtype
+            if want.dtype.kind == "f":
+                np.testing.assert_allclose(got, want, rtol=1e-9, atol=1e-12)
+            else:
+                np.testing.assert_array_equal(got, want)
+    np.testing.assert_array_equal(policy.classify(states).label, whole.label)

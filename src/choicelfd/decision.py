@@ -2,8 +2,9 @@
 
 from __future__ import annotations
 
-from collections.abc import Hashable
+from collections.abc import Callable, Hashable
 from dataclasses import dataclass
+from typing import Any
 
 import numpy as np
 from numpy.typing import NDArray
@@ -73,3 +74,20 @@ class Classification:
     def autonomous(self) -> NDArray[np.bool_]:
         """Confident and not novel: the states where the robot would act on its own."""
         return self.confident & ~self.novel
+
+    @classmethod
+    def by_blocks(
+        cls, classify: Callable[[NDArray[np.float64]], Classification], X: NDArray[Any], rows: int
+    ) -> Classification:
+        """``classify(X)`` block by block of ``rows`` states, into outputs allocated once: what
+        ``classify`` holds beyond them is one block's."""
+        n = X.shape[0]
+        if n <= rows:
+            return classify(X)
+        first = classify(X[:rows])
+        out = {f: np.empty(n, dtype=getattr(first, f).dtype) for f in cls.__dataclass_fields__}
+        for i in range(0, n, rows):
+            part = first if i == 0 else classify(X[i : i + rows])
+            for name, column in out.items():
+                column[i : i + rows] = getattr(part, name)
+        return cls(**out)

@@ -84,6 +84,9 @@ __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 # From this many states on, classify() runs the novelty test's nearest-demonstration search in a
 # second thread beside the classifier (both release the GIL; docs, Performance).
 _OVERLAP_ROWS = 1 << 17
+# classify() goes by blocks of this many states: its scaled copy of the states and the
+# classifier's and the search's working arrays stay a block's (2^19 states: 4 MiB a feature).
+_CLASSIFY_ROWS = 1 << 19
 
 logger = logging.getLogger(__name__)
 
@@ -521,12 +524,19 @@ class ConfidencePolicy(ParamNamesOnce, ClassifierMixin, BaseEstimator):
     def classify(self, X: ArrayLike) -> Classification:
         """Classify many states ``X`` (n_samples, n_features): a :class:`Classification`.
 
-        From 131,072 states on, the novelty test's search for the nearest demonstrations runs
-        in a second thread beside the classifier; the result is the same.
+        Beyond 524,288 states it goes block by block, so its memory beyond the outputs is a
+        block's whatever the number of states and features; from 131,072 states on, the novelty
+        test's search for the nearest demonstrations runs in a second thread beside the
+        classifier. The result is the same.
         """
         check_is_fitted(self)
         _check_feature_names(self, X, reset=False)
-        X = self._scaled(check_float_matrix(X, "X", self.n_features_in_))
+        X = check_float_matrix(X, "X", self.n_features_in_)
+        return Classification.by_blocks(self._classify_block, X, _CLASSIFY_ROWS)
+
+    def _classify_block(self, X: NDArray[np.float64]) -> Classification:
+        """:meth:`classify` of one block of checked, unscaled states."""
+        X = self._scaled(X)
         search = None
         if self.novelty_ is not None and X.shape[0] >= _OVERLAP_ROWS:
             # A large batch (a policy map) searches the nearest demonstrations in a second
