@@ -85,8 +85,8 @@ __all__ = ["Classification", "ConfidencePolicy", "Decision"]
 # second thread beside the classifier (both release the GIL; docs, Performance).
 _OVERLAP_ROWS = 1 << 17
 # classify() goes by blocks of this many states: its scaled copy of the states and the
-# classifier's and the search's working arrays stay a block's (2^19 states: 4 MiB a feature).
-_CLASSIFY_ROWS = 1 << 19
+# classifier's and the search's working arrays stay a block's (2^18 states: 2 MiB a feature).
+_CLASSIFY_ROWS = 1 << 18
 
 logger = logging.getLogger(__name__)
 
@@ -524,7 +524,7 @@ class ConfidencePolicy(ParamNamesOnce, ClassifierMixin, BaseEstimator):
     def classify(self, X: ArrayLike) -> Classification:
         """Classify many states ``X`` (n_samples, n_features): a :class:`Classification`.
 
-        Beyond 524,288 states it goes block by block, so its memory beyond the outputs is a
+        Beyond 262,144 states it goes block by block, so its memory beyond the outputs is a
         block's whatever the number of states and features; from 131,072 states on, the novelty
         test's search for the nearest demonstrations runs in a second thread beside the
         classifier. The result is the same.
