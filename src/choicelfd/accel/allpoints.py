@@ -32,6 +32,18 @@ def _centred(X: NDArray[np.float64]) -> tuple[NDArray[np.float64], NDArray[np.fl
     return C, np.einsum("ij,ij->i", C, C)
 
 
+def _block_sq(
+    C: NDArray[np.float64], sq: NDArray[np.float64], a: int, b: int, start: int = 0
+) -> NDArray[np.float64]:
+    """Squared distances of rows ``a:b`` of the centred points ``C`` to the points from
+    ``start`` on, from their norms ``sq`` and one matrix product (rounded: see :func:`_margin`)."""
+    d2 = C[a:b] @ C[start:].T
+    d2 *= -2.0
+    d2 += sq[a:b, None]
+    d2 += sq[None, start:]
+    return d2
+
+
 def _margin(sq: NDArray[np.float64], top: float, d: int) -> NDArray[np.float64]:
     """A bound on the rounding of ``|a|^2 + |b|^2 - 2 a.b`` for rows of squared norm ``sq``
     against points of squared norm at most ``top``, in ``d`` features."""
@@ -67,10 +79,7 @@ def brute_kneighbors(
     rows = max(1, _BLOCK // n)
     for a in range(0, n, rows):
         b = min(n, a + rows)
-        d2 = C[a:b] @ C.T
-        d2 *= -2.0
-        d2 += sq[a:b, None]
-        d2 += sq[None, :]
+        d2 = _block_sq(C, sq, a, b)
         idx = np.arange(a, b)
         if take < n:
             cand = np.argpartition(d2, take, axis=1)
@@ -106,10 +115,7 @@ def brute_pairs(
     rows = max(1, _BLOCK // max(n, 1))
     for a in range(0, n, rows):
         b = min(n, a + rows)
-        d2 = C[a:b] @ C[a:].T  # the block against the points from its first row on
-        d2 *= -2.0
-        d2 += sq[a:b, None]
-        d2 += sq[None, a:]
+        d2 = _block_sq(C, sq, a, b, start=a)  # against the points from its first row on
         d2 -= _margin(sq[a:b], top, d)[:, None]
         r, c = np.nonzero(d2 <= r2)
         i, j = r + a, c + a

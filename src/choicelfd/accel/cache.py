@@ -37,13 +37,13 @@ def points_key(X: NDArray[np.float64]) -> tuple[bytes, tuple[int, ...]]:
 def _entry_bytes(value: Any) -> int:
     """The bytes of a cached value's arrays (a candidate mixture's), and a fixed overhead."""
     arrays = vars(value).values() if hasattr(value, "__dict__") else ()
-    if hasattr(value, "__dataclass_fields__"):
-        arrays = (getattr(value, f) for f in value.__dataclass_fields__)
     return _ENTRY_OVERHEAD + sum(a.nbytes for a in arrays if isinstance(a, np.ndarray))
 
 
 #: The bytes an entry is counted beyond its arrays (its key and the objects around them).
 _ENTRY_OVERHEAD = 512
+#: The default bound of the bytes kept.
+_MAX_BYTES = 64 * 2**20
 
 
 class FitCache:
@@ -72,7 +72,7 @@ class FitCache:
     policy sent to a worker process should not carry them along.
     """
 
-    def __init__(self, max_entries: int = 16384, max_bytes: int = 64 * 2**20) -> None:
+    def __init__(self, max_entries: int = 16384, max_bytes: int = _MAX_BYTES) -> None:
         if max_entries < 1:
             raise ValueError(f"max_entries must be at least 1; got {max_entries!r}")
         if max_bytes < 1:
@@ -140,7 +140,7 @@ class FitCache:
         return {"max_entries": self.max_entries, "max_bytes": self.max_bytes}
 
     def __setstate__(self, state: dict[str, Any]) -> None:
-        self.__init__(state["max_entries"], state.get("max_bytes", 64 * 2**20))  # type: ignore[misc]
+        self.__init__(state["max_entries"], state.get("max_bytes", _MAX_BYTES))  # type: ignore[misc]
 
     def __repr__(self) -> str:
         return (

@@ -226,13 +226,12 @@ def _m_step(
         # a small label: all components' residual products in one stacked product
         diff_t = data.X_t[None, :, :] - means[:, :, None]
         cov = (resp[:, None, :] * diff_t) @ diff_t.transpose(0, 2, 1) / nk[:, None, None]
-        cov[:, np.arange(d), np.arange(d)] += reg_covar
-        return nk, means, cov
-    cov = np.empty((k, d, d))
-    for j in range(k):
-        diff = data.X_t - means[j][:, None]
-        cov[j] = (diff * resp[j]) @ diff.T
-        cov[j] /= nk[j]
+    else:
+        cov = np.empty((k, d, d))
+        for j in range(k):
+            diff = data.X_t - means[j][:, None]
+            cov[j] = (diff * resp[j]) @ diff.T
+            cov[j] /= nk[j]
     cov[:, np.arange(d), np.arange(d)] += reg_covar
     return nk, means, cov
 

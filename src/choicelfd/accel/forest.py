@@ -35,7 +35,6 @@ states before they get here, so the walk does not carry that test.
 from __future__ import annotations
 
 import math
-import os
 from collections.abc import Callable, Iterator
 from concurrent.futures import ThreadPoolExecutor
 from dataclasses import dataclass
@@ -43,6 +42,7 @@ from functools import cached_property
 from typing import Any
 
 import numpy as np
+from joblib import cpu_count, effective_n_jobs
 from numpy.typing import NDArray
 from sklearn.ensemble import ExtraTreesClassifier, RandomForestClassifier
 from sklearn.tree import DecisionTreeClassifier, ExtraTreeClassifier
@@ -78,18 +78,10 @@ BLOCK_ROWS = 8192
 def threads(n_jobs: int | None) -> int:
     """The number of threads for a batch, from a scikit-learn style ``n_jobs``.
 
-    ``None`` or ``-1``: every CPU this process may run on; ``k > 0``: ``k``; ``k < -1``: all
-    the CPUs but ``-k - 1`` (at least one), as joblib counts.
+    ``None``: every CPU this process may run on; otherwise joblib's count
+    (:func:`joblib.effective_n_jobs`: ``-1`` every CPU, ``k < -1`` all but ``-k - 1``).
     """
-    try:
-        cpus = len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        cpus = os.cpu_count() or 1
-    if n_jobs is None or n_jobs == -1:
-        return cpus
-    if n_jobs == 0:
-        raise ValueError("n_jobs must be a non-zero integer or None, got 0")
-    return n_jobs if n_jobs > 0 else max(1, cpus + 1 + n_jobs)
+    return cpu_count() if n_jobs is None else effective_n_jobs(n_jobs)
 
 
 def compilable(estimator: Any) -> bool:
@@ -258,11 +250,11 @@ class CompiledForest:
         X = np.asarray(X)
         n = X.shape[0]
         if n * self.n_trees <= _WALK_MAX_PAIRS:
-            return self._mean(self.value[self._walk_block(_as_float32(X))])
+            return self._small_or_block(X)
         proba = np.empty((n, self.value.shape[1]))
 
         def rows(start: int, stop: int) -> None:
-            proba[start:stop] = self._block_proba(X[start:stop])
+            proba[start:stop] = self._small_or_block(X[start:stop])
 
         _by_blocks(n, rows, n_threads, block_rows)
         return proba
@@ -281,17 +273,20 @@ class CompiledForest:
         conf = np.empty(n)
 
         def rows(start: int, stop: int) -> None:
-            block = X[start:stop]
-            if block.shape[0] * self.n_trees <= _WALK_MAX_PAIRS:
-                proba = self._mean(self.value[self._walk_block(_as_float32(block))])
-            else:
-                proba = self._block_proba(block)
+            proba = self._small_or_block(X[start:stop])
             best = proba.argmax(axis=1)
             pred[start:stop] = best
             conf[start:stop] = np.take_along_axis(proba, best[:, None], axis=1)[:, 0]
 
         _by_blocks(n, rows, n_threads, block_rows)
         return pred, conf
+
+    def _small_or_block(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
+        """Probabilities of one block of rows: walked in numpy while it is a few (state, tree)
+        pairs, else by :meth:`_block_proba`."""
+        if X.shape[0] * self.n_trees <= _WALK_MAX_PAIRS:
+            return self._mean(self.value[self._walk_block(_as_float32(X))])
+        return self._block_proba(X)
 
     def _block_proba(self, X: NDArray[np.float64]) -> NDArray[np.float64]:
         """Probabilities of one block of rows, tree by tree, summed in ``estimators_`` order."""

@@ -52,14 +52,11 @@ def _xy(state: Any) -> tuple[float, float]:
         arr = np.asarray(state, dtype=float)
     except (TypeError, ValueError):
         raise ValueError(f"state must be a finite (x, y) pair in mm, got {state!r}") from None
-    if arr.shape != (2,):
-        raise ValueError(
-            f"state must be a finite (x, y) pair in mm, got {state!r} (shape {arr.shape})"
-        )
-    x, y = arr.tolist()
-    if not (math.isfinite(x) and math.isfinite(y)):
-        raise ValueError(f"state must be a finite (x, y) pair in mm, got {state!r} (shape (2,))")
-    return x, y
+    if arr.shape == (2,):
+        x, y = arr.tolist()
+        if math.isfinite(x) and math.isfinite(y):
+            return x, y
+    raise ValueError(f"state must be a finite (x, y) pair in mm, got {state!r} (shape {arr.shape})")
 
 
 def _hits_post(x: float, y: float) -> bool:

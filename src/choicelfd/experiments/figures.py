@@ -258,7 +258,8 @@ def _oracle_keys(xs: tuple[float, ...], ys: tuple[float, ...]) -> tuple[np.ndarr
 
 
 def _oracle_regions(ax: Axes, xs: np.ndarray, ys: np.ndarray) -> list[Any]:
-    """Outline the oracle's multi-valid regions on ``grid``; return their legend handles.
+    """Outline the oracle's multi-valid regions on the grid ``xs`` by ``ys``; return their
+    legend handles.
 
     Before a sidestep: F, L or R (the avoidance band) and L or R (close to the post), solid.
     Once committed, the region where F or the committed side is valid is the same for either
