@@ -5,7 +5,8 @@ For N points of d features, two kinds of data:
 - *embedded*: the random band's 2-D states (``make_random_band``) rotated into d features with
   Gaussian noise of 5% of their spread in the others, as the obstacle states are embedded in
   ``benchmarks/run.py`` (few intrinsic dimensions: a KD-tree prunes well);
-- *full*: standard normal points filling all d dimensions (a KD-tree prunes little).
+- *full*: standard normal points filling all d dimensions (a KD-tree prunes little), up to
+  20,000 points.
 
 Per route, three questions, with the radius the novelty test would use (its threshold: the mean
 nearest-neighbour distance):
@@ -38,7 +39,12 @@ from choicelfd.accel.neighbours import NearestIndex, auto_algorithm
 from choicelfd.datasets import make_random_band
 from choicelfd.novelty import mean_nearest_neighbor_distance
 
-ROUTES = ("brute", "kd_tree", "cubes")
+ROUTES = ("brute", "kd_tree", "pca_tree", "cubes")
+#: Routes timed for many states only (one state's query goes by the KD-tree).
+BATCH_ONLY = ("pca_tree",)
+#: The largest N of the *full* kind (its batch of 100,000 states against 100,000 points in
+#: 32 features takes minutes a route: a KD-tree prunes little there).
+FULL_MAX_N = 20_000
 TABLE = Path(__file__).resolve().parents[1] / "docs" / "figures" / "neighbours.md"
 
 
@@ -81,11 +87,12 @@ def measure(X: np.ndarray, states: int, batch: int) -> dict[str, dict[str, float
     routes = [r for r in ROUTES if r != "cubes" or d <= 3]
     index = {r: NearestIndex(r).fit(X, radius=radius) for r in routes}
     out: dict[str, dict[str, float]] = {}
-    one = best_of({r: (lambda i=index[r]: [i.query(p, 1) for p in probes]) for r in routes})
+    single = [r for r in routes if r not in BATCH_ONLY]
+    one = best_of({r: (lambda i=index[r]: [i.query(p, 1) for p in probes]) for r in single})
     k12 = best_of(
         {
             r: (lambda i=index[r]: [i.query(p, 12, eager=True).nearest() for p in probes])
-            for r in routes
+            for r in single
         }
     )
     big = {
@@ -96,8 +103,8 @@ def measure(X: np.ndarray, states: int, batch: int) -> dict[str, dict[str, float
     blk = best_of(big, rounds=2)
     for r in routes:
         out[r] = {
-            "one": one[r] / states * 1e6,
-            "k12": k12[r] / states * 1e6,
+            "one": one[r] / states * 1e6 if r in one else math.nan,
+            "k12": k12[r] / states * 1e6 if r in k12 else math.nan,
             "batch": blk[r] / batch * 1e6 if r in blk else math.nan,
         }
     return out
@@ -109,19 +116,20 @@ def _fmt(v: float) -> str:
 
 def table(kind: str, rows: list[tuple[int, int, dict[str, dict[str, float]]]]) -> list[str]:
     lines = [
-        f"**{kind}** (µs per state; brute / kd_tree / cubes; **auto's route** in bold)",
+        f"**{kind}** (µs per state; brute / kd_tree / pca_tree / cubes, pca_tree for a batch "
+        "only; **auto's route** in bold)",
         "",
         "| d | N | one state | one state, k = 12 | batch of 100,000 |",
         "|---:|---:|---|---|---|",
     ]
     for d, n, m in rows:
-        one_route, batch_route = auto_algorithm(n, d, 1.0)
+        one_route, batch_route, _ = auto_algorithm(n, d, 1.0)
         cells = []
         for q, chosen in (("one", one_route), ("k12", one_route), ("batch", batch_route)):
             # a decision that reads neighbours on the cubes route asks the KD-tree for them
             parts = []
             for r in ROUTES:
-                if r not in m:
+                if r not in m or not math.isfinite(m[r][q]):
                     parts.append("–")
                     continue
                 text = _fmt(m[r][q])
@@ -149,8 +157,8 @@ def main() -> None:
             rows = []
             for d in ds:
                 for n in ns:
-                    if kind == "full" and d <= 3:
-                        continue  # the same as embedded in so few dimensions
+                    if kind == "full" and (d <= 3 or n > FULL_MAX_N):
+                        continue  # the same as embedded in so few dimensions; too slow
                     m = measure(make(n, d), states, batch)
                     rows.append((d, n, m))
                     print(

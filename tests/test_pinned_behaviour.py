@@ -410,7 +410,7 @@ def _routes() -> list[tuple[str, str]]:
     out = []
     for key in ROUTE_CASES:
         d = DATA[key.split("|")[0]]["X"].shape[1]
-        for algorithm in ("brute", "kd_tree", "cubes"):
+        for algorithm in ("brute", "kd_tree", "pca_tree", "cubes"):
             if algorithm != "cubes" or (d <= 3 and not key.endswith("no-distance")):
                 out.append((key, algorithm))
     return out
@@ -419,7 +419,11 @@ def _routes() -> list[tuple[str, str]]:
 @pytest.mark.parametrize(("key", "algorithm"), _routes())
 def test_every_neighbour_route_decides_as_pinned(key: str, algorithm: str) -> None:
     policy = _fit(key, neighbour_algorithm=algorithm)
-    assert policy.neighbourhood_.index.algorithm_ == algorithm
+    index = policy.neighbourhood_.index
+    assert (index.algorithm_, index.batch_algorithm_) == (
+        "kd_tree" if algorithm == "pca_tree" else algorithm,
+        algorithm,
+    )
     got = fingerprint(policy, DATA[key.split("|")[0]]["X"])
     assert_same_behaviour(got, PINNED["policies"][key])
 

@@ -144,7 +144,7 @@ class NoveltyTest:
         the more so the more dimensions).
     groups : array-like of shape (n_samples,), optional
         The trial of each demonstration, for ``quantile``; without it each point is its own.
-    algorithm : {"auto", "brute", "kd_tree", "cubes"}, default="auto"
+    algorithm : {"auto", "brute", "kd_tree", "pca_tree", "cubes"}, default="auto"
         The route of the nearest-neighbour searches
         (:class:`~choicelfd.accel.neighbours.NearestIndex`); the answers do not depend on it.
 

@@ -154,7 +154,7 @@ class ConfidencePolicy(ParamNamesOnce, ClassifierMixin, BaseEstimator):
         demonstration of another trial (``groups`` in :meth:`fit`), a radius that means the
         same in any number of dimensions (:class:`~choicelfd.novelty.NoveltyTest`). ``None``
         takes the mean nearest-neighbour distance instead (the paper's).
-    neighbour_algorithm : {"auto", "brute", "kd_tree", "cubes"}, default="auto"
+    neighbour_algorithm : {"auto", "brute", "kd_tree", "pca_tree", "cubes"}, default="auto"
         How the nearest demonstrations of a state are searched for (the novelty test, the
         neighbour rules): ``"auto"`` by a fixed rule on the number of demonstrations and
         features, as scikit-learn's ``KNeighborsClassifier(algorithm=)``

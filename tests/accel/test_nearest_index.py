@@ -17,7 +17,9 @@ from choicelfd.accel.neighbours import NearestIndex, auto_algorithm
 from choicelfd.datasets import make_random_band
 from choicelfd.novelty import distinct_spacing
 
-ROUTES = ("brute", "kd_tree", "cubes")
+ROUTES = ("brute", "kd_tree", "pca_tree", "cubes")
+#: The route of one state's query by each route: ``"pca_tree"`` answers one state by the tree.
+ONE_STATE = {"pca_tree": "kd_tree"}
 
 
 def _points(rng: np.random.Generator, n: int, d: int, ties: bool) -> np.ndarray:
@@ -64,7 +66,7 @@ def test_every_route_gives_the_twins_neighbours_and_distances(rng, route, n, d, 
     X = _points(rng, n, d, ties)
     radius = 2.0 * distinct_spacing(X)
     index = NearestIndex(route).fit(X, radius=radius)
-    assert (index.algorithm_, index.batch_algorithm_) == (route, route)
+    assert (index.algorithm_, index.batch_algorithm_) == (ONE_STATE.get(route, route), route)
     for q in _states(rng, X, radius):
         for eager in (False, True):
             query = index.query(q, 12, eager=eager)
@@ -79,10 +81,22 @@ def test_every_route_gives_the_twins_neighbours_and_distances(rng, route, n, d, 
             np.testing.assert_allclose(d3, want_d[:3], rtol=1e-9, atol=1e-12)
 
 
-@pytest.mark.parametrize(("n", "d", "ties"), CASES)
-@pytest.mark.parametrize("route", ROUTES)
-def test_batch_distances_are_the_twins_within_the_bound(rng, n, d, ties, route):
-    X = _points(rng, n, d, ties)
+def _plane(rng: np.random.Generator, n: int, d: int) -> np.ndarray:
+    """Points spread along a plane turned through ``d`` features, with a little noise off it:
+    what the principal-axes tree is for."""
+    flat = np.hstack([rng.uniform(-5, 5, size=(n, 2)), rng.normal(scale=0.1, size=(n, d - 2))])
+    return flat @ np.linalg.qr(rng.normal(size=(d, d)))[0] + 3.0
+
+
+BATCH_CASES = [*CASES, (300, 8, True), (400, 16, "plane"), (200, 32, False)]
+
+
+@pytest.mark.parametrize(
+    ("route", "n", "d", "ties"),
+    [(r, *c) for r in ROUTES for c in BATCH_CASES if r != "cubes" or c[1] <= 3],
+)
+def test_batch_distances_are_the_twins_within_the_bound(rng, route, n, d, ties):
+    X = _plane(rng, n, d) if ties == "plane" else _points(rng, n, d, ties)
     radius = 2.0 * distinct_spacing(X)
     index = NearestIndex(route).fit(X, radius=radius)
     states = _states(rng, X, radius)
@@ -140,9 +154,11 @@ def test_auto_follows_its_fixed_rule():
     assert auto_algorithm(3000, 2, None) == ("kd_tree", "kd_tree", "kd_tree")
     assert auto_algorithm(20_000, 3, 1.0) == ("cubes", "cubes", "kd_tree")
     assert auto_algorithm(20_000, 3, None) == ("kd_tree", "kd_tree", "kd_tree")
-    assert auto_algorithm(200, 32, 1.0) == ("brute", "kd_tree", "brute")
-    assert auto_algorithm(20_000, 16, 1.0) == ("kd_tree", "kd_tree", "kd_tree")
-    assert auto_algorithm(20_000, 24, 1.0) == ("kd_tree", "kd_tree", "brute")
+    assert auto_algorithm(200, 32, 1.0) == ("brute", "pca_tree", "brute")
+    assert auto_algorithm(20_000, 7, 1.0) == ("kd_tree", "kd_tree", "kd_tree")
+    assert auto_algorithm(20_000, 8, None) == ("kd_tree", "pca_tree", "kd_tree")
+    assert auto_algorithm(20_000, 16, 1.0) == ("kd_tree", "pca_tree", "kd_tree")
+    assert auto_algorithm(20_000, 24, 1.0) == ("kd_tree", "pca_tree", "brute")
     assert auto_algorithm(20_001, 32, None).table == "kd_tree"
     X = np.random.default_rng(0).normal(size=(5000, 2))
     index = NearestIndex().fit(X, radius=0.1)
@@ -176,7 +192,8 @@ def test_the_policy_takes_the_route_it_is_given():
         policy = ConfidencePolicy(neighbour_algorithm=route, random_state=0).fit(X, y)
         index = policy.neighbourhood_.index
         assert index is policy.novelty_.index
-        assert index.algorithm_ == (auto_algorithm(300, 2, 1.0)[0] if route == "auto" else route)
+        one = auto_algorithm(300, 2, 1.0)[0] if route == "auto" else ONE_STATE.get(route, route)
+        assert index.algorithm_ == one
     plain = ConfidencePolicy(distance_multiplier=None, neighbour_algorithm="kd_tree")
     assert plain.fit(X, y).neighbourhood_.index.algorithm_ == "kd_tree"
     with pytest.raises(ValueError, match="no radius"):

@@ -2,11 +2,15 @@
 
 :class:`NearestIndex` answers the two questions a policy asks of its demonstrations: how far a
 state is from the nearest one (the novelty test), and which are its ``k`` nearest (the choice
-rules that weigh neighbours). It answers them by one of three routes:
+rules that weigh neighbours). It answers them by one of four routes:
 
 - ``"brute"``: every distance computed, feature by feature (one state: a scan of the points; a
   batch: blocks of states against all points);
 - ``"kd_tree"``: scipy's :class:`~scipy.spatial.cKDTree`;
+- ``"pca_tree"``: for many states, a KD-tree grown on the points' principal axes (a rotation,
+  so the same distances), whose boxes follow points that spread along a few directions of many
+  features; each distance found is computed again from the original features. One state's
+  query goes by the KD-tree;
 - ``"cubes"``: the points binned in cubes of side ``radius`` (:mod:`choicelfd.accel.cubes`), at
   most three features: the nearest distance within ``radius`` from a state's own and
   neighbouring cubes; the ``k`` nearest, and distances beyond ``radius``, from the KD-tree.
@@ -35,10 +39,14 @@ from choicelfd.accel.cubes import MAX_FEATURES, Cubes
 __all__ = ["ALGORITHMS", "NearestIndex", "NearestQuery", "Routes", "auto_algorithm"]
 
 #: The routes :class:`NearestIndex` takes (``"auto"`` chooses one of the others).
-ALGORITHMS = ("auto", "brute", "kd_tree", "cubes")
+ALGORITHMS = ("auto", "brute", "kd_tree", "pca_tree", "cubes")
 
 #: ``"auto"`` scans the points for one state while ``n * (d + 4)`` is at most this.
 BRUTE_BUDGET = 10_000
+
+#: ``"auto"`` searches many states' nearest points on the principal axes from this many
+#: features on (fewer: the tree on the features themselves is as fast).
+PCA_TREE_FEATURES = 8
 
 #: ``"auto"`` compares every point with every other by brute force from this many features on
 #: (fewer: a KD-tree prunes well) ...
@@ -51,6 +59,8 @@ TABLE_BRUTE_MAX = 20_000
 _MIN_BOUND = float(np.sqrt(np.finfo(np.float64).tiny))
 # Rows per KD-tree query of a batch: the (rows,) distance and index arrays stay near 4 MiB.
 _QUERY_ROWS = 1 << 18
+# Values per block of a batch on the principal axes: its rotated copy stays near 8 MiB.
+_AXES_VALUES = 1 << 20
 # Rows per block of a batch from the cubes (larger blocks' temporaries cost more in fresh
 # pages than they save in calls).
 _CUBE_ROWS = 1 << 13
@@ -77,10 +87,10 @@ def auto_algorithm(n: int, d: int, radius: float | None) -> Routes:
 
     One state: ``"brute"`` while ``n * (d + 4) <= 10,000`` (a scan beats a tree query's call
     overhead); beyond, ``"cubes"`` in at most three features (a lookup of a few points), else
-    ``"kd_tree"``. A batch: ``"cubes"`` in at most three features, else ``"kd_tree"``. The cubes
-    need a ``radius``. Every point against every other: ``"brute"`` (blocks of a matrix
-    product, :mod:`choicelfd.accel.allpoints`) from 24 features on, while ``n <= 20,000``,
-    else ``"kd_tree"``.
+    ``"kd_tree"``. A batch: ``"cubes"`` in at most three features, ``"pca_tree"`` from eight,
+    else ``"kd_tree"``. The cubes need a ``radius``. Every point against every other:
+    ``"brute"`` (blocks of a matrix product, :mod:`choicelfd.accel.allpoints`) from 24
+    features on, while ``n <= 20,000``, else ``"kd_tree"``.
 
     Examples
     --------
@@ -89,7 +99,7 @@ def auto_algorithm(n: int, d: int, radius: float | None) -> Routes:
     >>> auto_algorithm(3000, 2, None)
     Routes(one='kd_tree', batch='kd_tree', table='kd_tree')
     >>> auto_algorithm(20_000, 32, 0.5)
-    Routes(one='kd_tree', batch='kd_tree', table='brute')
+    Routes(one='kd_tree', batch='pca_tree', table='brute')
     """
     cubes = radius is not None and d <= MAX_FEATURES
     if n * (d + 4) <= BRUTE_BUDGET:
@@ -99,7 +109,8 @@ def auto_algorithm(n: int, d: int, radius: float | None) -> Routes:
     else:
         one = "kd_tree"
     table = "brute" if d >= TABLE_BRUTE_FEATURES and n <= TABLE_BRUTE_MAX else "kd_tree"
-    return Routes(one, "cubes" if cubes else "kd_tree", table)
+    batch = "cubes" if cubes else "pca_tree" if d >= PCA_TREE_FEATURES else "kd_tree"
+    return Routes(one, batch, table)
 
 
 class NearestIndex:
@@ -107,7 +118,7 @@ class NearestIndex:
 
     Parameters
     ----------
-    algorithm : {"auto", "brute", "kd_tree", "cubes"}, default="auto"
+    algorithm : {"auto", "brute", "kd_tree", "pca_tree", "cubes"}, default="auto"
         The route (see the module): ``"auto"`` chooses by :func:`auto_algorithm`. ``"cubes"``
         needs at most three features and a ``radius`` at :meth:`fit`.
 
@@ -115,8 +126,8 @@ class NearestIndex:
     ----------
     algorithm_ : {"brute", "kd_tree", "cubes"}
         The route of one state's query.
-    batch_algorithm_ : {"brute", "kd_tree", "cubes"}
-        The route of :meth:`distances` within a bound.
+    batch_algorithm_ : {"brute", "kd_tree", "pca_tree", "cubes"}
+        The route of :meth:`distances` within a bound (and of all of them for ``"pca_tree"``).
     radius_ : float or None
         The distance within which a nearest distance must be exact (the novelty threshold).
     n_samples_, n_features_in_ : int
@@ -160,6 +171,8 @@ class NearestIndex:
         self.n_samples_, self.n_features_in_ = n, d
         if self.algorithm == "auto":
             self.algorithm_, self.batch_algorithm_, _ = auto_algorithm(n, d, self.radius_)
+        elif self.algorithm == "pca_tree":
+            self.algorithm_, self.batch_algorithm_ = "kd_tree", "pca_tree"
         else:
             self.algorithm_ = self.batch_algorithm_ = self.algorithm
         self._tree = tree
@@ -172,6 +185,7 @@ class NearestIndex:
         if self._tree is None and n and "brute" not in (self.algorithm_, self.batch_algorithm_):
             self._tree = cKDTree(X)
         self._cols = np.ascontiguousarray(X.T) if self.algorithm_ == "brute" and n else None
+        self._axes: _AxesTree | None = None
         self._cubes = None
         if "cubes" in (self.algorithm_, self.batch_algorithm_) and n:
             radius = float(self.radius_)  # type: ignore[arg-type]
@@ -232,12 +246,21 @@ class NearestIndex:
         if not self.n_samples_ or not X.shape[0]:
             return out
         route = self.algorithm_ if bound is None else self.batch_algorithm_
+        if self.batch_algorithm_ == "pca_tree" and route != "brute":
+            route = "pca_tree"
         if route == "brute":
             return self._brute_distances(X, out, bound)
-        done = 0
-        if route == "cubes" and bound is not None and bound <= float(self.radius_):  # type: ignore[arg-type]
-            done = self._cube_distances(X, out)
-        self._tree_distances(X[done:], out[done:], bound)
+        if route == "pca_tree":
+            if self._axes is None:
+                self._axes = _AxesTree(self.X_)
+            rows = max(1, _AXES_VALUES // X.shape[1])
+            for i in range(0, X.shape[0], rows):
+                self._axes.distances(X[i : i + rows], out[i : i + rows], bound)
+        else:
+            done = 0
+            if route == "cubes" and bound is not None and bound <= float(self.radius_):  # type: ignore[arg-type]
+                done = self._cube_distances(X, out)
+            self._tree_distances(X[done:], out[done:], bound)
         if bound is not None:
             out[out > bound] = np.inf
         return out
@@ -289,7 +312,7 @@ class NearestIndex:
     def __getstate__(self) -> dict[str, Any]:
         # The derived structures are rebuilt from the points on loading, not stored.
         state = self.__dict__.copy()
-        for name in ("_tree", "_cols", "_cubes"):
+        for name in ("_tree", "_cols", "_cubes", "_axes"):
             state.pop(name, None)
         return state
 
@@ -301,6 +324,43 @@ class NearestIndex:
 
     def __repr__(self) -> str:
         return f"NearestIndex(algorithm={self.algorithm!r})"
+
+
+class _AxesTree:
+    """A KD-tree over points rotated onto their principal axes, for many states' nearest
+    distances (the ``"pca_tree"`` route).
+
+    A rotation keeps distances, so the tree finds each state's nearest point as one on the
+    features would, up to rounding; the distance is then computed again from the original
+    features, so a state on a point is at 0 and the rest agree with the other routes'.
+    """
+
+    def __init__(self, X: NDArray[np.float64]) -> None:
+        self.X = X
+        self.mean = X.mean(axis=0)
+        centred = X - self.mean
+        # The eigenvectors of the points' scatter, largest first: the tree splits the widest.
+        _, vectors = np.linalg.eigh(centred.T @ centred)
+        self.axes = np.ascontiguousarray(vectors[:, ::-1])
+        self.tree = cKDTree(centred @ self.axes)
+        # The farthest point from the mean: a state within a bound of a point is within the
+        # bound plus this of the mean, and rounding in its rotation moves its distances by far
+        # less than 1e-9 of that.
+        self.reach = float(np.sqrt(np.einsum("ij,ij->i", centred, centred).max()))
+
+    def distances(
+        self, X: NDArray[np.float64], out: NDArray[np.float64], bound: float | None
+    ) -> None:
+        """Fill ``out`` with each row's nearest distance (within ``bound``, if given; a row
+        beyond it is left for the caller's bound to set to ``inf``)."""
+        upper = np.inf
+        if bound is not None:
+            upper = max(bound + 1e-9 * (bound + 2.0 * self.reach), _MIN_BOUND)
+        _, idx = self.tree.query((X - self.mean) @ self.axes, k=1, distance_upper_bound=upper)
+        found = np.flatnonzero(idx < self.X.shape[0])
+        diff = X[found] - self.X[idx[found]]
+        out[:] = np.inf
+        out[found] = np.sqrt(np.einsum("ij,ij->i", diff, diff))
 
 
 class NearestQuery:

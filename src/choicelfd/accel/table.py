@@ -147,9 +147,9 @@ def nearest_neighbours(
     k : int
         Neighbours per point, the point itself included (at least 1).
     previous : NeighbourTable, optional
-    algorithm : {"auto", "brute", "kd_tree", "cubes"}, default="auto"
+    algorithm : {"auto", "brute", "kd_tree", "pca_tree", "cubes"}, default="auto"
         The route of a whole computation (a :class:`~choicelfd.accel.neighbours.NearestIndex`
-        algorithm; ``"cubes"`` answers these by the KD-tree). ``"auto"``:
+        algorithm; ``"pca_tree"`` and ``"cubes"`` answer these by the KD-tree). ``"auto"``:
         :func:`~choicelfd.accel.neighbours.auto_algorithm`. Every route gives the same table.
 
     Returns
