@@ -32,6 +32,11 @@ Every comparison runs both arms in this one process, on the same data, one after
   classes, fitted on 3,000 demonstrations: 10^6 states in under a second (best of 5 runs) and
   10^7 states under 600 MiB of peak traced memory, with the same labels, boundaries and
   reasons as the policy asking scikit-learn's ``predict_proba`` (on 10^5 states).
+- *batch_by_d*: ``classify`` by the mixtures' and the 50-tree forest's policies on the obstacle
+  states embedded in d = 8, 16 and 32 features (:func:`embed`), 3,000 demonstrations: 10^6
+  states in under a second (best of 3 runs) at every d and 10^7 under 600 MiB of peak traced
+  memory at d = 32, with the same decisions as the policy searching the nearest demonstrations
+  on the features' own KD-tree (on 10^5 states).
 - *cold_fit*: a cold ``fit`` of the default ``ConfidencePolicy()`` on the random band
   (``make_random_band``, half clean, half conflicting) embedded in d = 16 and 32 features
   (:func:`embed`), at N = 2,000, 4,000 and 8,000 demonstrations, each time the best of three
@@ -728,6 +733,18 @@ def bench_memory(X: np.ndarray, y: list[Any], n_states: int) -> bool:
     return ok
 
 
+def _same_classification(got: Any, ref: Any) -> bool:
+    """The same labels, boundaries, confidence and novelty; confidences and distances to 1e-9."""
+    return (
+        all(
+            np.array_equal(getattr(got, f), getattr(ref, f))
+            for f in ("label", "boundary", "confident", "novel")
+        )
+        and np.allclose(got.confidence, ref.confidence, rtol=1e-9, atol=0)
+        and np.allclose(got.distance, ref.distance, rtol=1e-9, atol=0, equal_nan=False)
+    )
+
+
 #: The forest policies of ``forest_batch``: the 50-tree forest ``classifier="auto"`` may pick,
 #: and a user's 100-tree ``RandomForestClassifier()``, each with and without option classes.
 FOREST_POLICIES: dict[str, dict[str, Any]] = {
@@ -767,10 +784,7 @@ def bench_forest_batch(n_states: int, n_memory: int, repeats: int) -> bool:
         ).fit(X, y)
         check = states[:100_000]
         got, ref = fitted.classify(check), twin.classify(check)
-        same = all(
-            np.array_equal(getattr(got, f), getattr(ref, f))
-            for f in ("label", "boundary", "confident", "novel")
-        ) and np.allclose(got.confidence, ref.confidence, rtol=1e-9, atol=0)
+        same = _same_classification(got, ref)
         times = [timed(lambda p=fitted: p.classify(states))[0] for _ in range(repeats)]
         tracemalloc.start()
         out = fitted.classify(big)
@@ -792,6 +806,75 @@ def bench_forest_batch(n_states: int, n_memory: int, repeats: int) -> bool:
     line(
         f"target: {n_states:,} states under 1 s and {n_memory:,} under 600 MiB traced, the "
         f"same decisions as scikit-learn's predict_proba -> {verdict(ok)}"
+    )
+    line()
+    return ok
+
+
+#: The features of ``batch_by_d``, and the one whose 10^7 states' memory is traced.
+BATCH_D = (8, 16, 32)
+
+
+def bench_batch_by_d(n_states: int, n_memory: int, repeats: int, ds: tuple[int, ...]) -> bool:
+    """``classify`` of policies in d features: 10^6 states' time, 10^7 states' peak (largest d)."""
+    from choicelfd.classifiers.select import default_forest
+
+    line(f"## Batch classification in d features ({n_states:,} states; peak of {n_memory:,})")
+    X2, y = demonstrations(3000)
+    lo, hi = X2.min(axis=0), X2.max(axis=0)
+    flat = np.random.default_rng(2).uniform(lo, hi, size=(n_states, 2))
+    line(
+        "3,000 obstacle-domain demonstrations and uniform states of their box, embedded in d "
+        "features (`embed`); the mixtures (`classifier=None`) and the 50-tree forest "
+        '`classifier="auto"` may pick, default option classes; the same decisions as the '
+        'policy searching on the features\' own KD-tree (`neighbour_algorithm="kd_tree"`, '
+        "10^5 states)"
+    )
+    line(
+        "| d | classifier | labels | novelty route | seconds (best of runs) | peak traced MiB "
+        "| same |"
+    )
+    line("|---:|---|---:|---|---:|---:|:---:|")
+    ok = True
+    for d in ds:
+        X = embed(X2, d)
+        states = embed(flat, d, seed=0)
+        for name, clf in (("mixtures", None), ("forest", default_forest(0))):
+            fitted = ConfidencePolicy(random_state=0, classifier=clf).fit(X, y)
+            plain = ConfidencePolicy(
+                random_state=0, classifier=clf, neighbour_algorithm="kd_tree"
+            ).fit(X, y)
+            check = states[:100_000]
+            same = _same_classification(fitted.classify(check), plain.classify(check))
+            times = [timed(lambda p=fitted, s=states: p.classify(s))[0] for _ in range(repeats)]
+            peak = math.nan
+            if d == max(ds):
+                big = np.tile(states, (math.ceil(n_memory / n_states), 1))[:n_memory]
+                tracemalloc.start()
+                out = fitted.classify(big)
+                peak = tracemalloc.get_traced_memory()[1] / 2**20
+                tracemalloc.stop()
+                del out, big
+            met = min(times) < 1.0 and (math.isnan(peak) or peak < 600) and same
+            ok &= met
+            route = fitted.novelty_.index.batch_algorithm_
+            peak_text = "–" if math.isnan(peak) else f"{peak:.0f}"
+            line(
+                f"| {d} | {name} | {len(fitted.labels_)} | {route} | {_span(times, '.2f')} | "
+                f"{peak_text} | {'yes' if same else 'NO'} |"
+            )
+            summary(
+                f"{name} policy `classify` in {d} features: {n_states:,} states"
+                + ("" if math.isnan(peak) else f"; peak of {n_memory:,}"),
+                "< 1 s" + ("" if math.isnan(peak) else "; < 600 MiB") + "; the same decisions",
+                f"{min(times):.2f} s"
+                + ("" if math.isnan(peak) else f"; {peak:.0f} MiB")
+                + ("" if same else "; **not the same**"),
+                met,
+            )
+    line(
+        f"target: {n_states:,} states under 1 s in every d, {n_memory:,} under 600 MiB traced, "
+        f"the same decisions -> {verdict(ok)}"
     )
     line()
     return ok
@@ -856,6 +939,7 @@ CASES = (
     "forest",
     "memory",
     "forest_batch",
+    "batch_by_d",
     "cold_fit",
 )
 
@@ -895,7 +979,7 @@ def main(argv: list[str] | None = None) -> int:
     grid_d = GRID_D if not args.quick else (2, 32)
     n_large = DECIDE_LARGE_N if not args.quick else 10000
     only = set(args.only or CASES)
-    if only - {"forest", "forest_batch", "cold_fit"}:
+    if only - {"forest", "forest_batch", "batch_by_d", "cold_fit"}:
         X, y = demonstrations(max(max(sizes), max(grid_n)) + updates + 1)
         line(
             f"data: {X.shape[0]} obstacle-domain demonstrations "
@@ -915,6 +999,12 @@ def main(argv: list[str] | None = None) -> int:
         "memory": lambda: bench_memory(X[:954], y[:954], 10**6 if args.quick else 10**7),
         "forest_batch": lambda: bench_forest_batch(
             10**5 if args.quick else 10**6, 10**6 if args.quick else 10**7, 2 if args.quick else 5
+        ),
+        "batch_by_d": lambda: bench_batch_by_d(
+            10**5 if args.quick else 10**6,
+            10**6 if args.quick else 10**7,
+            2 if args.quick else 3,
+            (8, 32) if args.quick else BATCH_D,
         ),
         "cold_fit": lambda: bench_cold_fit(args.quick),
     }
