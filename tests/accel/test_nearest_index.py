@@ -112,6 +112,22 @@ def test_batch_distances_are_the_twins_within_the_bound(rng, route, n, d, ties):
     np.testing.assert_allclose(exact, twins.nearest_distances(X, states), rtol=1e-9)
 
 
+@pytest.mark.parametrize("offset", [0.0, 1e6, -3e9])
+def test_the_principal_axes_keep_states_at_the_bound_exactly(rng, offset):
+    """Far from the origin, with a small spread, the rotated search loses no state within the
+    bound by rounding: each is found, at its distance from the original features."""
+    X = offset + _plane(rng, 400, 12) * 1e-3
+    radius = 2.0 * distinct_spacing(X)
+    at_r = X[:50].copy()
+    at_r[:, 3] += radius
+    states = np.vstack([at_r, X[50:100], X[100:150] + rng.normal(scale=radius, size=(50, 12))])
+    got = NearestIndex("pca_tree").fit(X, radius=radius).distances(states, bound=radius)
+    want = twins.nearest_distances(X, states, bound=radius)
+    np.testing.assert_array_equal(np.isinf(got), np.isinf(want))
+    np.testing.assert_allclose(got[np.isfinite(want)], want[np.isfinite(want)], rtol=1e-9)
+    assert (got[50:100] == 0).all()
+
+
 def test_a_batch_goes_to_the_tree_where_the_cubes_do_not_pay(rng):
     """A radius spanning the data (every point a candidate) or points too far apart to list
     their cubes: the tree answers, with the same distances."""

@@ -343,10 +343,11 @@ class _AxesTree:
         _, vectors = np.linalg.eigh(centred.T @ centred)
         self.axes = np.ascontiguousarray(vectors[:, ::-1])
         self.tree = cKDTree(centred @ self.axes)
-        # The farthest point from the mean: a state within a bound of a point is within the
-        # bound plus this of the mean, and rounding in its rotation moves its distances by far
-        # less than 1e-9 of that.
-        self.reach = float(np.sqrt(np.einsum("ij,ij->i", centred, centred).max()))
+        # A state within a bound of a point is within the bound plus the farthest point's
+        # distance of the mean. Centring it and the points on the same mean moves nothing
+        # whatever their offset from the origin, and rounding in the
+        # rotation moves its distances by far less than 1e-9 of that reach.
+        self.scale = 2.0 * float(np.sqrt(np.einsum("ij,ij->i", centred, centred).max()))
 
     def distances(
         self, X: NDArray[np.float64], out: NDArray[np.float64], bound: float | None
@@ -355,7 +356,7 @@ class _AxesTree:
         beyond it is left for the caller's bound to set to ``inf``)."""
         upper = np.inf
         if bound is not None:
-            upper = max(bound + 1e-9 * (bound + 2.0 * self.reach), _MIN_BOUND)
+            upper = max(bound + 1e-9 * (bound + self.scale), _MIN_BOUND)
         _, idx = self.tree.query((X - self.mean) @ self.axes, k=1, distance_upper_bound=upper)
         found = np.flatnonzero(idx < self.X.shape[0])
         diff = X[found] - self.X[idx[found]]
