@@ -344,9 +344,9 @@ class _AxesTree:
         self.axes = np.ascontiguousarray(vectors[:, ::-1])
         self.tree = cKDTree(centred @ self.axes)
         # A state within a bound of a point is within the bound plus the farthest point's
-        # distance of the mean. Centring it and the points on the same mean moves nothing
-        # whatever their offset from the origin, and rounding in the
-        # rotation moves its distances by far less than 1e-9 of that reach.
+        # distance of the mean. Both are centred on the same mean, so their offset from the
+        # origin does not count; rounding in the rotation moves a distance by far less than
+        # 1e-9 of that reach.
         self.scale = 2.0 * float(np.sqrt(np.einsum("ij,ij->i", centred, centred).max()))
 
     def distances(
