@@ -246,16 +246,12 @@ class NearestIndex:
         if not self.n_samples_ or not X.shape[0]:
             return out
         route = self.algorithm_ if bound is None else self.batch_algorithm_
-        if self.batch_algorithm_ == "pca_tree" and route != "brute":
-            route = "pca_tree"
+        if route == "kd_tree" and self.batch_algorithm_ == "pca_tree":
+            route = "pca_tree"  # the exact distances too: the same tree on the same axes
         if route == "brute":
             return self._brute_distances(X, out, bound)
         if route == "pca_tree":
-            if self._axes is None:
-                self._axes = _AxesTree(self.X_)
-            rows = max(1, _AXES_VALUES // X.shape[1])
-            for i in range(0, X.shape[0], rows):
-                self._axes.distances(X[i : i + rows], out[i : i + rows], bound)
+            self._axes_distances(X, out, bound)
         else:
             done = 0
             if route == "cubes" and bound is not None and bound <= float(self.radius_):  # type: ignore[arg-type]
@@ -295,6 +291,15 @@ class NearestIndex:
                 return i
             out[i : i + block.shape[0]] = np.sqrt(d2)
         return X.shape[0]
+
+    def _axes_distances(
+        self, X: NDArray[np.float64], out: NDArray[np.float64], bound: float | None
+    ) -> None:
+        if self._axes is None:
+            self._axes = _AxesTree(self.X_)
+        rows = max(1, _AXES_VALUES // X.shape[1])
+        for i in range(0, X.shape[0], rows):
+            self._axes.distances(X[i : i + rows], out[i : i + rows], bound)
 
     def _tree_distances(
         self, X: NDArray[np.float64], out: NDArray[np.float64], bound: float | None
@@ -352,15 +357,14 @@ class _AxesTree:
     def distances(
         self, X: NDArray[np.float64], out: NDArray[np.float64], bound: float | None
     ) -> None:
-        """Fill ``out`` with each row's nearest distance (within ``bound``, if given; a row
-        beyond it is left for the caller's bound to set to ``inf``)."""
+        """Fill ``out`` (all ``inf``) with each row's nearest distance within ``bound``, if
+        given (a row a little beyond it is left for the caller's bound to set to ``inf``)."""
         upper = np.inf
         if bound is not None:
             upper = max(bound + 1e-9 * (bound + self.scale), _MIN_BOUND)
         _, idx = self.tree.query((X - self.mean) @ self.axes, k=1, distance_upper_bound=upper)
         found = np.flatnonzero(idx < self.X.shape[0])
         diff = X[found] - self.X[idx[found]]
-        out[:] = np.inf
         out[found] = np.sqrt(np.einsum("ij,ij->i", diff, diff))
 
 
